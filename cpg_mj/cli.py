@@ -1,0 +1,161 @@
+"""Command line: ``cpg-mj <command>`` (also ``python -m cpg_mj``).
+
+Every user error prints one line, ``cpg-mj: error: ...``, and exits with status 2; no
+result file is left half-written (see :mod:`cpg_mj.io`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import CpgMjError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        where = self.prog.partition(" ")[2]
+        raise CpgMjError(f"{where}: {message}" if where else message)
+
+
+def _add_cpg_flags(p: argparse.ArgumentParser) -> None:
+    from .params import DEAD_ZONES
+
+    g = p.add_argument_group("CPG parameters (paper defaults)")
+    g.add_argument("--A", type=str, default=None, help="amplitude parameter, output 2A (0.5)")
+    g.add_argument("--B", type=str, default=None, help="natural frequency (1)")
+    g.add_argument("--eps", type=str, default=None, help="nonlinearity coefficient (0.2)")
+    g.add_argument("--k", type=str, default=None, help="phase-control gain (1)")
+    g.add_argument("--dt", type=str, default=None, help="RK4 step, network time (0.1)")
+    g.add_argument("--dead-zone", choices=DEAD_ZONES, default=None, help="b_i dead-zone reading (upper)")
+    g.add_argument("--dead-zone-width", type=str, default=None, help="dead-zone threshold (0.3)")
+    g.add_argument("--tau", type=str, default=None, help="fix tau instead of measuring it (eq. 6)")
+
+
+def _cpg_params(args):
+    from .params import CPGParams
+
+    changes = {}
+    for flag, field in (("A", "A"), ("B", "B"), ("eps", "eps"), ("k", "k"), ("dt", "dt"),
+                        ("dead_zone_width", "dead_zone_width"), ("tau", "tau")):
+        v = getattr(args, flag)
+        if v is not None:
+            changes[field] = v
+    if args.dead_zone is not None:
+        changes["dead_zone"] = args.dead_zone
+    return CPGParams(**changes)
+
+
+def _positive_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
+        return v
+
+    return parse
+
+
+# --------------------------------------------------------------------------- commands
+def cmd_modes(args) -> int:
+    from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
+
+    if args.constraints:
+        n, cons = load_constraints(args.constraints)
+    else:
+        n, cons = 4, PAPER_CONSTRAINTS
+    modes = enumerate_modes(n, cons)
+    if args.json:
+        print(json.dumps([
+            {"name": m.name, "c": list(m.flat), "targets": list(m.targets),
+             "intended_lags": [None if x != x else x for x in m.intended_lags.tolist()]}
+            for m in modes
+        ]))
+    else:
+        print(f"{len(modes)} of 3^{2 * n} transition matrices satisfy {len(cons)} constraints:")
+        for m in modes:
+            lags = " ".join("  -" if x != x else f"{x:.2f}" for x in m.intended_lags)
+            print(f"  {m.name:8s} {str(list(m.flat)):32s} lags {lags}")
+    return 0
+
+
+def cmd_signals(args) -> int:
+    from . import io
+    from .cpg import run_network
+    from .schedule import parse_schedule
+
+    out = io.check_writable(args.out)
+    params = _cpg_params(args)
+    sched = parse_schedule(args.schedule)
+    if sched.n != params.n:
+        raise CpgMjError(f"schedule modes have {sched.n} CPGs but the initial state has {params.n}")
+    for s in sched.switch_steps():
+        if s >= args.steps:
+            raise CpgMjError(f"schedule switch at step {s} is beyond --steps {args.steps}")
+    rec = run_network(params, sched, args.steps)
+    keep = {k: rec[k] for k in ("t", "x", "b", "x_r", "dx_r", "v", "X", "time", "mode_index", "tau")}
+    io.save_npz(out, **keep)
+    print(f"wrote {out}: {args.steps} steps, n = {params.n}, schedule {sched}")
+    return 0
+
+
+def cmd_paper(args) -> int:
+    from .paper import reproduce
+
+    reproduce(args.out, _cpg_params(args))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = _Parser(prog="cpg-mj", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"cpg-mj {__version__}")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+    sub.required = True
+
+    m = sub.add_parser("modes", help="list the modes that satisfy the designer constraints")
+    m.add_argument("--json", action="store_true", help="print JSON")
+    m.add_argument("--constraints", type=Path, help="constraints file (TOML); default: the paper's")
+    m.set_defaults(func=cmd_modes)
+
+    s = sub.add_parser("signals", help="integrate the bare network through a schedule")
+    s.add_argument("--schedule", required=True, help='e.g. "0:bound,1500:mode4,2000:trot"')
+    s.add_argument("--steps", type=_positive_int("--steps"), required=True)
+    s.add_argument("--out", type=Path, required=True, help="output .npz")
+    _add_cpg_flags(s)
+    s.set_defaults(func=cmd_signals)
+
+    r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
+    r.add_argument("--out", type=Path, default=Path("results/paper"))
+    _add_cpg_flags(r)
+    r.set_defaults(func=cmd_paper)
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except CpgMjError as e:
+        msg = " ".join(str(e).split())
+        print(f"cpg-mj: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("cpg-mj: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

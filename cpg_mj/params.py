@@ -1,0 +1,131 @@
+"""Parameters of the CPG network (paper, sections 2 and 5), validated.
+
+Defaults are the paper's Fig. 6 values: ``A = 0.5``, ``B = 1``, ``eps = 0.2``, ``k = 1``
+and the initial values ``x_R = 0.1, x_1 = 0.1, x_2 = -0.5, x_3 = 0.3, x_4 = 0.7`` and
+``dx_R = 0.1, dx_1 = 0.1, dx_2 = 0.3, dx_3 = 0.3, dx_4 = 0.2``. Time is the network's own
+dimensionless time; a step is one fixed RK4 step of ``dt``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Optional
+
+from .errors import ParameterError
+
+DEAD_ZONES = ("none", "symmetric", "upper", "soft")
+"""Readings of the paper's sentence "the value of b_i omitted 0.3 or less" (section 5).
+
+- ``none``: no dead zone in the dynamics; the sentence only describes the plot.
+- ``symmetric``: ``b_i = 0`` where ``|b_i| <= w``.
+- ``upper``: ``b_i = 0`` where ``b_i <= w`` (only values above the plotted line act).
+- ``soft``: ``b_i -> sign(b_i) max(|b_i| - w, 0)`` (a continuous symmetric dead zone).
+"""
+
+DEFAULT_DEAD_ZONE = "upper"
+"""The reading the defaults use; README section "The dead zone" gives the measurement."""
+
+PAPER_RG_INIT = (0.1, 0.1)
+PAPER_CPG_INIT = ((0.1, 0.1), (-0.5, 0.3), (0.3, 0.3), (0.7, 0.2))
+
+
+def _finite(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} must be a number, got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ParameterError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True)
+class CPGParams:
+    """Parameters of one CPG network.
+
+    Attributes:
+        A: amplitude parameter; the limit cycle's amplitude is 2A (eq. 1). > 0.
+        B: natural frequency (rad per unit time); period 2 pi / B (eq. 1, 2). > 0.
+        eps: nonlinearity coefficient (eq. 1). >= 0.
+        k: phase-control gain, ``b_i = k (x_i - X_i)`` (eq. 3). >= 0.
+        dt: RK4 step, network time units. > 0.
+        dead_zone: reading of the b_i dead zone, one of :data:`DEAD_ZONES`.
+        dead_zone_width: the threshold w (the paper's 0.3). >= 0.
+        tau: eq. (6)'s scale of dx_R/dt; ``None`` measures it from the rhythm
+            generator's own limit cycle as the paper does (``2A / max dx_R/dt``). > 0.
+        rg_init: initial ``(x_R, dx_R/dt)``.
+        cpg_init: initial ``(x_i, dx_i/dt)`` per CPG; its length fixes n unless a
+            caller passes an explicit initial state.
+    """
+
+    A: float = 0.5
+    B: float = 1.0
+    eps: float = 0.2
+    k: float = 1.0
+    dt: float = 0.1
+    dead_zone: str = DEFAULT_DEAD_ZONE
+    dead_zone_width: float = 0.3
+    tau: Optional[float] = None
+    rg_init: tuple[float, float] = PAPER_RG_INIT
+    cpg_init: tuple[tuple[float, float], ...] = PAPER_CPG_INIT
+
+    def __post_init__(self):
+        for name in ("A", "B", "eps", "k", "dt", "dead_zone_width"):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.A <= 0:
+            raise ParameterError(f"A must be > 0, got {self.A}")
+        if self.B <= 0:
+            raise ParameterError(f"B must be > 0, got {self.B}")
+        if self.eps < 0:
+            raise ParameterError(f"eps must be >= 0, got {self.eps}")
+        if self.k < 0:
+            raise ParameterError(f"k must be >= 0, got {self.k}")
+        if self.dt <= 0:
+            raise ParameterError(f"dt must be > 0, got {self.dt}")
+        if self.dead_zone_width < 0:
+            raise ParameterError(f"dead_zone_width must be >= 0, got {self.dead_zone_width}")
+        if self.dead_zone not in DEAD_ZONES:
+            raise ParameterError(
+                f"dead_zone must be one of {', '.join(DEAD_ZONES)}, got {self.dead_zone!r}"
+            )
+        if self.tau is not None:
+            tau = _finite("tau", self.tau)
+            if tau <= 0:
+                raise ParameterError(f"tau must be > 0, got {tau}")
+            object.__setattr__(self, "tau", tau)
+        rg = self._pair("rg_init", self.rg_init)
+        object.__setattr__(self, "rg_init", rg)
+        try:
+            rows = tuple(self.cpg_init)
+        except TypeError:
+            raise ParameterError(f"cpg_init must be a list of (x, dx) pairs, got {self.cpg_init!r}")
+        if len(rows) < 1:
+            raise ParameterError("cpg_init must hold at least one (x, dx) pair")
+        object.__setattr__(
+            self, "cpg_init", tuple(self._pair(f"cpg_init[{i}]", r) for i, r in enumerate(rows))
+        )
+
+    @staticmethod
+    def _pair(name, value) -> tuple[float, float]:
+        try:
+            a, b = value
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} must be a pair (x, dx), got {value!r}") from None
+        return (_finite(f"{name}[0]", a), _finite(f"{name}[1]", b))
+
+    @property
+    def n(self) -> int:
+        """Number of CPGs implied by ``cpg_init``."""
+        return len(self.cpg_init)
+
+    @property
+    def period(self) -> float:
+        """Nominal period 2 pi / B of the oscillators (network time units)."""
+        return 2 * math.pi / self.B
+
+    def replace(self, **changes) -> "CPGParams":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
