@@ -1,0 +1,474 @@
+"""Robots as data: what the controller needs to know to drive a MuJoCo quadruped.
+
+A :class:`RobotSpec` names, for each leg in the paper's order (CPG1 -> LF, CPG2 -> RF,
+CPG3 -> LH, CPG4 -> RH), the actuator that swings the foot fore and aft ("hip") and the
+one that shortens the leg to lift the foot ("knee" or "lift"), the signs that turn the
+controller's offsets into actuator targets, and the neutral standing posture. The same
+controller then drives any model::
+
+    robot = get_robot("quadruped")
+    model = robot.load_model()
+    data = mujoco.MjData(model)
+    robot.reset(model, data)                 # standing pose
+    data.ctrl[:] = robot.ctrl(hip_offset, knee_offset)
+
+Offsets are in radians: a positive hip offset swings the foot forward (world +x at the
+start, the robot's forward axis), a positive knee offset lifts the foot. ``ctrl`` adds the
+neutral posture, applies the per-leg signs and clips to each actuator's ``ctrlrange``.
+
+Two robots are registered (:data:`ROBOTS`):
+
+* ``"quadruped"``: ours, ``assets/quadruped/scene.xml`` (see ``assets/README.md``).
+* ``"dmc-quadruped"``: the quadruped of dm_control's suite, read from the installed
+  dm-control package (``dm_control/suite/quadruped.xml``, edited as its walk task does:
+  floor, no walls, ball, terrain or rangefinders). Its yaw joints are the hips and its
+  ``lift`` tendon actuators the knees. It has no keyframe and no touch sensors, so
+  :func:`dmc_quadruped_spec` adds one ``<touch>`` per toe site (``touch_front_left``, ...)
+  and a ``home`` keyframe, found by letting the robot settle for 2 s from its default pose
+  with every actuator at 0 (the neutral posture) and recording the state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+from pathlib import Path
+from typing import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from .errors import ModelError
+
+LEGS = ("LF", "RF", "LH", "RH")
+"""Leg order of every per-leg tuple: CPG1..CPG4 (paper, section 2.3)."""
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+"""The repository's ``assets/`` folder (the package is installed editable)."""
+
+QUADRUPED_SCENE = ASSETS / "quadruped" / "scene.xml"
+"""Our quadruped with floor, lights and sky."""
+
+# dm_control's leg names, in our leg order LF, RF, LH, RH.
+_DMC_LEGS = ("front_left", "front_right", "back_left", "back_right")
+# Time the dm_control quadruped is left to settle at neutral ctrl to make its keyframe (s).
+_DMC_SETTLE_TIME = 2.0
+# Half-size of the dm_control quadruped's floor (m).
+_DMC_FLOOR_SIZE = 40
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotLayout:
+    """Indices of a :class:`RobotSpec`'s elements in one compiled model.
+
+    Attributes:
+        hip_ids, knee_ids: actuator ids per leg, shape (4,).
+        hip_qpos, knee_qpos: ``qpos`` addresses of the hip and knee joints, shape (4,).
+        torso_id: body id of the torso.
+        foot_adr: ``sensordata`` address of each foot touch sensor, shape (4,).
+        neutral: the neutral ctrl vector, shape (nu,).
+        lo, hi: each actuator's ctrl range, shape (nu,) (``-inf, inf`` if unlimited).
+        hip_sign, knee_sign: per-leg signs, shape (4,).
+    """
+
+    hip_ids: np.ndarray
+    knee_ids: np.ndarray
+    hip_qpos: np.ndarray
+    knee_qpos: np.ndarray
+    torso_id: int
+    foot_adr: np.ndarray
+    neutral: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    hip_sign: np.ndarray
+    knee_sign: np.ndarray
+
+    @property
+    def nu(self) -> int:
+        """Number of actuators."""
+        return self.neutral.shape[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotSpec:
+    """A quadruped described as data, so that one controller drives any model.
+
+    Per-leg tuples are in the order :data:`LEGS` = LF, RF, LH, RH.
+
+    Attributes:
+        name: registry name.
+        hip_actuators: actuator swinging each foot fore and aft.
+        knee_actuators: actuator shortening each leg (a knee, or a "lift" tendon).
+        hip_joints: joint moved by each hip actuator (for reading hip angles).
+        knee_joints: joint moved most by each knee actuator (for reading only).
+        hip_sign: +1 if increasing the hip ctrl swings the foot forward (+x), else -1.
+        knee_sign: sign such that a positive knee offset lifts (shortens) the leg.
+        hip_neutral: standing hip ctrl per leg (rad, or the actuator's unit).
+        knee_neutral: standing knee ctrl per leg.
+        other_neutral: ``(actuator, ctrl)`` of every other actuator (abduction, extend).
+        torso_body: the body whose pose is the robot's pose.
+        foot_sensors: one ``<touch>`` sensor per foot.
+        standing_height: torso height when standing at ``home_key`` (m).
+        hip_height: height of the hip joints above the ground when standing (m), the
+            leg length of the Froude number ``v^2 / (g h)``.
+        home_key: standing keyframe (qpos and ctrl), or ``None``; with ``None``,
+            :meth:`reset` sets the neutral ctrl and leaves ``qpos0``.
+        camera: a camera that tracks the torso.
+        xml_path: MJCF file to load; used when ``builder`` is ``None``.
+        builder: function returning an uncompiled :class:`mujoco.MjSpec`, for models made
+            in code (dm_control's quadruped).
+        forward_axis: the robot's forward direction in world coordinates at the start.
+    """
+
+    name: str
+    hip_actuators: tuple[str, str, str, str]
+    knee_actuators: tuple[str, str, str, str]
+    hip_joints: tuple[str, str, str, str]
+    knee_joints: tuple[str, str, str, str]
+    hip_sign: tuple[float, float, float, float]
+    knee_sign: tuple[float, float, float, float]
+    hip_neutral: tuple[float, float, float, float]
+    knee_neutral: tuple[float, float, float, float]
+    other_neutral: tuple[tuple[str, float], ...]
+    torso_body: str
+    foot_sensors: tuple[str, str, str, str]
+    standing_height: float
+    hip_height: float
+    home_key: str | None = "home"
+    camera: str = "track"
+    xml_path: Path | None = None
+    builder: Callable[[], mujoco.MjSpec] | None = None
+    forward_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    _layout: RobotLayout | None = dataclasses.field(
+        default=None, init=False, repr=False, compare=False
+    )
+
+    @property
+    def source(self) -> str:
+        """Where the model comes from, for messages."""
+        if self.builder is not None:
+            return f"{self.builder.__module__}.{self.builder.__qualname__}()"
+        return str(self.xml_path)
+
+    # ----------------------------------------------------------------------------------
+    # Loading and checking.
+
+    def load_model(self) -> mujoco.MjModel:
+        """Compile the model and check that it has every element this spec names.
+
+        Returns:
+            A new compiled model each call.
+
+        Raises:
+            ModelError: the file is missing or does not compile, or an element named by
+                the spec is missing; the message names the file and the element.
+        """
+        try:
+            if self.builder is not None:
+                model = self.builder().compile()
+            elif self.xml_path is not None:
+                path = Path(self.xml_path)
+                if not path.is_file():
+                    raise ModelError(f"robot {self.name!r}: model file {path} does not exist")
+                model = mujoco.MjModel.from_xml_path(str(path))
+            else:
+                raise ModelError(f"robot {self.name!r}: neither xml_path nor builder is set")
+        except ValueError as e:
+            if isinstance(e, ModelError):
+                raise
+            text = "; ".join(line.strip() for line in str(e).splitlines() if line.strip())
+            raise ModelError(f"robot {self.name!r}: {self.source} does not compile: {text}") from e
+        layout = self.bind(model)
+        if self._layout is None:
+            object.__setattr__(self, "_layout", layout)
+        return model
+
+    def bind(self, model: mujoco.MjModel) -> RobotLayout:
+        """Look up this spec's elements in a compiled model.
+
+        Raises:
+            ModelError: an element is missing, an actuator is covered twice or not at all,
+                a sign is not +-1, or a neutral ctrl lies outside its actuator's range.
+        """
+        where = f"robot {self.name!r} ({self.source})"
+
+        def ids(kind: int, names: Sequence[str], field: str) -> np.ndarray:
+            label = mujoco.mjtObj(kind).name.removeprefix("mjOBJ_").lower()
+            out = []
+            for i, n in enumerate(names):
+                k = mujoco.mj_name2id(model, kind, n)
+                if k < 0:
+                    raise ModelError(f"{where}: no {label} {n!r} ({field}[{i}])")
+                out.append(k)
+            return np.asarray(out, dtype=int)
+
+        for field in ("hip_actuators", "knee_actuators", "hip_joints", "knee_joints",
+                      "hip_sign", "knee_sign", "hip_neutral", "knee_neutral",
+                      "foot_sensors"):
+            if len(getattr(self, field)) != 4:
+                raise ModelError(f"{where}: {field} needs one entry per leg {LEGS}")
+        for field in ("hip_sign", "knee_sign"):
+            if any(s not in (-1, 1) for s in getattr(self, field)):
+                raise ModelError(f"{where}: {field} entries must be +1 or -1")
+
+        act = mujoco.mjtObj.mjOBJ_ACTUATOR
+        hip_ids = ids(act, self.hip_actuators, "hip_actuators")
+        knee_ids = ids(act, self.knee_actuators, "knee_actuators")
+        other_names = [n for n, _ in self.other_neutral]
+        other_ids = ids(act, other_names, "other_neutral")
+        hip_j = ids(mujoco.mjtObj.mjOBJ_JOINT, self.hip_joints, "hip_joints")
+        knee_j = ids(mujoco.mjtObj.mjOBJ_JOINT, self.knee_joints, "knee_joints")
+        torso = ids(mujoco.mjtObj.mjOBJ_BODY, [self.torso_body], "torso_body")[0]
+        feet = ids(mujoco.mjtObj.mjOBJ_SENSOR, self.foot_sensors, "foot_sensors")
+        if self.home_key is not None:
+            ids(mujoco.mjtObj.mjOBJ_KEY, [self.home_key], "home_key")
+        ids(mujoco.mjtObj.mjOBJ_CAMERA, [self.camera], "camera")
+        for i, s in enumerate(feet):
+            if model.sensor_type[s] != mujoco.mjtSensor.mjSENS_TOUCH:
+                raise ModelError(f"{where}: sensor {self.foot_sensors[i]!r} is not a touch sensor")
+
+        covered = np.concatenate([hip_ids, knee_ids, other_ids])
+        if len(set(covered.tolist())) != len(covered):
+            raise ModelError(f"{where}: an actuator is named twice by the spec")
+        missing = sorted(set(range(model.nu)) - set(covered.tolist()))
+        if missing:
+            names = ", ".join(model.actuator(i).name for i in missing)
+            raise ModelError(f"{where}: no neutral ctrl for actuator(s) {names} (other_neutral)")
+
+        neutral = np.zeros(model.nu)
+        neutral[hip_ids] = self.hip_neutral
+        neutral[knee_ids] = self.knee_neutral
+        neutral[other_ids] = [v for _, v in self.other_neutral]
+        limited = model.actuator_ctrllimited.astype(bool)
+        lo = np.where(limited, model.actuator_ctrlrange[:, 0], -np.inf)
+        hi = np.where(limited, model.actuator_ctrlrange[:, 1], np.inf)
+        bad = np.flatnonzero((neutral < lo) | (neutral > hi))
+        if bad.size:
+            i = bad[0]
+            raise ModelError(
+                f"{where}: neutral ctrl {neutral[i]:g} of actuator {model.actuator(i).name!r} "
+                f"is outside its ctrlrange [{lo[i]:g}, {hi[i]:g}]"
+            )
+        return RobotLayout(
+            hip_ids=hip_ids,
+            knee_ids=knee_ids,
+            hip_qpos=model.jnt_qposadr[hip_j].copy(),
+            knee_qpos=model.jnt_qposadr[knee_j].copy(),
+            torso_id=int(torso),
+            foot_adr=model.sensor_adr[feet].copy(),
+            neutral=neutral,
+            lo=lo,
+            hi=hi,
+            hip_sign=np.asarray(self.hip_sign, dtype=float),
+            knee_sign=np.asarray(self.knee_sign, dtype=float),
+        )
+
+    @property
+    def layout(self) -> RobotLayout:
+        """Element indices in this spec's own model (compiled once, on first use)."""
+        if self._layout is None:
+            self.load_model()
+        return self._layout
+
+    # ----------------------------------------------------------------------------------
+    # Control.
+
+    def ctrl(self, hip_offset, knee_offset) -> np.ndarray:
+        """Full ctrl vectors from per-leg offsets.
+
+        Args:
+            hip_offset: array (..., 4), rad; positive swings the foot forward.
+            knee_offset: array (..., 4), rad; positive lifts the foot. Broadcast against
+                ``hip_offset``.
+
+        Returns:
+            Array (..., nu): neutral posture plus signed offsets, clipped to ctrlrange.
+        """
+        lay = self.layout
+        hip = np.asarray(hip_offset, dtype=float)
+        knee = np.asarray(knee_offset, dtype=float)
+        if hip.shape[-1:] != (4,) or knee.shape[-1:] != (4,):
+            raise ValueError(
+                f"offsets must have shape (..., 4), got {hip.shape} and {knee.shape}"
+            )
+        hip, knee = np.broadcast_arrays(hip, knee)
+        out = np.broadcast_to(lay.neutral, hip.shape[:-1] + (lay.nu,)).copy()
+        out[..., lay.hip_ids] += lay.hip_sign * hip
+        out[..., lay.knee_ids] += lay.knee_sign * knee
+        return np.clip(out, lay.lo, lay.hi)
+
+    def neutral_ctrl(self) -> np.ndarray:
+        """The standing ctrl vector, shape (nu,)."""
+        return self.layout.neutral.copy()
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Put ``data`` in the standing pose: the home keyframe, or qpos0 and neutral ctrl."""
+        if self.home_key is not None:
+            mujoco.mj_resetDataKeyframe(model, data, model.key(self.home_key).id)
+        else:
+            mujoco.mj_resetData(model, data)
+            data.ctrl[:] = self.neutral_ctrl()
+        mujoco.mj_forward(model, data)
+
+    # ----------------------------------------------------------------------------------
+    # Thin readers of physical quantities (named after the elements they read).
+
+    def torso_upright(self, data: mujoco.MjData) -> float:
+        """Torso z-axis dotted with world z (1 upright, 0 on its side, -1 upside-down)."""
+        return float(data.xmat[self.layout.torso_id, 8])
+
+    def torso_height(self, data: mujoco.MjData) -> float:
+        """Torso z in the world (m)."""
+        return float(data.xpos[self.layout.torso_id, 2])
+
+    def foot_contacts(self, data: mujoco.MjData) -> np.ndarray:
+        """Touch sensor reading of each foot (N), shape (4,)."""
+        return data.sensordata[self.layout.foot_adr].copy()
+
+    def hip_angles(self, data: mujoco.MjData) -> np.ndarray:
+        """Signed hip angles relative to neutral, positive = foot forward (rad), shape (4,)."""
+        lay = self.layout
+        return lay.hip_sign * (data.qpos[lay.hip_qpos] - np.asarray(self.hip_neutral))
+
+
+# --------------------------------------------------------------------------------------
+# The two robots.
+
+
+def _leg_names(fmt: str) -> tuple[str, str, str, str]:
+    return tuple(fmt.format(leg) for leg in LEGS)
+
+
+QUADRUPED = RobotSpec(
+    name="quadruped",
+    hip_actuators=_leg_names("hip_{}"),
+    knee_actuators=_leg_names("knee_{}"),
+    hip_joints=_leg_names("hip_{}"),
+    knee_joints=_leg_names("knee_{}"),
+    # Go1 axes: +hip angle swings the foot backward; a more negative knee folds the leg.
+    hip_sign=(-1.0, -1.0, -1.0, -1.0),
+    knee_sign=(-1.0, -1.0, -1.0, -1.0),
+    hip_neutral=(0.9, 0.9, 0.9, 0.9),
+    knee_neutral=(-1.8, -1.8, -1.8, -1.8),
+    other_neutral=tuple((f"abduction_{leg}", 0.0) for leg in LEGS),
+    torso_body="torso",
+    foot_sensors=_leg_names("touch_{}"),
+    standing_height=0.2763,
+    hip_height=0.279,
+    home_key="home",
+    camera="track",
+    xml_path=QUADRUPED_SCENE,
+)
+"""Our Go1-sized quadruped (``assets/quadruped``)."""
+
+
+def dmc_suite_dir() -> Path:
+    """The ``suite`` folder of the installed dm-control package (found without importing it)."""
+    found = importlib.util.find_spec("dm_control")
+    if found is None or not found.submodule_search_locations:
+        raise ModelError("dm-control is not installed: the dmc-quadruped robot needs it")
+    return Path(list(found.submodule_search_locations)[0]) / "suite"
+
+
+def dmc_quadruped_spec() -> mujoco.MjSpec:
+    """dm_control's suite quadruped as an :class:`mujoco.MjSpec`, ready for cpg-mj.
+
+    Read from ``dm_control/suite/quadruped.xml`` of the installed package and edited the
+    way ``dm_control.suite.quadruped.make_model`` does for its walk task: walls, ball,
+    target, terrain and rangefinders removed, floor half-size ``_DMC_FLOOR_SIZE`` m. Then
+    adds one ``<touch>`` sensor per toe site, ``touch_front_left`` etc., and a ``home``
+    keyframe: the state reached after settling for ``_DMC_SETTLE_TIME`` s from the default
+    pose (torso 0.57 m up, joints at 0) with every actuator at 0, its neutral posture. The
+    model keeps its own options (timestep 0.005 s, Euler integrator).
+
+    Raises:
+        ModelError: dm-control is missing, or its quadruped lacks an element edited here.
+    """
+    path = dmc_suite_dir() / "quadruped.xml"
+    if not path.is_file():
+        raise ModelError(f"dm-control's quadruped model {path} does not exist")
+    spec = mujoco.MjSpec.from_file(str(path))
+    try:
+        for name in ("wall_px", "wall_py", "wall_nx", "wall_ny", "terrain"):
+            spec.delete(_find(spec.geom, name, "geom", path))
+        spec.delete(_find(spec.body, "ball", "body", path))
+        spec.delete(_find(spec.site, "target", "site", path))
+        spec.delete(_find(spec.hfield, "terrain", "hfield", path))
+        for sensor in list(spec.sensors):
+            if sensor.type == mujoco.mjtSensor.mjSENS_RANGEFINDER:
+                spec.delete(sensor)
+        _find(spec.geom, "floor", "geom", path).size = [_DMC_FLOOR_SIZE, _DMC_FLOOR_SIZE, 0.5]
+        for leg in _DMC_LEGS:
+            _find(spec.site, f"toe_{leg}", "site", path)
+            spec.add_sensor(
+                name=f"touch_{leg}",
+                type=mujoco.mjtSensor.mjSENS_TOUCH,
+                objtype=mujoco.mjtObj.mjOBJ_SITE,
+                objname=f"toe_{leg}",
+            )
+        model = spec.compile()
+    except ValueError as e:
+        if isinstance(e, ModelError):
+            raise
+        text = "; ".join(line.strip() for line in str(e).splitlines() if line.strip())
+        raise ModelError(f"{path} does not compile: {text}") from e
+    data = mujoco.MjData(model)
+    for _ in range(int(round(_DMC_SETTLE_TIME / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+    spec.add_key(
+        name="home",
+        qpos=data.qpos.tolist(),
+        act=data.act.tolist(),
+        ctrl=[0.0] * model.nu,
+    )
+    return spec
+
+
+def _find(getter, name: str, kind: str, path: Path):
+    element = getter(name)
+    if element is None:
+        raise ModelError(f"{path} has no {kind} {name!r}")
+    return element
+
+
+DMC_QUADRUPED = RobotSpec(
+    name="dmc-quadruped",
+    hip_actuators=tuple(f"yaw_{leg}" for leg in _DMC_LEGS),
+    knee_actuators=tuple(f"lift_{leg}" for leg in _DMC_LEGS),
+    hip_joints=tuple(f"yaw_{leg}" for leg in _DMC_LEGS),
+    # lift = (pitch - ankle) / 2: the pitch joint moves most when the lift changes.
+    knee_joints=tuple(f"pitch_{leg}" for leg in _DMC_LEGS),
+    # The legs point diagonally out; +yaw turns a leg counter-clockwise seen from above,
+    # which moves a right foot forward and a left foot backward.
+    hip_sign=(-1.0, 1.0, -1.0, 1.0),
+    # A larger lift-tendon length extends the leg (raises the torso).
+    knee_sign=(-1.0, -1.0, -1.0, -1.0),
+    hip_neutral=(0.0, 0.0, 0.0, 0.0),
+    knee_neutral=(0.0, 0.0, 0.0, 0.0),
+    other_neutral=tuple((f"extend_{leg}", 0.0) for leg in _DMC_LEGS),
+    torso_body="torso",
+    foot_sensors=tuple(f"touch_{leg}" for leg in _DMC_LEGS),
+    standing_height=0.454,
+    hip_height=0.454,
+    home_key="home",
+    camera="y",
+    builder=dmc_quadruped_spec,
+)
+"""dm_control's suite quadruped (about 107 kg), loaded from the installed package."""
+
+
+ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (QUADRUPED, DMC_QUADRUPED)}
+"""Registered robots by name."""
+
+
+def get_robot(name: str) -> RobotSpec:
+    """The registered robot called ``name``.
+
+    Raises:
+        ModelError: unknown name; the message lists the valid names.
+    """
+    try:
+        return ROBOTS[name]
+    except (KeyError, TypeError):
+        valid = ", ".join(ROBOTS)
+        raise ModelError(f"unknown robot {name!r}: use one of {valid}") from None
