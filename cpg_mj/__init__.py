@@ -5,4 +5,10 @@ Data flows one way: parameters (:mod:`cpg_mj.params`) -> network (:mod:`cpg_mj.c
 -> simulation -> metrics -> scores -> reports.
 """
 
+import os as _os
+
+# Offscreen rendering through EGL (works on a CPU with Mesa) unless the user chose a backend.
+# MuJoCo reads this when it is first imported, so it is set before any module imports it.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
 __version__ = "0.1.0"

@@ -115,6 +115,74 @@ def cmd_paper(args) -> int:
     return 0
 
 
+def _finite_float(name, positive=True):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if v != v or v in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if positive and v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        return v
+
+    return parse
+
+
+def _nonneg_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < 0:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {v}")
+        return v
+
+    return parse
+
+
+def cmd_simulate(args) -> int:
+    from . import io
+    from .metrics import detect_fall
+    from .modes import parse_mode
+    from .robots import get_robot
+    from .schedule import Schedule, parse_schedule
+    from .sim import SimConfig, save_recording, simulate
+
+    out = io.check_writable(args.out)
+    robot = get_robot(args.robot)
+    cfg = SimConfig(robot=robot.name, seconds=args.seconds,
+                    frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
+                    cpg=_cpg_params(args))
+    sched = Schedule.constant(parse_mode(args.mode)) if args.mode else parse_schedule(args.schedule)
+    rec = simulate(cfg, [sched], [args.seed], batched=not args.single)[0]
+    save_recording(out, rec)
+    fell_at, reason = detect_fall(rec, robot.standing_height)
+    dx = rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0]
+    state = "upright throughout" if fell_at is None else f"FELL at {fell_at:.2f} s: {reason}"
+    print(f"{robot.name} {sched} seed {args.seed}: {cfg.seconds:g} s, {state}; "
+          f"forward {dx:+.3f} m ({dx / cfg.seconds:+.3f} m/s). Wrote {out}")
+    return 0 if fell_at is None else 1
+
+
+def cmd_evaluate(args) -> int:
+    from .evaluate import EvalConfig, evaluate
+    from .robots import get_robot
+    from .scoring import Weights, load_weights
+    from .sim import SimConfig
+
+    robot = get_robot(args.robot)
+    weights = load_weights(args.weights) if args.weights else Weights()
+    sim = SimConfig(robot=robot.name, seconds=args.seconds,
+                    frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
+                    cpg=_cpg_params(args))
+    cfg = EvalConfig(sim=sim, seeds=args.seeds, weights=weights, video=not args.no_video)
+    evaluate(cfg, args.out, progress=not args.quiet)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -134,6 +202,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, required=True, help="output .npz")
     _add_cpg_flags(s)
     s.set_defaults(func=cmd_signals)
+
+    sim = sub.add_parser("simulate", help="drive a MuJoCo quadruped with the network; record a run")
+    sim.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
+    which = sim.add_mutually_exclusive_group(required=True)
+    which.add_argument("--mode", help="mode name (cpg-mj modes) or literal matrix")
+    which.add_argument("--schedule", help='switches in control steps, e.g. "0:bound,1500:mode4,2000:trot"')
+    sim.add_argument("--seconds", type=_finite_float("--seconds"), default=20.0)
+    sim.add_argument("--seed", type=_nonneg_int("--seed"), default=0)
+    sim.add_argument("--frequency", type=_finite_float("--frequency"), default=None, help="gait frequency, Hz (2)")
+    sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
+    sim.add_argument("--out", type=Path, required=True, help="output .npz")
+    _add_cpg_flags(sim)
+    sim.set_defaults(func=cmd_simulate)
+
+    ev = sub.add_parser("evaluate", help="main job: run, score and rank all 8 modes; write a run folder")
+    ev.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
+    ev.add_argument("--seconds", type=_finite_float("--seconds"), default=20.0)
+    ev.add_argument("--seeds", type=_positive_int("--seeds"), default=3)
+    ev.add_argument("--frequency", type=_finite_float("--frequency"), default=None, help="gait frequency, Hz (2)")
+    ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
+    ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
+    ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
+    ev.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_cpg_flags(ev)
+    ev.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=Path, default=Path("results/paper"))

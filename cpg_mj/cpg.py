@@ -304,12 +304,24 @@ def limit_cycle_state(params: CPGParams, mode: TransitionMatrix, theta: float = 
     waveform and the small residual phase offsets are those of the real network.
     Returns ``(x0, v0)`` of shape ``(n + 1,)``.
     """
-    x0, v0 = ideal_state(params, mode, theta)
-    net = CPGNetwork(params, mode, x0=x0[None], v0=v0[None])
+    x, v = limit_cycle_states(params, [mode], theta, cycles)
+    return x[0], v[0]
+
+
+def limit_cycle_states(params: CPGParams, modes: Sequence[TransitionMatrix], theta: float = 0.0,
+                       cycles: float = 10.0):
+    """:func:`limit_cycle_state` for several modes at once, in one batched network.
+
+    Returns ``(x0, v0)`` of shape ``(len(modes), n + 1)``.
+    """
+    starts = [ideal_state(params, m, theta) for m in modes]
+    x0 = np.array([a for a, _ in starts])
+    v0 = np.array([b for _, b in starts])
+    net = CPGNetwork(params, list(modes), x0=x0, v0=v0)
     net.step(int(round(cycles * params.period / params.dt)))
     if not net.check_finite().all():
         raise SimulationFailure("CPG network diverged while settling onto its limit cycle")
-    return net.x[0].copy(), net.v[0].copy()
+    return net.x.copy(), net.v.copy()
 
 
 def dead_band_cycles(params: CPGParams) -> float:

@@ -1,0 +1,472 @@
+"""The CPG network drives a MuJoCo quadruped: one simulation or a batch of them.
+
+Per control step (``control_hz``, default 100 Hz):
+
+1. the network advances by the network time of one control step, ``control_dt * f *
+   2 pi / B`` (f the gait frequency in Hz), in RK4 steps no longer than ``params.dt``,
+   so that one network period is one gait cycle and the paper's parameters keep their
+   meaning;
+2. the leg mapping (:mod:`cpg_mj.legs`) turns ``x_i`` and ``dx_i/dt`` into hip and knee
+   targets, ramped in over ``ramp_s`` with a smoothstep from the standing keyframe;
+3. MuJoCo advances ``substeps`` physics steps with those position targets;
+4. the checks MuJoCo does not make loudly: any warning counter above 0 (MuJoCo resets a
+   diverged state silently and only counts it), a non-finite state, time not advancing.
+   A simulation that fails is frozen and its failure and time are recorded.
+
+The batched path runs every simulation of a :class:`mujoco.batch.Batch` with one
+network per simulation in the network's batch dimension; the single path runs a plain
+:class:`mujoco.MjData`. Both give identical arrays for the same inputs.
+
+Schedules in physics count control steps: ``"0:bound,1500:mode4,2000:trot"`` switches at
+15 s and 20 s at 100 Hz.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from .cpg import CPGNetwork, limit_cycle_states
+from .errors import ParameterError, SimulationFailure
+from .legs import LegMapping, leg_targets
+from .modes import TransitionMatrix
+from .params import CPGParams
+from .robots import RobotSpec, get_robot
+from .schedule import Schedule
+
+RECORD_FIELDS = (
+    "t", "torso_pos", "torso_quat", "torso_up", "hip_angle", "knee_angle", "foot_contact",
+    "foot_force", "power", "cpg_x", "ctrl", "mode_index", "qpos",
+)
+"""Per-sample arrays of a recording (sample k is the state after k + 1 control steps)."""
+
+NWARNING = int(mujoco.mjtWarning.mjNWARNING)
+_WARNING_NAMES = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(NWARNING)]
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Everything that defines a physics run except the schedule and the seed.
+
+    Attributes:
+        robot: registry name, see :func:`cpg_mj.robots.get_robot`.
+        seconds: simulated time (s). > 0.
+        frequency_hz: gait frequency: one network period per gait cycle (Hz). > 0.
+        control_hz: control rate (Hz); the model timestep must divide its period.
+        ramp_s: time over which the motion is ramped in from standing (s). >= 0.
+        mapping: the CPG-to-joint mapping.
+        cpg: network parameters (the paper's by default; dt is an upper bound here).
+        qpos_noise_rad: std of the seeded perturbation of every hinge joint (rad).
+        phase_noise_rad: std of the seeded shift of the network's starting phase (rad).
+        state_noise: std of the seeded noise on every network state, relative to 2A.
+        settle_cycles: network periods integrated from the ideal state before the run,
+            so the run starts on the locked limit cycle.
+    """
+
+    robot: str = "quadruped"
+    seconds: float = 20.0
+    frequency_hz: float = 2.0
+    control_hz: float = 100.0
+    ramp_s: float = 1.0
+    mapping: LegMapping = LegMapping()
+    cpg: CPGParams = CPGParams()
+    qpos_noise_rad: float = 0.01
+    phase_noise_rad: float = 0.1
+    state_noise: float = 0.01
+    settle_cycles: float = 10.0
+
+    def __post_init__(self):
+        for name, lo, strict in (("seconds", 0, True), ("frequency_hz", 0, True), ("control_hz", 0, True),
+                                 ("ramp_s", 0, False), ("qpos_noise_rad", 0, False),
+                                 ("phase_noise_rad", 0, False), ("state_noise", 0, False),
+                                 ("settle_cycles", 0, False)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+                raise ParameterError(f"{name} must be a finite number, got {v!r}")
+            if (v <= lo) if strict else (v < lo):
+                raise ParameterError(f"{name} must be {'>' if strict else '>='} {lo}, got {v}")
+            object.__setattr__(self, name, float(v))
+        if not isinstance(self.mapping, LegMapping):
+            raise ParameterError("mapping must be a LegMapping")
+        if not isinstance(self.cpg, CPGParams):
+            raise ParameterError("cpg must be a CPGParams")
+        if self.cpg.n != 4:
+            raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
+
+    @property
+    def control_dt(self) -> float:
+        return 1.0 / self.control_hz
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps (recorded samples)."""
+        return int(round(self.seconds * self.control_hz))
+
+    def network_params(self) -> tuple[CPGParams, int]:
+        """Network parameters with the step that maps one control step, and RK4 steps per control step."""
+        per_control = self.control_dt * self.frequency_hz * self.cpg.period
+        n = max(1, math.ceil(per_control / self.cpg.dt - 1e-9))
+        return self.cpg.replace(dt=per_control / n), n
+
+
+@dataclasses.dataclass
+class _Plan:
+    """What one batch needs, derived once from the config, schedules and seeds."""
+
+    robot: RobotSpec
+    model: mujoco.MjModel
+    substeps: int
+    net_params: CPGParams
+    cpg_substeps: int
+    schedules: list[Schedule]
+    seeds: list[int]
+    qpos0: np.ndarray  # (nsim, nq)
+    qvel0: np.ndarray
+    ctrl0: np.ndarray
+    x0: np.ndarray  # (nsim, 5)
+    v0: np.ndarray
+    free_qpos: int
+    hinge_qpos: np.ndarray
+
+
+def _plan(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]) -> _Plan:
+    robot = get_robot(config.robot)
+    model = robot.load_model()
+    ts = model.opt.timestep
+    if not (math.isfinite(ts) and ts > 0):
+        raise ParameterError(f"robot {robot.name!r}: model timestep must be > 0, got {ts}")
+    sub = config.control_dt / ts
+    substeps = int(round(sub))
+    if substeps < 1 or abs(sub - substeps) > 1e-6:
+        raise ParameterError(
+            f"control period {config.control_dt:g} s is not a whole number of model timesteps ({ts:g} s)"
+        )
+    for s in schedules:
+        if not isinstance(s, Schedule):
+            raise ParameterError("schedules must be Schedule objects")
+        if s.n != 4:
+            raise ParameterError(f"schedule modes have {s.n} CPGs, the quadruped needs 4")
+        last = s.switch_steps()[-1]
+        if last >= config.steps:
+            raise ParameterError(f"schedule switch at control step {last} is beyond the run ({config.steps} steps)")
+    for sd in seeds:
+        if isinstance(sd, bool) or not isinstance(sd, (int, np.integer)) or sd < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {sd!r}")
+
+    torso = robot.layout.torso_id
+    jnt = model.body_jntadr[torso]
+    if jnt < 0 or model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ParameterError(f"robot {robot.name!r}: torso body needs a free joint")
+    free_qpos = int(model.jnt_qposadr[jnt])
+    hinge = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+    hinge_qpos = model.jnt_qposadr[hinge]
+
+    data = mujoco.MjData(model)
+    robot.reset(model, data)
+    net_params, cpg_substeps = config.network_params()
+    nsim = len(schedules)
+    qpos0 = np.empty((nsim, model.nq))
+    qvel0 = np.empty((nsim, model.nv))
+    ctrl0 = np.empty((nsim, model.nu))
+    x0 = np.empty((nsim, 5))
+    v0 = np.empty((nsim, 5))
+    amp = 2 * net_params.A
+    firsts = list(dict.fromkeys(s.entries[0][1] for s in schedules))
+    settled_x, settled_v = limit_cycle_states(net_params, firsts, 0.0, config.settle_cycles)
+    settled = {m.c: (settled_x[j], settled_v[j]) for j, m in enumerate(firsts)}
+    for i, (s, sd) in enumerate(zip(schedules, seeds)):
+        rng = np.random.default_rng(int(sd))
+        q = data.qpos.copy()
+        q[hinge_qpos] += rng.normal(0.0, config.qpos_noise_rad, hinge_qpos.size)
+        qpos0[i], qvel0[i], ctrl0[i] = q, data.qvel, data.ctrl
+        xs, vs = settled[s.entries[0][1].c]
+        # rotate the whole network along its cycle by a seeded phase, then add state noise
+        th = rng.normal(0.0, config.phase_noise_rad)
+        c, sn = math.cos(th), math.sin(th)
+        xr = xs * c + (vs / net_params.B) * sn
+        vr = (-xs * sn + (vs / net_params.B) * c) * net_params.B
+        x0[i] = xr + rng.normal(0.0, config.state_noise * amp, 5)
+        v0[i] = vr + rng.normal(0.0, config.state_noise * amp * net_params.B, 5)
+    return _Plan(robot, model, substeps, net_params, cpg_substeps, list(schedules), list(seeds),
+                 qpos0, qvel0, ctrl0, x0, v0, free_qpos, hinge_qpos)
+
+
+def _ramp(t: float, ramp_s: float) -> float:
+    if ramp_s <= 0 or t >= ramp_s:
+        return 1.0
+    u = t / ramp_s
+    return u * u * (3.0 - 2.0 * u)
+
+
+class _Recorder:
+    """Preallocated per-sample arrays for nsim simulations."""
+
+    def __init__(self, plan: _Plan, steps: int):
+        n, T = len(plan.schedules), steps
+        self.a = {
+            "t": np.empty(T),
+            "torso_pos": np.empty((n, T, 3)),
+            "torso_quat": np.empty((n, T, 4)),
+            "torso_up": np.empty((n, T)),
+            "hip_angle": np.empty((n, T, 4)),
+            "knee_angle": np.empty((n, T, 4)),
+            "foot_contact": np.empty((n, T, 4), dtype=bool),
+            "foot_force": np.empty((n, T, 4)),
+            "power": np.empty((n, T)),
+            "cpg_x": np.empty((n, T, 4)),
+            "ctrl": np.empty((n, T, plan.model.nu)),
+            "mode_index": np.empty((n, T), dtype=np.int64),
+            "qpos": np.empty((n, T, plan.model.nq)),
+        }
+        lay = plan.robot.layout
+        self.p = plan
+        self.hip_q = lay.hip_qpos
+        self.knee_q = lay.knee_qpos
+        self.hip_sign = lay.hip_sign
+        self.knee_sign = lay.knee_sign
+        self.hip_neutral = np.asarray(plan.robot.hip_neutral)
+        self.knee_neutral = np.asarray(plan.robot.knee_neutral)
+        self.foot_adr = lay.foot_adr
+        self.f = plan.free_qpos
+
+    def store(self, k: int, ids: np.ndarray, qpos, sensordata, power, cpg_x, ctrl, mode_index):
+        a, f = self.a, self.f
+        a["torso_pos"][ids, k] = qpos[:, f:f + 3]
+        quat = qpos[:, f + 3:f + 7]
+        a["torso_quat"][ids, k] = quat
+        a["torso_up"][ids, k] = 1.0 - 2.0 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)
+        a["hip_angle"][ids, k] = self.hip_sign * (qpos[:, self.hip_q] - self.hip_neutral)
+        a["knee_angle"][ids, k] = qpos[:, self.knee_q]
+        force = sensordata[:, self.foot_adr]
+        a["foot_force"][ids, k] = force
+        a["foot_contact"][ids, k] = force > 0
+        a["power"][ids, k] = power
+        a["cpg_x"][ids, k] = cpg_x
+        a["ctrl"][ids, k] = ctrl
+        a["mode_index"][ids, k] = mode_index
+        a["qpos"][ids, k] = qpos
+
+    def hold(self, k: int, ids: np.ndarray):
+        """A failed simulation keeps its last sample (power 0) for the rest of the run."""
+        for name, arr in self.a.items():
+            if name == "t" or k == 0:
+                continue
+            arr[ids, k] = arr[ids, k - 1]
+        if k == 0:
+            for name, arr in self.a.items():
+                if name not in ("t",):
+                    arr[ids, 0] = 0
+        self.a["power"][ids, k] = 0.0
+
+
+class _SingleBackend:
+    """A loop over one MjData per simulation (the reference path)."""
+
+    def __init__(self, plan: _Plan):
+        self.plan = plan
+        self.datas = []
+        for i in range(len(plan.schedules)):
+            d = mujoco.MjData(plan.model)
+            d.qpos[:] = plan.qpos0[i]
+            d.qvel[:] = plan.qvel0[i]
+            d.ctrl[:] = plan.ctrl0[i]
+            mujoco.mj_forward(plan.model, d)
+            self.datas.append(d)
+        nu = plan.model.nu
+        self._f = np.empty((plan.substeps, nu))
+        self._v = np.empty((plan.substeps, nu))
+
+    def step(self, ids, ctrl):
+        m = self.plan.model
+        n = len(ids)
+        qpos = np.empty((n, m.nq))
+        qvel = np.empty((n, m.nv))
+        sens = np.empty((n, m.nsensordata))
+        power = np.empty(n)
+        warn = np.empty((n, NWARNING), dtype=np.int64)
+        time = np.empty(n)
+        for j, i in enumerate(ids):
+            d = self.datas[i]
+            d.ctrl[:] = ctrl[j]
+            for s in range(self.plan.substeps):
+                mujoco.mj_step(m, d)
+                self._f[s] = d.actuator_force
+                self._v[s] = d.actuator_velocity
+            qpos[j] = d.qpos
+            qvel[j] = d.qvel
+            sens[j] = d.sensordata
+            power[j] = np.abs(self._f * self._v).sum(axis=-1).mean(axis=-1)
+            warn[j] = [d.warning[w].number for w in range(NWARNING)]
+            time[j] = d.time
+        return qpos, qvel, sens, power, warn, time
+
+    def data(self, i):
+        return self.datas[i]
+
+
+class _BatchBackend:
+    """All simulations in one :class:`mujoco.batch.Batch`."""
+
+    def __init__(self, plan: _Plan, nthread: int):
+        self.plan = plan
+        n = len(plan.schedules)
+        self.b = mujoco.batch.Batch(plan.model, n, nthread=nthread)
+        self.b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self.qpos = self.b.bind("qpos")
+        self.qvel = self.b.bind("qvel")
+        self.ctrl = self.b.bind("ctrl")
+        self.time = self.b.bind("time")
+        self.qpos[:] = plan.qpos0
+        self.qvel[:] = plan.qvel0
+        self.ctrl[:] = plan.ctrl0
+        self.b.forward()
+        self.rec = ("qpos", "qvel", "sensordata", "actuator_force", "actuator_velocity")
+        self._out = {}
+
+    def step(self, ids, ctrl):
+        n = len(ids)
+        all_ = n == self.b.nsim
+        sel = None if all_ else ids
+        self.ctrl[ids] = ctrl
+        out = self._out.get(n)
+        if out is None:
+            out = self.b.rollout(self.plan.substeps, None, record=self.rec, ids=sel)
+            self._out[n] = out
+        else:
+            self.b.rollout(self.plan.substeps, None, record=self.rec, ids=sel, out=out)
+        power = np.abs(out["actuator_force"] * out["actuator_velocity"]).sum(axis=-1).mean(axis=-1)
+        warn = self.b.warning[ids, :, 1].astype(np.int64)
+        return (out["qpos"][:, -1], out["qvel"][:, -1], out["sensordata"][:, -1], power, warn,
+                self.time[ids, 0] if self.time.ndim == 2 else self.time[ids])
+
+    def data(self, i):
+        d = self.b.get_data(i)
+        mujoco.mj_forward(self.plan.model, d)
+        return d
+
+
+def simulate(
+    config: SimConfig,
+    schedules: Sequence[Schedule | TransitionMatrix],
+    seeds: Sequence[int],
+    batched: bool = True,
+    nthread: int = 0,
+    progress=None,
+) -> list[dict]:
+    """Run one physics simulation per (schedule, seed) pair.
+
+    Args:
+        config: the run's settings (robot, duration, frequency, mapping, parameters).
+        schedules: one schedule (or a single mode) per simulation.
+        seeds: one seed per simulation; it perturbs the joint angles and the network state.
+        batched: use :class:`mujoco.batch.Batch` (default) or a loop over MjData.
+        nthread: batch threads (0: all cores).
+        progress: optional callable ``progress(done_steps, total_steps)``.
+
+    Returns:
+        One recording per simulation: the arrays of :data:`RECORD_FIELDS` (``t`` is (T,),
+        the others (T, ...)), and ``mass`` (kg), ``failure`` ('' or the reason),
+        ``failure_time`` (s or NaN), ``seed``, ``schedule`` (text), ``robot``,
+        ``frequency_hz``, ``standing_height``, ``hip_height``, ``control_dt``.
+    """
+    schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
+    seeds = list(seeds)
+    if len(schedules) != len(seeds) or not schedules:
+        raise ParameterError(f"need one seed per schedule, got {len(schedules)} schedules and {len(seeds)} seeds")
+    plan = _plan(config, schedules, seeds)
+    n, T = len(schedules), config.steps
+    backend = _BatchBackend(plan, nthread) if batched else _SingleBackend(plan)
+    net = CPGNetwork(plan.net_params, [s.entries[0][1] for s in schedules], x0=plan.x0, v0=plan.v0)
+    rec = _Recorder(plan, T)
+    robot, mapping = plan.robot, config.mapping
+    amp, omega = 2 * plan.net_params.A, plan.net_params.B
+    switches = [dict(s.entries) for s in schedules]
+    switch_steps = sorted({k for s in schedules for k in s.switch_steps() if k > 0})
+    entry_index = [{st: j for j, (st, _) in enumerate(s.entries)} for s in schedules]
+    mode_index = np.zeros(n, dtype=np.int64)
+    alive = np.ones(n, dtype=bool)
+    failure = [""] * n
+    failure_time = np.full(n, np.nan)
+    prev_time = np.zeros(n)
+    dt = config.control_dt
+    for k in range(T):
+        if k in switch_steps:
+            for i in range(n):
+                if k in switches[i]:
+                    net.set_modes(switches[i][k], ids=[i])
+                    mode_index[i] = entry_index[i][k]
+        ramp = _ramp(k * dt, config.ramp_s)
+        hip, knee = leg_targets(mapping, net.outputs, net.velocities, amp, omega, ramp)
+        ctrl = robot.ctrl(hip, knee)
+        cpg_x = net.outputs.copy()
+        ids = np.flatnonzero(alive)
+        rec.a["t"][k] = (k + 1) * dt
+        if ids.size:
+            qpos, qvel, sens, power, warn, time = backend.step(ids, ctrl[ids])
+            finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+                      & np.isfinite(sens).all(axis=1) & np.isfinite(power))
+            warned = warn.sum(axis=1) > 0
+            stalled = ~(time > prev_time[ids])
+            bad = warned | ~finite | stalled
+            good = ids[~bad]
+            rec.store(k, good, qpos[~bad], sens[~bad], power[~bad], cpg_x[good], ctrl[good], mode_index[good])
+            prev_time[good] = time[~bad]
+            for j in np.flatnonzero(bad):
+                i = ids[j]
+                if warned[j]:
+                    names = [_WARNING_NAMES[w] for w in np.flatnonzero(warn[j])]
+                    why = f"MuJoCo warning {', '.join(names)} (state diverged and was reset)"
+                elif not finite[j]:
+                    why = "non-finite physics state"
+                else:
+                    why = "simulation time did not advance"
+                failure[i] = f"{why} at t = {(k + 1) * dt:.2f} s"
+                failure_time[i] = (k + 1) * dt
+                alive[i] = False
+            if np.any(bad):
+                rec.hold(k, ids[bad])
+        dead = np.flatnonzero(~alive)
+        if dead.size and k > 0:
+            still = dead[failure_time[dead] < (k + 1) * dt]
+            if still.size:
+                rec.hold(k, still)
+        net.step(plan.cpg_substeps)
+        if not net.check_finite().all():
+            for i in np.flatnonzero(~net.check_finite() & alive):
+                failure[i] = f"CPG network diverged at t = {(k + 1) * dt:.2f} s"
+                failure_time[i] = (k + 1) * dt
+                alive[i] = False
+        if progress is not None:
+            progress(k + 1, T)
+    mass = float(np.sum(plan.model.body_mass))
+    out = []
+    for i in range(n):
+        r = {name: (arr if name == "t" else arr[i]) for name, arr in rec.a.items()}
+        r["t"] = rec.a["t"].copy()
+        r.update(
+            mass=mass,
+            failure=failure[i],
+            failure_time=failure_time[i],
+            seed=int(seeds[i]),
+            schedule=str(schedules[i]),
+            robot=robot.name,
+            frequency_hz=config.frequency_hz,
+            standing_height=robot.standing_height,
+            hip_height=robot.hip_height,
+            control_dt=dt,
+        )
+        out.append(r)
+    return out
+
+
+def save_recording(path, rec: dict) -> None:
+    """Write a recording as the ``simulate`` npz format (atomically)."""
+    from . import io
+
+    arrays = {k: np.asarray(v) for k, v in rec.items()}
+    io.save_npz(path, **arrays)

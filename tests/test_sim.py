@@ -1,0 +1,231 @@
+"""The CPG drives MuJoCo quadrupeds: upright, walking and phase-faithful in all 8 modes."""
+
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from cpg_mj import phase
+from cpg_mj.errors import ParameterError
+from cpg_mj.metrics import FallRule
+from cpg_mj.modes import NAMED_MODES, PAPER_MODES
+from cpg_mj.robots import get_robot
+from cpg_mj.schedule import Schedule, parse_schedule
+from cpg_mj.sim import SimConfig, simulate
+
+SEEDS = (0, 1, 2)
+SECONDS = 20.0
+NAMES = [m.name for m in PAPER_MODES]
+RULE = FallRule()
+
+
+def _run_all(robot):
+    cfg = SimConfig(robot=robot, seconds=SECONDS)
+    modes = [m for m in PAPER_MODES for _ in SEEDS]
+    seeds = [s for _ in PAPER_MODES for s in SEEDS]
+    recs = simulate(cfg, modes, seeds)
+    return {(m.name, s): r for m, s, r in zip(modes, seeds, recs)}
+
+
+@pytest.fixture(scope="module")
+def ours():
+    return _run_all("quadruped")
+
+
+@pytest.fixture(scope="module")
+def dmc():
+    return _run_all("dmc-quadruped")
+
+
+def _assert_upright(rec, robot):
+    spec = get_robot(robot)
+    assert rec["failure"] == "", rec["failure"]
+    for k in ("torso_pos", "torso_quat", "hip_angle", "power"):
+        assert np.all(np.isfinite(rec[k])), k
+    assert np.all(np.diff(rec["t"]) > 0)
+    up = rec["torso_up"]
+    z = rec["torso_pos"][:, 2]
+    assert up.min() >= RULE.min_up, f"torso_up fell to {up.min():.3f} at t = {rec['t'][up.argmin()]:.2f} s"
+    low = RULE.min_height_ratio * spec.standing_height
+    assert z.min() >= low, f"torso height fell to {z.min():.3f} m (< {low:.3f})"
+    assert not RULE.fallen(up, z, spec.standing_height).any()
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("mode", NAMES)
+def test_our_robot_upright_and_advancing(ours, mode, seed):
+    rec = ours[(mode, seed)]
+    _assert_upright(rec, "quadruped")
+    assert rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0] > 0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("mode", ["walk", "trot"])
+def test_walk_and_trot_reach_0p1_mps(ours, mode, seed):
+    rec = ours[(mode, seed)]
+    speed = (rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0]) / SECONDS
+    assert speed >= 0.1, speed
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("mode", NAMES)
+def test_dmc_quadruped_upright(dmc, mode, seed):
+    _assert_upright(dmc[(mode, seed)], "dmc-quadruped")
+
+
+@pytest.mark.parametrize("mode", NAMES)
+def test_gait_survives_the_physics(ours, mode):
+    """Hip angles measured in MuJoCo keep the mode's phases and the commanded period."""
+    m = NAMED_MODES[mode]
+    for seed in SEEDS:
+        rec = ours[(mode, seed)]
+        dt = rec["t"][1] - rec["t"][0]
+        tail = rec["t"] >= 5.0
+        hips = rec["hip_angle"][tail]
+        r = phase.measure(hips - hips.mean(axis=0), dt)
+        err = r.errors(m.intended_lags)
+        assert np.all(err <= 0.1), (seed, err)
+        assert np.allclose(r.periods, 1 / SimConfig.frequency_hz, rtol=0.05), r.periods
+
+
+def test_feet_alternate_contact(ours):
+    """A real gait: every foot both touches down and lifts off, every mode."""
+    for (mode, seed), rec in ours.items():
+        c = rec["foot_contact"][rec["t"] >= 5.0]
+        frac = c.mean(axis=0)
+        assert np.all(frac > 0.2) and np.all(frac < 0.99), (mode, seed, frac)
+
+
+def test_fig6_schedule_in_physics_stays_upright():
+    cfg = SimConfig(seconds=30.0)
+    sched = parse_schedule("0:bound,1500:mode4,2000:trot")
+    rec = simulate(cfg, [sched], [0])[0]
+    _assert_upright(rec, "quadruped")
+    assert list(np.unique(rec["mode_index"])) == [0, 1, 2]
+    assert rec["mode_index"][1499] == 0 and rec["mode_index"][1500] == 1 and rec["mode_index"][2000] == 2
+
+
+def test_single_and_batched_runs_are_identical():
+    cfg = SimConfig(seconds=3.0)
+    scheds = [Schedule.constant(NAMED_MODES["walk"]), parse_schedule("0:trot,150:gallop")]
+    a = simulate(cfg, scheds, [3, 4], batched=True)
+    b = simulate(cfg, scheds, [3, 4], batched=False)
+    c = simulate(cfg, scheds, [3, 4], batched=True, nthread=1)
+    for ra, rb, rc in zip(a, b, c):
+        for k, v in ra.items():
+            if isinstance(v, np.ndarray):
+                assert np.array_equal(v, rb[k]), k
+                assert np.array_equal(v, rc[k]), k
+
+
+def test_same_seed_same_numbers_other_seed_differs():
+    cfg = SimConfig(seconds=2.0)
+    a, b, c = simulate(cfg, [NAMED_MODES["walk"]] * 3, [7, 7, 8])
+    assert np.array_equal(a["torso_pos"], b["torso_pos"])
+    assert not np.array_equal(a["torso_pos"], c["torso_pos"])
+
+
+def test_run_starts_from_standing_without_a_jolt():
+    cfg = SimConfig(seconds=1.0)
+    rec = simulate(cfg, [NAMED_MODES["bound"]], [0])[0]
+    spec = get_robot("quadruped")
+    # first 0.1 s: the ramp has barely begun; the body stays at standing height and level
+    first = rec["t"] <= 0.1
+    assert np.all(np.abs(rec["torso_pos"][first, 2] - spec.standing_height) < 0.02)
+    assert np.all(rec["torso_up"][first] > 0.99)
+    assert np.max(np.abs(rec["hip_angle"][first])) < 0.05
+
+
+def test_divergence_is_recorded_not_hidden():
+    """A diverging physics state (huge joint velocity) is reported, never silently reset."""
+    cfg = SimConfig(seconds=1.0)
+    from cpg_mj import sim as sim_mod
+
+    orig = sim_mod._plan
+
+    def sabotaged(*a, **k):
+        p = orig(*a, **k)
+        p.qvel0[1, 6:] = 1e12
+        return p
+
+    sim_mod._plan = sabotaged
+    try:
+        for batched in (True, False):
+            good, bad = simulate(cfg, [NAMED_MODES["walk"]] * 2, [0, 0], batched=batched)
+            assert good["failure"] == ""
+            assert bad["failure"] != "" and np.isfinite(bad["failure_time"])
+            assert "warning" in bad["failure"].lower() or "non-finite" in bad["failure"]
+    finally:
+        sim_mod._plan = orig
+
+
+def test_mass_and_contract_arrays():
+    rec = simulate(SimConfig(seconds=0.5), [NAMED_MODES["trot"]], [0])[0]
+    T = 50
+    assert rec["t"].shape == (T,)
+    assert rec["torso_pos"].shape == (T, 3) and rec["torso_up"].shape == (T,)
+    assert rec["hip_angle"].shape == (T, 4) and rec["foot_contact"].shape == (T, 4)
+    assert rec["foot_contact"].dtype == bool and rec["power"].shape == (T,)
+    model = get_robot("quadruped").load_model()
+    assert rec["mass"] == pytest.approx(float(np.sum(model.body_mass)))
+    assert 10 <= rec["mass"] <= 15
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [dict(seconds=0), dict(seconds=-1), dict(seconds=float("nan")), dict(frequency_hz=0),
+     dict(control_hz=-5), dict(ramp_s=-1)],
+)
+def test_bad_config(kw):
+    with pytest.raises(ParameterError):
+        SimConfig(**kw)
+
+
+def test_control_period_must_fit_the_timestep():
+    with pytest.raises(ParameterError, match="timestep"):
+        simulate(SimConfig(seconds=1.0, control_hz=333.0), [NAMED_MODES["walk"]], [0])
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "cpg_mj", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_cli_writes_the_contract(tmp_path):
+    out = tmp_path / "run.npz"
+    res = _cli("simulate", "--robot", "quadruped", "--mode", "walk", "--seconds", "2", "--seed", "1", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    d = np.load(out)
+    for k in ("t", "torso_pos", "torso_up", "hip_angle", "foot_contact", "power", "mass"):
+        assert k in d.files, k
+    assert d["torso_pos"].shape == (200, 3) and d["mass"].shape == ()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--robot", "nope", "--mode", "walk"],
+        ["--mode", "wlak"],
+        ["--mode", "[1,0,2,0,0,1,0,-1]"],
+        ["--schedule", "0:walk,999999:trot"],
+        ["--mode", "walk", "--seconds", "0"],
+        ["--mode", "walk", "--seconds", "-3"],
+        ["--mode", "walk", "--seconds", "nan"],
+        ["--mode", "walk", "--seed", "-1"],
+        ["--mode", "walk", "--frequency", "0"],
+        ["--mode", "walk", "--schedule", "0:trot"],
+        [],
+    ],
+)
+def test_simulate_bad_input(tmp_path, args):
+    out = tmp_path / "run.npz"
+    res = _cli("simulate", *args, "--out", str(out))
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+    assert not out.exists()
+
+
+def test_simulate_unwritable_output(tmp_path):
+    res = _cli("simulate", "--mode", "walk", "--seconds", "1", "--out", str(tmp_path / "missing" / "r.npz"))
+    assert res.returncode == 2 and "cannot write" in res.stderr
