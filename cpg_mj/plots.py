@@ -89,3 +89,69 @@ def gait_phase_figure(modes, path) -> Path:
     fig.suptitle("Intended lag of each leg behind LF (cycles); head up")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def mode_signals_figure(rec: dict, mode_name: str, path, seconds: float = 3.0) -> Path:
+    """CPG outputs and measured hip angles of one physics run over its last ``seconds``."""
+    t = rec["t"]
+    sel = t >= t[-1] - seconds
+    fig, axes = plt.subplots(2, 1, figsize=(9, 4.6), sharex=True)
+    for i in range(4):
+        axes[0].plot(t[sel], rec["cpg_x"][sel, i], color=LEG_COLORS[i], lw=1.2, label=LEGS[i])
+        axes[1].plot(t[sel], np.degrees(rec["hip_angle"][sel, i]), color=LEG_COLORS[i], lw=1.2)
+    axes[0].set_ylabel("CPG x_i")
+    axes[1].set_ylabel("hip angle (deg)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    axes[0].set_title(f"{mode_name}: network output and hip angle in physics")
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def gait_diagram(intervals: dict, mode_name: str, path, t0: float, t1: float, intended=None) -> Path:
+    """Footfall diagram: a bar per leg wherever its foot touches the ground."""
+    fig, ax = plt.subplots(figsize=(9, 2.4))
+    for row, leg in enumerate(LEGS):
+        spans = [(a, b - a) for a, b in intervals.get(leg, []) if b > t0 and a < t1]
+        ax.broken_barh(spans, (row - 0.38, 0.76), color=LEG_COLORS[row])
+    ax.set_yticks(range(4), LEGS)
+    ax.set_ylim(3.6, -0.6)
+    ax.set_xlim(t0, t1)
+    ax.set_xlabel("time (s)   (bars: foot on the ground)")
+    title = f"{mode_name}: gait diagram"
+    if intended is not None:
+        title += "   intended lags " + " ".join(f"{LEGS[i]} {x:g}" for i, x in enumerate(intended))
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, pareto) -> Path:
+    """Stacked weighted score terms per mode (bars sum to the total), best first."""
+    names = [r["name"] for r in rows]
+    fig, ax = plt.subplots(figsize=(10, 0.5 * len(rows) + 1.6))
+    left = np.zeros(len(rows))
+    colors = ("#4c72b0", "#55a868", "#c44e52", "#8172b2", "#ccb974")
+    wsum = sum(rows[0]["weights"][k] for k in terms) if rows else 1.0
+    for j, k in enumerate(terms):
+        vals = np.array([0.0 if not r["upright"] else r["weights"][k] * r[k] / wsum for r in rows])
+        ax.barh(range(len(rows)), vals, left=left, color=colors[j % len(colors)],
+                label=f"{k} (w = {rows[0]['weights'][k]:g})")
+        left += vals
+    for i, r in enumerate(rows):
+        tag = " selected" if r["name"] == selected else ""
+        tag += " pareto" if r["name"] in pareto else ""
+        tag += "" if r["upright"] else " FELL"
+        ax.errorbar([r["score"]], [i], xerr=[[r["score_std"]], [r["score_std"]]], color="k", capsize=3, lw=1)
+        ax.text(max(left[i], r["score"]) + 0.01, i, f"{r['score']:.3f}{tag}", va="center", fontsize=9)
+    ax.set_yticks(range(len(rows)), names)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1.05)
+    ax.set_xlabel("score (weighted terms; bar = mean total, whisker = spread over seeds)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Mode scores")
+    fig.tight_layout()
+    return _save(fig, path)

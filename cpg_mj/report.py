@@ -1,0 +1,285 @@
+"""The run folder of an evaluation: scores, recordings, plots, videos, a page, a manifest.
+
+Layout (every file written atomically; ``manifest.json`` last, so a folder without it, or
+whose manifest says otherwise, did not complete)::
+
+    scores.json  scores.csv  index.html  manifest.json
+    recordings/<mode>_seed<k>.npz      the `cpg-mj simulate` format
+    plots/scores.png  plots/signals_<mode>.png  plots/gait_<mode>.png
+    videos/<mode>.mp4  contact_sheet.png
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime
+import hashlib
+import html
+import io as _io
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, io, plots
+from .metrics import footfall, json_safe
+from .scoring import TERMS
+
+MANIFEST = "manifest.json"
+CSV_COLUMNS = (
+    "rank", "name", "c", "upright", "fell_at", "score", "score_std", *TERMS, "forward_speed_mps",
+    "cost_of_transport", "work_j", "mean_power_w", "roll_rms_deg", "pitch_rms_deg", "min_torso_up",
+    "lateral_drift_m", "heading_change_deg", "froude", "phase_error_cycles", "gait_period_s",
+    "duty_factor",
+)
+
+
+def versions() -> dict:
+    import mujoco
+
+    return {"cpg_mj": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def config_dict(cfg) -> dict:
+    d = dataclasses.asdict(cfg)
+    d["weights"] = cfg.weights.as_dict()
+    return json_safe(d)
+
+
+def config_hash(cfg) -> str:
+    return hashlib.sha256(json.dumps(config_dict(cfg), sort_keys=True).encode()).hexdigest()
+
+
+def prepare_run_dir(out_dir, cfg) -> Path:
+    """Create the run folder (default ``results/<time>-<robot>``); drop a stale manifest."""
+    if out_dir is None:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        out_dir = Path("results") / f"{stamp}-{cfg.sim.robot}"
+    out = io.ensure_dir(out_dir)
+    for sub in ("recordings", "plots") + (("videos",) if cfg.video else ()):
+        io.ensure_dir(out / sub)
+    (out / MANIFEST).unlink(missing_ok=True)
+    return out
+
+
+def ranking_table(rows: list[dict]) -> str:
+    """The ranking as a Markdown table (also printed by ``cpg-mj evaluate``)."""
+    head = ("| rank | mode | score (± spread) | " + " | ".join(TERMS)
+            + " | speed m/s | CoT | work J | roll/pitch RMS deg | phase err | upright |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for i, r in enumerate(rows, 1):
+        cot = r["cost_of_transport"]
+        cot_s = "inf" if not np.isfinite(cot) else f"{cot:.2f}"
+        up = "yes" if r["upright"] else f"FELL {r['fell_at']:.1f} s"
+        lines.append(
+            f"| {i} | {r['name']} | {r['score']:.3f} ± {r['score_std']:.3f} | "
+            + " | ".join(f"{r[k]:.2f}" for k in TERMS)
+            + f" | {r['forward_speed_mps']:.3f} | {cot_s} | {r['work_j']:.0f} | "
+            f"{r['roll_rms_deg']:.1f}/{r['pitch_rms_deg']:.1f} | {r['phase_error_cycles']:.3f} | {up} |"
+        )
+    return "\n".join(lines)
+
+
+def _csv_text(rows: list[dict]) -> str:
+    buf = _io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for i, r in enumerate(rows, 1):
+        vals = []
+        for c in CSV_COLUMNS:
+            v = i if c == "rank" else r[c]
+            if c in ("c",):
+                v = " ".join(map(str, v))
+            elif c == "duty_factor":
+                v = " ".join(f"{x:.4f}" for x in v)
+            elif isinstance(v, float):
+                v = repr(v) if np.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+            elif v is None:
+                v = ""
+            vals.append(v)
+        w.writerow(vals)
+    return buf.getvalue()
+
+
+def write_run(out: Path, cfg, res, progress: bool = True) -> None:
+    """Write every file of the run folder; the manifest last."""
+    say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
+    t0 = time.time()
+    for (name, seed), rec in res.recordings.items():
+        io.save_npz(out / "recordings" / f"{name}_seed{seed}.npz", **{k: np.asarray(v) for k, v in rec.items()})
+    by = {m.name: m for m in res.modes}
+    sel = res.selection
+    for m in res.modes:
+        rec = res.recordings[(m.name, 0)]
+        plots.mode_signals_figure(rec, m.name, out / "plots" / f"signals_{m.name}.png")
+        t1 = float(rec["t"][-1])
+        plots.gait_diagram(footfall(rec, cfg.settle_s), m.name, out / "plots" / f"gait_{m.name}.png",
+                           max(cfg.settle_s, t1 - 4.0), t1, m.intended_lags)
+    plots.score_chart(res.rows, TERMS, out / "plots" / "scores.png", sel.mode, res.pareto)
+    t_plots = time.time() - t0
+
+    video_note = None
+    t0 = time.time()
+    frames = {}
+    if cfg.video:
+        from . import render
+
+        problem = render.gl_problem()
+        if problem:
+            video_note = problem
+            say(f"cpg-mj: {problem}; continuing without videos")
+        else:
+            from .robots import get_robot
+
+            spec = get_robot(cfg.sim.robot)
+            cam = render.Camera(spec.load_model(), spec.camera)
+            try:
+                bar = None
+                for j, m in enumerate(res.modes):
+                    rec = res.recordings[(m.name, 0)]
+                    say(f"rendering videos/{m.name}.mp4 ({j + 1}/{len(res.modes)})")
+                    render.write_video(cam, rec, out / "videos" / f"{m.name}.mp4", m.name)
+                    times = np.linspace(cfg.settle_s, rec["t"][-1], 6)
+                    idx = np.searchsorted(rec["t"], times).clip(0, rec["t"].size - 1)
+                    frames[m.name] = [cam.frame(rec["qpos"][k], f"{m.name} {rec['t'][k]:.1f}s") for k in idx]
+                del bar
+            finally:
+                cam.close()
+            render.contact_sheet(frames, out / "contact_sheet.png")
+    t_video = time.time() - t0
+
+    summary = {
+        "selected": sel.mode,
+        "why": sel.why,
+        "pareto": list(res.pareto),
+        "ranking": [[n, t] for n, t in sel.ranking],
+        "weights": cfg.weights.as_dict(),
+        "parameters": config_dict(cfg),
+        "versions": versions(),
+        "modes": res.rows,
+        "seeds": list(range(cfg.seeds)),
+        "video": video_note or ("rendered" if cfg.video else "disabled"),
+    }
+    io.write_json(out / "scores.json", json_safe(summary))
+    io.write_text(out / "scores.csv", _csv_text(res.rows))
+    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by))
+    table = ranking_table(res.rows)
+    print(table)
+    print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): {', '.join(res.pareto) or '(none)'}")
+    timing = dict(res.wall_s, plots=t_plots, video=t_video)
+    _write_manifest(out, cfg, timing)
+    print(f"run folder: {out}")
+
+
+def _file_hashes(out: Path) -> dict:
+    h = {}
+    for p in sorted(out.rglob("*")):
+        if p.is_file() and p.name != MANIFEST and not p.name.startswith("."):
+            h[str(p.relative_to(out))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return h
+
+
+def _model_hashes(cfg) -> dict:
+    from .robots import get_robot
+
+    spec = get_robot(cfg.sim.robot)
+    src = Path(spec.source) if Path(spec.source).exists() else None
+    out = {}
+    if src is not None:
+        for p in sorted(src.parent.glob("*.xml")):
+            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def _write_manifest(out: Path, cfg, timing: dict) -> None:
+    io.write_json(out / MANIFEST, json_safe({
+        "status": "complete",
+        "created": datetime.datetime.now().isoformat(timespec="seconds"),
+        "command": sys.argv,
+        "config": config_dict(cfg),
+        "config_hash": config_hash(cfg),
+        "seeds": list(range(cfg.seeds)),
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "model_files": _model_hashes(cfg),
+        "files": _file_hashes(out),
+        "wall_seconds": timing,
+    }))
+
+
+def read_run(path) -> dict:
+    """Read a run folder's ``scores.json``; refuse a folder that did not complete."""
+    from .errors import CpgMjError
+
+    p = Path(path)
+    man = p / MANIFEST
+    if not man.is_file():
+        raise CpgMjError(f"{p}: no {MANIFEST}: the run did not complete")
+    try:
+        m = json.loads(man.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise CpgMjError(f"{p}: unreadable {MANIFEST} ({e})") from None
+    if m.get("status") != "complete":
+        raise CpgMjError(f"{p}: run status is {m.get('status')!r}, not complete")
+    return json.loads((p / "scores.json").read_text())
+
+
+def _html(res, cfg, sel, video_note, by) -> str:
+    e = html.escape
+    rows = []
+    for i, r in enumerate(res.rows, 1):
+        cot = r["cost_of_transport"]
+        cls = ' class="sel"' if r["name"] == sel.mode else ""
+        rows.append(
+            f"<tr{cls}><td>{i}</td><td>{e(r['name'])}</td><td>{r['score']:.3f} ± {r['score_std']:.3f}</td>"
+            + "".join(f"<td>{r[k]:.2f}</td>" for k in TERMS)
+            + f"<td>{r['forward_speed_mps']:.3f}</td><td>{'inf' if not np.isfinite(cot) else f'{cot:.2f}'}</td>"
+            f"<td>{r['work_j']:.0f}</td><td>{r['roll_rms_deg']:.1f} / {r['pitch_rms_deg']:.1f}</td>"
+            f"<td>{r['phase_error_cycles']:.3f}</td><td>{'yes' if r['upright'] else 'FELL at %.1f s' % r['fell_at']}</td>"
+            f"<td>{'&#9733;' if r['name'] in res.pareto else ''}</td></tr>"
+        )
+    modes_html = []
+    for m in res.modes:
+        vid = (f'<video src="videos/{m.name}.mp4" controls muted loop width="480"></video>'
+               if cfg.video and not video_note else "")
+        modes_html.append(
+            f'<div class="mode"><h3>{e(m.name)} <small>{e(str(list(m.flat)))}</small></h3>{vid}'
+            f'<img src="plots/gait_{m.name}.png" width="640"><img src="plots/signals_{m.name}.png" width="640"></div>'
+        )
+    sheet = '<img src="contact_sheet.png" style="max-width:100%">' if cfg.video and not video_note else \
+        f"<p><b>No videos:</b> {e(video_note or 'disabled (--no-video)')}</p>"
+    terms = ", ".join(f"{k} {v:g}" for k, v in cfg.weights.as_dict().items())
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>cpg-mj evaluation: {e(cfg.sim.robot)}</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:1400px}} table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} tr.sel{{background:#ffe9a8}}
+.mode{{display:inline-block;vertical-align:top;margin:1em 1em 2em 0}} img,video{{display:block;margin:4px 0}}</style>
+</head><body>
+<h1>cpg-mj evaluation: {e(cfg.sim.robot)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
+<p><b>Selected: {e(sel.mode)}</b>. {e(sel.why)}</p>
+<p>Pareto front (forward speed up, cost of transport down, stability up): {e(', '.join(res.pareto) or '(none)')}.
+Weights: {e(terms)}.</p>
+<table><tr><th>rank</th><th>mode</th><th>score</th>{''.join(f'<th>{k}</th>' for k in TERMS)}
+<th>speed m/s</th><th>CoT</th><th>work J</th><th>roll/pitch RMS deg</th><th>phase err (cycles)</th><th>upright</th><th>Pareto</th></tr>
+{''.join(rows)}</table>
+<img src="plots/scores.png" width="900">
+<h2>Contact sheet</h2>{sheet}
+<h2>Modes</h2>{''.join(modes_html)}
+<p>Files: <a href="scores.json">scores.json</a>, <a href="scores.csv">scores.csv</a>, <a href="manifest.json">manifest.json</a>, recordings/*.npz.</p>
+</body></html>
+"""
