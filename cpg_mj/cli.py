@@ -38,6 +38,29 @@ def _add_cpg_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--tau", type=str, default=None, help="fix tau instead of measuring it (eq. 6)")
 
 
+def _add_mapping_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("leg mapping (default: the robot's own)")
+    g.add_argument("--hip-amplitude", type=str, default=None, help="hip swing amplitude, rad")
+    g.add_argument("--knee-lift", type=str, default=None, help="knee lift at mid-swing, rad")
+    g.add_argument("--duty-factor", type=str, default=None, help="fraction of the cycle a foot is down")
+
+
+def _mapping(args, robot):
+    import dataclasses
+
+    changes = {f: getattr(args, f) for f in ("hip_amplitude", "knee_lift", "duty_factor")
+               if getattr(args, f) is not None}
+    if not changes:
+        return robot.mapping
+    from .errors import ParameterError
+
+    try:
+        changes = {k: float(v) for k, v in changes.items()}
+    except ValueError:
+        raise ParameterError(f"leg mapping flags must be numbers, got {changes}") from None
+    return dataclasses.replace(robot.mapping, **changes)
+
+
 def _cpg_params(args):
     from .params import CPGParams
 
@@ -155,7 +178,7 @@ def cmd_simulate(args) -> int:
     robot = get_robot(args.robot)
     cfg = SimConfig(robot=robot.name, seconds=args.seconds,
                     frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
-                    cpg=_cpg_params(args))
+                    mapping=_mapping(args, robot), cpg=_cpg_params(args))
     sched = Schedule.constant(parse_mode(args.mode)) if args.mode else parse_schedule(args.schedule)
     rec = simulate(cfg, [sched], [args.seed], batched=not args.single)[0]
     save_recording(out, rec)
@@ -177,7 +200,7 @@ def cmd_evaluate(args) -> int:
     weights = load_weights(args.weights) if args.weights else Weights()
     sim = SimConfig(robot=robot.name, seconds=args.seconds,
                     frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
-                    cpg=_cpg_params(args))
+                    mapping=_mapping(args, robot), cpg=_cpg_params(args))
     cfg = EvalConfig(sim=sim, seeds=args.seeds, weights=weights, video=not args.no_video)
     evaluate(cfg, args.out, progress=not args.quiet)
     return 0
@@ -213,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--frequency", type=_finite_float("--frequency"), default=None, help="gait frequency, Hz (2)")
     sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
     sim.add_argument("--out", type=Path, required=True, help="output .npz")
+    _add_mapping_flags(sim)
     _add_cpg_flags(sim)
     sim.set_defaults(func=cmd_simulate)
 
@@ -225,6 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
     ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_mapping_flags(ev)
     _add_cpg_flags(ev)
     ev.set_defaults(func=cmd_evaluate)
 

@@ -45,6 +45,10 @@ class EvalConfig:
     nthread: int = 0
 
     def __post_init__(self):
+        if self.sim.mapping is None:  # record the mapping actually used
+            from .robots import get_robot
+
+            object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=get_robot(self.sim.robot).mapping))
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
             raise ParameterError(f"seeds must be an integer >= 1, got {self.seeds!r}")
         if not (isinstance(self.settle_s, (int, float)) and math.isfinite(self.settle_s) and self.settle_s >= 0):

@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 
 from .errors import ModelError
+from .legs import LegMapping
 
 LEGS = ("LF", "RF", "LH", "RH")
 """Leg order of every per-leg tuple: CPG1..CPG4 (paper, section 2.3)."""
@@ -118,6 +119,7 @@ class RobotSpec:
         builder: function returning an uncompiled :class:`mujoco.MjSpec`, for models made
             in code (dm_control's quadruped).
         forward_axis: the robot's forward direction in world coordinates at the start.
+        mapping: the default CPG-to-joint mapping for this robot (the same for every mode).
     """
 
     name: str
@@ -139,6 +141,7 @@ class RobotSpec:
     xml_path: Path | None = None
     builder: Callable[[], mujoco.MjSpec] | None = None
     forward_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    mapping: LegMapping = LegMapping()
     _layout: RobotLayout | None = dataclasses.field(
         default=None, init=False, repr=False, compare=False
     )
@@ -453,6 +456,10 @@ DMC_QUADRUPED = RobotSpec(
     home_key="home",
     camera="y",
     builder=dmc_quadruped_spec,
+    # A 107 kg robot with long legs: the 0.25 rad / 0.4 rad of ours leaves its feet loaded
+    # and it shuffles in place (0.0 +- 0.03 m/s in every mode, hip phase errors up to 0.25
+    # cycles). A 0.5 rad swing and a 1.0 rad lift make walk reach +0.32 m/s and trot +0.23.
+    mapping=LegMapping(hip_amplitude=0.5, knee_lift=1.0, duty_factor=0.7),
 )
 """dm_control's suite quadruped (about 107 kg), loaded from the installed package."""
 

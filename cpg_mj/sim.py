@@ -59,7 +59,8 @@ class SimConfig:
         frequency_hz: gait frequency: one network period per gait cycle (Hz). > 0.
         control_hz: control rate (Hz); the model timestep must divide its period.
         ramp_s: time over which the motion is ramped in from standing (s). >= 0.
-        mapping: the CPG-to-joint mapping.
+        mapping: the CPG-to-joint mapping; ``None`` uses the robot's default
+            (:attr:`cpg_mj.robots.RobotSpec.mapping`), the same for every mode.
         cpg: network parameters (the paper's by default; dt is an upper bound here).
         qpos_noise_rad: std of the seeded perturbation of every hinge joint (rad).
         phase_noise_rad: std of the seeded shift of the network's starting phase (rad).
@@ -73,7 +74,7 @@ class SimConfig:
     frequency_hz: float = 2.0
     control_hz: float = 100.0
     ramp_s: float = 1.0
-    mapping: LegMapping = LegMapping()
+    mapping: LegMapping | None = None
     cpg: CPGParams = CPGParams()
     qpos_noise_rad: float = 0.01
     phase_noise_rad: float = 0.1
@@ -91,8 +92,8 @@ class SimConfig:
             if (v <= lo) if strict else (v < lo):
                 raise ParameterError(f"{name} must be {'>' if strict else '>='} {lo}, got {v}")
             object.__setattr__(self, name, float(v))
-        if not isinstance(self.mapping, LegMapping):
-            raise ParameterError("mapping must be a LegMapping")
+        if self.mapping is not None and not isinstance(self.mapping, LegMapping):
+            raise ParameterError("mapping must be a LegMapping or None")
         if not isinstance(self.cpg, CPGParams):
             raise ParameterError("cpg must be a CPGParams")
         if self.cpg.n != 4:
@@ -383,7 +384,8 @@ def simulate(
     backend = _BatchBackend(plan, nthread) if batched else _SingleBackend(plan)
     net = CPGNetwork(plan.net_params, [s.entries[0][1] for s in schedules], x0=plan.x0, v0=plan.v0)
     rec = _Recorder(plan, T)
-    robot, mapping = plan.robot, config.mapping
+    robot = plan.robot
+    mapping = config.mapping if config.mapping is not None else robot.mapping
     amp, omega = 2 * plan.net_params.A, plan.net_params.B
     switches = [dict(s.entries) for s in schedules]
     switch_steps = sorted({k for s in schedules for k in s.switch_steps() if k > 0})
