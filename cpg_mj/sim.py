@@ -67,6 +67,10 @@ class SimConfig:
         state_noise: std of the seeded noise on every network state, relative to 2A.
         settle_cycles: network periods integrated from the ideal state before the run,
             so the run starts on the locked limit cycle.
+        friction: sliding friction coefficient given to every geom (``None``: the
+            model's own). MuJoCo uses the larger of a contact pair's coefficients, so
+            setting every geom is what makes the foot-floor contact use this value.
+        added_mass_kg: mass added to the torso (kg), its inertia scaled with it. >= 0.
     """
 
     robot: str = "quadruped"
@@ -80,12 +84,14 @@ class SimConfig:
     phase_noise_rad: float = 0.1
     state_noise: float = 0.01
     settle_cycles: float = 10.0
+    friction: float | None = None
+    added_mass_kg: float = 0.0
 
     def __post_init__(self):
         for name, lo, strict in (("seconds", 0, True), ("frequency_hz", 0, True), ("control_hz", 0, True),
                                  ("ramp_s", 0, False), ("qpos_noise_rad", 0, False),
                                  ("phase_noise_rad", 0, False), ("state_noise", 0, False),
-                                 ("settle_cycles", 0, False)):
+                                 ("settle_cycles", 0, False), ("added_mass_kg", 0, False)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
@@ -96,6 +102,12 @@ class SimConfig:
             raise ParameterError("mapping must be a LegMapping or None")
         if not isinstance(self.cpg, CPGParams):
             raise ParameterError("cpg must be a CPGParams")
+        if self.friction is not None:
+            f = self.friction
+            if isinstance(f, bool) or not isinstance(f, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(f) or f <= 0:
+                raise ParameterError(f"friction must be a finite number > 0, got {f!r}")
+            object.__setattr__(self, "friction", float(f))
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
 
@@ -135,9 +147,21 @@ class _Plan:
     hinge_qpos: np.ndarray
 
 
+def apply_physics_overrides(model: mujoco.MjModel, robot: RobotSpec, config: SimConfig) -> None:
+    """Apply ``config.friction`` and ``config.added_mass_kg`` to a compiled model in place."""
+    if config.friction is not None:
+        model.geom_friction[:, 0] = config.friction
+    if config.added_mass_kg:
+        torso = robot.layout.torso_id
+        m0 = model.body_mass[torso]
+        model.body_mass[torso] = m0 + config.added_mass_kg
+        model.body_inertia[torso] *= (m0 + config.added_mass_kg) / m0
+
+
 def _plan(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]) -> _Plan:
     robot = get_robot(config.robot)
     model = robot.load_model()
+    apply_physics_overrides(model, robot, config)
     ts = model.opt.timestep
     if not (math.isfinite(ts) and ts > 0):
         raise ParameterError(f"robot {robot.name!r}: model timestep must be > 0, got {ts}")
@@ -326,13 +350,14 @@ class _BatchBackend:
         self.qvel[:] = plan.qvel0
         self.ctrl[:] = plan.ctrl0
         self.b.forward()
-        self.rec = ("qpos", "qvel", "sensordata", "actuator_force", "actuator_velocity")
+        self.sensordata = self.b.bind("sensordata")
+        # Only the per-substep power needs every substep; the state is read after the call.
+        self.rec = ("actuator_force", "actuator_velocity")
         self._out = {}
 
     def step(self, ids, ctrl):
         n = len(ids)
-        all_ = n == self.b.nsim
-        sel = None if all_ else ids
+        sel = None if n == self.b.nsim else ids
         self.ctrl[ids] = ctrl
         out = self._out.get(n)
         if out is None:
@@ -342,8 +367,8 @@ class _BatchBackend:
             self.b.rollout(self.plan.substeps, None, record=self.rec, ids=sel, out=out)
         power = np.abs(out["actuator_force"] * out["actuator_velocity"]).sum(axis=-1).mean(axis=-1)
         warn = self.b.warning[ids, :, 1].astype(np.int64)
-        return (out["qpos"][:, -1], out["qvel"][:, -1], out["sensordata"][:, -1], power, warn,
-                self.time[ids, 0] if self.time.ndim == 2 else self.time[ids])
+        time = self.time[ids, 0] if self.time.ndim == 2 else self.time[ids]
+        return self.qpos[ids], self.qvel[ids], self.sensordata[ids], power, warn, time
 
     def data(self, i):
         d = self.b.get_data(i)
