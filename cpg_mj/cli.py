@@ -206,6 +206,21 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    import json as _json
+
+    from . import bench
+
+    sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes else (1, 8, 32, 128)
+    if not sizes or min(sizes) < 1:
+        raise CpgMjError(f"--sizes must be positive integers, got {args.sizes!r}")
+    say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
+    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say)
+    if args.json:
+        print(_json.dumps(res, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -252,6 +267,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mapping_flags(ev)
     _add_cpg_flags(ev)
     ev.set_defaults(func=cmd_evaluate)
+
+    bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
+    bp.add_argument("--robot", default="quadruped")
+    bp.add_argument("--json", action="store_true", help="print one JSON object")
+    bp.add_argument("--steps", type=_positive_int("--steps"), default=1000, help="control steps per run (1000 = 10 s)")
+    bp.add_argument("--sizes", default=None, help="simulations at once, e.g. 1,8,32,128")
+    bp.add_argument("--video-seconds", type=_finite_float("--video-seconds"), default=10.0)
+    bp.set_defaults(func=cmd_bench)
 
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=Path, default=Path("results/paper"))
