@@ -330,6 +330,19 @@ class _SingleBackend:
             time[j] = d.time
         return qpos, qvel, sens, power, warn, time
 
+    def get_state(self) -> np.ndarray:
+        m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
+        out = np.empty((len(self.datas), mujoco.mj_stateSize(m, sig)))
+        for i, d in enumerate(self.datas):
+            mujoco.mj_getState(m, d, out[i], sig)
+        return out
+
+    def set_state(self, state: np.ndarray) -> None:
+        m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
+        for i, d in enumerate(self.datas):
+            mujoco.mj_setState(m, d, np.ascontiguousarray(state[i]), sig)
+            mujoco.mj_forward(m, d)
+
     def data(self, i):
         return self.datas[i]
 
@@ -370,10 +383,187 @@ class _BatchBackend:
         time = self.time[ids, 0] if self.time.ndim == 2 else self.time[ids]
         return self.qpos[ids], self.qvel[ids], self.sensordata[ids], power, warn, time
 
+    def get_state(self) -> np.ndarray:
+        return np.array(self.b.state)
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.b.state[:] = state
+        self.b.forward()
+
     def data(self, i):
         d = self.b.get_data(i)
         mujoco.mj_forward(self.plan.model, d)
         return d
+
+
+class Simulation:
+    """A physics run of one network per simulation, advanced control step by control step.
+
+    :func:`simulate` is ``Simulation(...).run()`` followed by :meth:`recordings`. The object
+    form adds checkpoints: :meth:`checkpoint` captures MuJoCo's ``mjSTATE_INTEGRATION``
+    state of every simulation, the network state and the recording so far, and
+    :meth:`restore` on a new :class:`Simulation` of the same inputs resumes bit for bit.
+
+    Args: see :func:`simulate`.
+    """
+
+    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0):
+        schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
+        seeds = list(seeds)
+        if len(schedules) != len(seeds) or not schedules:
+            raise ParameterError(
+                f"need one seed per schedule, got {len(schedules)} schedules and {len(seeds)} seeds"
+            )
+        self.config = config
+        self.plan = plan = _plan(config, schedules, seeds)
+        self.n, self.T = len(schedules), config.steps
+        self.backend = _BatchBackend(plan, nthread) if batched else _SingleBackend(plan)
+        self.net = CPGNetwork(plan.net_params, [s.entries[0][1] for s in schedules], x0=plan.x0, v0=plan.v0)
+        self.rec = _Recorder(plan, self.T)
+        self.robot = plan.robot
+        self.mapping = config.mapping if config.mapping is not None else plan.robot.mapping
+        self._switches = [dict(s.entries) for s in schedules]
+        self._switch_steps = sorted({k for s in schedules for k in s.switch_steps() if k > 0})
+        self._entry_index = [{st: j for j, (st, _) in enumerate(s.entries)} for s in schedules]
+        self.k = 0
+        self.mode_index = np.zeros(self.n, dtype=np.int64)
+        self.alive = np.ones(self.n, dtype=bool)
+        self.failure = [""] * self.n
+        self.failure_time = np.full(self.n, np.nan)
+        self.prev_time = np.zeros(self.n)
+
+    def _fail(self, i: int, why: str, t: float) -> None:
+        self.failure[i] = f"{why} at t = {t:.2f} s"
+        self.failure_time[i] = t
+        self.alive[i] = False
+
+    def step(self) -> None:
+        """One control step: network -> leg targets -> physics -> checks -> record."""
+        k, n, dt = self.k, self.n, self.config.control_dt
+        net, rec = self.net, self.rec
+        if k in self._switch_steps:
+            for i in range(n):
+                if k in self._switches[i]:
+                    net.set_modes(self._switches[i][k], ids=[i])
+                    self.mode_index[i] = self._entry_index[i][k]
+        amp, omega = 2 * self.plan.net_params.A, self.plan.net_params.B
+        hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega,
+                                _ramp(k * dt, self.config.ramp_s))
+        ctrl = self.robot.ctrl(hip, knee)
+        cpg_x = net.outputs.copy()
+        t_after = (k + 1) * dt
+        rec.a["t"][k] = t_after
+        # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and so
+        # does the ctrlrange clip in robot.ctrl): refuse both, on the targets before clipping.
+        finite_targets = np.isfinite(hip).all(axis=1) & np.isfinite(knee).all(axis=1) & np.isfinite(ctrl).all(axis=1)
+        for i in np.flatnonzero(self.alive & ~finite_targets):
+            self._fail(i, "non-finite control", t_after)
+            rec.hold(k, np.array([i]))
+        ids = np.flatnonzero(self.alive)
+        if ids.size:
+            qpos, qvel, sens, power, warn, time = self.backend.step(ids, ctrl[ids])
+            finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+                      & np.isfinite(sens).all(axis=1) & np.isfinite(power))
+            warned = warn.sum(axis=1) > 0
+            stalled = ~(time > self.prev_time[ids])
+            bad = warned | ~finite | stalled
+            good = ids[~bad]
+            rec.store(k, good, qpos[~bad], sens[~bad], power[~bad], cpg_x[good], ctrl[good],
+                      self.mode_index[good])
+            self.prev_time[good] = time[~bad]
+            for j in np.flatnonzero(bad):
+                if warned[j]:
+                    names = [_WARNING_NAMES[w] for w in np.flatnonzero(warn[j])]
+                    why = f"MuJoCo warning {', '.join(names)} (state diverged and was reset)"
+                elif not finite[j]:
+                    why = "non-finite physics state"
+                else:
+                    why = "simulation time did not advance"
+                self._fail(ids[j], why, t_after)
+            if np.any(bad):
+                rec.hold(k, ids[bad])
+        dead = np.flatnonzero(~self.alive)
+        if dead.size and k > 0:
+            still = dead[self.failure_time[dead] < t_after]
+            if still.size:
+                rec.hold(k, still)
+        net.step(self.plan.cpg_substeps)
+        ok = net.check_finite()
+        for i in np.flatnonzero(~ok & self.alive):
+            self._fail(i, "CPG network diverged", t_after)
+        self.k += 1
+
+    def run(self, until: int | None = None, progress=None) -> "Simulation":
+        """Advance to control step ``until`` (default: the end of the run)."""
+        until = self.T if until is None else int(until)
+        if not self.k <= until <= self.T:
+            raise ParameterError(f"cannot run from step {self.k} to step {until} (run has {self.T})")
+        while self.k < until:
+            self.step()
+            if progress is not None:
+                progress(self.k, self.T)
+        return self
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> dict:
+        """Everything needed to resume: physics and network state, flags, the recording so far."""
+        ns = self.net.get_state()
+        return {
+            "k": np.int64(self.k),
+            "physics": self.backend.get_state(),
+            "net_x": ns.x, "net_v": ns.v, "net_coeffs": ns.coeffs, "net_steps": ns.steps,
+            "mode_index": self.mode_index.copy(), "alive": self.alive.copy(),
+            "failure": np.array(self.failure), "failure_time": self.failure_time.copy(),
+            "prev_time": self.prev_time.copy(),
+            **{f"rec_{name}": arr.copy() for name, arr in self.rec.a.items()},
+        }
+
+    def restore(self, ckpt: dict) -> "Simulation":
+        """Resume from :meth:`checkpoint` (taken on a simulation of the same inputs)."""
+        from .cpg import NetworkState
+
+        if ckpt["physics"].shape[0] != self.n or ckpt["rec_t"].shape[0] != self.T:
+            raise ParameterError("checkpoint does not match this simulation's size")
+        self.k = int(ckpt["k"])
+        self.backend.set_state(ckpt["physics"])
+        self.net.set_state(NetworkState(ckpt["net_x"], ckpt["net_v"], ckpt["net_coeffs"], ckpt["net_steps"]))
+        self.mode_index[:] = ckpt["mode_index"]
+        self.alive[:] = ckpt["alive"]
+        self.failure = [str(x) for x in ckpt["failure"]]
+        self.failure_time[:] = ckpt["failure_time"]
+        self.prev_time[:] = ckpt["prev_time"]
+        for name, arr in self.rec.a.items():
+            arr[...] = ckpt[f"rec_{name}"]
+        return self
+
+    def save_checkpoint(self, path) -> None:
+        """Write :meth:`checkpoint` to an npz file, atomically."""
+        from . import io
+
+        io.save_npz(path, **self.checkpoint())
+
+    def recordings(self) -> list[dict]:
+        """One recording per simulation (see :func:`simulate`)."""
+        plan, rec = self.plan, self.rec
+        mass = float(np.sum(plan.model.body_mass))
+        out = []
+        for i in range(self.n):
+            r = {name: arr[i] for name, arr in rec.a.items() if name != "t"}
+            r["t"] = rec.a["t"].copy()
+            r.update(
+                mass=mass,
+                failure=self.failure[i],
+                failure_time=self.failure_time[i],
+                seed=int(plan.seeds[i]),
+                schedule=str(plan.schedules[i]),
+                robot=plan.robot.name,
+                frequency_hz=self.config.frequency_hz,
+                standing_height=plan.robot.standing_height,
+                hip_height=plan.robot.hip_height,
+                control_dt=self.config.control_dt,
+            )
+            out.append(r)
+        return out
 
 
 def simulate(
@@ -400,95 +590,7 @@ def simulate(
         ``failure_time`` (s or NaN), ``seed``, ``schedule`` (text), ``robot``,
         ``frequency_hz``, ``standing_height``, ``hip_height``, ``control_dt``.
     """
-    schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
-    seeds = list(seeds)
-    if len(schedules) != len(seeds) or not schedules:
-        raise ParameterError(f"need one seed per schedule, got {len(schedules)} schedules and {len(seeds)} seeds")
-    plan = _plan(config, schedules, seeds)
-    n, T = len(schedules), config.steps
-    backend = _BatchBackend(plan, nthread) if batched else _SingleBackend(plan)
-    net = CPGNetwork(plan.net_params, [s.entries[0][1] for s in schedules], x0=plan.x0, v0=plan.v0)
-    rec = _Recorder(plan, T)
-    robot = plan.robot
-    mapping = config.mapping if config.mapping is not None else robot.mapping
-    amp, omega = 2 * plan.net_params.A, plan.net_params.B
-    switches = [dict(s.entries) for s in schedules]
-    switch_steps = sorted({k for s in schedules for k in s.switch_steps() if k > 0})
-    entry_index = [{st: j for j, (st, _) in enumerate(s.entries)} for s in schedules]
-    mode_index = np.zeros(n, dtype=np.int64)
-    alive = np.ones(n, dtype=bool)
-    failure = [""] * n
-    failure_time = np.full(n, np.nan)
-    prev_time = np.zeros(n)
-    dt = config.control_dt
-    for k in range(T):
-        if k in switch_steps:
-            for i in range(n):
-                if k in switches[i]:
-                    net.set_modes(switches[i][k], ids=[i])
-                    mode_index[i] = entry_index[i][k]
-        ramp = _ramp(k * dt, config.ramp_s)
-        hip, knee = leg_targets(mapping, net.outputs, net.velocities, amp, omega, ramp)
-        ctrl = robot.ctrl(hip, knee)
-        cpg_x = net.outputs.copy()
-        ids = np.flatnonzero(alive)
-        rec.a["t"][k] = (k + 1) * dt
-        if ids.size:
-            qpos, qvel, sens, power, warn, time = backend.step(ids, ctrl[ids])
-            finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-                      & np.isfinite(sens).all(axis=1) & np.isfinite(power))
-            warned = warn.sum(axis=1) > 0
-            stalled = ~(time > prev_time[ids])
-            bad = warned | ~finite | stalled
-            good = ids[~bad]
-            rec.store(k, good, qpos[~bad], sens[~bad], power[~bad], cpg_x[good], ctrl[good], mode_index[good])
-            prev_time[good] = time[~bad]
-            for j in np.flatnonzero(bad):
-                i = ids[j]
-                if warned[j]:
-                    names = [_WARNING_NAMES[w] for w in np.flatnonzero(warn[j])]
-                    why = f"MuJoCo warning {', '.join(names)} (state diverged and was reset)"
-                elif not finite[j]:
-                    why = "non-finite physics state"
-                else:
-                    why = "simulation time did not advance"
-                failure[i] = f"{why} at t = {(k + 1) * dt:.2f} s"
-                failure_time[i] = (k + 1) * dt
-                alive[i] = False
-            if np.any(bad):
-                rec.hold(k, ids[bad])
-        dead = np.flatnonzero(~alive)
-        if dead.size and k > 0:
-            still = dead[failure_time[dead] < (k + 1) * dt]
-            if still.size:
-                rec.hold(k, still)
-        net.step(plan.cpg_substeps)
-        if not net.check_finite().all():
-            for i in np.flatnonzero(~net.check_finite() & alive):
-                failure[i] = f"CPG network diverged at t = {(k + 1) * dt:.2f} s"
-                failure_time[i] = (k + 1) * dt
-                alive[i] = False
-        if progress is not None:
-            progress(k + 1, T)
-    mass = float(np.sum(plan.model.body_mass))
-    out = []
-    for i in range(n):
-        r = {name: (arr if name == "t" else arr[i]) for name, arr in rec.a.items()}
-        r["t"] = rec.a["t"].copy()
-        r.update(
-            mass=mass,
-            failure=failure[i],
-            failure_time=failure_time[i],
-            seed=int(seeds[i]),
-            schedule=str(schedules[i]),
-            robot=robot.name,
-            frequency_hz=config.frequency_hz,
-            standing_height=robot.standing_height,
-            hip_height=robot.hip_height,
-            control_dt=dt,
-        )
-        out.append(r)
-    return out
+    return Simulation(config, schedules, seeds, batched, nthread).run(progress=progress).recordings()
 
 
 def save_recording(path, rec: dict) -> None:

@@ -157,6 +157,10 @@ def test_divergence_is_recorded_not_hidden():
             assert good["failure"] == ""
             assert bad["failure"] != "" and np.isfinite(bad["failure_time"])
             assert "warning" in bad["failure"].lower() or "non-finite" in bad["failure"]
+            # frozen after the failure, power 0: nothing after it looks like a live result
+            after = bad["t"] >= bad["failure_time"]
+            assert np.all(bad["power"][after] == 0.0)
+            assert np.all(bad["torso_pos"][after] == bad["torso_pos"][after][0])
     finally:
         sim_mod._plan = orig
 
