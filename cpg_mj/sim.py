@@ -49,6 +49,10 @@ NWARNING = int(mujoco.mjtWarning.mjNWARNING)
 _WARNING_NAMES = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(NWARNING)]
 
 
+MAX_CPG_SUBSTEPS = 100
+"""Most RK4 network steps per control step (a smaller dt is refused, not run for hours)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
     """Everything that defines a physics run except the schedule and the seed.
@@ -110,6 +114,7 @@ class SimConfig:
             object.__setattr__(self, "friction", float(f))
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
+        self.network_params()  # refuses a network step too small for the control rate
 
     @property
     def control_dt(self) -> float:
@@ -124,6 +129,11 @@ class SimConfig:
         """Network parameters with the step that maps one control step, and RK4 steps per control step."""
         per_control = self.control_dt * self.frequency_hz * self.cpg.period
         n = max(1, math.ceil(per_control / self.cpg.dt - 1e-9))
+        if n > MAX_CPG_SUBSTEPS:
+            raise ParameterError(
+                f"cpg dt = {self.cpg.dt:g} needs {n} RK4 steps per control step (at most "
+                f"{MAX_CPG_SUBSTEPS}); use dt >= {per_control / MAX_CPG_SUBSTEPS:.3g}"
+            )
         return self.cpg.replace(dt=per_control / n), n
 
 
@@ -259,34 +269,70 @@ class _Recorder:
         self.foot_adr = lay.foot_adr
         self.f = plan.free_qpos
 
-    def store(self, k: int, ids: np.ndarray, qpos, sensordata, power, cpg_x, ctrl, mode_index):
+    def store(self, k0: int, ids: np.ndarray, n: int, qpos, sensordata, power, cpg_x, ctrl, mode_index):
+        """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...))."""
         a, f = self.a, self.f
-        a["torso_pos"][ids, k] = qpos[:, f:f + 3]
-        quat = qpos[:, f + 3:f + 7]
-        a["torso_quat"][ids, k] = quat
-        a["torso_up"][ids, k] = 1.0 - 2.0 * (quat[:, 1] ** 2 + quat[:, 2] ** 2)
-        a["hip_angle"][ids, k] = self.hip_sign * (qpos[:, self.hip_q] - self.hip_neutral)
-        a["knee_angle"][ids, k] = qpos[:, self.knee_q]
-        force = sensordata[:, self.foot_adr]
-        a["foot_force"][ids, k] = force
-        a["foot_contact"][ids, k] = force > 0
-        a["power"][ids, k] = power
-        a["cpg_x"][ids, k] = cpg_x
-        a["ctrl"][ids, k] = ctrl
-        a["mode_index"][ids, k] = mode_index
-        a["qpos"][ids, k] = qpos
+        sl = (ids[:, None], np.arange(k0, k0 + n)[None, :])
+        a["torso_pos"][sl] = qpos[:, :n, f:f + 3]
+        quat = qpos[:, :n, f + 3:f + 7]
+        a["torso_quat"][sl] = quat
+        a["torso_up"][sl] = 1.0 - 2.0 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)
+        a["hip_angle"][sl] = self.hip_sign * (qpos[:, :n, self.hip_q] - self.hip_neutral)
+        a["knee_angle"][sl] = qpos[:, :n, self.knee_q]
+        force = sensordata[:, :n, self.foot_adr]
+        a["foot_force"][sl] = force
+        a["foot_contact"][sl] = force > 0
+        a["power"][sl] = power[:, :n]
+        a["cpg_x"][sl] = cpg_x[:, :n]
+        a["ctrl"][sl] = ctrl[:, :n]
+        a["mode_index"][sl] = mode_index[:, :n]
+        a["qpos"][sl] = qpos[:, :n]
 
-    def hold(self, k: int, ids: np.ndarray):
-        """A failed simulation keeps its last sample (power 0) for the rest of the run."""
+    def hold(self, ids: np.ndarray, k0: int, k1: int):
+        """A failed simulation keeps its last good sample (power 0) for samples k0 .. k1 - 1."""
+        if ids.size == 0 or k1 <= k0:
+            return
         for name, arr in self.a.items():
-            if name == "t" or k == 0:
+            if name == "t":
                 continue
-            arr[ids, k] = arr[ids, k - 1]
-        if k == 0:
-            for name, arr in self.a.items():
-                if name not in ("t",):
-                    arr[ids, 0] = 0
-        self.a["power"][ids, k] = 0.0
+            if k0 == 0:
+                arr[ids, k0:k1] = 0
+            else:
+                arr[ids, k0:k1] = arr[ids, k0 - 1][:, None]
+        self.a["power"][ids, k0:k1] = 0.0
+
+
+_CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
+_TIME_SPEC = mujoco.mjtState.mjSTATE_TIME
+
+CHUNK_STEPS = 25
+"""Control steps per physics call. The network is open loop (it does not read the robot),
+so the controls of a chunk are computed ahead exactly and MuJoCo runs the chunk in one
+call; every control step is still checked and recorded."""
+
+
+def _power(force: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """Mean over substeps of sum over actuators |force x velocity|, (..., nsteps, sub, nu) -> (..., nsteps)."""
+    return np.abs(force * velocity).sum(axis=-1).mean(axis=-1)
+
+
+@dataclasses.dataclass
+class _Chunk:
+    """What the physics did over one chunk, per simulation and control step."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sensordata: np.ndarray
+    time: np.ndarray
+    power: np.ndarray
+    warn: np.ndarray  # (n, NWARNING) counters at the end of the chunk
+    fail_substep: np.ndarray  # (n,) substep at which warnings rose, -1 if none
+
+    @classmethod
+    def empty(cls, n, nsteps, m):
+        return cls(np.empty((n, nsteps, m.nq)), np.empty((n, nsteps, m.nv)),
+                   np.empty((n, nsteps, m.nsensordata)), np.empty((n, nsteps)), np.empty((n, nsteps)),
+                   np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
 
 
 class _SingleBackend:
@@ -306,29 +352,34 @@ class _SingleBackend:
         self._f = np.empty((plan.substeps, nu))
         self._v = np.empty((plan.substeps, nu))
 
-    def step(self, ids, ctrl):
-        m = self.plan.model
-        n = len(ids)
-        qpos = np.empty((n, m.nq))
-        qvel = np.empty((n, m.nv))
-        sens = np.empty((n, m.nsensordata))
-        power = np.empty(n)
-        warn = np.empty((n, NWARNING), dtype=np.int64)
-        time = np.empty(n)
+    def run(self, ids, ctrl):
+        """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu); see :class:`_Chunk`."""
+        m, sub = self.plan.model, self.plan.substeps
+        n, nsteps = len(ids), ctrl.shape[1]
+        c = _Chunk.empty(n, nsteps, m)
+        f = np.empty((nsteps * sub, m.nu))
+        v = np.empty((nsteps * sub, m.nu))
         for j, i in enumerate(ids):
             d = self.datas[i]
-            d.ctrl[:] = ctrl[j]
-            for s in range(self.plan.substeps):
-                mujoco.mj_step(m, d)
-                self._f[s] = d.actuator_force
-                self._v[s] = d.actuator_velocity
-            qpos[j] = d.qpos
-            qvel[j] = d.qvel
-            sens[j] = d.sensordata
-            power[j] = np.abs(self._f * self._v).sum(axis=-1).mean(axis=-1)
-            warn[j] = [d.warning[w].number for w in range(NWARNING)]
-            time[j] = d.time
-        return qpos, qvel, sens, power, warn, time
+            failed = -1
+            for k in range(nsteps):
+                d.ctrl[:] = ctrl[j, k]
+                for s in range(sub):
+                    q = k * sub + s
+                    if failed < 0:
+                        mujoco.mj_step(m, d)
+                        if any(d.warning[w].number for w in range(NWARNING)):
+                            failed = q
+                            c.warn[j] = [d.warning[w].number for w in range(NWARNING)]
+                    f[q] = d.actuator_force
+                    v[q] = d.actuator_velocity
+                c.qpos[j, k] = d.qpos
+                c.qvel[j, k] = d.qvel
+                c.sensordata[j, k] = d.sensordata
+                c.time[j, k] = d.time
+            c.fail_substep[j] = failed
+            c.power[j] = _power(f.reshape(nsteps, sub, m.nu), v.reshape(nsteps, sub, m.nu))
+        return c
 
     def get_state(self) -> np.ndarray:
         m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
@@ -363,25 +414,37 @@ class _BatchBackend:
         self.qvel[:] = plan.qvel0
         self.ctrl[:] = plan.ctrl0
         self.b.forward()
-        self.sensordata = self.b.bind("sensordata")
-        # Only the per-substep power needs every substep; the state is read after the call.
-        self.rec = ("actuator_force", "actuator_velocity")
+        self.rec = (_TIME_SPEC, "qpos", "qvel", "sensordata", "actuator_force", "actuator_velocity")
         self._out = {}
 
-    def step(self, ids, ctrl):
-        n = len(ids)
+    def run(self, ids, ctrl):
+        """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu) in one rollout."""
+        m, sub = self.plan.model, self.plan.substeps
+        n, nsteps = len(ids), ctrl.shape[1]
         sel = None if n == self.b.nsim else ids
-        self.ctrl[ids] = ctrl
-        out = self._out.get(n)
-        if out is None:
-            out = self.b.rollout(self.plan.substeps, None, record=self.rec, ids=sel)
-            self._out[n] = out
-        else:
-            self.b.rollout(self.plan.substeps, None, record=self.rec, ids=sel, out=out)
-        power = np.abs(out["actuator_force"] * out["actuator_velocity"]).sum(axis=-1).mean(axis=-1)
-        warn = self.b.warning[ids, :, 1].astype(np.int64)
-        time = self.time[ids, 0] if self.time.ndim == 2 else self.time[ids]
-        return self.qpos[ids], self.qvel[ids], self.sensordata[ids], power, warn, time
+        control = np.repeat(ctrl, sub, axis=1)
+        key = (n, nsteps)
+        out = self._out.get(key)
+        kw = {} if out is None else {"out": out}
+        out = self.b.rollout(nsteps * sub, control, control_spec=_CTRL_SPEC, record=self.rec, ids=sel, **kw)
+        self._out[key] = out
+        c = _Chunk.empty(n, nsteps, m)
+        last = slice(sub - 1, None, sub)
+        c.qpos[:] = out["qpos"][:, last]
+        c.qvel[:] = out["qvel"][:, last]
+        c.sensordata[:] = out["sensordata"][:, last]
+        t = out[_TIME_SPEC][..., 0]
+        c.time[:] = t[:, last]
+        c.power[:] = _power(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
+                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
+        c.warn[:] = self.b.warning[ids, :, 1]
+        # A simulation whose warnings rise stops stepping and repeats its last record: its
+        # failing substep is the one before its time stops advancing (or the chunk's last).
+        warned = c.warn.sum(axis=1) > 0
+        stall = np.diff(t, axis=1) <= 0
+        first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
+        c.fail_substep[:] = np.where(warned, first, -1)
+        return c
 
     def get_state(self) -> np.ndarray:
         return np.array(self.b.state)
@@ -437,61 +500,93 @@ class Simulation:
         self.failure_time[i] = t
         self.alive[i] = False
 
-    def step(self) -> None:
-        """One control step: network -> leg targets -> physics -> checks -> record."""
-        k, n, dt = self.k, self.n, self.config.control_dt
-        net, rec = self.net, self.rec
-        if k in self._switch_steps:
-            for i in range(n):
-                if k in self._switches[i]:
-                    net.set_modes(self._switches[i][k], ids=[i])
-                    self.mode_index[i] = self._entry_index[i][k]
+    def _controls(self, nsteps: int):
+        """Network and leg mapping for the next ``nsteps`` control steps (open loop).
+
+        Returns ``(ctrl, cpg_x, mode_index, bad_ctrl, bad_net)``: arrays over
+        (simulation, step); ``bad_ctrl`` marks non-finite targets, ``bad_net`` a network
+        that is not finite after the step.
+        """
+        n, nu, dt = self.n, self.plan.model.nu, self.config.control_dt
+        net = self.net
         amp, omega = 2 * self.plan.net_params.A, self.plan.net_params.B
-        hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega,
-                                _ramp(k * dt, self.config.ramp_s))
-        ctrl = self.robot.ctrl(hip, knee)
-        cpg_x = net.outputs.copy()
-        t_after = (k + 1) * dt
-        rec.a["t"][k] = t_after
-        # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and so
-        # does the ctrlrange clip in robot.ctrl): refuse both, on the targets before clipping.
-        finite_targets = np.isfinite(hip).all(axis=1) & np.isfinite(knee).all(axis=1) & np.isfinite(ctrl).all(axis=1)
-        for i in np.flatnonzero(self.alive & ~finite_targets):
-            self._fail(i, "non-finite control", t_after)
-            rec.hold(k, np.array([i]))
+        ctrl = np.empty((n, nsteps, nu))
+        cpg_x = np.empty((n, nsteps, 4))
+        mode = np.empty((n, nsteps), dtype=np.int64)
+        bad_ctrl = np.zeros((n, nsteps), dtype=bool)
+        bad_net = np.zeros((n, nsteps), dtype=bool)
+        for j in range(nsteps):
+            k = self.k + j
+            if k in self._switch_steps:
+                for i in range(n):
+                    if k in self._switches[i]:
+                        net.set_modes(self._switches[i][k], ids=[i])
+                        self.mode_index[i] = self._entry_index[i][k]
+            hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, _ramp(k * dt, self.config.ramp_s))
+            c = self.robot.ctrl(hip, knee)
+            # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
+            # so does the ctrlrange clip in robot.ctrl): refuse both, before clipping.
+            bad = ~(np.isfinite(hip).all(axis=1) & np.isfinite(knee).all(axis=1) & np.isfinite(c).all(axis=1))
+            if bad.any():
+                c[bad] = self.robot.neutral_ctrl()  # never handed to MuJoCo; the run has failed
+            ctrl[:, j] = c
+            bad_ctrl[:, j] = bad
+            cpg_x[:, j] = net.outputs
+            mode[:, j] = self.mode_index
+            net.step(self.plan.cpg_substeps)
+            bad_net[:, j] = ~net.check_finite()
+        return ctrl, cpg_x, mode, bad_ctrl, bad_net
+
+    def _advance(self, nsteps: int) -> None:
+        """``nsteps`` control steps: controls, one physics call, checks of every step, record."""
+        k0, dt, sub = self.k, self.config.control_dt, self.plan.substeps
+        ctrl, cpg_x, mode, bad_ctrl, bad_net = self._controls(nsteps)
+        self.rec.a["t"][k0:k0 + nsteps] = (np.arange(k0, k0 + nsteps) + 1) * dt
+        dead_before = np.flatnonzero(~self.alive)
         ids = np.flatnonzero(self.alive)
         if ids.size:
-            qpos, qvel, sens, power, warn, time = self.backend.step(ids, ctrl[ids])
-            finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-                      & np.isfinite(sens).all(axis=1) & np.isfinite(power))
-            warned = warn.sum(axis=1) > 0
-            stalled = ~(time > self.prev_time[ids])
-            bad = warned | ~finite | stalled
-            good = ids[~bad]
-            rec.store(k, good, qpos[~bad], sens[~bad], power[~bad], cpg_x[good], ctrl[good],
-                      self.mode_index[good])
-            self.prev_time[good] = time[~bad]
-            for j in np.flatnonzero(bad):
-                if warned[j]:
-                    names = [_WARNING_NAMES[w] for w in np.flatnonzero(warn[j])]
+            c = self.backend.run(ids, ctrl[ids])
+            finite = (np.isfinite(c.qpos).all(axis=2) & np.isfinite(c.qvel).all(axis=2)
+                      & np.isfinite(c.sensordata).all(axis=2) & np.isfinite(c.power))
+            prev = np.concatenate([self.prev_time[ids, None], c.time[:, :-1]], axis=1)
+            stalled = ~(c.time > prev)
+            INF = nsteps + 1
+            # first bad sample of each simulation, by cause, in the order they are checked
+            def first(mask):
+                return np.where(mask.any(axis=1), mask.argmax(axis=1), INF)
+
+            j_ctrl = first(bad_ctrl[ids])
+            j_warn = np.where(c.fail_substep >= 0, c.fail_substep // sub, INF)
+            j_phys = first(~finite | stalled)
+            j_net = first(bad_net[ids]) + 1  # the step was good; the network broke after it
+            j_net = np.where(j_net > nsteps, INF, j_net)
+            bad_from = np.minimum.reduce([j_ctrl, j_warn, j_phys, j_net])
+            keep = np.minimum(bad_from, nsteps)
+            full = keep == nsteps
+            if full.any():
+                f = np.flatnonzero(full)
+                self.rec.store(k0, ids[f], nsteps, c.qpos[f], c.sensordata[f], c.power[f], cpg_x[ids[f]],
+                               ctrl[ids[f]], mode[ids[f]])
+                self.prev_time[ids[f]] = c.time[f, -1]
+            for jj in np.flatnonzero(~full):
+                i, b = ids[jj], int(keep[jj])
+                if b:
+                    self.rec.store(k0, ids[[jj]], b, c.qpos[[jj]], c.sensordata[[jj]], c.power[[jj]],
+                                   cpg_x[[i]], ctrl[[i]], mode[[i]])
+                self.rec.hold(np.array([i]), k0 + b, k0 + nsteps)
+                t_fail = (k0 + b + (0 if b == j_net[jj] else 1)) * dt
+                if b == j_net[jj]:  # the root cause when its NaN controls follow at once
+                    why = "CPG network diverged"
+                elif b == j_ctrl[jj]:
+                    why = "non-finite control"
+                elif b == j_warn[jj]:
+                    names = [_WARNING_NAMES[w] for w in np.flatnonzero(c.warn[jj])]
                     why = f"MuJoCo warning {', '.join(names)} (state diverged and was reset)"
-                elif not finite[j]:
-                    why = "non-finite physics state"
-                else:
-                    why = "simulation time did not advance"
-                self._fail(ids[j], why, t_after)
-            if np.any(bad):
-                rec.hold(k, ids[bad])
-        dead = np.flatnonzero(~self.alive)
-        if dead.size and k > 0:
-            still = dead[self.failure_time[dead] < t_after]
-            if still.size:
-                rec.hold(k, still)
-        net.step(self.plan.cpg_substeps)
-        ok = net.check_finite()
-        for i in np.flatnonzero(~ok & self.alive):
-            self._fail(i, "CPG network diverged", t_after)
-        self.k += 1
+                elif b == j_phys[jj]:
+                    why = "non-finite physics state" if not finite[jj, b] else "simulation time did not advance"
+                self._fail(i, why, t_fail)
+        self.rec.hold(dead_before, k0, k0 + nsteps)
+        self.k += nsteps
 
     def run(self, until: int | None = None, progress=None) -> "Simulation":
         """Advance to control step ``until`` (default: the end of the run)."""
@@ -499,7 +594,7 @@ class Simulation:
         if not self.k <= until <= self.T:
             raise ParameterError(f"cannot run from step {self.k} to step {until} (run has {self.T})")
         while self.k < until:
-            self.step()
+            self._advance(min(CHUNK_STEPS, until - self.k))
             if progress is not None:
                 progress(self.k, self.T)
         return self
