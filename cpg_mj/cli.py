@@ -75,17 +75,23 @@ def _cpg_params(args):
     return CPGParams(**changes)
 
 
-def _positive_int(name):
+def int_at_least(name: str, lo: int):
+    """An argparse type: an integer >= ``lo``, else a one-line error naming the flag."""
+
     def parse(text):
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {v}")
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{name} must be >= {lo}, got {v}")
         return v
 
     return parse
+
+
+def _positive_int(name):
+    return int_at_least(name, 1)
 
 
 # --------------------------------------------------------------------------- commands
@@ -154,16 +160,7 @@ def _finite_float(name, positive=True):
 
 
 def _nonneg_int(name):
-    def parse(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
-        if v < 0:
-            raise argparse.ArgumentTypeError(f"{name} must be >= 0, got {v}")
-        return v
-
-    return parse
+    return int_at_least(name, 0)
 
 
 def cmd_simulate(args) -> int:
@@ -276,6 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--video-seconds", type=_finite_float("--video-seconds"), default=10.0)
     bp.set_defaults(func=cmd_bench)
 
+    from .sweep import add_parser as _add_sweep
+    _add_sweep(sub)
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=Path, default=Path("results/paper"))
     _add_cpg_flags(r)

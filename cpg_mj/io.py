@@ -18,6 +18,15 @@ import numpy as np
 from .errors import CpgMjError
 
 
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+
+
 class OutputError(CpgMjError, OSError):
     """A result file or folder cannot be written."""
 
@@ -58,6 +67,7 @@ def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
         raise OutputError(f"cannot write {dest}: {e.strerror or e}") from None
     os.close(fd)
     tmp = Path(tmp)
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
     try:
         yield tmp
         with open(tmp, "rb+") as f:

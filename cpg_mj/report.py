@@ -194,10 +194,11 @@ def _file_hashes(out: Path) -> dict:
     return h
 
 
-def _model_hashes(cfg) -> dict:
+def model_hashes(robot: str) -> dict:
+    """SHA-256 of each MJCF file beside the robot's model file (none for generated models)."""
     from .robots import get_robot
 
-    spec = get_robot(cfg.sim.robot)
+    spec = get_robot(robot)
     src = Path(spec.source) if Path(spec.source).exists() else None
     out = {}
     if src is not None:
@@ -216,7 +217,7 @@ def _write_manifest(out: Path, cfg, timing: dict) -> None:
         "seeds": list(range(cfg.seeds)),
         "versions": versions(),
         "git_commit": git_commit(),
-        "model_files": _model_hashes(cfg),
+        "model_files": model_hashes(cfg.sim.robot),
         "files": _file_hashes(out),
         "wall_seconds": timing,
     }))

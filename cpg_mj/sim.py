@@ -168,7 +168,18 @@ def apply_physics_overrides(model: mujoco.MjModel, robot: RobotSpec, config: Sim
         model.body_inertia[torso] *= (m0 + config.added_mass_kg) / m0
 
 
-def _plan(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]) -> _Plan:
+def check_run(config: SimConfig) -> tuple[RobotSpec, mujoco.MjModel, int]:
+    """What only the robot's model can tell about a config, checked before any work.
+
+    Loads the robot, applies the physics overrides, and checks that the control period is
+    a whole number of model timesteps and the network step fits the control rate.
+
+    Returns:
+        ``(robot, model, substeps)``: physics steps per control step.
+
+    Raises:
+        ParameterError, ModelError: with a one-line reason.
+    """
     robot = get_robot(config.robot)
     model = robot.load_model()
     apply_physics_overrides(model, robot, config)
@@ -181,6 +192,12 @@ def _plan(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]
         raise ParameterError(
             f"control period {config.control_dt:g} s is not a whole number of model timesteps ({ts:g} s)"
         )
+    config.network_params()
+    return robot, model, substeps
+
+
+def _plan(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]) -> _Plan:
+    robot, model, substeps = check_run(config)
     for s in schedules:
         if not isinstance(s, Schedule):
             raise ParameterError("schedules must be Schedule objects")
