@@ -11,4 +11,10 @@ import os as _os
 # MuJoCo reads this when it is first imported, so it is set before any module imports it.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
+# A backend that cannot load (MUJOCO_GL=osmesa without libOSMesa, an invalid value) must
+# cost the videos only, not `import mujoco` and with it the physics: see _glguard.
+from . import _glguard  # noqa: E402
+
+_glguard.install()
+
 __version__ = "0.1.0"

@@ -163,6 +163,30 @@ def _nonneg_int(name):
     return int_at_least(name, 0)
 
 
+def _at_most(parse, name, hi):
+    """Wrap an argparse type so that values above ``hi`` are refused before any work."""
+
+    def check(text):
+        v = parse(text)
+        if v > hi:
+            raise argparse.ArgumentTypeError(f"{name} must be <= {hi:g}, got {text}")
+        return v
+
+    return check
+
+
+MAX_SECONDS = 3600.0
+"""Longest run (simulated s): a recording is ~1 MB per 20 s, all kept in memory."""
+MAX_FREQUENCY_HZ = 10.0
+"""Fastest gait: at least 10 control steps (100 Hz) per gait cycle."""
+MAX_SEED = 2**63 - 1
+"""Seeds are stored as int64 in recordings; a larger one would become a pickled object."""
+MAX_SEEDS = 100
+MAX_SIGNAL_STEPS = 10**6
+MAX_BENCH_STEPS = 20000
+MAX_BENCH_SIZE = 1024
+
+
 def cmd_simulate(args) -> int:
     from . import io
     from .metrics import detect_fall
@@ -208,9 +232,12 @@ def cmd_bench(args) -> int:
 
     from . import bench
 
-    sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes else (1, 8, 32, 128)
-    if not sizes or min(sizes) < 1:
-        raise CpgMjError(f"--sizes must be positive integers, got {args.sizes!r}")
+    try:
+        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes else (1, 8, 32, 128)
+    except ValueError:
+        sizes = ()
+    if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
+        raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
     res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say)
     if args.json:
@@ -233,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("signals", help="integrate the bare network through a schedule")
     s.add_argument("--schedule", required=True, help='e.g. "0:bound,1500:mode4,2000:trot"')
-    s.add_argument("--steps", type=_positive_int("--steps"), required=True)
+    s.add_argument("--steps", type=_at_most(_positive_int("--steps"), "--steps", MAX_SIGNAL_STEPS), required=True)
     s.add_argument("--out", type=Path, required=True, help="output .npz")
     _add_cpg_flags(s)
     s.set_defaults(func=cmd_signals)
@@ -243,9 +270,10 @@ def build_parser() -> argparse.ArgumentParser:
     which = sim.add_mutually_exclusive_group(required=True)
     which.add_argument("--mode", help="mode name (cpg-mj modes) or literal matrix")
     which.add_argument("--schedule", help='switches in control steps, e.g. "0:bound,1500:mode4,2000:trot"')
-    sim.add_argument("--seconds", type=_finite_float("--seconds"), default=20.0)
-    sim.add_argument("--seed", type=_nonneg_int("--seed"), default=0)
-    sim.add_argument("--frequency", type=_finite_float("--frequency"), default=None, help="gait frequency, Hz (2)")
+    sim.add_argument("--seconds", type=_at_most(_finite_float("--seconds"), "--seconds", MAX_SECONDS), default=20.0)
+    sim.add_argument("--seed", type=_at_most(_nonneg_int("--seed"), "--seed", MAX_SEED), default=0)
+    sim.add_argument("--frequency", type=_at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ),
+                     default=None, help="gait frequency, Hz (2)")
     sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
     sim.add_argument("--out", type=Path, required=True, help="output .npz")
     _add_mapping_flags(sim)
@@ -254,9 +282,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="main job: run, score and rank all 8 modes; write a run folder")
     ev.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
-    ev.add_argument("--seconds", type=_finite_float("--seconds"), default=20.0)
-    ev.add_argument("--seeds", type=_positive_int("--seeds"), default=3)
-    ev.add_argument("--frequency", type=_finite_float("--frequency"), default=None, help="gait frequency, Hz (2)")
+    ev.add_argument("--seconds", type=_at_most(_finite_float("--seconds"), "--seconds", MAX_SECONDS), default=20.0)
+    ev.add_argument("--seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS), default=3)
+    ev.add_argument("--frequency", type=_at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ),
+                    default=None, help="gait frequency, Hz (2)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
     ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
@@ -268,9 +297,11 @@ def build_parser() -> argparse.ArgumentParser:
     bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
     bp.add_argument("--robot", default="quadruped")
     bp.add_argument("--json", action="store_true", help="print one JSON object")
-    bp.add_argument("--steps", type=_positive_int("--steps"), default=1000, help="control steps per run (1000 = 10 s)")
+    bp.add_argument("--steps", type=_at_most(_positive_int("--steps"), "--steps", MAX_BENCH_STEPS), default=1000,
+                    help="control steps per run (1000 = 10 s)")
     bp.add_argument("--sizes", default=None, help="simulations at once, e.g. 1,8,32,128")
-    bp.add_argument("--video-seconds", type=_finite_float("--video-seconds"), default=10.0)
+    bp.add_argument("--video-seconds", type=_at_most(_finite_float("--video-seconds"), "--video-seconds", MAX_SECONDS),
+                    default=10.0)
     bp.set_defaults(func=cmd_bench)
 
     from .sweep import add_parser as _add_sweep
@@ -289,6 +320,9 @@ def main(argv=None) -> int:
     except CpgMjError as e:
         msg = " ".join(str(e).split())
         print(f"cpg-mj: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except MemoryError:
+        print("cpg-mj: error: out of memory: ask for a shorter run or fewer seeds", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("cpg-mj: interrupted", file=sys.stderr)

@@ -61,6 +61,11 @@ class Constraint:
             )
 
 
+def _is_int(value) -> bool:
+    """An integer but not a bool (TOML's ``true`` would otherwise count as 1)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 def _cpg_index(value, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ConstraintError(f"{what} must be a CPG index >= 1, got {value!r}")
@@ -77,7 +82,7 @@ class Fixed(Constraint):
 
     def __post_init__(self):
         _cpg_index(self.cpg, "fixed: cpg")
-        if len(self.c) != 2 or any(v not in (-1, 0, 1) for v in self.c):
+        if len(self.c) != 2 or any(not _is_int(v) or v not in (-1, 0, 1) for v in self.c):
             raise ConstraintError(f"fixed: c must be two of -1, 0, 1, got {self.c!r}")
 
     def mask(self, C):
@@ -98,7 +103,7 @@ class SumZero(Constraint):
     name: str = ""
 
     def __post_init__(self):
-        if not self.columns or any(j not in (1, 2) for j in self.columns):
+        if not self.columns or any(not _is_int(j) or j not in (1, 2) for j in self.columns):
             raise ConstraintError(f"sum_zero: columns must be 1 and/or 2, got {self.columns!r}")
 
     def mask(self, C):
@@ -120,6 +125,8 @@ class SingleTarget(Constraint):
 
     def __post_init__(self):
         if self.cpgs is not None:
+            if not self.cpgs:
+                raise ConstraintError("single_target: cpgs must not be empty (leave it out for i >= 2)")
             for i in self.cpgs:
                 _cpg_index(i, "single_target: cpgs")
 
@@ -370,16 +377,18 @@ def load_constraints(path: str | Path) -> tuple[int, tuple[Constraint, ...]]:
     entries = data.get("constraint", [])
     if not isinstance(entries, list):
         raise ConstraintError(f"{path}: 'constraint' must be an array of tables ([[constraint]])")
-    cons = []
+    cons, labels = [], []
     for i, d in enumerate(entries):
-        label = d.get("name") if isinstance(d, dict) and d.get("name") else f"constraint[{i}]"
+        name = d.get("name") if isinstance(d, dict) else None
+        label = name if isinstance(name, str) and name else f"constraint[{i}]"
         cons.append(_from_table(d, f"{path}: {label}"))
+        labels.append(label)
     C = np.zeros((1, n, 2), dtype=np.int8)
-    for c in cons:
+    for c, label in zip(cons, labels):
         try:
             c.mask(C)
         except ConstraintError as e:
-            raise ConstraintError(f"{path}: {e}") from None
+            raise ConstraintError(f"{path}: {label}: {e}") from None
     return n, tuple(cons)
 
 

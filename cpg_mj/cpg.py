@@ -128,6 +128,11 @@ class CPGNetwork:
         x0, v0: optional initial state ``(batch, n + 1)``; default: each params'
             ``rg_init`` and ``cpg_init``.
 
+    Raises:
+        ParameterError: mismatched params, modes or state; a non-finite initial state;
+            an oscillator starting at rest, ``(x, dx/dt) = (0, 0)``: an equilibrium of
+            eq. (1)-(4) that never oscillates.
+
     The network time step of each network is its ``params.dt``; :meth:`step` advances
     every network by one RK4 step.
     """
@@ -166,9 +171,10 @@ class CPGNetwork:
         self.tau = np.array(
             [p.tau if p.tau is not None else measure_tau(p.A, p.B, p.eps) for p in plist]
         )[:, None]
-        self._A2 = self.A**2
-        self._B2 = self.B**2
-        self._2eps = 2 * self.eps
+        with np.errstate(over="ignore"):  # a huge A or B overflows; run_network reports it
+            self._A2 = self.A**2
+            self._B2 = self.B**2
+            self._2eps = 2 * self.eps
         self._sync_coeffs()
 
         if x0 is None or v0 is None:
@@ -184,6 +190,17 @@ class CPGNetwork:
         self.v = np.array(np.broadcast_to(np.asarray(v0, float), (batch, self.n + 1)))
         if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.v))):
             raise ParameterError("initial state must be finite")
+        # (x, dx/dt) = (0, 0) is an equilibrium of every oscillator of eq. (1)-(4): the
+        # acceleration there is 0 whatever b_i is, so it would never oscillate.
+        rest = (self.x == 0) & (self.v == 0)
+        if rest.any():
+            j, c = (int(a[0]) for a in np.nonzero(rest))
+            who = "the rhythm generator (x_R, dx_R)" if c == 0 else f"CPG{c} (x_{c}, dx_{c})"
+            where = f" of network {j}" if batch > 1 else ""
+            raise ParameterError(
+                f"initial state{where}: {who} = (0, 0) is an equilibrium that never "
+                "oscillates; start it anywhere else"
+            )
         self.steps = np.zeros(batch, dtype=np.int64)
 
     # ----------------------------------------------------------------- dynamics

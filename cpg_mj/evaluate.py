@@ -53,7 +53,7 @@ class EvalConfig:
             raise ParameterError(f"seeds must be an integer >= 1, got {self.seeds!r}")
         if not (isinstance(self.settle_s, (int, float)) and math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ParameterError(f"settle_s must be a finite number >= 0, got {self.settle_s!r}")
-        if self.settle_s >= self.sim.seconds - 1.0:
+        if self.sim.seconds - self.settle_s < 1.0:
             raise ParameterError(
                 f"seconds ({self.sim.seconds:g}) must exceed the settle time ({self.settle_s:g} s) by at least 1 s"
             )
@@ -172,10 +172,16 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True) -> EvalResult:
 
 
 def evaluate(cfg: EvalConfig, out_dir: str | Path | None = None, progress: bool = True) -> tuple[EvalResult, Path]:
-    """Run the evaluation and write the run folder; returns the result and the folder."""
-    from . import report
+    """Run the evaluation and write the run folder; returns the result and the folder.
 
-    out = report.prepare_run_dir(out_dir, cfg)
+    The folder is checked first but created only once the simulations succeeded, so a run
+    refused or failed before then leaves nothing behind.
+    """
+    from . import io, report
+
+    out_dir = report.default_run_dir(cfg) if out_dir is None else Path(out_dir)
+    io.check_dir_creatable(out_dir)
     res = run_evaluation(cfg, progress)
+    out = report.prepare_run_dir(out_dir, cfg)
     report.write_run(out, cfg, res, progress=progress)
     return res, out

@@ -1,7 +1,13 @@
 """Atomic result files: a reader sees the old file or the complete new one, never half.
 
 Each writer writes a temporary file in the destination folder, flushes and fsyncs it,
-then renames it over the destination (``os.replace`` is atomic on POSIX).
+then renames it over the destination (``os.replace`` is atomic on POSIX) and fsyncs the
+folder, so that the rename itself survives a crash.
+
+A writer killed mid-write (SIGKILL, power loss) leaves at most a temporary file named
+``.<name>.<random><suffix>.tmp``: hidden and ending in ``.tmp``, so no ``*.npz``,
+``*.json`` or ``*.png`` pattern (``glob``, ``pathlib``, a shell) takes it for a result.
+:func:`stale_temporaries` lists such leftovers.
 """
 
 from __future__ import annotations
@@ -56,13 +62,36 @@ def check_writable(path: str | Path) -> Path:
     return p
 
 
+TEMP_SUFFIX = ".tmp"
+"""Every temporary file of :func:`atomic_path` ends in this (and starts with a dot)."""
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some file systems cannot fsync a folder; the rename is atomic all the same
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it onto ``path``."""
+    """Yield a temporary path beside ``path``; on success rename it onto ``path``.
+
+    The temporary file is ``.<name>.<random><suffix>.tmp``: it ends in ``.tmp`` so that a
+    leftover is never matched as a result, so writers must name their format explicitly
+    rather than infer it from the extension. On any exception it is removed and ``path``
+    is left as it was.
+    """
     dest = Path(path)
     parent = dest.parent if str(dest.parent) else Path(".")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp" + suffix, dir=parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix + TEMP_SUFFIX, dir=parent)
     except OSError as e:
         raise OutputError(f"cannot write {dest}: {e.strerror or e}") from None
     os.close(fd)
@@ -77,6 +106,34 @@ def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+    _fsync_dir(parent)
+
+
+def stale_temporaries(folder: str | Path) -> list[Path]:
+    """Temporary files left in ``folder`` (recursively) by writers that were killed."""
+    return sorted(p for p in Path(folder).rglob(f".*{TEMP_SUFFIX}") if p.is_file())
+
+
+def check_dir_creatable(path: str | Path) -> Path:
+    """Check before any work that folder ``path`` is writable or can be created.
+
+    Creates nothing. Raises :class:`OutputError` saying why not.
+    """
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise OutputError(f"{p} exists and is not a folder")
+        if not os.access(p, os.W_OK):
+            raise OutputError(f"folder {p} is not writable")
+        return p
+    ancestor = p.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(f"cannot create folder {p}: {ancestor} is not a folder")
+    if not os.access(ancestor, os.W_OK):
+        raise OutputError(f"cannot create folder {p}: {ancestor} is not writable")
+    return p
 
 
 def save_npz(path: str | Path, **arrays) -> Path:

@@ -140,23 +140,28 @@ def relock_report(params: CPGParams, schedule: Schedule, steps: int, rec: dict |
 
 
 def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=print) -> dict:
-    """Write the paper's tables and figures into ``out_dir``; return the numbers."""
+    """Write the paper's tables and figures into ``out_dir``; return the numbers.
+
+    Everything is computed before anything is written, so parameters that make the
+    network diverge leave no folder or file behind.
+    """
     from . import plots
 
-    out = io.ensure_dir(out_dir)
+    io.check_dir_creatable(out_dir)
     modes = enumerate_modes(4, PAPER_CONSTRAINTS)
     table = [{"name": m.name, "c": list(m.flat), "targets": list(m.targets), "lags": m.intended_lags.tolist()} for m in modes]
-    io.write_json(out / "table3_modes.json", table)
-    progress(f"Table 3: {len(modes)} modes satisfy the four constraints: {', '.join(m.name for m in modes)}")
-
     walk = run_network(params, Schedule.constant(PAPER_MODES[0]), FIG4_STEPS)
-    io.save_npz(out / "fig4_walk.npz", **walk)
-    plots.signals_figure(walk, params, out / "fig4_walk.png", title="Fig. 4: walk mode")
-
     sched = parse_schedule(FIG6_SCHEDULE)
     fig6 = run_network(params, sched, FIG6_STEPS)
-    io.save_npz(out / "fig6_switching.npz", **fig6)
     relock = relock_report(params, sched, FIG6_STEPS, fig6)
+    locks = steady_state(params)
+
+    out = io.ensure_dir(out_dir)
+    io.write_json(out / "table3_modes.json", table)
+    progress(f"Table 3: {len(modes)} modes satisfy the four constraints: {', '.join(m.name for m in modes)}")
+    io.save_npz(out / "fig4_walk.npz", **walk)
+    plots.signals_figure(walk, params, out / "fig4_walk.png", title="Fig. 4: walk mode")
+    io.save_npz(out / "fig6_switching.npz", **fig6)
     plots.signals_figure(
         fig6, params, out / "fig6_switching.png", schedule=sched,
         title="Fig. 6: bound -> mode 4 -> trot", show_b=True,
@@ -167,8 +172,6 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
             f"{r['relock_cycles']:.2f} of {r['window_cycles']:.1f} cycles, final error "
             f"{r['final_error_cycles']:.3f} cycles"
         )
-
-    locks = steady_state(params)
     lock_rows = [
         {
             "mode": r.mode,

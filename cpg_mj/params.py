@@ -56,9 +56,12 @@ class CPGParams:
         dead_zone_width: the threshold w (the paper's 0.3). >= 0.
         tau: eq. (6)'s scale of dx_R/dt; ``None`` measures it from the rhythm
             generator's own limit cycle as the paper does (``2A / max dx_R/dt``). > 0.
-        rg_init: initial ``(x_R, dx_R/dt)``.
+        rg_init: initial ``(x_R, dx_R/dt)``; not ``(0, 0)``, an equilibrium that never
+            oscillates.
         cpg_init: initial ``(x_i, dx_i/dt)`` per CPG; its length fixes n unless a
-            caller passes an explicit initial state.
+            caller passes an explicit initial state. No pair may be ``(0, 0)``: the
+            acceleration of CPG_i is ``-(B + b_i)^2 x_i`` there, 0 whatever ``b_i``, so
+            it would stay at rest for ever.
     """
 
     A: float = 0.5
@@ -97,6 +100,11 @@ class CPGParams:
                 raise ParameterError(f"tau must be > 0, got {tau}")
             object.__setattr__(self, "tau", tau)
         rg = self._pair("rg_init", self.rg_init)
+        if rg == (0.0, 0.0):
+            raise ParameterError(
+                "rg_init (x_R, dx_R) = (0, 0) is an equilibrium of the rhythm generator: "
+                "it never oscillates; start it anywhere else, e.g. the paper's (0.1, 0.1)"
+            )
         object.__setattr__(self, "rg_init", rg)
         try:
             rows = tuple(self.cpg_init)
@@ -104,9 +112,14 @@ class CPGParams:
             raise ParameterError(f"cpg_init must be a list of (x, dx) pairs, got {self.cpg_init!r}")
         if len(rows) < 1:
             raise ParameterError("cpg_init must hold at least one (x, dx) pair")
-        object.__setattr__(
-            self, "cpg_init", tuple(self._pair(f"cpg_init[{i}]", r) for i, r in enumerate(rows))
-        )
+        pairs = tuple(self._pair(f"cpg_init[{i}]", r) for i, r in enumerate(rows))
+        for i, pair in enumerate(pairs):
+            if pair == (0.0, 0.0):
+                raise ParameterError(
+                    f"cpg_init[{i}] (x_{i + 1}, dx_{i + 1}) = (0, 0) is an equilibrium of "
+                    f"CPG{i + 1} (x'' = 0 there whatever b_i is): it never oscillates"
+                )
+        object.__setattr__(self, "cpg_init", pairs)
 
     @staticmethod
     def _pair(name, value) -> tuple[float, float]:

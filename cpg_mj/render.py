@@ -18,7 +18,8 @@ from .errors import CpgMjError
 
 WIDTH, HEIGHT = 640, 480
 FPS = 20
-EGL_HINT = "install Mesa's EGL (Debian: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)"
+EGL_HINT = ("install Mesa's EGL (Debian: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) "
+            "and use MUJOCO_GL=egl (the default when unset)")
 
 
 class RenderUnavailable(CpgMjError):
@@ -27,12 +28,22 @@ class RenderUnavailable(CpgMjError):
 
 def gl_problem() -> str | None:
     """None if an offscreen renderer can be created, else a one-line reason and fix."""
-    try:
-        import mujoco
+    import warnings
 
-        model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
-        r = mujoco.Renderer(model, 8, 8)
-        r.close()
+    from . import _glguard
+
+    try:
+        # glfw reports a failed init through warnings.warn as well as the exception that
+        # follows: keep the answer to one line.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import mujoco
+
+            if _glguard.IMPORT_ERROR is not None:
+                raise RenderUnavailable(f"the OpenGL backend failed to load: {_glguard.IMPORT_ERROR}")
+            model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+            r = mujoco.Renderer(model, 8, 8)
+            r.close()
     except Exception as e:  # noqa: BLE001 - any backend failure means "no rendering"
         backend = os.environ.get("MUJOCO_GL", "(unset)")
         msg = " ".join(str(e).split()) or type(e).__name__
@@ -108,21 +119,28 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
 
 def write_video(camera: Camera, rec: dict, path: str | Path, label: str, fps: float = FPS) -> int:
     """Render a recorded run to an H.264 mp4 (atomically); returns the frame count."""
-    import imageio.v2 as imageio
+    import imageio_ffmpeg  # imageio's FFMPEG plugin without its check of the file extension
 
     idx = frame_indices(np.asarray(rec["t"]), fps)
     with io.atomic_path(path, ".mp4") as tmp:
-        writer = imageio.get_writer(
-            tmp, format="FFMPEG", fps=fps, codec="libx264", macro_block_size=16,
-            ffmpeg_params=["-preset", "ultrafast", "-crf", "26", "-pix_fmt", "yuv420p"],
-            ffmpeg_log_level="error",
-        )
+        writer = None
         try:
             for k in idx:
                 t = rec["t"][k]
-                writer.append_data(camera.frame(rec["qpos"][k], f"{label}   t = {t:5.2f} s"))
+                img = np.ascontiguousarray(camera.frame(rec["qpos"][k], f"{label}   t = {t:5.2f} s"))
+                if writer is None:
+                    writer = imageio_ffmpeg.write_frames(
+                        str(tmp), (img.shape[1], img.shape[0]), fps=fps, codec="libx264",
+                        quality=None, pix_fmt_out="yuv420p", macro_block_size=16,
+                        # "-f mp4": the temporary file ends in .tmp, ffmpeg cannot guess it
+                        output_params=["-preset", "ultrafast", "-crf", "26", "-f", "mp4"],
+                        ffmpeg_log_level="error",
+                    )
+                    writer.send(None)
+                writer.send(img)
         finally:
-            writer.close()
+            if writer is not None:
+                writer.close()
     return int(idx.size)
 
 

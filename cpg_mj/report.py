@@ -65,11 +65,16 @@ def config_hash(cfg) -> str:
     return hashlib.sha256(json.dumps(config_dict(cfg), sort_keys=True).encode()).hexdigest()
 
 
+def default_run_dir(cfg) -> Path:
+    """``results/<time>-<robot>``."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("results") / f"{stamp}-{cfg.sim.robot}"
+
+
 def prepare_run_dir(out_dir, cfg) -> Path:
     """Create the run folder (default ``results/<time>-<robot>``); drop a stale manifest."""
     if out_dir is None:
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        out_dir = Path("results") / f"{stamp}-{cfg.sim.robot}"
+        out_dir = default_run_dir(cfg)
     out = io.ensure_dir(out_dir)
     for sub in ("recordings", "plots") + (("videos",) if cfg.video else ()):
         io.ensure_dir(out / sub)
@@ -142,7 +147,8 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
         problem = render.gl_problem()
         if problem:
             video_note = problem
-            say(f"cpg-mj: {problem}; continuing without videos")
+            # not progress but a missing output: said even with --quiet, on one line
+            print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
         else:
             from .robots import get_robot
 
@@ -233,11 +239,24 @@ def read_run(path) -> dict:
         raise CpgMjError(f"{p}: no {MANIFEST}: the run did not complete")
     try:
         m = json.loads(man.read_text())
-    except (OSError, json.JSONDecodeError) as e:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise CpgMjError(f"{p}: unreadable {MANIFEST} ({e})") from None
-    if m.get("status") != "complete":
-        raise CpgMjError(f"{p}: run status is {m.get('status')!r}, not complete")
-    return json.loads((p / "scores.json").read_text())
+    if not isinstance(m, dict) or m.get("status") != "complete":
+        status = m.get("status") if isinstance(m, dict) else None
+        raise CpgMjError(f"{p}: run status is {status!r}, not complete")
+    scores = p / "scores.json"
+    try:
+        data = scores.read_bytes()
+    except OSError as e:
+        raise CpgMjError(f"{p}: the manifest says complete but scores.json is unreadable ({e.strerror or e})") from None
+    files = m.get("files")
+    want = files.get("scores.json") if isinstance(files, dict) else None
+    if want is not None and hashlib.sha256(data).hexdigest() != want:
+        raise CpgMjError(f"{p}: scores.json does not match the manifest (changed since the run completed)")
+    try:
+        return json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CpgMjError(f"{p}: scores.json is not valid JSON ({e})") from None
 
 
 def _html(res, cfg, sel, video_note, by) -> str:

@@ -32,6 +32,9 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import math
+import re
+import xml.parsers.expat
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -56,6 +59,14 @@ _DMC_LEGS = ("front_left", "front_right", "back_left", "back_right")
 _DMC_SETTLE_TIME = 2.0
 # Half-size of the dm_control quadruped's floor (m).
 _DMC_FLOOR_SIZE = 40
+
+MAX_TIMESTEP_S = 0.05
+"""Largest physics timestep (s) a robot model may have. MuJoCo compiles any timestep,
+even 0 or a negative one, without complaint; 0 never advances time and a negative one runs
+backwards. A legged robot's foot contacts and position servos (kp ~100 N m/rad on links
+of ~0.1 kg m^2 here, natural periods of a few ms to a few tens of ms) are integrated with
+steps of 1-5 ms (ours 2 ms, dm_control's 5 ms); a step above 50 ms is an order of
+magnitude beyond anything stable and is certainly a typo (e.g. 0.2 for 0.002)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,7 +190,14 @@ class RobotSpec:
         except ValueError as e:
             if isinstance(e, ModelError):
                 raise
-            text = "; ".join(line.strip() for line in str(e).splitlines() if line.strip())
+            text = _one_line(str(e))
+            if self.builder is None:
+                # MuJoCo's message names neither an included file that fails to parse nor
+                # the file of the element it complains about: find them ourselves.
+                problem = _xml_problem(Path(self.xml_path))
+                if problem:
+                    raise ModelError(f"robot {self.name!r}: {problem} (loading {self.source})") from e
+                text += _element_location(Path(self.xml_path), text)
             raise ModelError(f"robot {self.name!r}: {self.source} does not compile: {text}") from e
         layout = self.bind(model)
         if self._layout is None:
@@ -194,6 +212,7 @@ class RobotSpec:
                 a sign is not +-1, or a neutral ctrl lies outside its actuator's range.
         """
         where = f"robot {self.name!r} ({self.source})"
+        self._check_model(model, where)
 
         def ids(kind: int, names: Sequence[str], field: str) -> np.ndarray:
             label = mujoco.mjtObj(kind).name.removeprefix("mjOBJ_").lower()
@@ -266,6 +285,46 @@ class RobotSpec:
             knee_sign=np.asarray(self.knee_sign, dtype=float),
         )
 
+    def _check_model(self, model: mujoco.MjModel, where: str) -> None:
+        """Refuse what MuJoCo compiles without complaint but cannot be meant.
+
+        A timestep that is not finite, <= 0 or above :data:`MAX_TIMESTEP_S`, and an
+        inverted range (lo > hi) of a joint or tendon, or of an actuator's ctrlrange,
+        forcerange or actrange. MuJoCo compiles an inverted range and, with
+        ``autolimits`` (the default), silently marks the element as unlimited: the limit
+        the file asks for is dropped.
+        """
+        xml = Path(self.xml_path) if self.builder is None and self.xml_path is not None else None
+        ts = float(model.opt.timestep)
+        if not (math.isfinite(ts) and 0 < ts <= MAX_TIMESTEP_S):
+            why = ("must be > 0" if not (ts > 0) else
+                   "must be finite" if not math.isfinite(ts) else
+                   f"is far too large for a legged robot (max {MAX_TIMESTEP_S:g} s)")
+            at = _attribute_location(xml, "option", "timestep") if xml else ""
+            raise ModelError(f"{where}: option timestep {ts:g} s {why}{at}")
+        obj = mujoco.mjtObj
+        checks = (
+            ("joint", "range", obj.mjOBJ_JOINT, model.jnt_limited, model.jnt_range),
+            ("tendon", "range", obj.mjOBJ_TENDON, model.tendon_limited, model.tendon_range),
+            ("actuator", "ctrlrange", obj.mjOBJ_ACTUATOR, model.actuator_ctrllimited,
+             model.actuator_ctrlrange),
+            ("actuator", "forcerange", obj.mjOBJ_ACTUATOR, model.actuator_forcelimited,
+             model.actuator_forcerange),
+            ("actuator", "actrange", obj.mjOBJ_ACTUATOR, model.actuator_actlimited,
+             model.actuator_actrange),
+        )
+        for kind, attr, objtype, _limited, rng in checks:
+            bad = np.flatnonzero(rng[:, 0] > rng[:, 1])  # limited or not: autolimits drops it
+            if bad.size:
+                i = int(bad[0])
+                name = mujoco.mj_id2name(model, objtype, i)
+                label = f"{kind} {name!r}" if name else f"{kind} {i} (unnamed)"
+                lo, hi = rng[i]
+                at = _range_location(xml, kind, attr) if xml else ""
+                raise ModelError(
+                    f"{where}: {label} has an inverted {attr} [{lo:g}, {hi:g}] (lo > hi){at}"
+                )
+
     @property
     def layout(self) -> RobotLayout:
         """Element indices in this spec's own model (compiled once, on first use)."""
@@ -332,6 +391,130 @@ class RobotSpec:
         """Signed hip angles relative to neutral, positive = foot forward (rad), shape (4,)."""
         lay = self.layout
         return lay.hip_sign * (data.qpos[lay.hip_qpos] - np.asarray(self.hip_neutral))
+
+
+# --------------------------------------------------------------------------------------
+# Locating problems in MJCF files (MuJoCo's messages often name neither file nor line).
+
+
+def _one_line(text: str) -> str:
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+class _XmlProblem(Exception):
+    """A file of a model cannot be read, does not parse, or includes a missing file."""
+
+
+def _scan_mjcf(path: Path, main_dir: Path | None = None, chain: tuple = ()) -> list:
+    """Every element of an MJCF file and the files it includes, in document order.
+
+    Returns ``(file, line, tag, attrs)`` tuples. Includes are resolved against the
+    including file's folder, then the main file's (as MuJoCo does).
+
+    Raises:
+        _XmlProblem: a file is missing or unreadable, is not well-formed XML, or the
+            includes loop; the message names the file and the line.
+    """
+    main_dir = path.parent if main_dir is None else main_dir
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise _XmlProblem(f"cannot read {path}: {e.strerror or e}") from None
+    parser = xml.parsers.expat.ParserCreate()
+    found = []
+
+    def start(tag, attrs):
+        found.append((path, parser.CurrentLineNumber, tag, attrs))
+
+    parser.StartElementHandler = start
+    try:
+        parser.Parse(data, True)
+    except xml.parsers.expat.ExpatError as e:
+        raise _XmlProblem(
+            f"{path} is not well-formed XML: {xml.parsers.expat.ErrorString(e.code)} "
+            f"at line {e.lineno}, column {e.offset + 1}"
+        ) from None
+    out = []
+    for el in found:
+        out.append(el)
+        _, line, tag, attrs = el
+        if tag != "include":
+            continue
+        name = attrs.get("file")
+        if not name:
+            raise _XmlProblem(f"{path} line {line}: <include> has no file attribute")
+        candidates = [path.parent / name, main_dir / name]
+        target = next((c for c in candidates if c.is_file()), None)
+        if target is None:
+            raise _XmlProblem(
+                f"{path} line {line}: included file {name!r} does not exist "
+                f"(looked for {candidates[0]})"
+            )
+        if target.resolve() in chain or target.resolve() == path.resolve():
+            raise _XmlProblem(f"{path} line {line}: {name!r} includes itself")
+        out.extend(_scan_mjcf(target, main_dir, chain + (path.resolve(),)))
+    return out
+
+
+def _xml_problem(path: Path) -> str | None:
+    """A one-line description of a parse error or missing include, or None."""
+    try:
+        _scan_mjcf(path)
+    except _XmlProblem as e:
+        return str(e)
+    return None
+
+
+def _safe_scan(path: Path | None) -> list:
+    if path is None:
+        return []
+    try:
+        return _scan_mjcf(path)
+    except _XmlProblem:
+        return []
+
+
+def _element_location(path: Path, message: str) -> str:
+    """`` (actuator 'knee_RH' is at robot.xml line 231)`` for MuJoCo's "Element name 'x'"."""
+    m = re.search(r"Element name '([^']+)'", message)
+    if not m:
+        return ""
+    name = m.group(1)
+    kind = re.search(r"\b(actuator|joint|body|geom|site|sensor|tendon|camera|light|equality)\b", message)
+    tags = ({"actuator": _ACTUATOR_TAGS, "tendon": {"spatial", "fixed"}}.get(kind.group(1), {kind.group(1)})
+            if kind else set())
+    elements = _safe_scan(path)
+    for file, line, tag, attrs in elements:
+        if attrs.get("name") == name and tag in tags:
+            return f" ({tag} {name!r} is at {file} line {line})"
+    for file, line, tag, attrs in elements:
+        if attrs.get("name") == name:
+            return f" ({tag} {name!r} is at {file} line {line})"
+    return ""
+
+
+def _attribute_location(path: Path, tag: str, attr: str) -> str:
+    """`` (set at FILE line N)`` for the last ``<tag attr=...>`` of the model, or ''."""
+    hits = [(f, ln) for f, ln, t, a in _safe_scan(path) if t == tag and attr in a]
+    return f" (set at {hits[-1][0]} line {hits[-1][1]})" if hits else ""
+
+
+_ACTUATOR_TAGS = {"general", "motor", "position", "velocity", "intvelocity", "damper",
+                  "cylinder", "muscle", "adhesion", "plugin", "dcmotor"}
+
+
+def _range_location(path: Path, kind: str, attr: str) -> str:
+    """`` (set at FILE line N)`` for the first inverted ``attr="lo hi"`` of this kind."""
+    tags = _ACTUATOR_TAGS if kind == "actuator" else {kind, "spatial", "fixed"} if kind == "tendon" else {kind}
+    for file, line, tag, attrs in _safe_scan(path):
+        if tag in tags and attr in attrs:
+            try:
+                lo, hi = (float(v) for v in attrs[attr].split())
+            except ValueError:
+                continue
+            if lo > hi:
+                return f" (set at {file} line {line})"
+    return ""
 
 
 # --------------------------------------------------------------------------------------

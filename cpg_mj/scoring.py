@@ -196,6 +196,11 @@ class Weights:
             raise ParameterError(
                 f"Weights: all weights are zero ({', '.join(TERMS)}); at least one must be > 0"
             )
+        if not math.isfinite(sum(getattr(self, k) for k in TERMS)):
+            raise ParameterError(
+                f"Weights: the weights are so large that their sum overflows ({self.as_dict()}); "
+                "only their ratios matter, scale them down"
+            )
 
     def as_dict(self) -> dict[str, float]:
         """``{term: weight}`` in :data:`TERMS` order."""
@@ -237,6 +242,8 @@ def load_weights(path: str | os.PathLike) -> Weights:
     except tomllib.TOMLDecodeError as exc:
         msg = " ".join(str(exc).split())
         raise ParameterError(f"weights file {p}: invalid TOML: {msg}") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"weights file {p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     values = {}
     for key, v in data.items():
         if key not in TERMS:
@@ -250,7 +257,10 @@ def load_weights(path: str | os.PathLike) -> Weights:
             f"weights file {p}: all weights are zero (keys {', '.join(TERMS)}); "
             f"at least one must be > 0"
         )
-    return Weights(**merged)
+    try:
+        return Weights(**merged)
+    except ParameterError as exc:
+        raise ParameterError(f"weights file {p}: {exc}") from None
 
 
 # --------------------------------------------------------------------------------------
