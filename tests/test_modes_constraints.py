@@ -58,7 +58,7 @@ def _paper_pred(f):
         and all(abs(r[0] + r[1]) == 1 for r in c[1:])
         and c[1] != c[3]
         and c[2][0] != 1
-    )
+    )  # written out in full: this one restates Table 2 independently of the helpers below
 
 
 def test_vectorized_enumeration_matches_brute_force_loop():
@@ -87,19 +87,32 @@ def test_paper_constraints_file_equals_builtin():
     assert [m.flat for m in enumerate_modes(n, cons)] == [m.flat for m in enumerate_modes(4, PAPER_CONSTRAINTS)]
 
 
+# Constraints 1-3 of the paper, for any n, as file text and as a plain-Python predicate.
+BASE_TOML = """
+[[constraint]]
+kind = "fixed"
+cpg = 1
+c = [1, 0]
+[[constraint]]
+kind = "sum_zero"
+[[constraint]]
+kind = "single_target"
+"""
+
+
+def _rows(fl):
+    return [(fl[2 * i], fl[2 * i + 1]) for i in range(len(fl) // 2)]
+
+
+def _base_pred(c):
+    return (c[0] == (1, 0) and sum(r[0] for r in c) == 0 and sum(r[1] for r in c) == 0
+            and all(abs(r[0] + r[1]) == 1 for r in c[1:]))
+
+
 def test_custom_constraints_file(tmp_path):
     # Only the modes whose hind legs are in anti-phase with each other: trot, bound, ...
     f = tmp_path / "mine.toml"
-    f.write_text(textwrap.dedent("""
-        n = 4
-        [[constraint]]
-        kind = "fixed"
-        cpg = 1
-        c = [1, 0]
-        [[constraint]]
-        kind = "sum_zero"
-        [[constraint]]
-        kind = "single_target"
+    f.write_text("n = 4\n" + BASE_TOML + textwrap.dedent("""
         [[constraint]]
         name = "hind legs in antiphase"
         kind = "linear"
@@ -112,10 +125,8 @@ def test_custom_constraints_file(tmp_path):
     got = {m.flat for m in enumerate_modes(n, cons)}
 
     def pred(fl):
-        c = [(fl[2 * i], fl[2 * i + 1]) for i in range(4)]
-        return (c[0] == (1, 0) and sum(r[0] for r in c) == 0 and sum(r[1] for r in c) == 0
-                and all(abs(r[0] + r[1]) == 1 for r in c[1:])
-                and c[2][0] + c[3][0] == 0 and c[2][1] + c[3][1] == 0)
+        c = _rows(fl)
+        return _base_pred(c) and c[2][0] + c[3][0] == 0 and c[2][1] + c[3][1] == 0
 
     assert got == _brute_force(4, pred)
     assert len(got) > 0
@@ -123,16 +134,7 @@ def test_custom_constraints_file(tmp_path):
 
 def test_n6_enumeration_matches_brute_force(tmp_path):
     f = tmp_path / "hexapod.toml"
-    f.write_text(textwrap.dedent("""
-        n = 6
-        [[constraint]]
-        kind = "fixed"
-        cpg = 1
-        c = [1, 0]
-        [[constraint]]
-        kind = "sum_zero"
-        [[constraint]]
-        kind = "single_target"
+    f.write_text("n = 6\n" + BASE_TOML + textwrap.dedent("""
         [[constraint]]
         kind = "distinct_targets"
         pairs = [[1, 2], [3, 4], [5, 6]]
@@ -141,10 +143,8 @@ def test_n6_enumeration_matches_brute_force(tmp_path):
     modes = enumerate_modes(n, cons)
 
     def pred(fl):
-        c = [(fl[2 * i], fl[2 * i + 1]) for i in range(6)]
-        return (c[0] == (1, 0) and sum(r[0] for r in c) == 0 and sum(r[1] for r in c) == 0
-                and all(abs(r[0] + r[1]) == 1 for r in c[1:])
-                and c[0] != c[1] and c[2] != c[3] and c[4] != c[5])
+        c = _rows(fl)
+        return _base_pred(c) and c[0] != c[1] and c[2] != c[3] and c[4] != c[5]
 
     assert {m.flat for m in modes} == _brute_force(6, pred)
     assert all(m.n == 6 and m.name.startswith("q") for m in modes)
