@@ -149,6 +149,10 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
             video_note = problem
             # not progress but a missing output: said even with --quiet, on one line
             print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
+            try:
+                (out / "videos").rmdir()  # no empty folder that looks like missing files
+            except OSError:
+                pass
         else:
             from .robots import get_robot
 
