@@ -136,6 +136,3 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         f"video target <= 0.5 s per s")
     return out
 
-
-def main_json(**kw) -> str:
-    return json.dumps(run(say=lambda s: None, **kw), indent=2)

@@ -159,7 +159,6 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
             spec = get_robot(cfg.sim.robot)
             cam = render.Camera(spec.load_model(), spec.camera)
             try:
-                bar = None
                 for j, m in enumerate(res.modes):
                     rec = res.recordings[(m.name, 0)]
                     say(f"rendering videos/{m.name}.mp4 ({j + 1}/{len(res.modes)})")
@@ -167,7 +166,6 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
                     times = np.linspace(cfg.settle_s, rec["t"][-1], 6)
                     idx = np.searchsorted(rec["t"], times).clip(0, rec["t"].size - 1)
                     frames[m.name] = [cam.frame(rec["qpos"][k], f"{m.name} {rec['t'][k]:.1f}s") for k in idx]
-                del bar
             finally:
                 cam.close()
             render.contact_sheet(frames, out / "contact_sheet.png")

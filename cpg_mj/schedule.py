@@ -61,17 +61,6 @@ class Schedule:
     def switch_steps(self) -> tuple[int, ...]:
         return tuple(s for s, _ in self.entries)
 
-    def scaled(self, factor: float) -> "Schedule":
-        """The same schedule with every step multiplied by ``factor`` (rounded)."""
-        out, prev = [], -1
-        for s, m in self.entries:
-            t = int(round(s * factor))
-            if t <= prev:
-                raise ScheduleError("schedule switches collapse onto the same step after scaling")
-            out.append((t, m))
-            prev = t
-        return Schedule(tuple(out))
-
     def __str__(self) -> str:
         return ",".join(f"{s}:{m.name}" for s, m in self.entries)
 

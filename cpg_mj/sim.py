@@ -411,8 +411,6 @@ class _SingleBackend:
             mujoco.mj_setState(m, d, np.ascontiguousarray(state[i]), sig)
             mujoco.mj_forward(m, d)
 
-    def data(self, i):
-        return self.datas[i]
 
 
 class _BatchBackend:
@@ -469,11 +467,6 @@ class _BatchBackend:
     def set_state(self, state: np.ndarray) -> None:
         self.b.state[:] = state
         self.b.forward()
-
-    def data(self, i):
-        d = self.b.get_data(i)
-        mujoco.mj_forward(self.plan.model, d)
-        return d
 
 
 class Simulation:
