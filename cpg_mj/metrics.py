@@ -50,6 +50,7 @@ import numpy as np
 from . import phase
 from .errors import ParameterError
 from .modes import LEGS
+from .params import finite_number
 
 G = 9.81
 """Gravitational acceleration, m/s^2 (the value the simulation uses)."""
@@ -617,26 +618,16 @@ def json_safe(v):
 
 
 def _positive(v, name: str) -> float:
-    if isinstance(v, bool):
-        raise ParameterError(f"{name} must be a number, got {v!r}")
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {v!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ParameterError(f"{name} must be finite and > 0, got {v!r}")
+    x = finite_number(name, v)
+    if x <= 0:
+        raise ParameterError(f"{name} must be > 0, got {v!r}")
     return x
 
 
 def _check_settle(settle) -> float:
-    if isinstance(settle, bool):
-        raise ParameterError(f"settle must be a number of seconds, got {settle!r}")
-    try:
-        s = float(settle)
-    except (TypeError, ValueError):
-        raise ParameterError(f"settle must be a number of seconds, got {settle!r}") from None
-    if not (math.isfinite(s) and s >= 0):
-        raise ParameterError(f"settle must be finite and >= 0 s, got {settle!r}")
+    s = finite_number("settle", settle)
+    if s < 0:
+        raise ParameterError(f"settle must be >= 0 s, got {settle!r}")
     return s
 
 

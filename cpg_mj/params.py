@@ -30,7 +30,8 @@ PAPER_RG_INIT = (0.1, 0.1)
 PAPER_CPG_INIT = ((0.1, 0.1), (-0.5, 0.3), (0.3, 0.3), (0.7, 0.2))
 
 
-def _finite(name: str, value) -> float:
+def finite_number(name: str, value) -> float:
+    """``value`` as a finite float, else a ParameterError naming ``name`` (bools refused)."""
     if isinstance(value, bool):
         raise ParameterError(f"{name} must be a number, got {value!r}")
     try:
@@ -77,7 +78,7 @@ class CPGParams:
 
     def __post_init__(self):
         for name in ("A", "B", "eps", "k", "dt", "dead_zone_width"):
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            object.__setattr__(self, name, finite_number(name, getattr(self, name)))
         if self.A <= 0:
             raise ParameterError(f"A must be > 0, got {self.A}")
         if self.B <= 0:
@@ -95,7 +96,7 @@ class CPGParams:
                 f"dead_zone must be one of {', '.join(DEAD_ZONES)}, got {self.dead_zone!r}"
             )
         if self.tau is not None:
-            tau = _finite("tau", self.tau)
+            tau = finite_number("tau", self.tau)
             if tau <= 0:
                 raise ParameterError(f"tau must be > 0, got {tau}")
             object.__setattr__(self, "tau", tau)
@@ -127,7 +128,7 @@ class CPGParams:
             a, b = value
         except (TypeError, ValueError):
             raise ParameterError(f"{name} must be a pair (x, dx), got {value!r}") from None
-        return (_finite(f"{name}[0]", a), _finite(f"{name}[1]", b))
+        return (finite_number(f"{name}[0]", a), finite_number(f"{name}[1]", b))
 
     @property
     def n(self) -> int:
