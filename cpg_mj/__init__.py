@@ -1,8 +1,16 @@
 """cpg-mj: a MuJoCo testbed for the van der Pol CPG network of Tokiwa & Yamakawa.
 
-Data flows one way: parameters (:mod:`cpg_mj.params`) -> network (:mod:`cpg_mj.cpg`)
--> modes and constraints (:mod:`cpg_mj.modes`, :mod:`cpg_mj.constraints`) -> leg mapping
--> simulation -> metrics -> scores -> reports.
+Data flows one way: parameters (:mod:`cpg_mj.params`, :mod:`cpg_mj.config`) -> network
+(:mod:`cpg_mj.cpg`) -> modes and constraints (:mod:`cpg_mj.modes`,
+:mod:`cpg_mj.constraints`) -> leg mapping (:mod:`cpg_mj.legs`) -> simulation
+(:mod:`cpg_mj.sim`, :mod:`cpg_mj.recording`) -> metrics -> scores -> reports.
+
+From Python::
+
+    import cpg_mj
+    results = cpg_mj.evaluate("quadruped", seconds=5, seeds=1)
+    results.selected, results.table[0]
+    cpg_mj.write_run(results, "results/my-run")
 """
 
 import os as _os
@@ -17,4 +25,43 @@ from . import _glguard  # noqa: E402
 
 _glguard.install()
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+from .api import evaluate, make_config, simulate  # noqa: E402
+from .config import KEYS, EvalConfig, apply, load_file, parse_set  # noqa: E402
+from .constraints import (  # noqa: E402
+    PAPER_CONSTRAINTS,
+    AllOf,
+    Constraint,
+    DistinctTargets,
+    Fixed,
+    Linear,
+    SingleTarget,
+    SumZero,
+    enumerate_modes,
+    load_constraints,
+)
+from .cpg import CPGNetwork, run_network  # noqa: E402
+from .errors import CpgMjError, ModelError, ParameterError  # noqa: E402
+from .evaluation import Results, run_evaluation  # noqa: E402
+from .legs import LegMapping  # noqa: E402
+from .metrics import Metrics, compute_metrics  # noqa: E402
+from .modes import NAMED_MODES, PAPER_MODES, TransitionMatrix, parse_mode  # noqa: E402
+from .params import CPGParams  # noqa: E402
+from .recording import Recording  # noqa: E402
+from .report import read_run, write_run  # noqa: E402
+from .robots import ROBOTS, RobotSpec, get_robot  # noqa: E402
+from .schedule import Schedule, parse_schedule  # noqa: E402
+from .scoring import Weights  # noqa: E402
+from .sim import SimConfig, Simulation  # noqa: E402
+
+__all__ = [
+    "evaluate", "simulate", "make_config", "write_run", "read_run", "run_evaluation", "Results",
+    "EvalConfig", "SimConfig", "KEYS", "apply", "load_file", "parse_set",
+    "CPGParams", "CPGNetwork", "run_network", "LegMapping", "Weights",
+    "TransitionMatrix", "NAMED_MODES", "PAPER_MODES", "parse_mode", "Schedule", "parse_schedule",
+    "Constraint", "Fixed", "SumZero", "SingleTarget", "DistinctTargets", "Linear", "AllOf",
+    "PAPER_CONSTRAINTS", "enumerate_modes", "load_constraints",
+    "RobotSpec", "ROBOTS", "get_robot", "Recording", "Simulation", "Metrics", "compute_metrics",
+    "CpgMjError", "ParameterError", "ModelError", "__version__",
+]

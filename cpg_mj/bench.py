@@ -15,7 +15,6 @@ Numbers are printed; nothing is asserted (tests do not time anything).
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import tempfile

@@ -1,19 +1,43 @@
 """Command line: ``cpg-mj <command>`` (also ``python -m cpg_mj``).
 
-Every user error prints one line, ``cpg-mj: error: ...``, and exits with status 2; no
-result file is left half-written (see :mod:`cpg_mj.io`).
+A thin layer over the library: each command turns its flags into settings of the one
+configuration (:mod:`cpg_mj.config`; ``--config FILE.toml`` and ``--set KEY=VALUE`` on
+simulate, evaluate and sweep, the other flags as shorthands for common keys), calls the
+same functions a Python user calls, and prints. Every user error prints one line,
+``cpg-mj: error: ...``, and exits with status 2; no result file is left half-written
+(see :mod:`cpg_mj.io`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import logging
 import sys
 from pathlib import Path
 
+from . import __version__, bench, config, io, report
+from .config import MAX_SEEDS, EvalConfig, parse_number
+from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
+from .cpg import run_network
 from .errors import CpgMjError
+from .evaluation import run_evaluation
+from .metrics import detect_fall
+from .modes import parse_mode
+from .params import DEAD_ZONES, CPGParams
+from .schedule import Schedule, parse_schedule
+from .scoring import load_weights
+from .sim import MAX_FREQUENCY_HZ, MAX_SECONDS
+from .sim import simulate as sim_simulate
 
 EXIT_USAGE = 2
+
+MAX_SEED = 2**63 - 1
+"""Seeds are stored as int64 in recordings; a larger one would become a pickled object."""
+MAX_SIGNAL_STEPS = 10**6
+MAX_BENCH_STEPS = 20000
+MAX_BENCH_SIZE = 1024
 
 
 class _Parser(argparse.ArgumentParser):
@@ -24,57 +48,7 @@ class _Parser(argparse.ArgumentParser):
         raise CpgMjError(f"{where}: {message}" if where else message)
 
 
-def _add_cpg_flags(p: argparse.ArgumentParser) -> None:
-    from .params import DEAD_ZONES
-
-    g = p.add_argument_group("CPG parameters (paper defaults)")
-    g.add_argument("--A", type=str, default=None, help="amplitude parameter, output 2A (0.5)")
-    g.add_argument("--B", type=str, default=None, help="natural frequency (1)")
-    g.add_argument("--eps", type=str, default=None, help="nonlinearity coefficient (0.2)")
-    g.add_argument("--k", type=str, default=None, help="phase-control gain (1)")
-    g.add_argument("--dt", type=str, default=None, help="RK4 step, network time (0.1)")
-    g.add_argument("--dead-zone", choices=DEAD_ZONES, default=None, help="b_i dead-zone reading (upper)")
-    g.add_argument("--dead-zone-width", type=str, default=None, help="dead-zone threshold (0.3)")
-    g.add_argument("--tau", type=str, default=None, help="fix tau instead of measuring it (eq. 6)")
-
-
-def _add_mapping_flags(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("leg mapping (default: the robot's own)")
-    g.add_argument("--hip-amplitude", type=str, default=None, help="hip swing amplitude, rad")
-    g.add_argument("--knee-lift", type=str, default=None, help="knee lift at mid-swing, rad")
-    g.add_argument("--duty-factor", type=str, default=None, help="fraction of the cycle a foot is down")
-
-
-def _mapping(args, robot):
-    import dataclasses
-
-    changes = {f: getattr(args, f) for f in ("hip_amplitude", "knee_lift", "duty_factor")
-               if getattr(args, f) is not None}
-    if not changes:
-        return robot.mapping
-    from .errors import ParameterError
-
-    try:
-        changes = {k: float(v) for k, v in changes.items()}
-    except ValueError:
-        raise ParameterError(f"leg mapping flags must be numbers, got {changes}") from None
-    return dataclasses.replace(robot.mapping, **changes)
-
-
-def _cpg_params(args):
-    from .params import CPGParams
-
-    changes = {}
-    for flag, field in (("A", "A"), ("B", "B"), ("eps", "eps"), ("k", "k"), ("dt", "dt"),
-                        ("dead_zone_width", "dead_zone_width"), ("tau", "tau")):
-        v = getattr(args, flag)
-        if v is not None:
-            changes[field] = v
-    if args.dead_zone is not None:
-        changes["dead_zone"] = args.dead_zone
-    return CPGParams(**changes)
-
-
+# ----------------------------------------------------------------------------- flag types
 def int_at_least(name: str, lo: int):
     """An argparse type: an integer >= ``lo``, else a one-line error naming the flag."""
 
@@ -83,6 +57,8 @@ def int_at_least(name: str, lo: int):
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if "_" in str(text):
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}")
         if v < lo:
             raise argparse.ArgumentTypeError(f"{name} must be >= {lo}, got {v}")
         return v
@@ -94,10 +70,116 @@ def _positive_int(name):
     return int_at_least(name, 1)
 
 
+def _nonneg_int(name):
+    return int_at_least(name, 0)
+
+
+def _finite_float(name, positive=True):
+    def parse(text):
+        try:
+            v = float(parse_number(text, name))
+        except CpgMjError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        if v != v or v in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if positive and v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        return v
+
+    return parse
+
+
+def _at_most(parse, name, hi):
+    """Wrap an argparse type so that values above ``hi`` are refused before any work."""
+
+    def check(text):
+        v = parse(text)
+        if v > hi:
+            raise argparse.ArgumentTypeError(f"{name} must be <= {hi:g}, got {text}")
+        return v
+
+    return check
+
+
+# ----------------------------------------------------------------------------- shared flags
+_CPG_FLAGS = (("A", "A", "amplitude parameter, output 2A (0.5)"), ("B", "B", "natural frequency (1)"),
+              ("eps", "eps", "nonlinearity coefficient (0.2)"), ("k", "k", "phase-control gain (1)"),
+              ("dt", "dt", "RK4 step, network time (0.1)"),
+              ("dead_zone_width", "dead-zone-width", "dead-zone threshold (0.3)"),
+              ("tau", "tau", "fix tau instead of measuring it (eq. 6)"))
+_MAPPING_FLAGS = (("hip_amplitude", "hip swing amplitude, rad"), ("knee_lift", "knee lift at mid-swing, rad"),
+                  ("duty_factor", "fraction of the cycle a foot is down"))
+
+
+def _add_cpg_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("CPG parameters (paper defaults; shorthands for --set cpg.NAME=VALUE)")
+    for field, flag, text in _CPG_FLAGS:
+        g.add_argument(f"--{flag}", dest=f"cpg_{field}", default=None, metavar="X", help=text)
+    g.add_argument("--dead-zone", dest="cpg_dead_zone", choices=DEAD_ZONES, default=None,
+                   help="b_i dead-zone reading (upper)")
+
+
+def _add_mapping_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("leg mapping (default: the robot's own; shorthands for --set mapping.NAME=VALUE)")
+    for field, text in _MAPPING_FLAGS:
+        g.add_argument(f"--{field.replace('_', '-')}", dest=f"mapping_{field}", default=None, metavar="X",
+                       help=text)
+
+
+def _add_config_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("configuration (see README: the configuration)")
+    g.add_argument("--config", type=Path, default=None, metavar="FILE",
+                   help="configuration file (TOML): any setting by its dotted key")
+    g.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+                   help="one setting, e.g. --set cpg.A=0.6 --set mapping.knee_lift=0.5 (repeatable)")
+
+
+def _flag_settings(args) -> dict:
+    """The settings the shorthand flags give (only flags the user set)."""
+    out = {}
+    for name, value in vars(args).items():
+        if value is None:
+            continue
+        if name.startswith("cpg_"):
+            field = name[4:]
+            out[f"cpg.{field}"] = value if field == "dead_zone" else parse_number(value, field)
+        elif name.startswith("mapping_"):
+            field = name[8:]
+            try:
+                out[f"mapping.{field}"] = parse_number(value, field)
+            except CpgMjError:
+                raise CpgMjError(f"leg mapping flags must be numbers, got {{{field!r}: {value!r}}}") from None
+    for attr, key in (("robot", "robot"), ("seconds", "seconds"), ("frequency", "frequency_hz"),
+                      ("seeds", "seeds"), ("constraints", "constraints")):
+        v = getattr(args, attr, None)
+        if v is not None:
+            out[key] = str(v) if isinstance(v, Path) else v
+    return out
+
+
+def settings_from_args(args) -> dict:
+    """Settings of a command: its ``--config`` file, then ``--set``, then shorthand flags.
+
+    A key given both by ``--set`` and by a shorthand flag is an error (which one was meant?).
+    """
+    settings = config.load_file(args.config) if getattr(args, "config", None) else {}
+    sets = config.parse_set(getattr(args, "settings", []))
+    flags = _flag_settings(args)
+    both = sorted(set(sets) & set(flags))
+    if both:
+        raise config.ConfigError(f"{both[0]} is given both by --set and by its own flag")
+    settings.update(sets)
+    settings.update(flags)
+    return settings
+
+
+def _cpg_params(args) -> CPGParams:
+    changes = {k[4:]: v for k, v in _flag_settings(args).items() if k.startswith("cpg.")}
+    return dataclasses.replace(CPGParams(), **changes)
+
+
 # --------------------------------------------------------------------------- commands
 def cmd_modes(args) -> int:
-    from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
-
     if args.constraints:
         n, cons = load_constraints(args.constraints)
     else:
@@ -118,10 +200,6 @@ def cmd_modes(args) -> int:
 
 
 def cmd_signals(args) -> int:
-    from . import io
-    from .cpg import run_network
-    from .schedule import parse_schedule
-
     out = io.check_writable(args.out)
     params = _cpg_params(args)
     sched = parse_schedule(args.schedule)
@@ -138,100 +216,53 @@ def cmd_signals(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from .paper import reproduce
+    from .paper import reproduce  # matplotlib figures: loaded only for this command
 
     reproduce(args.out, _cpg_params(args))
     return 0
 
 
-def _finite_float(name, positive=True):
-    def parse(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if v != v or v in (float("inf"), float("-inf")):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        if positive and v <= 0:
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
-        return v
-
-    return parse
-
-
-def _nonneg_int(name):
-    return int_at_least(name, 0)
-
-
-def _at_most(parse, name, hi):
-    """Wrap an argparse type so that values above ``hi`` are refused before any work."""
-
-    def check(text):
-        v = parse(text)
-        if v > hi:
-            raise argparse.ArgumentTypeError(f"{name} must be <= {hi:g}, got {text}")
-        return v
-
-    return check
-
-
-MAX_SECONDS = 3600.0
-"""Longest run (simulated s): a recording is ~1 MB per 20 s, all kept in memory."""
-MAX_FREQUENCY_HZ = 10.0
-"""Fastest gait: at least 10 control steps (100 Hz) per gait cycle."""
-MAX_SEED = 2**63 - 1
-"""Seeds are stored as int64 in recordings; a larger one would become a pickled object."""
-MAX_SEEDS = 100
-MAX_SIGNAL_STEPS = 10**6
-MAX_BENCH_STEPS = 20000
-MAX_BENCH_SIZE = 1024
-
-
 def cmd_simulate(args) -> int:
-    from . import io
-    from .metrics import detect_fall
-    from .modes import parse_mode
-    from .robots import get_robot
-    from .schedule import Schedule, parse_schedule
-    from .sim import SimConfig, save_recording, simulate
-
     out = io.check_writable(args.out)
-    robot = get_robot(args.robot)
-    cfg = SimConfig(robot=robot.name, seconds=args.seconds,
-                    frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
-                    mapping=_mapping(args, robot), cpg=_cpg_params(args))
+    sim = config.apply_sim(None, settings_from_args(args))
     sched = Schedule.constant(parse_mode(args.mode)) if args.mode else parse_schedule(args.schedule)
-    rec = simulate(cfg, [sched], [args.seed], batched=not args.single)[0]
-    save_recording(out, rec)
-    fell_at, reason = detect_fall(rec, robot.standing_height)
+    rec = sim_simulate(sim, [sched], [args.seed], batched=not args.single)[0]
+    io.save_recording(out, rec)
+    fell_at, reason = detect_fall(rec, rec.standing_height)
     dx = rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0]
     state = "upright throughout" if fell_at is None else f"FELL at {fell_at:.2f} s: {reason}"
-    print(f"{robot.name} {sched} seed {args.seed}: {cfg.seconds:g} s, {state}; "
-          f"forward {dx:+.3f} m ({dx / cfg.seconds:+.3f} m/s). Wrote {out}")
+    print(f"{rec.robot} {sched} seed {args.seed}: {sim.seconds:g} s, {state}; "
+          f"forward {dx:+.3f} m ({dx / sim.seconds:+.3f} m/s). Wrote {out}")
     return 0 if fell_at is None else 1
 
 
-def cmd_evaluate(args) -> int:
-    from .evaluate import EvalConfig, evaluate
-    from .robots import get_robot
-    from .scoring import Weights, load_weights
-    from .sim import SimConfig
+def eval_config_from_args(args) -> EvalConfig:
+    """The EvalConfig of ``cpg-mj evaluate``'s flags (weights file included)."""
+    settings = settings_from_args(args)
+    if args.weights:
+        if any(k.startswith("weights.") for k in settings):
+            raise config.ConfigError("give the weights either by --weights FILE or by weights.* settings")
+        settings["weights"] = load_weights(args.weights)
+    return config.apply(None, settings)
 
-    robot = get_robot(args.robot)
-    weights = load_weights(args.weights) if args.weights else Weights()
-    sim = SimConfig(robot=robot.name, seconds=args.seconds,
-                    frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
-                    mapping=_mapping(args, robot), cpg=_cpg_params(args))
-    cfg = EvalConfig(sim=sim, seeds=args.seeds, weights=weights, video=not args.no_video)
-    evaluate(cfg, args.out, progress=not args.quiet)
+
+def cmd_evaluate(args) -> int:
+    cfg = eval_config_from_args(args)
+    out = report.default_run_dir(cfg) if args.out is None else args.out
+    if str(out) in ("", "."):
+        raise io.OutputError("--out must name a run folder, got an empty name")
+    io.check_dir_creatable(out)
+    res = run_evaluation(cfg, progress=not args.quiet)
+    folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet)
+    print(report.ranking_table(res.table))
+    sel = res.selection
+    print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): "
+          f"{', '.join(res.pareto) or '(none)'}")
+    print(f"run folder: {folder}")
     return 0
 
 
 def cmd_bench(args) -> int:
-    import json as _json
-
-    from . import bench
-
     try:
         sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes else (1, 8, 32, 128)
     except ValueError:
@@ -241,13 +272,35 @@ def cmd_bench(args) -> int:
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
     res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say)
     if args.json:
-        print(_json.dumps(res, indent=2))
+        print(json.dumps(res, indent=2))
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+def cmd_sweep(args) -> int:
+    """``cpg-mj sweep``: validate the grid (before any work), run it, print the summary."""
+    from . import sweep  # the sweep's Dask code is imported only for this command
 
+    if args.scheduler and args.workers:
+        raise sweep.SweepError("--workers sizes the local cluster; with --scheduler the scheduler's workers are used")
+    base = settings_from_args(args)
+    grid = sweep.load_grid(args.grid, base=base)
+    out = sweep.default_out(args.grid) if args.out is None else args.out
+    if out.exists() and not out.is_dir():
+        raise sweep.SweepError(f"--out {out} is a file, expected a folder")
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise sweep.SweepError('cpg-mj sweep needs Dask distributed: pip install "cpg-mj[sweep]"') from None
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    res = sweep.run_sweep(grid, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+    print(res.summary_text)
+    print(f"{res.computed} point(s) computed, {res.skipped} reused, {res.wall_s:.1f} s; wrote {res.out}/"
+          f"{sweep.TABLE_CSV}, {sweep.TABLE_JSONL}, summary.txt, {sweep.HEATMAP}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cpg-mj", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"cpg-mj {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
@@ -265,31 +318,37 @@ def build_parser() -> argparse.ArgumentParser:
     _add_cpg_flags(s)
     s.set_defaults(func=cmd_signals)
 
+    seconds = _at_most(_finite_float("--seconds"), "--seconds", MAX_SECONDS)
+    frequency = _at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ)
+
     sim = sub.add_parser("simulate", help="drive a MuJoCo quadruped with the network; record a run")
-    sim.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
+    sim.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
     which = sim.add_mutually_exclusive_group(required=True)
     which.add_argument("--mode", help="mode name (cpg-mj modes) or literal matrix")
     which.add_argument("--schedule", help='switches in control steps, e.g. "0:bound,1500:mode4,2000:trot"')
-    sim.add_argument("--seconds", type=_at_most(_finite_float("--seconds"), "--seconds", MAX_SECONDS), default=20.0)
+    sim.add_argument("--seconds", type=seconds, default=None, help="simulated time, s (20)")
     sim.add_argument("--seed", type=_at_most(_nonneg_int("--seed"), "--seed", MAX_SEED), default=0)
-    sim.add_argument("--frequency", type=_at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ),
-                     default=None, help="gait frequency, Hz (2)")
+    sim.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
     sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
     sim.add_argument("--out", type=Path, required=True, help="output .npz")
+    _add_config_flags(sim)
     _add_mapping_flags(sim)
     _add_cpg_flags(sim)
     sim.set_defaults(func=cmd_simulate)
 
-    ev = sub.add_parser("evaluate", help="main job: run, score and rank all 8 modes; write a run folder")
-    ev.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
-    ev.add_argument("--seconds", type=_at_most(_finite_float("--seconds"), "--seconds", MAX_SECONDS), default=20.0)
-    ev.add_argument("--seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS), default=3)
-    ev.add_argument("--frequency", type=_at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ),
-                    default=None, help="gait frequency, Hz (2)")
+    ev = sub.add_parser("evaluate", help="main job: run, score and rank the modes; write a run folder")
+    ev.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
+    ev.add_argument("--seconds", type=seconds, default=None, help="simulated time per run, s (20)")
+    ev.add_argument("--seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS), default=None,
+                    help="seeds per mode (3)")
+    ev.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
+    ev.add_argument("--constraints", type=Path, default=None,
+                    help="designer constraints file (TOML): evaluate the modes it admits (default: the paper's 8)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
     ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_config_flags(ev)
     _add_mapping_flags(ev)
     _add_cpg_flags(ev)
     ev.set_defaults(func=cmd_evaluate)
@@ -304,8 +363,16 @@ def build_parser() -> argparse.ArgumentParser:
                     default=10.0)
     bp.set_defaults(func=cmd_bench)
 
-    from .sweep import add_parser as _add_sweep
-    _add_sweep(sub)
+    sw = sub.add_parser("sweep", help="evaluate the modes over a parameter grid (Dask); which mode wins where")
+    sw.add_argument("--grid", type=Path, required=True, help="grid file (TOML: [fixed] and [sweep] tables)")
+    sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
+    sw.add_argument("--out", type=Path, default=None, help="output folder (default results/sweep-<grid stem>)")
+    sw.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
+                    help="local cluster worker processes (default: one per core)")
+    sw.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_config_flags(sw)
+    sw.set_defaults(func=cmd_sweep)
+
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=Path, default=Path("results/paper"))
     _add_cpg_flags(r)

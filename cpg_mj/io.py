@@ -13,9 +13,14 @@ A writer killed mid-write (SIGKILL, power loss) leaves at most a temporary file 
 from __future__ import annotations
 
 import contextlib
+import csv
 import json
+import math
 import os
 import tempfile
+import tomllib
+from collections.abc import Mapping
+from io import StringIO as _StringIO
 from pathlib import Path
 from typing import Iterator
 
@@ -144,6 +149,11 @@ def save_npz(path: str | Path, **arrays) -> Path:
     return Path(path)
 
 
+def save_recording(path: str | Path, rec) -> Path:
+    """Write a :class:`~cpg_mj.recording.Recording` (or a mapping of its fields) as npz, atomically."""
+    return save_npz(path, **{k: np.asarray(v) for k, v in rec.items()})
+
+
 def write_text(path: str | Path, text: str) -> Path:
     """Write text to ``path`` atomically."""
     with atomic_path(path) as tmp:
@@ -151,23 +161,164 @@ def write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+# ------------------------------------------------------------------------ serialization
+# One convention for every result file: JSON has no infinity or NaN, so non-finite floats
+# are written as the strings "inf", "-inf" and "nan" (in scores.json, manifests, sweep
+# tables, the paper's summary); CSV writes floats with repr() (so "inf", "nan" too),
+# None as an empty cell and lists or dicts as JSON. `decode_non_finite` reads them back.
+
+NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def json_safe(v):
+    """``v`` with tuples as lists, numpy values as Python ones, paths as strings and
+    non-finite floats as ``"inf"``, ``"-inf"``, ``"nan"``; containers converted inside."""
+    if isinstance(v, Mapping):
+        return {str(k): json_safe(x) for k, x in v.items()}
+    if isinstance(v, (tuple, list, np.ndarray)):
+        return [json_safe(x) for x in v]
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, os.PathLike):
+        return os.fspath(v)
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
+
+
+def decode_non_finite(v, keep=("name", "fall_reasons", "fall_reason", "why", "mode", "selected")):
+    """Inverse of :func:`json_safe`'s strings: ``"inf"`` -> ``inf`` except under keys in
+    ``keep`` (names and reasons stay text)."""
+    def walk(x, key):
+        if isinstance(x, dict):
+            return {k: walk(y, k) for k, y in x.items()}
+        if isinstance(x, list):
+            return x if key in keep else [walk(y, key) for y in x]
+        if isinstance(x, str) and key not in keep and x in NON_FINITE:
+            return NON_FINITE[x]
+        return x
+
+    return walk(v, "")
+
+
+def dumps_json(obj) -> str:
+    """``obj`` as indented JSON text in the convention above."""
+    return json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n"
+
+
+def csv_value(v):
+    """One CSV cell: floats by ``repr`` (``inf``, ``nan``), None empty, lists/dicts as JSON."""
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if v is None:
+        return ""
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(json_safe(v), allow_nan=False)
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def csv_text(columns, rows) -> str:
+    """CSV text: a header of ``columns`` and one line per row (a mapping), cells by :func:`csv_value`."""
+    buf = _StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for r in rows:
+        w.writerow([csv_value(r.get(c)) for c in columns])
+    return buf.getvalue()
+
+
 def write_json(path: str | Path, obj) -> Path:
-    """Write ``obj`` as indented JSON atomically (NaN and inf as null)."""
-    return write_text(path, json.dumps(_json_safe(obj), indent=2, allow_nan=False) + "\n")
+    """Write ``obj`` as indented JSON atomically (non-finite floats as strings, see above)."""
+    return write_text(path, dumps_json(obj))
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        f = float(obj)
-        return f if np.isfinite(f) else None
-    return obj
+# ------------------------------------------------------------------------ reading
+MAX_INPUT_BYTES = 16 * 2**20
+"""Largest configuration, constraints, weights, grid or manifest file read (bytes)."""
+
+MAX_NESTING = 32
+"""Deepest nesting of arrays or tables accepted in an input file; Python's TOML and JSON
+parsers recurse, so a value inside 500 brackets would raise RecursionError."""
+
+
+def _depth_ok(obj, limit: int) -> bool:
+    stack = [(obj, 0)]
+    while stack:
+        x, d = stack.pop()
+        if d > limit:
+            return False
+        if isinstance(x, dict):
+            stack.extend((y, d + 1) for y in x.values())
+        elif isinstance(x, list):
+            stack.extend((y, d + 1) for y in x)
+    return True
+
+
+def _lexical_depth(text: str) -> int:
+    depth = best = 0
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+            best = max(best, depth)
+        elif ch in "]}":
+            depth = max(depth - 1, 0)
+    return best
+
+
+def read_input(path: str | Path, what: str, error=CpgMjError) -> str:
+    """The text of a user's input file, or ``error`` with one line saying why not."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        if p.is_dir():
+            raise error(f"{what} {p}: cannot read it (is a folder)")
+        if size > MAX_INPUT_BYTES:
+            raise error(f"{what} {p}: {size} bytes, larger than the {MAX_INPUT_BYTES // 2**20} MB an input file may be")
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise error(f"{what} {p}: not found") from None
+    except OSError as e:
+        raise error(f"{what} {p}: cannot read it ({e.strerror or e})") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise error(f"{what} {p}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+
+
+def parse_toml(text: str, where: str, error=CpgMjError) -> dict:
+    """Parse TOML text; any failure (syntax, nesting, size) is one line of ``error``."""
+    if _lexical_depth(text) > MAX_NESTING:
+        raise error(f"{where}: nests arrays or tables deeper than {MAX_NESTING} levels")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        msg = " ".join(str(e).split())
+        raise error(f"{where}: invalid TOML: {msg[:200]}") from None
+    except (RecursionError, MemoryError):
+        raise error(f"{where}: too deeply nested or too large to read") from None
+    if not _depth_ok(data, MAX_NESTING):
+        raise error(f"{where}: nests arrays or tables deeper than {MAX_NESTING} levels")
+    return data
+
+
+def read_toml(path: str | Path, what: str, error=CpgMjError) -> dict:
+    """Read a TOML input file (size, encoding, syntax and nesting checked; one-line errors)."""
+    p = Path(path)
+    return parse_toml(read_input(p, what, error), f"{what} {p}", error)
+
+
+def read_json(path: str | Path, what: str, error=CpgMjError):
+    """Read a JSON file this tool wrote (size and nesting checked; one-line errors)."""
+    p = Path(path)
+    text = read_input(p, what, error)
+    if _lexical_depth(text) > 4 * MAX_NESTING:
+        raise error(f"{what} {p}: nests deeper than {4 * MAX_NESTING} levels")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{what} {p}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    except (RecursionError, MemoryError):
+        raise error(f"{what} {p}: too deeply nested or too large to read") from None

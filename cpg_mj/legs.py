@@ -58,16 +58,16 @@ class LegMapping:
 def _check(obj, field: str, lo: float, hi: float, lo_open: bool, hi_open: bool = False):
     value = getattr(obj, field)
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"LegMapping.{field} must be a number, got {value!r}")
+        raise ParameterError(f"mapping.{field} must be a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
-        raise ParameterError(f"LegMapping.{field} must be finite, got {value!r}")
+        raise ParameterError(f"mapping.{field} must be finite, got {value!r}")
     below = value <= lo if lo_open else value < lo
     above = value >= hi if hi_open else value > hi
     if below or above:
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
-        raise ParameterError(f"LegMapping.{field} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
+        raise ParameterError(f"mapping.{field} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
     object.__setattr__(obj, field, value)
 
 

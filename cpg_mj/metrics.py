@@ -7,20 +7,10 @@ numbers such criteria need; :mod:`cpg_mj.scoring` maps them to bounded terms and
 mode.
 
 Recording
-    A mapping (a ``dict``, an ``.npz`` file or its path) sampled at control rate:
-
-    ================  =======  ==================================================
-    ``t``             (T,)     time, s, strictly increasing, uniform spacing
-    ``torso_pos``     (T, 3)   torso position in the world frame, m
-    ``torso_quat``    (T, 4)   torso orientation in the world frame, (w, x, y, z)
-    ``torso_up``      (T,)     torso z-axis . world z (1 upright, -1 upside down)
-    ``hip_angle``     (T, 4)   hip joint angles, rad, legs LF, RF, LH, RH
-    ``foot_contact``  (T, 4)   foot touching the ground (bool, or 0/1)
-    ``power``         (T,)     sum over actuators of |force x velocity|, W
-    ``mass``          scalar   total robot mass, kg
-    ``failure``       str      optional: why the simulation stopped ('' if it did not)
-    ``failure_time``  scalar   optional: when it did, s (NaN if unknown)
-    ================  =======  ==================================================
+    A :class:`cpg_mj.recording.Recording` (or a mapping of its fields, or an ``.npz``
+    path), sampled at control rate; the metrics need ``t``, ``torso_pos``,
+    ``torso_quat``, ``torso_up``, ``hip_angle``, ``foot_contact``, ``power``, ``mass``
+    and, if present, ``failure`` and ``failure_time``.
 
 Window
     Runs begin with a ramp-in. Every metric is computed over the samples with
@@ -41,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from collections.abc import Mapping
 from typing import Any
 
@@ -49,8 +38,12 @@ import numpy as np
 
 from . import phase
 from .errors import ParameterError
+from .io import json_safe
 from .modes import LEGS
 from .params import finite_number
+from .recording import PER_SAMPLE_FIELDS, Recording, as_recording
+
+__all__ = ["Recording", "as_recording", "PER_SAMPLE_FIELDS", "json_safe"]  # re-exported
 
 G = 9.81
 """Gravitational acceleration, m/s^2 (the value the simulation uses)."""
@@ -69,113 +62,11 @@ could win a comparison by accident.
 MIN_SPEED_MPS = 1e-3
 """Mean forward speed over the window below which a run is *not advancing*, m/s."""
 
-PER_SAMPLE_FIELDS = ("torso_pos", "torso_quat", "torso_up", "hip_angle", "foot_contact", "power")
-"""Recording fields with one row per sample, in the order their non-finite check runs."""
-
-_WIDTHS = {"torso_pos": 3, "torso_quat": 4, "hip_angle": len(LEGS), "foot_contact": len(LEGS)}
-
-
-# --------------------------------------------------------------------------------------
-# Recording
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Recording:
-    """A validated recording (see the module docstring for the fields and units).
-
-    ``foot_contact`` is stored as floats: 1.0 in contact, 0.0 not, NaN where the
-    recorded value was not finite, so a duty factor over it cannot silently become a
-    number.
-    """
-
-    t: np.ndarray
-    torso_pos: np.ndarray
-    torso_quat: np.ndarray
-    torso_up: np.ndarray
-    hip_angle: np.ndarray
-    foot_contact: np.ndarray
-    power: np.ndarray
-    mass: float
-    failure: str = ""
-    failure_time: float = math.nan
-
-    @property
-    def dt(self) -> float:
-        """Sample spacing, s (median of the time steps)."""
-        return float(np.median(np.diff(self.t)))
-
-
-def _scalar(value: Any, field: str) -> Any:
-    a = np.asarray(value)
-    if a.size != 1:
-        raise ParameterError(f"recording field {field!r} must be a scalar, got shape {a.shape}")
-    return a.reshape(()).item()
-
-
-def as_recording(rec: Recording | Mapping | str | os.PathLike) -> Recording:
-    """Validate a recording given as a mapping, an ``.npz`` path or a :class:`Recording`.
-
-    Raises:
-        ParameterError: a field is missing or has the wrong shape, ``t`` is not finite
-            and strictly increasing, or ``mass`` is not a finite positive number. The
-            message names the field.
-    """
-    if isinstance(rec, Recording):
-        return rec
-    if isinstance(rec, (str, os.PathLike)):
-        try:
-            with np.load(rec, allow_pickle=False) as npz:
-                return as_recording({k: npz[k] for k in npz.files})
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"cannot read recording {os.fspath(rec)!r}: {exc}") from None
-    if not isinstance(rec, Mapping):
-        raise ParameterError(
-            f"recording must be a mapping or an .npz path, got {type(rec).__name__}"
-        )
-    for key in ("t", *PER_SAMPLE_FIELDS, "mass"):
-        if key not in rec:
-            raise ParameterError(f"recording is missing field {key!r}")
-    t = np.asarray(rec["t"], dtype=float)
-    if t.ndim != 1 or t.size < 2:
-        raise ParameterError(f"recording field 't' must have shape (T,) with T >= 2, got {t.shape}")
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ParameterError("recording field 't' must be finite and strictly increasing")
-    T = t.size
-    arrays = {}
-    for key in PER_SAMPLE_FIELDS:
-        try:
-            a = np.asarray(rec[key], dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"recording field {key!r} must be numeric") from None
-        want = (T, _WIDTHS[key]) if key in _WIDTHS else (T,)
-        if a.shape != want:
-            shape = "(T,)" if len(want) == 1 else f"(T, {want[1]})"
-            raise ParameterError(
-                f"recording field {key!r} must have shape {shape} with T = {T}, got {a.shape}"
-            )
-        arrays[key] = a
-    c = arrays["foot_contact"]
-    arrays["foot_contact"] = np.where(np.isfinite(c), (c != 0).astype(float), np.nan)
-    try:
-        mass = float(_scalar(rec["mass"], "mass"))
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"recording field 'mass' must be a number, got {rec['mass']!r}"
-        ) from None
-    if not (math.isfinite(mass) and mass > 0):
-        raise ParameterError(f"recording field 'mass' must be a finite mass > 0 kg, got {mass}")
-    failure = _scalar(rec.get("failure", ""), "failure")
-    if isinstance(failure, bytes):
-        failure = failure.decode(errors="replace")
-    failure = "" if failure is None else str(failure)
-    ft = rec.get("failure_time", math.nan)
-    try:
-        failure_time = math.nan if ft is None else float(_scalar(ft, "failure_time"))
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"recording field 'failure_time' must be a number, got {ft!r}"
-        ) from None
-    return Recording(t=t, mass=mass, failure=failure, failure_time=failure_time, **arrays)
+def contact_float(foot_contact) -> np.ndarray:
+    """Foot contact as floats: 1.0 in contact, 0.0 not, NaN where the value is not finite,
+    so a duty factor over it cannot silently become a number."""
+    c = np.asarray(foot_contact, dtype=float)
+    return np.where(np.isfinite(c), (c != 0).astype(float), np.nan)
 
 
 def window(t: np.ndarray, settle: float) -> np.ndarray:
@@ -465,7 +356,7 @@ def duty_factor(foot_contact) -> tuple[float, ...]:
     Each sample stands for one control period, so this equals the summed contact time
     of :func:`footfall` over the window length. NaN contact samples give NaN.
     """
-    c = np.asarray(foot_contact, dtype=float)
+    c = contact_float(foot_contact)
     return tuple(float(v) for v in np.mean(c, axis=0))
 
 
@@ -485,7 +376,7 @@ def footfall(rec, settle: float = DEFAULT_SETTLE_S) -> dict[str, list[tuple[floa
     _check_settle(settle)
     w = window(r.t, settle)
     t = r.t[w]
-    c = r.foot_contact[w] == 1.0
+    c = contact_float(r.foot_contact[w]) == 1.0
     dt = r.dt
     out: dict[str, list[tuple[float, float]]] = {}
     for j, leg in enumerate(LEGS):
@@ -603,20 +494,6 @@ class Metrics:
         return cls(**kw)
 
 
-def json_safe(v):
-    """``v`` with tuples as lists, numpy scalars as Python ones and non-finite floats as
-    the strings ``"inf"``, ``"-inf"``, ``"nan"``; dicts and lists are converted inside."""
-    if isinstance(v, Mapping):
-        return {str(k): json_safe(x) for k, x in v.items()}
-    if isinstance(v, (tuple, list, np.ndarray)):
-        return [json_safe(x) for x in v]
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    return v
-
-
 def _positive(v, name: str) -> float:
     x = finite_number(name, v)
     if x <= 0:
@@ -698,7 +575,7 @@ def compute_metrics(
     quat_ok = bool(np.all(np.isfinite(r.torso_quat[w])))
     end_yaw = float(quat_to_rpy(r.torso_quat[w][-1])[2]) if quat_ok else math.nan
     gp = gait_phase(r.hip_angle[w], r.dt, intended)
-    duty = duty_factor(r.foot_contact[w])
+    duty = duty_factor(contact_float(r.foot_contact[w]))
     return Metrics(
         upright=fell_at is None,
         fell_at=fell_at,

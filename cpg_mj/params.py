@@ -13,6 +13,7 @@ import math
 from typing import Optional
 
 from .errors import ParameterError
+from .validation import choice, excerpt, number
 
 DEAD_ZONES = ("none", "symmetric", "upper", "soft")
 """Readings of the paper's sentence "the value of b_i omitted 0.3 or less" (section 5).
@@ -26,21 +27,31 @@ DEAD_ZONES = ("none", "symmetric", "upper", "soft")
 DEFAULT_DEAD_ZONE = "upper"
 """The reading the defaults use; README section "The dead zone" gives the measurement."""
 
+MAX_CPGS = 8
+"""Most CPGs in one network (the constraints enumeration goes up to n = 8)."""
+
+_PREFIX = "cpg."
+"""Dotted name of the network's parameters in the configuration (``cpg.A``)."""
+
+_BOUNDS = {
+    "A": {"gt": 0},
+    "B": {"gt": 0},
+    "eps": {"ge": 0},
+    "k": {"ge": 0},
+    "dt": {"gt": 0},
+    "dead_zone_width": {"ge": 0},
+}
+"""Bounds of the network's parameters. There is no upper bound: a huge value is a
+legitimate experiment whose network diverges, and that is reported as a failure with its
+step (the simulation's network-work bound refuses only what would take too long)."""
+
 PAPER_RG_INIT = (0.1, 0.1)
 PAPER_CPG_INIT = ((0.1, 0.1), (-0.5, 0.3), (0.3, 0.3), (0.7, 0.2))
 
 
 def finite_number(name: str, value) -> float:
     """``value`` as a finite float, else a ParameterError naming ``name`` (bools refused)."""
-    if isinstance(value, bool):
-        raise ParameterError(f"{name} must be a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
-    return v
+    return number(value, name)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,29 +88,11 @@ class CPGParams:
     cpg_init: tuple[tuple[float, float], ...] = PAPER_CPG_INIT
 
     def __post_init__(self):
-        for name in ("A", "B", "eps", "k", "dt", "dead_zone_width"):
-            object.__setattr__(self, name, finite_number(name, getattr(self, name)))
-        if self.A <= 0:
-            raise ParameterError(f"A must be > 0, got {self.A}")
-        if self.B <= 0:
-            raise ParameterError(f"B must be > 0, got {self.B}")
-        if self.eps < 0:
-            raise ParameterError(f"eps must be >= 0, got {self.eps}")
-        if self.k < 0:
-            raise ParameterError(f"k must be >= 0, got {self.k}")
-        if self.dt <= 0:
-            raise ParameterError(f"dt must be > 0, got {self.dt}")
-        if self.dead_zone_width < 0:
-            raise ParameterError(f"dead_zone_width must be >= 0, got {self.dead_zone_width}")
-        if self.dead_zone not in DEAD_ZONES:
-            raise ParameterError(
-                f"dead_zone must be one of {', '.join(DEAD_ZONES)}, got {self.dead_zone!r}"
-            )
+        for name, bounds in _BOUNDS.items():
+            object.__setattr__(self, name, number(getattr(self, name), _PREFIX + name, **bounds))
+        choice(self.dead_zone, _PREFIX + "dead_zone", DEAD_ZONES)
         if self.tau is not None:
-            tau = finite_number("tau", self.tau)
-            if tau <= 0:
-                raise ParameterError(f"tau must be > 0, got {tau}")
-            object.__setattr__(self, "tau", tau)
+            object.__setattr__(self, "tau", number(self.tau, _PREFIX + "tau", gt=0))
         rg = self._pair("rg_init", self.rg_init)
         if rg == (0.0, 0.0):
             raise ParameterError(
@@ -110,9 +103,9 @@ class CPGParams:
         try:
             rows = tuple(self.cpg_init)
         except TypeError:
-            raise ParameterError(f"cpg_init must be a list of (x, dx) pairs, got {self.cpg_init!r}")
-        if len(rows) < 1:
-            raise ParameterError("cpg_init must hold at least one (x, dx) pair")
+            raise ParameterError(f"cpg.cpg_init must be a list of (x, dx) pairs, got {excerpt(self.cpg_init)}") from None
+        if not 1 <= len(rows) <= MAX_CPGS:
+            raise ParameterError(f"cpg.cpg_init must hold 1 to {MAX_CPGS} (x, dx) pairs, got {len(rows)}")
         pairs = tuple(self._pair(f"cpg_init[{i}]", r) for i, r in enumerate(rows))
         for i, pair in enumerate(pairs):
             if pair == (0.0, 0.0):
@@ -127,8 +120,8 @@ class CPGParams:
         try:
             a, b = value
         except (TypeError, ValueError):
-            raise ParameterError(f"{name} must be a pair (x, dx), got {value!r}") from None
-        return (finite_number(f"{name}[0]", a), finite_number(f"{name}[1]", b))
+            raise ParameterError(f"{_PREFIX}{name} must be a pair (x, dx), got {excerpt(value)}") from None
+        return (number(a, f"{_PREFIX}{name}[0]"), number(b, f"{_PREFIX}{name}[1]"))
 
     @property
     def n(self) -> int:

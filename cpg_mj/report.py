@@ -12,23 +12,27 @@ whose manifest says otherwise, did not complete)::
 from __future__ import annotations
 
 import csv
-import dataclasses
 import datetime
 import hashlib
 import html
 import io as _io
 import json
-import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, io, plots
-from .metrics import footfall, json_safe
+from . import io, plots
+from .errors import CpgMjError
+from .io import json_safe
+from .metrics import footfall
+from .provenance import config_dict, config_hash, git_commit, model_hashes, versions
+from .robots import get_robot
 from .scoring import TERMS
+
+__all__ = ["write_run", "read_run", "ranking_table", "default_run_dir", "config_dict", "config_hash",
+           "model_hashes", "versions", "git_commit"]
 
 MANIFEST = "manifest.json"
 CSV_COLUMNS = (
@@ -39,44 +43,19 @@ CSV_COLUMNS = (
 )
 
 
-def versions() -> dict:
-    import mujoco
-
-    return {"cpg_mj": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
-            "python": platform.python_version()}
-
-
-def git_commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
-
-
-def config_dict(cfg) -> dict:
-    d = dataclasses.asdict(cfg)
-    d["weights"] = cfg.weights.as_dict()
-    return json_safe(d)
-
-
-def config_hash(cfg) -> str:
-    return hashlib.sha256(json.dumps(config_dict(cfg), sort_keys=True).encode()).hexdigest()
-
-
 def default_run_dir(cfg) -> Path:
     """``results/<time>-<robot>``."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("results") / f"{stamp}-{cfg.sim.robot}"
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in cfg.sim.robot_name)
+    return Path("results") / f"{stamp}-{name}"
 
 
-def prepare_run_dir(out_dir, cfg) -> Path:
+def prepare_run_dir(out_dir, cfg, video: bool = True) -> Path:
     """Create the run folder (default ``results/<time>-<robot>``); drop a stale manifest."""
     if out_dir is None:
         out_dir = default_run_dir(cfg)
     out = io.ensure_dir(out_dir)
-    for sub in ("recordings", "plots") + (("videos",) if cfg.video else ()):
+    for sub in ("recordings", "plots") + (("videos",) if video else ()):
         io.ensure_dir(out / sub)
     (out / MANIFEST).unlink(missing_ok=True)
     return out
@@ -121,16 +100,38 @@ def _csv_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def write_run(out: Path, cfg, res, progress: bool = True) -> None:
-    """Write every file of the run folder; the manifest last."""
+def write_run(results, out_dir=None, *, video: bool = True, progress: bool = True) -> Path:
+    """Write the run folder of an evaluation, exactly as ``cpg-mj evaluate`` does.
+
+    Args:
+        results: what :func:`cpg_mj.evaluate` / :func:`cpg_mj.evaluation.run_evaluation`
+            returned.
+        out_dir: the folder (default ``results/<time>-<robot>``), checked before anything
+            is written.
+        video: render a video per mode and the contact sheet (skipped with one line when
+            no GL backend works).
+        progress: print progress and the ranking.
+
+    Returns:
+        The run folder. Every file is written atomically; ``manifest.json`` last.
+    """
+    cfg, res = results.config, results
+    out_dir = default_run_dir(cfg) if out_dir is None else Path(out_dir)
+    if str(out_dir) == "":
+        raise io.OutputError("the run folder name is empty")
+    io.check_dir_creatable(out_dir)
+    out = prepare_run_dir(out_dir, cfg, video)
     say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
     t0 = time.time()
-    for (name, seed), rec in res.recordings.items():
-        io.save_npz(out / "recordings" / f"{name}_seed{seed}.npz", **{k: np.asarray(v) for k, v in rec.items()})
+    for name, by_seed in res.recordings.items():
+        for seed, rec in by_seed.items():
+            io.save_recording(out / "recordings" / f"{name}_seed{seed}.npz", rec)
+    t_write = time.time() - t0
     by = {m.name: m for m in res.modes}
     sel = res.selection
+    t0 = time.time()
     for m in res.modes:
-        rec = res.recordings[(m.name, 0)]
+        rec = res.recordings[m.name][cfg.seed_list[0]]
         plots.mode_signals_figure(rec, m.name, out / "plots" / f"signals_{m.name}.png")
         t1 = float(rec["t"][-1])
         plots.gait_diagram(footfall(rec, cfg.settle_s), m.name, out / "plots" / f"gait_{m.name}.png",
@@ -141,7 +142,7 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
     video_note = None
     t0 = time.time()
     frames = {}
-    if cfg.video:
+    if video:
         from . import render
 
         problem = render.gl_problem()
@@ -154,13 +155,11 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
             except OSError:
                 pass
         else:
-            from .robots import get_robot
-
             spec = get_robot(cfg.sim.robot)
             cam = render.Camera(spec.load_model(), spec.camera)
             try:
                 for j, m in enumerate(res.modes):
-                    rec = res.recordings[(m.name, 0)]
+                    rec = res.recordings[m.name][cfg.seed_list[0]]
                     say(f"rendering videos/{m.name}.mp4 ({j + 1}/{len(res.modes)})")
                     render.write_video(cam, rec, out / "videos" / f"{m.name}.mp4", m.name)
                     times = np.linspace(cfg.settle_s, rec["t"][-1], 6)
@@ -180,18 +179,23 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
         "parameters": config_dict(cfg),
         "versions": versions(),
         "modes": res.rows,
-        "seeds": list(range(cfg.seeds)),
-        "video": video_note or ("rendered" if cfg.video else "disabled"),
+        "seeds": cfg.seed_list,
+        "video": video_note or ("rendered" if video else "disabled"),
     }
-    io.write_json(out / "scores.json", json_safe(summary))
+    t0 = time.time()
+    io.write_json(out / "scores.json", summary)
     io.write_text(out / "scores.csv", _csv_text(res.rows))
-    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by))
-    table = ranking_table(res.rows)
-    print(table)
-    print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): {', '.join(res.pareto) or '(none)'}")
-    timing = dict(res.wall_s, plots=t_plots, video=t_video)
+    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video))
+    t_write += time.time() - t0
+    if progress:
+        print(ranking_table(res.rows))
+        print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): "
+              f"{', '.join(res.pareto) or '(none)'}")
+    timing = dict(res.timing, plots=t_plots, video=t_video, write=t_write)
     _write_manifest(out, cfg, timing)
-    print(f"run folder: {out}")
+    if progress:
+        print(f"run folder: {out}")
+    return out
 
 
 def _file_hashes(out: Path) -> dict:
@@ -202,19 +206,6 @@ def _file_hashes(out: Path) -> dict:
     return h
 
 
-def model_hashes(robot: str) -> dict:
-    """SHA-256 of each MJCF file beside the robot's model file (none for generated models)."""
-    from .robots import get_robot
-
-    spec = get_robot(robot)
-    src = Path(spec.source) if Path(spec.source).exists() else None
-    out = {}
-    if src is not None:
-        for p in sorted(src.parent.glob("*.xml")):
-            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return out
-
-
 def _write_manifest(out: Path, cfg, timing: dict) -> None:
     io.write_json(out / MANIFEST, json_safe({
         "status": "complete",
@@ -222,7 +213,7 @@ def _write_manifest(out: Path, cfg, timing: dict) -> None:
         "command": sys.argv,
         "config": config_dict(cfg),
         "config_hash": config_hash(cfg),
-        "seeds": list(range(cfg.seeds)),
+        "seeds": cfg.seed_list,
         "versions": versions(),
         "git_commit": git_commit(),
         "model_files": model_hashes(cfg.sim.robot),
@@ -233,8 +224,6 @@ def _write_manifest(out: Path, cfg, timing: dict) -> None:
 
 def read_run(path) -> dict:
     """Read a run folder's ``scores.json``; refuse a folder that did not complete."""
-    from .errors import CpgMjError
-
     p = Path(path)
     man = p / MANIFEST
     if not man.is_file():
@@ -261,7 +250,7 @@ def read_run(path) -> dict:
         raise CpgMjError(f"{p}: scores.json is not valid JSON ({e})") from None
 
 
-def _html(res, cfg, sel, video_note, by) -> str:
+def _html(res, cfg, sel, video_note, by, video) -> str:
     e = html.escape
     rows = []
     for i, r in enumerate(res.rows, 1):
@@ -278,21 +267,21 @@ def _html(res, cfg, sel, video_note, by) -> str:
     modes_html = []
     for m in res.modes:
         vid = (f'<video src="videos/{m.name}.mp4" controls muted loop width="480"></video>'
-               if cfg.video and not video_note else "")
+               if video and not video_note else "")
         modes_html.append(
             f'<div class="mode"><h3>{e(m.name)} <small>{e(str(list(m.flat)))}</small></h3>{vid}'
             f'<img src="plots/gait_{m.name}.png" width="640"><img src="plots/signals_{m.name}.png" width="640"></div>'
         )
-    sheet = '<img src="contact_sheet.png" style="max-width:100%">' if cfg.video and not video_note else \
+    sheet = '<img src="contact_sheet.png" style="max-width:100%">' if video and not video_note else \
         f"<p><b>No videos:</b> {e(video_note or 'disabled (--no-video)')}</p>"
     terms = ", ".join(f"{k} {v:g}" for k, v in cfg.weights.as_dict().items())
     return f"""<!doctype html>
-<html><head><meta charset="utf-8"><title>cpg-mj evaluation: {e(cfg.sim.robot)}</title>
+<html><head><meta charset="utf-8"><title>cpg-mj evaluation: {e(cfg.sim.robot_name)}</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:1400px}} table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} tr.sel{{background:#ffe9a8}}
 .mode{{display:inline-block;vertical-align:top;margin:1em 1em 2em 0}} img,video{{display:block;margin:4px 0}}</style>
 </head><body>
-<h1>cpg-mj evaluation: {e(cfg.sim.robot)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
+<h1>cpg-mj evaluation: {e(cfg.sim.robot_name)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
 <p><b>Selected: {e(sel.mode)}</b>. {e(sel.why)}</p>
 <p>Pareto front (forward speed up, cost of transport down, stability up): {e(', '.join(res.pareto) or '(none)')}.
 Weights: {e(terms)}.</p>

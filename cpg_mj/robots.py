@@ -31,6 +31,7 @@ Two robots are registered (:data:`ROBOTS`):
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import importlib.util
 import math
 import re
@@ -47,8 +48,21 @@ from .legs import LegMapping
 LEGS = ("LF", "RF", "LH", "RH")
 """Leg order of every per-leg tuple: CPG1..CPG4 (paper, section 2.3)."""
 
-ASSETS = Path(__file__).resolve().parent.parent / "assets"
-"""The repository's ``assets/`` folder (the package is installed editable)."""
+def _assets_dir() -> Path:
+    """The robot models: ``cpg_mj/assets`` of an installed package (the repository's
+    top-level ``assets/`` folder, mapped into the package by ``pyproject.toml``)."""
+    try:
+        pkg = importlib.import_module("cpg_mj.assets")
+        for p in getattr(pkg, "__path__", []):
+            if (Path(p) / "quadruped" / "scene.xml").is_file():
+                return Path(p)
+    except ImportError:
+        pass
+    return Path(__file__).resolve().parent.parent / "assets"  # a source tree not installed
+
+
+ASSETS = _assets_dir()
+"""The ``assets/`` folder of robot models, inside the installed package."""
 
 QUADRUPED_SCENE = ASSETS / "quadruped" / "scene.xml"
 """Our quadruped with floor, lights and sky."""
@@ -377,7 +391,7 @@ class RobotSpec:
 
     def torso_upright(self, data: mujoco.MjData) -> float:
         """Torso z-axis dotted with world z (1 upright, 0 on its side, -1 upside-down)."""
-        return float(data.xmat[self.layout.torso_id, 8])
+        return float(torso_up_from_quat(data.xquat[self.layout.torso_id]))
 
     def torso_height(self, data: mujoco.MjData) -> float:
         """Torso z in the world (m)."""
@@ -389,8 +403,21 @@ class RobotSpec:
 
     def hip_angles(self, data: mujoco.MjData) -> np.ndarray:
         """Signed hip angles relative to neutral, positive = foot forward (rad), shape (4,)."""
+        return self.hip_angles_from_qpos(data.qpos)
+
+    def hip_angles_from_qpos(self, qpos) -> np.ndarray:
+        """Hip angles of ``qpos`` arrays (..., nq): ``sign * (q_hip - hip_neutral)``, rad,
+        positive = foot forward, shape (..., 4). The one place this formula lives."""
         lay = self.layout
-        return lay.hip_sign * (data.qpos[lay.hip_qpos] - np.asarray(self.hip_neutral))
+        return lay.hip_sign * (np.asarray(qpos)[..., lay.hip_qpos] - np.asarray(self.hip_neutral))
+
+
+def torso_up_from_quat(quat) -> np.ndarray:
+    """Torso z-axis . world z from world-frame quaternions (w, x, y, z), shape (...,):
+    ``1 - 2 (x^2 + y^2)``, the (2, 2) entry of the rotation matrix. The one place this
+    formula lives (recordings, readers and tests use it)."""
+    q = np.asarray(quat)
+    return 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)
 
 
 # --------------------------------------------------------------------------------------
@@ -651,12 +678,14 @@ ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (QUADRUPED, DMC_QUADRUPED)}
 """Registered robots by name."""
 
 
-def get_robot(name: str) -> RobotSpec:
-    """The registered robot called ``name``.
+def get_robot(name: "str | RobotSpec") -> RobotSpec:
+    """The robot called ``name`` in the registry, or ``name`` itself if it is a RobotSpec.
 
     Raises:
         ModelError: unknown name; the message lists the valid names.
     """
+    if isinstance(name, RobotSpec):
+        return name
     try:
         return ROBOTS[name]
     except (KeyError, TypeError):

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dm_control.utils import rewards as _dmc_rewards
 
 from .errors import ParameterError
 from .metrics import FallRule, Metrics, json_safe
@@ -90,13 +91,15 @@ def tolerance(x: float, bound: float, margin: float, value_at_margin: float = 0.
     ``exp(-0.5 * (d * s)^2)`` with ``d = (x - bound) / margin`` and
     ``s = sqrt(-2 ln value_at_margin)``, so ``value_at_margin`` at ``x = bound + margin``.
     NaN -> 0.
+
+    This is dm_control's ``rewards.tolerance(x, bounds=(-inf, bound), margin,
+    sigmoid="gaussian", value_at_margin)`` (the suite's reward shaping), used as is.
     """
     if math.isnan(x):
         return 0.0
-    if x <= bound:
-        return 1.0
-    z = (x - bound) / margin * math.sqrt(-2.0 * math.log(value_at_margin))
-    return float(math.exp(-0.5 * z * z)) if z < 40.0 else 0.0  # exp(-800) underflows to 0
+    with np.errstate(over="ignore"):  # far outside the bound the Gaussian underflows to 0
+        return float(_dmc_rewards.tolerance(x, bounds=(-math.inf, bound), margin=margin, sigmoid="gaussian",
+                                            value_at_margin=value_at_margin))
 
 
 def stability_term(roll_rms_deg: float, pitch_rms_deg: float, min_torso_up: float) -> float:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Sequence
 
 import mujoco
@@ -32,12 +33,14 @@ import mujoco.batch
 import numpy as np
 
 from .cpg import CPGNetwork, limit_cycle_states
-from .errors import ParameterError, SimulationFailure
+from .errors import ParameterError
 from .legs import LegMapping, leg_targets
 from .modes import TransitionMatrix
 from .params import CPGParams
-from .robots import RobotSpec, get_robot
+from .recording import Recording
+from .robots import RobotSpec, get_robot, torso_up_from_quat
 from .schedule import Schedule
+from .validation import excerpt, number
 
 RECORD_FIELDS = (
     "t", "torso_pos", "torso_quat", "torso_up", "hip_angle", "knee_angle", "foot_contact",
@@ -49,6 +52,42 @@ NWARNING = int(mujoco.mjtWarning.mjNWARNING)
 _WARNING_NAMES = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(NWARNING)]
 
 
+MAX_SECONDS = 3600.0
+"""Longest run (simulated s): a recording is ~1 MB per 20 s, all kept in memory."""
+
+MAX_FREQUENCY_HZ = 10.0
+"""Fastest gait: at least 10 control steps (100 Hz) per gait cycle."""
+
+MAX_CONTROL_HZ = 10000.0
+"""Fastest control rate (Hz): a control step of 0.1 ms, below any robot's timestep."""
+
+MAX_SETTLE_CYCLES = 1000.0
+"""Most network periods settled before a run: the locked state is reached in ~10."""
+
+MAX_FRICTION = 100.0
+"""Largest friction coefficient: real contacts are below ~2; 100 is already no sliding."""
+
+MAX_ADDED_MASS_KG = 1000.0
+"""Largest mass added to the torso (kg): ten times the heaviest robot we drive."""
+
+MAX_NETWORK_STEPS = 500_000
+"""Most RK4 steps one network may take in a run, settling included. At ~30 us per step
+that is about 15 s (``frequency_hz = 0.01`` with 10 settle cycles needs 1e5); a tiny ``frequency_hz`` (``1e-300``) would otherwise ask for
+1e303 steps and hang, so it is refused when the configuration is made."""
+
+SIM_BOUNDS = {
+    "seconds": {"gt": 0, "le": MAX_SECONDS},
+    "frequency_hz": {"gt": 0, "le": MAX_FREQUENCY_HZ},
+    "control_hz": {"gt": 0, "le": MAX_CONTROL_HZ},
+    "ramp_s": {"ge": 0, "le": MAX_SECONDS},
+    "qpos_noise_rad": {"ge": 0, "le": 1.0},
+    "phase_noise_rad": {"ge": 0, "le": 2 * math.pi},
+    "state_noise": {"ge": 0, "le": 1.0},
+    "settle_cycles": {"ge": 0, "le": MAX_SETTLE_CYCLES},
+    "added_mass_kg": {"ge": 0, "le": MAX_ADDED_MASS_KG},
+}
+"""Bounds of SimConfig's numeric fields (one set, whichever way a value enters)."""
+
 MAX_CPG_SUBSTEPS = 100
 """Most RK4 network steps per control step (a smaller dt is refused, not run for hours)."""
 
@@ -58,7 +97,8 @@ class SimConfig:
     """Everything that defines a physics run except the schedule and the seed.
 
     Attributes:
-        robot: registry name, see :func:`cpg_mj.robots.get_robot`.
+        robot: a registry name, a robot description file path or a
+            :class:`~cpg_mj.robots.RobotSpec` (see :func:`cpg_mj.robots.get_robot`).
         seconds: simulated time (s). > 0.
         frequency_hz: gait frequency: one network period per gait cycle (Hz). > 0.
         control_hz: control rate (Hz); the model timestep must divide its period.
@@ -77,7 +117,7 @@ class SimConfig:
         added_mass_kg: mass added to the torso (kg), its inertia scaled with it. >= 0.
     """
 
-    robot: str = "quadruped"
+    robot: str | RobotSpec = "quadruped"
     seconds: float = 20.0
     frequency_hz: float = 2.0
     control_hz: float = 100.0
@@ -92,29 +132,47 @@ class SimConfig:
     added_mass_kg: float = 0.0
 
     def __post_init__(self):
-        for name, lo, strict in (("seconds", 0, True), ("frequency_hz", 0, True), ("control_hz", 0, True),
-                                 ("ramp_s", 0, False), ("qpos_noise_rad", 0, False),
-                                 ("phase_noise_rad", 0, False), ("state_noise", 0, False),
-                                 ("settle_cycles", 0, False), ("added_mass_kg", 0, False)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-                raise ParameterError(f"{name} must be a finite number, got {v!r}")
-            if (v <= lo) if strict else (v < lo):
-                raise ParameterError(f"{name} must be {'>' if strict else '>='} {lo}, got {v}")
-            object.__setattr__(self, name, float(v))
-        if self.mapping is not None and not isinstance(self.mapping, LegMapping):
-            raise ParameterError("mapping must be a LegMapping or None")
-        if not isinstance(self.cpg, CPGParams):
-            raise ParameterError("cpg must be a CPGParams")
+        for name, bounds in SIM_BOUNDS.items():
+            object.__setattr__(self, name, number(getattr(self, name), name, **bounds))
         if self.friction is not None:
-            f = self.friction
-            if isinstance(f, bool) or not isinstance(f, (int, float, np.integer, np.floating)) \
-                    or not math.isfinite(f) or f <= 0:
-                raise ParameterError(f"friction must be a finite number > 0, got {f!r}")
-            object.__setattr__(self, "friction", float(f))
+            object.__setattr__(self, "friction", number(self.friction, "friction", gt=0, le=MAX_FRICTION))
+        if self.mapping is not None and not isinstance(self.mapping, LegMapping):
+            raise ParameterError(f"mapping must be a LegMapping or None, got {type(self.mapping).__name__}")
+        if not isinstance(self.cpg, CPGParams):
+            raise ParameterError(f"cpg must be a CPGParams, got {type(self.cpg).__name__}")
+        if isinstance(self.robot, os.PathLike):
+            object.__setattr__(self, "robot", os.fspath(self.robot))
+        if not isinstance(self.robot, (str, RobotSpec)):
+            raise ParameterError(
+                f"robot must be a registry name, a description file path or a RobotSpec, got {excerpt(self.robot)}"
+            )
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
         self.network_params()  # refuses a network step too small for the control rate
+        work = self.network_steps()
+        if work > MAX_NETWORK_STEPS:
+            raise ParameterError(
+                f"this run needs {work:.3g} RK4 network steps per simulation (settling "
+                f"{self.settle_cycles:g} cycles at {self.frequency_hz:g} Hz plus {self.seconds:g} s of run); "
+                f"at most {MAX_NETWORK_STEPS:.0e}: raise frequency_hz or lower settle_cycles / seconds"
+            )
+
+    @property
+    def robot_name(self) -> str:
+        """The robot's name (a RobotSpec's ``name``, or the registry name / path given)."""
+        return self.robot.name if isinstance(self.robot, RobotSpec) else str(self.robot)
+
+    def network_steps(self) -> float:
+        """RK4 steps one network takes: settling plus the run (the work the config implies).
+
+        Settling integrates ``settle_cycles`` periods at the control-mapped step, i.e.
+        ``settle_cycles * n / (control_dt * frequency_hz)`` steps with ``n`` RK4 steps per
+        control step; the run takes ``n`` per control step.
+        """
+        per_control = self.control_dt * self.frequency_hz * self.cpg.period
+        n = max(1, math.ceil(per_control / self.cpg.dt - 1e-9))
+        settle = self.settle_cycles * self.cpg.period / (per_control / n)
+        return float(settle + n * self.seconds * self.control_hz)
 
     @property
     def control_dt(self) -> float:
@@ -277,12 +335,8 @@ class _Recorder:
         }
         lay = plan.robot.layout
         self.p = plan
-        self.hip_q = lay.hip_qpos
+        self.robot = plan.robot
         self.knee_q = lay.knee_qpos
-        self.hip_sign = lay.hip_sign
-        self.knee_sign = lay.knee_sign
-        self.hip_neutral = np.asarray(plan.robot.hip_neutral)
-        self.knee_neutral = np.asarray(plan.robot.knee_neutral)
         self.foot_adr = lay.foot_adr
         self.f = plan.free_qpos
 
@@ -293,8 +347,8 @@ class _Recorder:
         a["torso_pos"][sl] = qpos[:, :n, f:f + 3]
         quat = qpos[:, :n, f + 3:f + 7]
         a["torso_quat"][sl] = quat
-        a["torso_up"][sl] = 1.0 - 2.0 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)
-        a["hip_angle"][sl] = self.hip_sign * (qpos[:, :n, self.hip_q] - self.hip_neutral)
+        a["torso_up"][sl] = torso_up_from_quat(quat)
+        a["hip_angle"][sl] = self.robot.hip_angles_from_qpos(qpos[:, :n])
         a["knee_angle"][sl] = qpos[:, :n, self.knee_q]
         force = sensordata[:, :n, self.foot_adr]
         a["foot_force"][sl] = force
@@ -647,18 +701,19 @@ class Simulation:
 
         io.save_npz(path, **self.checkpoint())
 
-    def recordings(self) -> list[dict]:
-        """One recording per simulation (see :func:`simulate`)."""
+    def recordings(self) -> list[Recording]:
+        """One :class:`~cpg_mj.recording.Recording` per simulation (see :func:`simulate`)."""
         plan, rec = self.plan, self.rec
         mass = float(np.sum(plan.model.body_mass))
         out = []
         for i in range(self.n):
-            r = {name: arr[i] for name, arr in rec.a.items() if name != "t"}
-            r["t"] = rec.a["t"].copy()
-            r.update(
+            arrays = {name: arr[i] for name, arr in rec.a.items() if name != "t"}
+            out.append(Recording(
+                t=rec.a["t"].copy(),
+                **arrays,
                 mass=mass,
                 failure=self.failure[i],
-                failure_time=self.failure_time[i],
+                failure_time=float(self.failure_time[i]),
                 seed=int(plan.seeds[i]),
                 schedule=str(plan.schedules[i]),
                 robot=plan.robot.name,
@@ -666,8 +721,7 @@ class Simulation:
                 standing_height=plan.robot.standing_height,
                 hip_height=plan.robot.hip_height,
                 control_dt=self.config.control_dt,
-            )
-            out.append(r)
+            ))
         return out
 
 
@@ -678,7 +732,7 @@ def simulate(
     batched: bool = True,
     nthread: int = 0,
     progress=None,
-) -> list[dict]:
+) -> list[Recording]:
     """Run one physics simulation per (schedule, seed) pair.
 
     Args:
@@ -690,17 +744,17 @@ def simulate(
         progress: optional callable ``progress(done_steps, total_steps)``.
 
     Returns:
-        One recording per simulation: the arrays of :data:`RECORD_FIELDS` (``t`` is (T,),
-        the others (T, ...)), and ``mass`` (kg), ``failure`` ('' or the reason),
-        ``failure_time`` (s or NaN), ``seed``, ``schedule`` (text), ``robot``,
-        ``frequency_hz``, ``standing_height``, ``hip_height``, ``control_dt``.
+        One :class:`~cpg_mj.recording.Recording` per simulation: the arrays of
+        :data:`RECORD_FIELDS` (``t`` is (T,), the others (T, ...)), and ``mass`` (kg),
+        ``failure`` ('' or the reason), ``failure_time`` (s or NaN), ``seed``,
+        ``schedule`` (text), ``robot``, ``frequency_hz``, ``standing_height``,
+        ``hip_height``, ``control_dt``.
     """
     return Simulation(config, schedules, seeds, batched, nthread).run(progress=progress).recordings()
 
 
-def save_recording(path, rec: dict) -> None:
+def save_recording(path, rec) -> None:
     """Write a recording as the ``simulate`` npz format (atomically)."""
     from . import io
 
-    arrays = {k: np.asarray(v) for k, v in rec.items()}
-    io.save_npz(path, **arrays)
+    io.save_recording(path, Recording.from_mapping(rec))

@@ -93,20 +93,22 @@ cores; scores do not depend on it.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import itertools
 import json
 import math
 import os
 import sys
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from . import __version__, io
+from .config import KEYS, ConfigError, EvalConfig, Key, apply, check_value, flatten, unknown_key
 from .errors import CpgMjError
-from .metrics import json_safe
+from .evaluation import Progress, run_evaluation
+from .io import json_safe
+from .provenance import config_dict, model_hashes, versions
+from .sim import check_run
 
 HASH_LEN = 16
 POINTS = "points"
@@ -126,44 +128,9 @@ class SweepError(CpgMjError, RuntimeError):
 
 
 # ------------------------------------------------------------------------- parameters
-@dataclasses.dataclass(frozen=True)
-class Param:
-    """A sweepable parameter: ``owner`` is sim, eval, cpg, mapping or weights."""
-
-    key: str
-    owner: str
-    field: str
-    numeric: bool
-    sequence: bool
-
-
-def parameters() -> dict[str, Param]:
-    """Every parameter a grid file may set, by its key (see the module docstring)."""
-    from .evaluate import EvalConfig
-    from .legs import LegMapping
-    from .params import CPGParams
-    from .scoring import Weights
-    from .sim import SimConfig
-
-    def kind(f):
-        d = f.default
-        typ = str(f.type)
-        numeric = (isinstance(d, (int, float)) and not isinstance(d, bool)) or (d is None and "float" in typ)
-        return numeric, isinstance(d, tuple)
-
-    out = {}
-    for owner, cls, prefix, skip in (("sim", SimConfig, "", {"mapping", "cpg"}),
-                                     ("eval", EvalConfig, "", {"sim", "weights", "video", "nthread"}),
-                                     ("cpg", CPGParams, "cpg.", set()),
-                                     ("mapping", LegMapping, "mapping.", set()),
-                                     ("weights", Weights, "weights.", set())):
-        for f in dataclasses.fields(cls):
-            if f.name in skip:
-                continue
-            numeric, seq = kind(f)
-            key = prefix + f.name
-            out[key] = Param(key, owner, f.name, numeric, seq)
-    return out
+def parameters() -> dict[str, Key]:
+    """Every parameter a grid file may set, by its key: the configuration's keys."""
+    return KEYS
 
 
 # ------------------------------------------------------------------------- the grid
@@ -198,93 +165,46 @@ def _fmt(v) -> str:
 
 
 def _flatten(table: dict, prefix: str, where: str, out: dict) -> dict:
-    for k, v in table.items():
-        key = prefix + k
-        if isinstance(v, dict):
-            _flatten(v, key + ".", where, out)
-        elif key in out:
-            raise GridError(f"{where}: parameter {key!r} is given twice")
-        else:
-            out[key] = v
-    return out
+    try:
+        return flatten(table, where, prefix, out)
+    except ConfigError as e:
+        raise GridError(str(e)) from None
 
 
-def _scalar_ok(v, depth=0) -> bool:
-    if isinstance(v, (bool, int, float, str)):
-        return True
-    return isinstance(v, list) and depth < 3 and all(_scalar_ok(x, depth + 1) for x in v)
+def _check_value(params, key: str, v, where: str) -> None:
+    """Kind checks the dataclasses do not make (see :func:`cpg_mj.config.check_value`)."""
+    try:
+        check_value(key, v, where)
+    except ConfigError as e:
+        raise GridError(str(e)) from None
 
 
-def _tuples(v):
-    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
+def _unknown(params, key: str, where: str) -> GridError:
+    return GridError(str(unknown_key(key, where)))
 
 
-def _check_value(params: dict[str, Param], key: str, v, where: str) -> None:
-    """Type checks the dataclasses do not make (CPGParams accepts numeric strings)."""
-    p = params[key]
-    if not _scalar_ok(v):
-        raise GridError(f"{where} {key} has an unsupported value {v!r} (use numbers, strings or lists)")
-    if p.numeric and isinstance(v, str):
-        raise GridError(f"{where} {key} must be a number, got {v!r}")
-    if isinstance(v, list) and not p.sequence:
-        raise GridError(f"{where} {key} must be a single value, got the list {_fmt(v)}")
-
-
-def _unknown(params: dict[str, Param], key: str, where: str) -> GridError:
-    near = difflib.get_close_matches(key, list(params), n=1, cutoff=0.6)
-    hint = f" (did you mean {near[0]!r}?)" if near else ""
-    groups = {}
-    for k in params:
-        head, _, tail = k.rpartition(".")
-        groups.setdefault(head, []).append(tail)
-    known = "; ".join(", ".join(v) if not h else f"{h}.{{{', '.join(v)}}}" for h, v in groups.items())
-    return GridError(f"{where} unknown parameter {key!r}{hint}; known: {known}")
-
-
-def resolve(settings: dict[str, Any], params: dict[str, Param] | None = None):
-    """The :class:`~cpg_mj.evaluate.EvalConfig` of one point's settings (validated)."""
-    from .evaluate import EvalConfig
-    from .legs import LegMapping
-    from .params import CPGParams
-    from .robots import get_robot
-    from .scoring import Weights
-    from .sim import SimConfig
-
-    params = params or parameters()
-    groups: dict[str, dict] = {"sim": {}, "eval": {}, "cpg": {}, "mapping": {}, "weights": {}}
-    for key, v in settings.items():
-        p = params[key]
-        groups[p.owner][p.field] = _tuples(v)
-    robot = get_robot(groups["sim"].pop("robot", SimConfig.robot))
-    cpg = CPGParams(**groups["cpg"])
-    base = robot.mapping if robot.mapping is not None else LegMapping()
-    mapping = dataclasses.replace(base, **groups["mapping"])
-    weights = Weights(**groups["weights"])
-    sim = SimConfig(robot=robot.name, mapping=mapping, cpg=cpg, **groups["sim"])
-    return EvalConfig(sim=sim, weights=weights, video=False, nthread=0, **groups["eval"])
+def resolve(settings: dict[str, Any], params=None) -> EvalConfig:
+    """The :class:`~cpg_mj.config.EvalConfig` of one point's settings (validated)."""
+    return apply(None, settings)
 
 
 def config_json(cfg) -> dict:
-    """The resolved configuration that identifies a point (no video / thread settings)."""
-    d = json_safe(dataclasses.asdict(cfg))
-    d.pop("video", None)
-    d.pop("nthread", None)
-    return d
+    """The resolved configuration that identifies a point (the manifest's ``config``)."""
+    return config_dict(cfg)
 
 
 _ENV_CACHE: dict[str, dict] = {}
 
 
-def environment(robot: str) -> dict:
+def environment(robot) -> dict:
     """What else a point's results depend on: versions and the robot's model files."""
-    if robot not in _ENV_CACHE:
+    key = robot if isinstance(robot, str) else getattr(robot, "name", str(robot))
+    if key not in _ENV_CACHE:
         import mujoco
 
-        from .report import model_hashes
-
         files = model_hashes(robot)
-        _ENV_CACHE[robot] = {"cpg_mj": __version__, "mujoco": mujoco.__version__, "model_files": files}
-    return _ENV_CACHE[robot]
+        _ENV_CACHE[key] = {"cpg_mj": __version__, "mujoco": mujoco.__version__, "model_files": files}
+    return _ENV_CACHE[key]
 
 
 def point_hash(cfg_json: dict, env: dict) -> str:
@@ -295,8 +215,13 @@ def point_hash(cfg_json: dict, env: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:HASH_LEN]
 
 
-def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: str = "") -> Grid:
-    """Validate a parsed grid file and resolve every point (see the module docstring)."""
+def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: str = "",
+               base: dict | None = None) -> Grid:
+    """Validate a parsed grid file and resolve every point (see the module docstring).
+
+    ``base`` holds settings from the command line (``--config``, ``--set``): they apply to
+    every point, over the file's ``[fixed]``; a swept key cannot be set there.
+    """
     params = parameters()
     for k, v in data.items():
         if k not in ("fixed", "sweep"):
@@ -305,6 +230,10 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
             raise GridError(f"{where}: {k} must be a table ([{k}]), got {v!r}")
     fixed = _flatten(data.get("fixed", {}), "", where, {})
     swept = _flatten(data.get("sweep", {}), "", where, {})
+    for key, v in (base or {}).items():
+        if key in swept:
+            raise GridError(f"{where}: {key} is swept in [sweep] and also set on the command line")
+        fixed[key] = v
     for key, v in fixed.items():
         if key not in params:
             raise _unknown(params, key, f"{where}: [fixed]")
@@ -353,27 +282,18 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
 
 
 def _check_plan(cfg) -> None:
-    from .sim import check_run
-
     check_run(cfg.sim)
 
 
-def load_grid(path: str | os.PathLike) -> Grid:
-    """Read and validate a grid file; raises :class:`GridError` (one line) if it is bad."""
+def load_grid(path: str | os.PathLike, base: dict | None = None) -> Grid:
+    """Read and validate a grid file; raises :class:`GridError` (one line) if it is bad.
+
+    ``base``: settings from the command line applied to every point (see :func:`parse_grid`).
+    """
     p = Path(path)
-    where = f"grid file {p}"
-    try:
-        raw = p.read_bytes()
-    except OSError as e:
-        raise GridError(f"{where}: cannot read it ({e.strerror or e})") from None
-    try:
-        text = raw.decode("utf-8")
-        data = tomllib.loads(text)
-    except UnicodeDecodeError:
-        raise GridError(f"{where}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise GridError(f"{where}: invalid TOML: {' '.join(str(e).split())}") from None
-    return parse_grid(data, where, p, text)
+    text = io.read_input(p, "grid file", GridError)
+    data = io.parse_toml(text, f"grid file {p}", GridError)
+    return parse_grid(data, f"grid file {p}", p, text, base=base)
 
 
 # ------------------------------------------------------------------------- the work
@@ -381,10 +301,8 @@ def _run_point(cfg, nthread: int) -> dict:
     """One task: evaluate one grid point (all modes x seeds in one batch)."""
     import socket
 
-    from .evaluate import run_evaluation
-
     t0 = time.time()
-    res = run_evaluation(dataclasses.replace(cfg, nthread=nthread), progress=False)
+    res = run_evaluation(cfg, progress=False, nthread=nthread)
     return {"rows": json_safe(res.rows), "selected": res.selection.mode, "why": res.selection.why,
             "pareto": list(res.pareto), "wall_s": time.time() - t0,
             "worker": f"{socket.gethostname()}:{os.getpid()}", "nthread": nthread}
@@ -506,8 +424,6 @@ def default_out(grid_path: str | os.PathLike) -> Path:
 def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str | None = None,
               workers: int | None = None, progress: bool = True) -> SweepResult:
     """Evaluate every point not finished yet, then write the table, summary and heat map."""
-    from .evaluate import Progress
-
     t0 = time.time()
     out = io.ensure_dir(default_out(grid.path) if out is None else out)
 
@@ -531,7 +447,8 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
                 records[p.hash] = rec
         skipped = len(records)
         seeds = sorted({p.config.seeds for p in grid.points})
-        head = (f"sweep: {len(grid.points)} points x 8 modes x {'/'.join(map(str, seeds))} seed(s); "
+        nmodes = sorted({len(p.config.modes) for p in grid.points})
+        head = (f"sweep: {len(grid.points)} points x {'/'.join(map(str, nmodes))} modes x {'/'.join(map(str, seeds))} seed(s); "
                 f"{skipped} finished before, {len(pending)} to run")
         if pending:
             client, cluster, where = _connect(scheduler, workers, len(pending), log)
@@ -590,8 +507,6 @@ def _compute(client, pending, nthread, points_dir, records, bar) -> None:
 
 
 def _manifest(grid: Grid, status: str, scheduler) -> dict:
-    from .report import versions
-
     return json_safe({
         "status": status,
         "grid_file": str(grid.path),
@@ -834,40 +749,3 @@ def heatmap(grid: Grid, rows: list[dict], path: Path) -> Path:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return Path(path)
-
-
-# ------------------------------------------------------------------------- CLI
-def add_parser(subparsers) -> None:
-    """Register ``cpg-mj sweep`` on the CLI's subparsers."""
-    from .cli import int_at_least
-
-    sw = subparsers.add_parser("sweep", help="evaluate all 8 modes over a parameter grid (Dask); which mode wins where")
-    sw.add_argument("--grid", type=Path, required=True, help="grid file (TOML: [fixed] and [sweep] tables)")
-    sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
-    sw.add_argument("--out", type=Path, default=None, help="output folder (default results/sweep-<grid stem>)")
-    sw.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
-                    help="local cluster worker processes (default: one per core)")
-    sw.add_argument("--quiet", action="store_true", help="no progress output")
-    sw.set_defaults(func=cmd_sweep)
-
-
-def cmd_sweep(args) -> int:
-    """``cpg-mj sweep``: validate the grid (before any work), run it, print the summary."""
-    import logging
-
-    if args.scheduler and args.workers:
-        raise SweepError("--workers sizes the local cluster; with --scheduler the scheduler's workers are used")
-    grid = load_grid(args.grid)
-    out = default_out(args.grid) if args.out is None else args.out
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out {out} is a file, expected a folder")
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        raise SweepError('cpg-mj sweep needs Dask distributed: pip install "cpg-mj[sweep]"') from None
-    logging.getLogger("distributed").setLevel(logging.ERROR)
-    res = run_sweep(grid, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
-    print(res.summary_text)
-    print(f"{res.computed} point(s) computed, {res.skipped} reused, {res.wall_s:.1f} s; wrote {res.out}/"
-          f"{TABLE_CSV}, {TABLE_JSONL}, summary.txt, {HEATMAP}")
-    return 0

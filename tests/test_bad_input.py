@@ -1,27 +1,32 @@
 """Bad input everywhere a user types: every CLI flag, every field of the input files.
 
-Each case runs ``python -m cpg_mj ...`` in its own empty folder with one bad value and
-expects exit status 2, exactly one stderr line ``cpg-mj: error: ...`` that names what is
-wrong, no traceback, and no file or folder left behind. Runs are tiny (``--seconds 3``),
-and the bad values are refused before any simulation. The subprocesses run two at a time
-in a module fixture; each case is still its own test.
+Each case runs ``cpg_mj.cli.main([...])`` in-process, in its own empty folder with one bad
+value, and expects exit status 2, exactly one stderr line ``cpg-mj: error: ...`` that
+names what is wrong, no traceback, no warning, and no file or folder left behind. Runs
+are tiny (``--seconds 3``), and the bad values are refused before any simulation. A few
+cases also run as real ``python -m cpg_mj`` processes (the process path: exit status,
+stderr), see ``test_bad_input_in_a_real_process``.
 
 Then fuzz tests: the parsers a user's text reaches raise only their documented
 ``CpgMjError`` subclass (and a single-line message), never anything else.
 """
 
-import concurrent.futures
+import contextlib
+import dataclasses
+import io as _io
 import os
 import random
 import string
 import subprocess
 import sys
+import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from cpg_mj.cli import build_parser
+from cpg_mj.cli import build_parser, main
 from cpg_mj.constraints import Linear, all_matrices, load_constraints
 from cpg_mj.errors import ConstraintError, CpgMjError, ModeError, ParameterError, ScheduleError
 from cpg_mj.modes import TransitionMatrix, parse_mode
@@ -162,6 +167,18 @@ FLAG_CASES = [
     # bench
     ("bench", "--robot", "nope", "unknown robot 'nope'"),
     ("bench", "--json", "=1", "--json"),
+    ("simulate", "--config", "{dir}/missing.toml", "not found"),
+    ("simulate", "--config", "{dir}", "is a folder"),
+    ("simulate", "--set", "cpg.AA=1", "unknown parameter 'cpg.AA' (did you mean 'cpg.A'?)"),
+    ("simulate", "--set", "cpg.A", "needs KEY=VALUE"),
+    ("simulate", "--set", "cpg.A=-1", "cpg.A must be > 0"),
+    ("simulate", "--set", "cpg.A=1_0", "cpg.A must be a number"),
+    ("simulate", "--set", "seeds=2", "seeds is a setting of an evaluation"),
+    ("simulate", "--set", "frequency_hz=1e-300", "RK4 network steps"),
+    ("evaluate", "--config", "{dir}/existing.txt", "invalid TOML"),
+    ("evaluate", "--set", "settle_cycles=1e12", "settle_cycles must be <= 1000"),
+    ("evaluate", "--constraints", "{dir}/missing.toml", "not found"),
+    ("evaluate", "--constraints", "{dir}/existing.txt", "not valid TOML"),
     ("bench", "--steps", "0", "--steps must be >= 1"),
     ("bench", "--steps", "x", "--steps must be an integer"),
     ("bench", "--steps", "20001", "--steps must be <="),
@@ -241,27 +258,67 @@ def _cases():
 CASES = _cases()
 
 
-def _run_case(name, root: Path):
+@dataclasses.dataclass
+class _Result:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def _prepare(name, root: Path):
     args, needle, files = CASES[name]
     d = root / f"case{sorted(CASES).index(name):03d}"
     d.mkdir()
     (d / "existing.txt").write_text("not a folder\n")
     for fname, content in files.items():
         (d / fname).write_bytes(content if isinstance(content, bytes) else content.encode())
+    return d, [a.replace("{dir}", str(d)) for a in args]
+
+
+def _run_case(name, root: Path):
+    d, argv = _prepare(name, root)
     before = sorted(p.relative_to(d) for p in d.rglob("*"))
-    argv = [a.replace("{dir}", str(d)) for a in args]
-    res = subprocess.run([sys.executable, "-m", "cpg_mj", *argv], capture_output=True, text=True,
-                         cwd=d, timeout=240, env={**os.environ, "PYTHONWARNINGS": "default"})
+    out, err = _io.StringIO(), _io.StringIO()
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out), \
+                contextlib.redirect_stderr(err):
+            warnings.simplefilter("default")
+            try:
+                code = main(argv)
+            except BaseException:  # noqa: BLE001 - an escaped exception is a traceback for the user
+                err.write(traceback.format_exc())
+                code = -1
+    finally:
+        os.chdir(cwd)
+    for w in caught:  # a warning printed by a real process is a stderr line too
+        err.write(f"{w.filename}:{w.lineno}: {w.category.__name__}: {w.message}\n")
     after = sorted(p.relative_to(d) for p in d.rglob("*"))
-    return res, before, after
+    return _Result(code, out.getvalue(), err.getvalue()), before, after
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     root = tmp_path_factory.mktemp("bad_input")
-    with concurrent.futures.ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
-        futures = {name: pool.submit(_run_case, name, root) for name in CASES}
-        return {name: f.result() for name, f in futures.items()}
+    return {name: _run_case(name, root) for name in CASES}
+
+
+PROCESS_CASES = ["simulate --seconds=0", "evaluate --seeds=0", "weights file: not toml",
+                 "simulate without --mode or --schedule"]
+
+
+@pytest.mark.parametrize("name", PROCESS_CASES)
+def test_bad_input_in_a_real_process(tmp_path, name):
+    d, argv = _prepare(name, tmp_path)
+    before = sorted(p.relative_to(d) for p in d.rglob("*"))
+    res = subprocess.run([sys.executable, "-m", "cpg_mj", *argv], capture_output=True, text=True,
+                         cwd=d, timeout=240, env={**os.environ, "PYTHONWARNINGS": "default"})
+    after = sorted(p.relative_to(d) for p in d.rglob("*"))
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("cpg-mj: error: ") and CASES[name][1] in lines[0], lines
+    assert res.stdout == "" and after == before
 
 
 @pytest.mark.parametrize("name", sorted(CASES))

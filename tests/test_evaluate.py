@@ -9,7 +9,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from cpg_mj.evaluate import EvalConfig, run_evaluation
+from cpg_mj.evaluation import EvalConfig, run_evaluation
 from cpg_mj.modes import PAPER_MODES
 from cpg_mj.render import FPS, frame_indices
 from cpg_mj.report import read_run
@@ -118,7 +118,7 @@ def test_html_links_every_artifact(run_dir):
 
 
 def test_selection_follows_the_weights():
-    res = run_evaluation(EvalConfig(sim=SimConfig(seconds=4.0), seeds=1, video=False), progress=False)
+    res = run_evaluation(EvalConfig(sim=SimConfig(seconds=4.0), seeds=1), progress=False)
     upright = [s for s in res.summaries if s.upright]
     assert len(upright) >= 2
     fastest = max(upright, key=lambda s: s.mean["forward_speed_mps"]).mode

@@ -7,9 +7,21 @@ import numpy as np
 import pytest
 
 from cpg_mj.constraints import (
-    CONSTRAINT_1, CONSTRAINT_2, CONSTRAINT_3, CONSTRAINT_4, PAPER_CONSTRAINTS,
-    PAPER_CONSTRAINTS_FILE, AllOf, DistinctTargets, Fixed, Linear, SingleTarget, SumZero,
-    all_matrices, enumerate_modes, load_constraints,
+    CONSTRAINT_1,
+    CONSTRAINT_2,
+    CONSTRAINT_3,
+    CONSTRAINT_4,
+    PAPER_CONSTRAINTS,
+    PAPER_CONSTRAINTS_FILE,
+    AllOf,
+    DistinctTargets,
+    Fixed,
+    Linear,
+    SingleTarget,
+    SumZero,
+    all_matrices,
+    enumerate_modes,
+    load_constraints,
 )
 from cpg_mj.errors import ConstraintError, ModeError
 from cpg_mj.modes import NAMED_MODES, PAPER_MODES, TABLE1, TABLE3, TransitionMatrix, parse_mode

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cpg_mj import sim as sim_mod
-from cpg_mj.evaluate import EvalConfig, run_evaluation
+from cpg_mj.evaluation import EvalConfig, run_evaluation
 from cpg_mj.metrics import compute_metrics
 from cpg_mj.modes import NAMED_MODES, PAPER_MODES
 from cpg_mj.schedule import parse_schedule
@@ -58,9 +58,9 @@ def test_thread_count_and_mode_order_change_nothing():
 
 
 def test_evaluation_is_the_same_at_one_and_two_threads():
-    base = dict(sim=SimConfig(seconds=4.0), seeds=1, video=False)
-    a = run_evaluation(EvalConfig(**base, nthread=1), progress=False)
-    b = run_evaluation(EvalConfig(**base, nthread=2), progress=False)
+    base = dict(sim=SimConfig(seconds=4.0), seeds=1)
+    a = run_evaluation(EvalConfig(**base), progress=False, nthread=1)
+    b = run_evaluation(EvalConfig(**base), progress=False, nthread=2)
     assert json.dumps(a.rows) == json.dumps(b.rows)
 
 

@@ -9,7 +9,6 @@ import pytest
 
 from cpg_mj import phase
 from cpg_mj.errors import ScheduleError
-from cpg_mj.modes import NAMED_MODES
 from cpg_mj.paper import FIG6_SCHEDULE, FIG6_STEPS, relock_report
 from cpg_mj.params import CPGParams
 from cpg_mj.schedule import Schedule, parse_schedule

@@ -12,14 +12,22 @@ import time
 
 import pytest
 
-from cpg_mj.evaluate import EvalConfig, run_evaluation
+from cpg_mj.evaluation import EvalConfig, run_evaluation
 from cpg_mj.legs import LegMapping
 from cpg_mj.metrics import json_safe
 from cpg_mj.modes import PAPER_MODES
 from cpg_mj.sim import SimConfig
 from cpg_mj.sweep import (
-    GridError, build_table, config_json, environment, heatmap, load_grid, parse_grid, point_hash,
-    run_sweep, summarize,
+    GridError,
+    build_table,
+    config_json,
+    environment,
+    heatmap,
+    load_grid,
+    parse_grid,
+    point_hash,
+    run_sweep,
+    summarize,
 )
 
 NAMES = [m.name for m in PAPER_MODES]
@@ -73,7 +81,7 @@ def test_scores_are_those_of_evaluate_bit_for_bit(tiny):
         # the same point built by hand, run by evaluate's own function on all cores
         cfg = EvalConfig(sim=SimConfig(seconds=SECONDS, frequency_hz=f_hz,
                                        mapping=LegMapping(hip_amplitude=0.25, knee_lift=0.35, duty_factor=0.7)),
-                         seeds=1, video=False)
+                         seeds=1)
         assert config_json(cfg) == point.config_json
         ref = run_evaluation(cfg, progress=False)
         rec = json.loads((res.out / "points" / f"{point.hash}.json").read_text())

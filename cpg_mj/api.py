@@ -1,0 +1,113 @@
+"""The public entry points: evaluate a robot in one call, simulate one run.
+
+>>> import cpg_mj
+>>> r = cpg_mj.evaluate(seconds=5, seeds=1)        # doctest: +SKIP
+>>> r.selected, r.table[0]["forward_speed_mps"]    # doctest: +SKIP
+
+The command line (:mod:`cpg_mj.cli`) is a thin layer over these functions and
+:func:`cpg_mj.report.write_run`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+from . import config as _config
+from .config import EvalConfig
+from .evaluation import Results, run_evaluation
+from .legs import LegMapping
+from .modes import TransitionMatrix, parse_mode
+from .params import CPGParams
+from .recording import Recording
+from .schedule import Schedule, parse_schedule
+from .scoring import Weights
+from .sim import SimConfig
+from .sim import simulate as _simulate
+
+_WHOLE = (CPGParams, LegMapping, Weights)
+
+
+def _settings(overrides: Mapping) -> dict:
+    """Keyword overrides as dotted settings: ``cpg={"A": 0.6}`` -> ``cpg.A``; dataclass
+    objects (``cpg=CPGParams(...)``) are kept whole; ``cpg_A`` is not a key."""
+    out = {}
+    for k, v in overrides.items():
+        if isinstance(v, Mapping):
+            out.update(_config.flatten(v, prefix=k + "."))
+        else:
+            out[k] = v
+    return out
+
+
+def make_config(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = None,
+                **overrides) -> EvalConfig:
+    """The :class:`EvalConfig` that :func:`evaluate` runs (same arguments), without running it."""
+    settings = {}
+    if robot is not None:
+        settings["robot"] = robot
+    if seeds is not None:
+        settings["seeds"] = seeds
+    settings.update(_settings(overrides))
+    cfg = _config.apply(config, settings)
+    if modes is not None:
+        cfg = dataclasses.replace(cfg, modes=_config.resolve_modes(modes))
+    return cfg
+
+
+def evaluate(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = None,
+             nthread: int = 0, progress: bool = False, **overrides) -> Results:
+    """Run, measure, score and rank modes on a robot; writes nothing.
+
+    Args:
+        robot: a registry name (``"quadruped"``, ``"dmc-quadruped"``), a robot description
+            file path, or a :class:`~cpg_mj.robots.RobotSpec`. Default: the config's robot,
+            else ``"quadruped"``.
+        modes: mode names (``["walk", "trot"]``), flat matrices, TransitionMatrix
+            objects, a constraints file path, or a list of constraint objects. Default:
+            the config's modes, else the paper's 8.
+        seeds: seeds per mode (seeds ``0 .. seeds - 1``). Default: the config's, else 3.
+        config: an :class:`EvalConfig` to start from (default ``EvalConfig()``).
+        nthread: batch threads (0: all cores); the numbers do not depend on it.
+        progress: show a progress bar on a terminal.
+        **overrides: any setting of :data:`cpg_mj.config.KEYS` by name, e.g.
+            ``seconds=5``, ``frequency_hz=2.5``, ``cpg={"A": 0.6}``,
+            ``mapping={"knee_lift": 0.5}``, or whole objects ``cpg=CPGParams(...)``,
+            ``weights=Weights(...)``.
+
+    Returns:
+        :class:`~cpg_mj.evaluation.Results`: ``table`` (rows as in ``scores.json``),
+        ``selected``, ``pareto``, ``recordings[mode][seed]``, ``metrics[mode][seed]``.
+
+    Raises:
+        CpgMjError: a bad setting (one line naming it).
+    """
+    cfg = make_config(robot, modes=modes, seeds=seeds, config=config, **overrides)
+    return run_evaluation(cfg, progress=progress, nthread=nthread)
+
+
+def simulate(robot=None, mode="trot", *, seeds: Sequence[int] | int = (0,), config: SimConfig | None = None,
+             batched: bool = True, nthread: int = 0, **overrides) -> list[Recording]:
+    """Drive a robot with the network in one mode or schedule; one Recording per seed.
+
+    Args:
+        robot: as for :func:`evaluate` (default: the config's, else ``"quadruped"``).
+        mode: a mode name, a literal matrix, a :class:`TransitionMatrix`, a schedule string
+            (``"0:bound,1500:mode4,2000:trot"``, steps at the control rate) or a
+            :class:`~cpg_mj.schedule.Schedule`.
+        seeds: the seeds (one simulation each), or a single seed.
+        config: a :class:`SimConfig` to start from.
+        batched, nthread: run in one :class:`mujoco.batch.Batch` (default) or a loop.
+        **overrides: settings of the run, ``cpg`` and ``mapping`` (as for :func:`evaluate`).
+    """
+    settings = {} if robot is None else {"robot": robot}
+    settings.update(_settings(overrides))
+    sim = _config.apply_sim(config, settings)
+    if isinstance(mode, (TransitionMatrix, Schedule)):
+        sched = mode
+    elif isinstance(mode, str) and ":" in mode and not mode.lstrip().startswith("["):
+        sched = parse_schedule(mode)
+    else:
+        sched = parse_mode(mode) if isinstance(mode, str) else TransitionMatrix.from_flat(mode)
+    seeds = [seeds] if isinstance(seeds, int) else list(seeds)
+    return _simulate(sim, [sched] * len(seeds), seeds, batched=batched, nthread=nthread)

@@ -1,0 +1,170 @@
+"""The main job: run the modes on a robot, score them, select one.
+
+:func:`run_evaluation` is the work behind ``cpg-mj evaluate`` and
+:func:`cpg_mj.evaluate`; it writes nothing (:func:`cpg_mj.report.write_run` writes the
+run folder). Data flows one way: configuration (:mod:`cpg_mj.config`: the modes the
+constraints admit) -> batched simulation (every mode x seed in one
+:class:`mujoco.batch.Batch`) -> metrics (:mod:`cpg_mj.metrics`) -> scores and selection
+(:mod:`cpg_mj.scoring`) -> :class:`Results`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+from tqdm import tqdm
+
+from .config import EvalConfig
+from .errors import ParameterError
+from .metrics import Metrics, compute_metrics
+from .modes import TransitionMatrix
+from .recording import Recording
+from .scoring import TERMS, ModeSummary, Selection, Weights, aggregate, pareto_front, select
+from .sim import simulate
+
+__all__ = ["EvalConfig", "Results", "run_evaluation", "mode_row"]
+
+
+@dataclasses.dataclass
+class Results:
+    """What an evaluation produced; :func:`cpg_mj.write_run` writes it as a run folder.
+
+    Attributes:
+        config: the configuration evaluated.
+        modes: the modes evaluated, in the configuration's order.
+        table: one row per mode, ranked best first, with the same keys as the ``modes``
+            list of ``scores.json`` (``pandas.DataFrame(results.table)`` works). Floats
+            are Python floats (``inf`` where ``scores.json`` writes ``"inf"``).
+        selected: the name of the selected mode, or ``None`` when no mode stayed upright
+            in every seed (nothing that fell is selected).
+        selection: the full :class:`~cpg_mj.scoring.Selection` (ranking, margin, why).
+        pareto: the modes on the Pareto front of (speed up, CoT down, stability up).
+        recordings: ``recordings[mode][seed]``, a :class:`~cpg_mj.recording.Recording`.
+        metrics: ``metrics[mode][seed]``, a :class:`~cpg_mj.metrics.Metrics`.
+        summaries: per-mode :class:`~cpg_mj.scoring.ModeSummary` over seeds.
+        timing: wall seconds per stage (``simulate``, ``metrics``).
+    """
+
+    config: EvalConfig
+    modes: tuple[TransitionMatrix, ...]
+    table: list[dict]
+    selected: str | None
+    selection: Selection
+    pareto: tuple[str, ...]
+    recordings: dict[str, dict[int, Recording]]
+    metrics: dict[str, dict[int, Metrics]]
+    summaries: tuple[ModeSummary, ...]
+    timing: dict[str, float]
+
+    @property
+    def rows(self) -> list[dict]:
+        """Alias of :attr:`table`."""
+        return self.table
+
+
+class Progress:
+    """A tqdm progress bar on stderr, fed as ``progress(done, total)``.
+
+    Shown on a terminal; when stderr is not a terminal (a log, CI) it prints nothing, so
+    logs hold results rather than carriage returns.
+    """
+
+    def __init__(self, label: str, enabled: bool = True):
+        self.label = label
+        self.enabled = enabled and sys.stderr.isatty()
+        self.bar = None
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            self.bar = tqdm(total=total, desc=self.label, unit="step", file=sys.stderr, leave=True)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
+    """The flat per-mode row of ``scores.json`` / ``scores.csv``."""
+    mean, std = summary.mean, summary.std
+    row = {
+        "name": mode.name,
+        "c": list(mode.flat),
+        "upright": bool(summary.upright),
+        "n_upright": summary.n_upright,
+        "fell_at": summary.fell_at,
+        "fall_reasons": list(summary.fall_reasons),
+        "forward_speed_mps": mean["forward_speed_mps"],
+        "cost_of_transport": mean["cot"],
+        "work_j": mean["work_j"],
+        "mean_power_w": mean["mean_power_w"],
+        "roll_rms_deg": mean["roll_rms_deg"],
+        "pitch_rms_deg": mean["pitch_rms_deg"],
+        "min_torso_up": mean["min_torso_up"],
+        "height_std_m": mean["height_std_m"],
+        "lateral_drift_m": mean["lateral_drift_m"],
+        "heading_change_deg": mean["heading_change_deg"],
+        "froude": mean["froude"],
+        "phase_error_cycles": mean["phase_error_cycles"],
+        "phase_lags": list(mean["phase_lags"]),
+        "gait_period_s": mean["gait_period_s"],
+        "duty_factor": list(mean["duty_factor"]),
+    }
+    for k in TERMS:
+        row[k] = summary.score_mean[k]
+    row["score"] = summary.score_mean["total"]
+    row["score_std"] = summary.score_std["total"]
+    row["spread"] = {
+        "forward_speed_mps": std["forward_speed_mps"],
+        "cost_of_transport": std["cot"],
+        "work_j": std["work_j"],
+        "roll_rms_deg": std["roll_rms_deg"],
+        "pitch_rms_deg": std["pitch_rms_deg"],
+        "phase_error_cycles": std["phase_error_cycles"],
+        **{k: summary.score_std[k] for k in TERMS},
+    }
+    row["weights"] = weights.as_dict()
+    return row
+
+
+def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> Results:
+    """Simulate, measure and score every mode of ``cfg`` (no files written).
+
+    All modes x seeds run in one :class:`mujoco.batch.Batch` (``nthread`` threads, 0 for
+    all cores; the numbers do not depend on it).
+    """
+    if not isinstance(cfg, EvalConfig):
+        raise ParameterError(f"run_evaluation needs an EvalConfig, got {type(cfg).__name__}")
+    modes = cfg.modes
+    seeds = cfg.seed_list
+    pairs = [(m, s) for m in modes for s in seeds]
+    t0 = time.time()
+    bar = Progress(f"simulating {len(modes)} modes x {len(seeds)} seeds ({cfg.sim.seconds:g} s each)", progress)
+    recs = simulate(cfg.sim, [m for m, _ in pairs], [s for _, s in pairs], nthread=nthread, progress=bar)
+    bar.close()
+    t_sim = time.time() - t0
+    recordings: dict[str, dict[int, Recording]] = {m.name: {} for m in modes}
+    metrics: dict[str, dict[int, Metrics]] = {m.name: {} for m in modes}
+    for (m, s), rec in zip(pairs, recs):
+        recordings[m.name][s] = rec
+        metrics[m.name][s] = compute_metrics(
+            rec, intended_lags=m.intended_lags, standing_height=rec.standing_height,
+            hip_height=rec.hip_height, settle=cfg.settle_s,
+        )
+    summaries = aggregate({m.name: [metrics[m.name][s] for s in seeds] for m in modes}, cfg.weights)
+    front = pareto_front(summaries)
+    sel = select(summaries, cfg.weights)
+    by_name = {m.name: m for m in modes}
+    rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
+    order = {name: i for i, (name, _) in enumerate(sel.ranking)}
+    rows.sort(key=lambda r: order[r["name"]])
+    return Results(
+        config=cfg, modes=tuple(modes), table=rows, selected=sel.mode if sel.upright else None,
+        selection=sel, pareto=front, recordings=recordings, metrics=metrics, summaries=summaries,
+        timing={"simulate": t_sim, "metrics": time.time() - t0 - t_sim},
+    )
