@@ -47,6 +47,8 @@ from .evaluation import Results, run_evaluation  # noqa: E402
 from .legs import LegMapping  # noqa: E402
 from .metrics import Metrics, compute_metrics  # noqa: E402
 from .modes import NAMED_MODES, PAPER_MODES, TransitionMatrix, parse_mode  # noqa: E402
+from .paper import dead_zone_study, steady_state  # noqa: E402
+from .paper import reproduce as reproduce_paper  # noqa: E402
 from .params import CPGParams  # noqa: E402
 from .recording import Recording  # noqa: E402
 from .report import read_run, write_run  # noqa: E402
@@ -58,7 +60,7 @@ from .sim import SimConfig, Simulation  # noqa: E402
 __all__ = [
     "evaluate", "simulate", "make_config", "write_run", "read_run", "run_evaluation", "Results",
     "EvalConfig", "SimConfig", "KEYS", "apply", "load_file", "parse_set",
-    "CPGParams", "CPGNetwork", "run_network", "LegMapping", "Weights",
+    "CPGParams", "CPGNetwork", "run_network", "reproduce_paper", "dead_zone_study", "steady_state", "LegMapping", "Weights",
     "TransitionMatrix", "NAMED_MODES", "PAPER_MODES", "parse_mode", "Schedule", "parse_schedule",
     "Constraint", "Fixed", "SumZero", "SingleTarget", "DistinctTargets", "Linear", "AllOf",
     "PAPER_CONSTRAINTS", "enumerate_modes", "load_constraints",

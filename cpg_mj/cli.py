@@ -17,7 +17,7 @@ import logging
 import sys
 from pathlib import Path
 
-from . import __version__, bench, config, io, report
+from . import __version__, bench, config, io, report, sweep
 from .config import MAX_SEEDS, EvalConfig, parse_number
 from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
 from .cpg import run_network
@@ -25,6 +25,7 @@ from .errors import CpgMjError
 from .evaluation import run_evaluation
 from .metrics import detect_fall
 from .modes import parse_mode
+from .paper import reproduce
 from .params import DEAD_ZONES, CPGParams
 from .schedule import Schedule, parse_schedule
 from .scoring import load_weights
@@ -216,8 +217,6 @@ def cmd_signals(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from .paper import reproduce  # matplotlib figures: loaded only for this command
-
     reproduce(args.out, _cpg_params(args))
     return 0
 
@@ -278,8 +277,6 @@ def cmd_bench(args) -> int:
 
 def cmd_sweep(args) -> int:
     """``cpg-mj sweep``: validate the grid (before any work), run it, print the summary."""
-    from . import sweep  # the sweep's Dask code is imported only for this command
-
     if args.scheduler and args.workers:
         raise sweep.SweepError("--workers sizes the local cluster; with --scheduler the scheduler's workers are used")
     base = settings_from_args(args)

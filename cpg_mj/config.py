@@ -39,12 +39,14 @@ import dataclasses
 import difflib
 import os
 import re
+import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
+from .constraints import PAPER_CONSTRAINTS, Constraint, enumerate_modes, load_constraints
 from .errors import CpgMjError, ParameterError
+from .io import MAX_NESTING, read_toml
 from .legs import LegMapping
 from .metrics import DEFAULT_SETTLE_S
 from .modes import TransitionMatrix, name_for, parse_mode
@@ -79,8 +81,6 @@ def resolve_modes(modes, where: str = "modes") -> tuple[TransitionMatrix, ...]:
         ConfigError / ModeError / ConstraintError: one line; also when the constraints
             admit no mode, or a mode is given twice.
     """
-    from .constraints import Constraint
-
     if modes is None:
         return paper_modes()
     if isinstance(modes, (str, os.PathLike)) and (isinstance(modes, os.PathLike) or modes.endswith(".toml")):
@@ -371,8 +371,6 @@ def parse_number(text: str, name: str) -> float | int:
 def parse_value(text: str, key: str):
     """The value of ``--set key=TEXT``: a number, ``true``/``false``, a TOML-style list
     (``[0.1, 0.2]``, ``["walk", "trot"]``) or else the text itself (``upper``, ``go1``)."""
-    import tomllib
-
     t = text.strip()
     if t in ("true", "false"):
         return t == "true"
@@ -381,8 +379,6 @@ def parse_value(text: str, key: str):
     except ParameterError:
         pass
     if t.startswith("["):
-        from .io import MAX_NESTING
-
         if t.count("[") > MAX_NESTING:
             raise ConfigError(f"--set {key}: value nests deeper than {MAX_NESTING} levels")
         try:
@@ -417,8 +413,6 @@ def load_file(path: str | os.PathLike) -> dict[str, Any]:
     Raises:
         ConfigError: unreadable file, invalid TOML, an unknown key or a wrong kind.
     """
-    from .io import read_toml
-
     p = Path(path)
     where = f"config file {p}:"
     data = read_toml(p, "config file", ConfigError)

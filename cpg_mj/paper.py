@@ -12,7 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import io, phase
+from . import io, phase, plots
 from .constraints import PAPER_CONSTRAINTS, enumerate_modes
 from .cpg import CPGNetwork, dead_band_cycles, run_network
 from .modes import PAPER_MODES, TransitionMatrix
@@ -145,8 +145,6 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
     Everything is computed before anything is written, so parameters that make the
     network diverge leave no folder or file behind.
     """
-    from . import plots
-
     io.check_dir_creatable(out_dir)
     modes = enumerate_modes(4, PAPER_CONSTRAINTS)
     table = [{"name": m.name, "c": list(m.flat), "targets": list(m.targets), "lags": m.intended_lags.tolist()} for m in modes]

@@ -13,6 +13,7 @@ import platform
 import subprocess
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from . import __version__
@@ -22,8 +23,6 @@ from .robots import get_robot
 
 def versions() -> dict:
     """Versions of cpg_mj, MuJoCo, numpy and Python."""
-    import mujoco
-
     return {"cpg_mj": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
             "python": platform.python_version()}
 

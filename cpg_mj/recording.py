@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from . import io
 from .errors import ParameterError
 from .validation import excerpt
 
@@ -136,8 +137,6 @@ class Recording(Mapping):
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike) -> Path:
         """Write the recording as an ``.npz`` file, atomically (the ``cpg-mj simulate`` format)."""
-        from . import io
-
         return io.save_recording(path, self)
 
     @classmethod

@@ -32,7 +32,8 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from .cpg import CPGNetwork, limit_cycle_states
+from . import io
+from .cpg import CPGNetwork, NetworkState, limit_cycle_states
 from .errors import ParameterError
 from .legs import LegMapping, leg_targets
 from .modes import TransitionMatrix
@@ -679,8 +680,6 @@ class Simulation:
 
     def restore(self, ckpt: dict) -> "Simulation":
         """Resume from :meth:`checkpoint` (taken on a simulation of the same inputs)."""
-        from .cpg import NetworkState
-
         if ckpt["physics"].shape[0] != self.n or ckpt["rec_t"].shape[0] != self.T:
             raise ParameterError("checkpoint does not match this simulation's size")
         self.k = int(ckpt["k"])
@@ -697,8 +696,6 @@ class Simulation:
 
     def save_checkpoint(self, path) -> None:
         """Write :meth:`checkpoint` to an npz file, atomically."""
-        from . import io
-
         io.save_npz(path, **self.checkpoint())
 
     def recordings(self) -> list[Recording]:
@@ -755,6 +752,4 @@ def simulate(
 
 def save_recording(path, rec) -> None:
     """Write a recording as the ``simulate`` npz format (atomically)."""
-    from . import io
-
     io.save_recording(path, Recording.from_mapping(rec))

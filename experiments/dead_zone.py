@@ -9,15 +9,14 @@ import argparse
 
 import numpy as np
 
-from cpg_mj.paper import dead_zone_study, steady_state
-from cpg_mj.params import CPGParams
+import cpg_mj
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--random-starts", type=int, default=32)
     args = p.parse_args(argv)
-    study = dead_zone_study(random_starts=args.random_starts)
+    study = cpg_mj.dead_zone_study(random_starts=args.random_starts)
     print("| reading | modes locked (paper start) | max error (cycles) | max amplitude deviation "
           f"| locked from {args.random_starts} random starts per mode | worst error, random starts |")
     print("|---|---|---|---|---|---|")
@@ -32,7 +31,7 @@ def main(argv=None):
     for A in (0.25, 0.5, 0.75, 1.0):
         cells = []
         for k in (0.5, 1.0, 2.0):
-            res = steady_state(CPGParams(A=A, k=k), steps=6000, window=1000)
+            res = cpg_mj.steady_state(cpg_mj.CPGParams(A=A, k=k), steps=6000, window=1000)
             err = max(float(np.max(x.errors)) for x in res)
             cells.append(f"{sum(x.locked for x in res)}/8 ({err:.3f})")
         print(f"| {A} | " + " | ".join(cells) + " |")

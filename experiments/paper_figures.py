@@ -5,14 +5,14 @@
 
 import argparse
 
-from cpg_mj.paper import reproduce
+import cpg_mj
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="results/paper")
     args = p.parse_args(argv)
-    reproduce(args.out)
+    cpg_mj.reproduce_paper(args.out)
 
 
 if __name__ == "__main__":
