@@ -9,7 +9,9 @@ import os as _os
 
 # Offscreen rendering through EGL (works on a CPU with Mesa) unless the user chose a backend.
 # MuJoCo reads this when it is first imported, so it is set before any module imports it.
-_os.environ.setdefault("MUJOCO_GL", "egl")
+# An empty value counts as unset (MuJoCo would otherwise take "" as no backend at all).
+if not _os.environ.get("MUJOCO_GL"):
+    _os.environ["MUJOCO_GL"] = "egl"
 
 # A backend that cannot load (MUJOCO_GL=osmesa without libOSMesa, an invalid value) must
 # cost the videos only, not `import mujoco` and with it the physics: see _glguard.

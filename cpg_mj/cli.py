@@ -55,7 +55,7 @@ def _mapping(args, robot):
     from .errors import ParameterError
 
     try:
-        changes = {k: float(v) for k, v in changes.items()}
+        changes = {k: float(v.replace("_", "x")) for k, v in changes.items()}  # no "1_0" = 10
     except ValueError:
         raise ParameterError(f"leg mapping flags must be numbers, got {changes}") from None
     return dataclasses.replace(robot.mapping, **changes)
@@ -80,6 +80,8 @@ def int_at_least(name: str, lo: int):
 
     def parse(text):
         try:
+            if "_" in text:  # int() reads "1_0" as 10
+                raise ValueError(text)
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
@@ -88,6 +90,13 @@ def int_at_least(name: str, lo: int):
         return v
 
     return parse
+
+
+def out_path(text: str) -> Path:
+    """An argparse type for ``--out``: not empty (``""`` would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must not be empty (it would write into the current folder)")
+    return Path(text)
 
 
 def _positive_int(name):
@@ -147,6 +156,8 @@ def cmd_paper(args) -> int:
 def _finite_float(name, positive=True):
     def parse(text):
         try:
+            if "_" in text:  # float() reads "1_0" as 10
+                raise ValueError(text)
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
@@ -205,7 +216,10 @@ def cmd_simulate(args) -> int:
     save_recording(out, rec)
     fell_at, reason = detect_fall(rec, robot.standing_height)
     dx = rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0]
-    state = "upright throughout" if fell_at is None else f"FELL at {fell_at:.2f} s: {reason}"
+    from .evaluate import is_simulation_failure
+
+    state = "upright throughout" if fell_at is None else \
+        f"{'FAILED' if is_simulation_failure(reason) else 'FELL'} at {fell_at:.2f} s: {reason}"
     print(f"{robot.name} {sched} seed {args.seed}: {cfg.seconds:g} s, {state}; "
           f"forward {dx:+.3f} m ({dx / cfg.seconds:+.3f} m/s). Wrote {out}")
     return 0 if fell_at is None else 1
@@ -223,7 +237,18 @@ def cmd_evaluate(args) -> int:
                     frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
                     mapping=_mapping(args, robot), cpg=_cpg_params(args))
     cfg = EvalConfig(sim=sim, seeds=args.seeds, weights=weights, video=not args.no_video)
-    evaluate(cfg, args.out, progress=not args.quiet)
+    from .evaluate import nothing_selectable
+
+    from .evaluate import SATURATION_WARNING
+
+    res, _ = evaluate(cfg, args.out, progress=not args.quiet)
+    pinned = [f"{r['name']} {r['hip_saturation']:.0%}" for r in res.rows if r["hip_saturation"] > SATURATION_WARNING]
+    if pinned:
+        print(f"cpg-mj: warning: hip targets pinned at their actuator limit for more than "
+              f"{SATURATION_WARNING:.0%} of the run: {', '.join(pinned)} (lower --hip-amplitude)", file=sys.stderr)
+    if nothing_selectable(res.rows):
+        print("cpg-mj: no mode stayed upright in every seed: nothing selected", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -233,7 +258,7 @@ def cmd_bench(args) -> int:
     from . import bench
 
     try:
-        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes else (1, 8, 32, 128)
+        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes is not None else (1, 8, 32, 128)
     except ValueError:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
@@ -261,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("signals", help="integrate the bare network through a schedule")
     s.add_argument("--schedule", required=True, help='e.g. "0:bound,1500:mode4,2000:trot"')
     s.add_argument("--steps", type=_at_most(_positive_int("--steps"), "--steps", MAX_SIGNAL_STEPS), required=True)
-    s.add_argument("--out", type=Path, required=True, help="output .npz")
+    s.add_argument("--out", type=out_path, required=True, help="output .npz")
     _add_cpg_flags(s)
     s.set_defaults(func=cmd_signals)
 
@@ -275,7 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--frequency", type=_at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ),
                      default=None, help="gait frequency, Hz (2)")
     sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
-    sim.add_argument("--out", type=Path, required=True, help="output .npz")
+    sim.add_argument("--out", type=out_path, required=True, help="output .npz")
     _add_mapping_flags(sim)
     _add_cpg_flags(sim)
     sim.set_defaults(func=cmd_simulate)
@@ -288,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
                     default=None, help="gait frequency, Hz (2)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
-    ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
+    ev.add_argument("--out", type=out_path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     _add_mapping_flags(ev)
     _add_cpg_flags(ev)
@@ -307,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .sweep import add_parser as _add_sweep
     _add_sweep(sub)
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
-    r.add_argument("--out", type=Path, default=Path("results/paper"))
+    r.add_argument("--out", type=out_path, default=Path("results/paper"))
     _add_cpg_flags(r)
     r.set_defaults(func=cmd_paper)
     return p
@@ -318,9 +343,8 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except CpgMjError as e:
-        msg = " ".join(str(e).split())
-        print(f"cpg-mj: error: {msg}", file=sys.stderr)
-        return EXIT_USAGE
+        print(f"cpg-mj: error: {_one_line(e)}", file=sys.stderr)
+        return getattr(e, "exit_status", EXIT_USAGE)
     except MemoryError:
         print("cpg-mj: error: out of memory: ask for a shorter run or fewer seeds", file=sys.stderr)
         return EXIT_USAGE
@@ -329,6 +353,23 @@ def main(argv=None) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except RecursionError:
+        print("cpg-mj: error: input nested too deeply", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as e:  # a full disk, a folder where a file should go, ... while writing
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"cpg-mj: error: {_one_line(where + (e.strerror or str(e)))}", file=sys.stderr)
+        return EXIT_OS
+
+
+EXIT_OS = 1
+"""Exit status of an operating-system error (disk full, permission) met during the work."""
+
+
+def _one_line(e) -> str:
+    from .io import shorten
+
+    return shorten(str(e), 400)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import tomllib
 from pathlib import Path
 from typing import Sequence
 
@@ -33,7 +32,7 @@ from .errors import ConstraintError
 from .modes import NAMED_MODES, TransitionMatrix, name_for
 
 MAX_N = 8
-"""Largest n enumerated (3^16 = 43 million candidates, about 700 MB); larger is refused."""
+"""Largest n enumerated (3^16 = 43 million candidates, checked in chunks); larger is refused."""
 
 
 class Constraint:
@@ -289,17 +288,96 @@ def all_matrices(n: int) -> np.ndarray:
     return digits.reshape(-1, n, 2)
 
 
+MAX_FOUND = 100_000
+"""Most matrices :func:`enumerate_modes` returns; more means the constraints say too little."""
+CHUNK = 1 << 18
+"""Candidates checked at once (a few MB), so memory stays bounded for any n <= MAX_N."""
+
+_ROW_VALUES = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)], dtype=np.int8)
+"""The 9 possible rows ``(c_i1, c_i2)`` in enumeration order."""
+
+
+def _conjuncts(c: Constraint, n: int):
+    """``(constraint, rows)`` pairs whose conjunction is ``c``; ``rows`` the 1-based CPGs
+    it reads, or None when it reads all of them (used only to prune; the full constraint
+    is still checked on every candidate)."""
+    if isinstance(c, AllOf):
+        for p in c.parts:
+            yield from _conjuncts(p, n)
+    elif isinstance(c, Fixed):
+        yield c, {c.cpg}
+    elif isinstance(c, SingleTarget):
+        for i in (range(2, n + 1) if c.cpgs is None else c.cpgs):
+            yield SingleTarget((i,)), {i}
+    elif isinstance(c, DistinctTargets):
+        for pair in c.pairs:
+            yield DistinctTargets((pair,)), set(pair)
+    elif isinstance(c, Linear):
+        yield c, {i for _, i, _ in c._parsed[0]}
+    else:
+        yield c, None
+
+
+def _row_options(n: int, constraints: Sequence[Constraint]) -> list[np.ndarray]:
+    """Per CPG, the rows (of the 9) that its single-row constraints allow, in order."""
+    opts = [np.ones(9, dtype=bool) for _ in range(n)]
+    for c in constraints:
+        for part, rows in _conjuncts(c, n):
+            if rows is None or len(rows) != 1:
+                continue
+            (i,) = rows
+            if not 1 <= i <= n:
+                part.mask(np.zeros((1, n, 2), dtype=np.int8))  # raises: CPG i does not exist
+            C = np.zeros((9, n, 2), dtype=np.int8)
+            C[:, i - 1] = _ROW_VALUES
+            opts[i - 1] &= part.mask(C)
+    return [np.flatnonzero(o) for o in opts]
+
+
+def iter_candidates(n: int, constraints: Sequence[Constraint] = (), chunk: int = CHUNK):
+    """Chunks ``(M, n, 2)`` of the candidate matrices, in :func:`all_matrices` order.
+
+    Rows that a single-row constraint (``fixed``, ``single_target``, a ``linear`` over
+    one CPG) refuses are never generated; the others are expanded ``chunk`` at a time,
+    so memory stays bounded whatever n.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ConstraintError(f"n must be an integer >= 1, got {n!r}")
+    if n > MAX_N:
+        raise ConstraintError(f"n = {n} is too large to enumerate 3^{2 * n} matrices (max n = {MAX_N})")
+    opts = _row_options(n, constraints)
+    sizes = [len(o) for o in opts]
+    total = int(np.prod(sizes, dtype=np.int64)) if all(sizes) else 0
+    for start in range(0, total, chunk):
+        idx = np.arange(start, min(start + chunk, total), dtype=np.int64)
+        C = np.empty((idx.size, n, 2), dtype=np.int8)
+        for i in range(n - 1, -1, -1):  # the last CPG varies fastest
+            idx, d = np.divmod(idx, sizes[i])
+            C[:, i] = _ROW_VALUES[opts[i][d]]
+        yield C
+
+
 def enumerate_modes(n: int = 4, constraints: Sequence[Constraint] = PAPER_CONSTRAINTS) -> list[TransitionMatrix]:
     """All transition matrices of size n that satisfy every constraint.
 
     The result lists the paper's named modes first, in Table 1 then Table 3 order, then
     the others in enumeration order, each named by :func:`cpg_mj.modes.name_for`.
+    Candidates are checked in bounded chunks (:func:`iter_candidates`).
+
+    Raises:
+        ConstraintError: n out of range, a constraint naming a CPG that does not exist,
+            or more than :data:`MAX_FOUND` matrices satisfying the constraints.
     """
-    C = all_matrices(n)
-    ok = np.ones(C.shape[0], dtype=bool)
-    for c in constraints:
-        ok &= c.mask(C)
-    found = [tuple(map(tuple, row)) for row in C[ok].tolist()]
+    found = []
+    for C in iter_candidates(n, constraints):
+        ok = np.ones(C.shape[0], dtype=bool)
+        for c in constraints:
+            ok &= c.mask(C)
+        found.extend(tuple(map(tuple, row)) for row in C[ok].tolist())
+        if len(found) > MAX_FOUND:
+            raise ConstraintError(
+                f"more than {MAX_FOUND} of the 3^{2 * n} matrices satisfy the constraints; "
+                f"add constraints (for example fixed or single_target) to narrow them")
     order = {m.c: i for i, m in enumerate(NAMED_MODES.values())}
     found.sort(key=lambda c: (order.get(c, len(order)),))
     return [TransitionMatrix(c, name_for(c)) for c in found]
@@ -316,9 +394,15 @@ _KINDS = {
 _REQUIRED = {"fixed": {"cpg", "c"}, "distinct_targets": {"pairs"}, "linear": {"expr"}}
 
 
+def _short(v) -> str:
+    from .io import excerpt
+
+    return excerpt(v)
+
+
 def _from_table(d, where: str) -> Constraint:
     if not isinstance(d, dict):
-        raise ConstraintError(f"{where}: a constraint must be a table, got {d!r}")
+        raise ConstraintError(f"{where}: a constraint must be a table, got {_short(d)}")
     kind = d.get("kind")
     name = d.get("name", "")
     if not isinstance(name, str):
@@ -333,7 +417,7 @@ def _from_table(d, where: str) -> Constraint:
         return AllOf(tuple(_from_table(p, f"{where}.of[{i}]") for i, p in enumerate(parts)), name=name)
     if kind not in _KINDS:
         kinds = ", ".join([*_KINDS, "all"])
-        raise ConstraintError(f"{where}: unknown kind {kind!r} (use one of {kinds})")
+        raise ConstraintError(f"{where}: unknown kind {_short(kind)} (use one of {kinds})")
     allowed, build = _KINDS[kind]
     extra = set(d) - allowed - {"kind", "name"}
     if extra:
@@ -346,7 +430,7 @@ def _from_table(d, where: str) -> Constraint:
     except ConstraintError as e:
         raise ConstraintError(f"{where}: {e}") from None
     except (TypeError, ValueError, KeyError):
-        raise ConstraintError(f"{where}: malformed fields for kind {kind!r}: {d!r}") from None
+        raise ConstraintError(f"{where}: malformed fields for kind {kind!r}: {_short(d)}") from None
     return _named(c, name)
 
 
@@ -359,21 +443,23 @@ def load_constraints(path: str | Path) -> tuple[int, tuple[Constraint, ...]]:
         ConstraintError: the file is missing, not TOML, or an entry is malformed (the
             message names the file and the entry).
     """
+    from . import io
+
     path = Path(path)
+    data = io.read_toml(path, f"{path}: cannot read constraints file", ConstraintError)
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConstraintError(f"{path}: constraints file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConstraintError(f"{path}: cannot read constraints file ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConstraintError(f"{path}: not valid TOML ({e})") from None
+        return _parse_file(path, data)
+    except ConstraintError as e:
+        raise ConstraintError(io.shorten(e, 400)) from None
+
+
+def _parse_file(path: Path, data: dict) -> tuple[int, tuple[Constraint, ...]]:
     extra = set(data) - {"n", "constraint"}
     if extra:
         raise ConstraintError(f"{path}: unknown top-level key(s) {', '.join(sorted(extra))}")
     n = data.get("n", 4)
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_N:
-        raise ConstraintError(f"{path}: n must be an integer from 1 to {MAX_N}, got {n!r}")
+        raise ConstraintError(f"{path}: n must be an integer from 1 to {MAX_N}, got {_short(n)}")
     entries = data.get("constraint", [])
     if not isinstance(entries, list):
         raise ConstraintError(f"{path}: 'constraint' must be an array of tables ([[constraint]])")

@@ -24,6 +24,10 @@ from .scoring import TERMS, Weights, aggregate, pareto_front, select
 from .sim import SimConfig, simulate
 
 
+MAX_SEEDS = 100
+"""Most seeds per mode (the CLI's bound, also for grid files)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
     """Settings of an evaluation.
@@ -51,6 +55,8 @@ class EvalConfig:
             object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=get_robot(self.sim.robot).mapping))
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
             raise ParameterError(f"seeds must be an integer >= 1, got {self.seeds!r}")
+        if self.seeds > MAX_SEEDS:
+            raise ParameterError(f"seeds must be <= {MAX_SEEDS}, got {self.seeds}")
         if not (isinstance(self.settle_s, (int, float)) and math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ParameterError(f"settle_s must be a finite number >= 0, got {self.settle_s!r}")
         if self.sim.seconds - self.settle_s < 1.0:
@@ -141,7 +147,40 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         **{k: summary.score_std[k] for k in TERMS},
     }
     row["weights"] = weights.as_dict()
+    failures = [r for r in summary.fall_reasons if is_simulation_failure(r)]
+    row["failed"] = bool(failures)  # the simulation broke (diverged), not the robot falling
+    row["failure"] = failures[0] if failures else ""
     return row
+
+
+FAILURE_REASONS = ("CPG network diverged", "non-finite", "MuJoCo warning", "simulation time did not advance")
+"""How the reasons of :mod:`cpg_mj.sim`'s failure checks (and non-finite data) begin."""
+
+
+SATURATION_WARNING = 0.05
+"""Share of the run with hip targets at their actuator's limit above which evaluate warns."""
+
+
+def command_saturation(rec, layout) -> float:
+    """Share of (sample, leg) pairs whose hip target sits at its actuator's ctrl limit.
+
+    The leg mapping's targets are clipped to ``ctrlrange``; a target pinned at a limit is
+    a command the robot never received, so the mode ran with a flattened signal.
+    """
+    hip = np.asarray(rec["ctrl"])[:, layout.hip_ids]
+    lo, hi = layout.lo[layout.hip_ids], layout.hi[layout.hip_ids]
+    tol = 1e-6 * np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    return float(np.mean((hip <= lo + tol) | (hip >= hi - tol))) if hip.size else 0.0
+
+
+def is_simulation_failure(reason: str) -> bool:
+    """Whether a fall reason is a simulation failure (divergence), not a fall."""
+    return isinstance(reason, str) and reason.startswith(FAILURE_REASONS)
+
+
+def nothing_selectable(rows) -> bool:
+    """True when no mode stayed upright in every seed: nothing can be selected."""
+    return not any(r["upright"] for r in rows)
 
 
 def run_evaluation(cfg: EvalConfig, progress: bool = True) -> EvalResult:
@@ -165,6 +204,11 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True) -> EvalResult:
     sel = select(summaries, cfg.weights)
     by_name = {m.name: m for m in modes}
     rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
+    from .robots import get_robot
+
+    layout = get_robot(cfg.sim.robot).layout
+    for r in rows:
+        r["hip_saturation"] = float(np.mean([command_saturation(recordings[(r["name"], s)], layout) for s in seeds]))
     order = {name: i for i, (name, _) in enumerate(sel.ranking)}
     rows.sort(key=lambda r: order[r["name"]])
     return EvalResult(modes, recordings, metrics, summaries, front, sel, rows,
@@ -181,6 +225,7 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path | None = None, progress: bool 
 
     out_dir = report.default_run_dir(cfg) if out_dir is None else Path(out_dir)
     io.check_dir_creatable(out_dir)
+    report.check_run_dir(out_dir)  # a non-empty folder that is not a previous run: refused now
     res = run_evaluation(cfg, progress)
     out = report.prepare_run_dir(out_dir, cfg)
     report.write_run(out, cfg, res, progress=progress)

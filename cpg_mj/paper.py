@@ -23,6 +23,9 @@ FIG6_SCHEDULE = "0:bound,1500:mode4,2000:trot"
 """Section 5: bound, mode 4 and trot selected at steps 0, 1500 and 2000."""
 FIG6_STEPS = 3000
 FIG4_STEPS = 3000
+PAPER_FILES = ("table3_modes.json", "fig4_walk.npz", "fig4_walk.png", "fig6_switching.npz",
+               "fig6_switching.png", "table3_gaits.png", "summary.json")
+"""What :func:`reproduce` writes (and ``manifest.json`` last, listing them)."""
 
 LOCK_TOL_CYCLES = 0.05
 AMPLITUDE_TOL = 0.05
@@ -146,8 +149,10 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
     network diverge leave no folder or file behind.
     """
     from . import plots
+    from .report import TOOL, _file_hashes, check_run_dir, replace_previous_run
 
     io.check_dir_creatable(out_dir)
+    old = check_run_dir(out_dir)  # a folder of other files is refused before any work
     modes = enumerate_modes(4, PAPER_CONSTRAINTS)
     table = [{"name": m.name, "c": list(m.flat), "targets": list(m.targets), "lags": m.intended_lags.tolist()} for m in modes]
     walk = run_network(params, Schedule.constant(PAPER_MODES[0]), FIG4_STEPS)
@@ -157,6 +162,8 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
     locks = steady_state(params)
 
     out = io.ensure_dir(out_dir)
+    replace_previous_run(out, old)
+    io.write_json(out / "manifest.json", {"tool": TOOL, "status": "writing", "planned": list(PAPER_FILES)})
     io.write_json(out / "table3_modes.json", table)
     progress(f"Table 3: {len(modes)} modes satisfy the four constraints: {', '.join(m.name for m in modes)}")
     io.save_npz(out / "fig4_walk.npz", **walk)
@@ -191,5 +198,7 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
         "fig6_relock": relock,
     }
     io.write_json(out / "summary.json", summary)
+    io.write_json(out / "manifest.json", {"tool": TOOL, "command": "paper", "status": "complete",
+                                          "files": _file_hashes(out, PAPER_FILES)})
     progress(f"wrote {out}/: table3_modes.json, table3_gaits.png, fig4_walk.png, fig6_switching.png, summary.json")
     return summary

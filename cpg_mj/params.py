@@ -34,6 +34,8 @@ def finite_number(name: str, value) -> float:
     """``value`` as a finite float, else a ParameterError naming ``name`` (bools refused)."""
     if isinstance(value, bool):
         raise ParameterError(f"{name} must be a number, got {value!r}")
+    if isinstance(value, str) and "_" in value:  # float() reads "1_0" as 10: a typo, not a number
+        raise ParameterError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):

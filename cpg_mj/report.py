@@ -71,15 +71,104 @@ def default_run_dir(cfg) -> Path:
     return Path("results") / f"{stamp}-{cfg.sim.robot}"
 
 
+TOOL = "cpg-mj"
+"""``manifest.json``'s ``tool``: how a run folder of this package is recognised."""
+SUBFOLDERS = ("recordings", "plots", "videos")
+
+
+def _our_manifest(folder: Path) -> dict | None:
+    """The folder's manifest if it is one this package wrote (any status), else None."""
+    from .errors import CpgMjError
+
+    man = folder / MANIFEST
+    if not man.is_file() or man.is_symlink():
+        return None
+    try:
+        m = io.read_json(man, f"{man}")
+    except CpgMjError:
+        return None
+    if not isinstance(m, dict):
+        return None
+    ours = m.get("tool") == TOOL or (isinstance(m.get("files"), dict) and "status" in m)
+    return m if ours else None
+
+
+def _listed(folder: Path, m: dict) -> list[Path]:
+    """The regular files a manifest of ours lists (written or planned), inside ``folder``."""
+    names = list(m.get("files") or {}) if isinstance(m.get("files"), dict) else []
+    names += [n for n in m.get("planned") or [] if isinstance(n, str)] if isinstance(m.get("planned"), list) else []
+    root = folder.resolve()
+    out = []
+    for n in dict.fromkeys(names):
+        if not isinstance(n, str) or not n or Path(n).is_absolute() or ".." in Path(n).parts:
+            continue
+        p = folder / n
+        if p.is_file() and not p.is_symlink() and p.resolve().parent.is_relative_to(root):
+            out.append(p)
+    return out
+
+
+def check_run_dir(out_dir) -> dict | None:
+    """Check before any work that ``out_dir`` may hold this run: it does not exist, is
+    empty, or is a previous run of this tool (whose ``manifest.json`` is returned).
+
+    Raises:
+        OutputError: a file, an unwritable folder, or a non-empty folder that is not a
+            previous run (a run folder holds exactly one run, never files of another).
+    """
+    p = io.check_dir_creatable(out_dir)
+    if not p.is_dir():
+        return None
+    if not any(f.is_file() or f.is_symlink() for f in p.rglob("*")):
+        return None  # empty, or only empty folders (what a run that failed at once leaves)
+    m = _our_manifest(p)
+    if m is None:
+        raise io.OutputError(f"folder {p} is not empty and holds no {MANIFEST} of a previous cpg-mj run; "
+                             f"a run folder holds exactly one run: choose a new or empty folder")
+    return m
+
+
+def replace_previous_run(folder: Path, manifest: dict | None) -> None:
+    """Remove exactly the files a previous run's manifest lists (and the manifest)."""
+    if manifest is None:
+        return
+    for f in _listed(folder, manifest):
+        f.unlink(missing_ok=True)
+    (folder / MANIFEST).unlink(missing_ok=True)
+    for sub in SUBFOLDERS:  # folders the old run made and that are now empty
+        try:
+            (folder / sub).rmdir()
+        except OSError:
+            pass
+
+
 def prepare_run_dir(out_dir, cfg) -> Path:
-    """Create the run folder (default ``results/<time>-<robot>``); drop a stale manifest."""
+    """Create the run folder (default ``results/<time>-<robot>``).
+
+    A previous run there is replaced as a whole: the files its manifest lists are
+    removed first, so no stale recording or video survives; any other file stays and is
+    never listed in the new manifest. A non-empty folder that is not a previous run is
+    refused (:func:`check_run_dir`).
+    """
     if out_dir is None:
         out_dir = default_run_dir(cfg)
+    old = check_run_dir(out_dir)
     out = io.ensure_dir(out_dir)
+    replace_previous_run(out, old)
     for sub in ("recordings", "plots") + (("videos",) if cfg.video else ()):
         io.ensure_dir(out / sub)
-    (out / MANIFEST).unlink(missing_ok=True)
     return out
+
+
+def planned_files(cfg, res) -> list[str]:
+    """Every file :func:`write_run` may write, relative to the run folder (manifest last)."""
+    names = [f"recordings/{name}_seed{seed}.npz" for (name, seed) in res.recordings]
+    for m in res.modes:
+        names += [f"plots/signals_{m.name}.png", f"plots/gait_{m.name}.png"]
+    names.append("plots/scores.png")
+    if cfg.video:
+        names += [f"videos/{m.name}.mp4" for m in res.modes] + ["contact_sheet.png"]
+    return names + ["scores.json", "scores.csv", "index.html"]
 
 
 def ranking_table(rows: list[dict]) -> str:
@@ -90,7 +179,7 @@ def ranking_table(rows: list[dict]) -> str:
     for i, r in enumerate(rows, 1):
         cot = r["cost_of_transport"]
         cot_s = "inf" if not np.isfinite(cot) else f"{cot:.2f}"
-        up = "yes" if r["upright"] else f"FELL {r['fell_at']:.1f} s"
+        up = "yes" if r["upright"] else (f"FAILED {r['fell_at']:.1f} s" if r.get("failed") else f"FELL {r['fell_at']:.1f} s")
         lines.append(
             f"| {i} | {r['name']} | {r['score']:.3f} ± {r['score_std']:.3f} | "
             + " | ".join(f"{r[k]:.2f}" for k in TERMS)
@@ -124,6 +213,10 @@ def _csv_text(rows: list[dict]) -> str:
 def write_run(out: Path, cfg, res, progress: bool = True) -> None:
     """Write every file of the run folder; the manifest last."""
     say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
+    planned = planned_files(cfg, res)
+    # first: a manifest that says "writing" and what will be written, so that a killed
+    # run is recognised as ours and replaced as a whole by the next run into this folder
+    io.write_json(out / MANIFEST, {"tool": TOOL, "status": "writing", "planned": planned})
     t0 = time.time()
     for (name, seed), rec in res.recordings.items():
         io.save_npz(out / "recordings" / f"{name}_seed{seed}.npz", **{k: np.asarray(v) for k, v in rec.items()})
@@ -171,9 +264,12 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
             render.contact_sheet(frames, out / "contact_sheet.png")
     t_video = time.time() - t0
 
+    from .evaluate import nothing_selectable
+
+    none = nothing_selectable(res.rows)
     summary = {
-        "selected": sel.mode,
-        "why": sel.why,
+        "selected": None if none else sel.mode,
+        "why": ("no mode stayed upright in every seed, so none is selected; " + sel.why) if none else sel.why,
         "pareto": list(res.pareto),
         "ranking": [[n, t] for n, t in sel.ranking],
         "weights": cfg.weights.as_dict(),
@@ -185,18 +281,21 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
     }
     io.write_json(out / "scores.json", json_safe(summary))
     io.write_text(out / "scores.csv", _csv_text(res.rows))
-    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by))
+    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, none))
     table = ranking_table(res.rows)
     print(table)
-    print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): {', '.join(res.pareto) or '(none)'}")
+    print(f"\nselected: {'none (every mode fell or failed in some seed)' if none else sel.mode}"
+          f"\n{summary['why']}\npareto front (speed, CoT, stability): {', '.join(res.pareto) or '(none)'}")
     timing = dict(res.wall_s, plots=t_plots, video=t_video)
-    _write_manifest(out, cfg, timing)
+    _write_manifest(out, cfg, timing, planned)
     print(f"run folder: {out}")
 
 
-def _file_hashes(out: Path) -> dict:
+def _file_hashes(out: Path, names=None) -> dict:
+    """SHA-256 of the run's files: ``names`` (relative paths) that exist, else every file."""
     h = {}
-    for p in sorted(out.rglob("*")):
+    paths = sorted(out.rglob("*")) if names is None else [out / n for n in sorted(names)]
+    for p in paths:
         if p.is_file() and p.name != MANIFEST and not p.name.startswith("."):
             h[str(p.relative_to(out))] = hashlib.sha256(p.read_bytes()).hexdigest()
     return h
@@ -215,8 +314,9 @@ def model_hashes(robot: str) -> dict:
     return out
 
 
-def _write_manifest(out: Path, cfg, timing: dict) -> None:
+def _write_manifest(out: Path, cfg, timing: dict, planned=None) -> None:
     io.write_json(out / MANIFEST, json_safe({
+        "tool": TOOL,
         "status": "complete",
         "created": datetime.datetime.now().isoformat(timespec="seconds"),
         "command": sys.argv,
@@ -226,7 +326,7 @@ def _write_manifest(out: Path, cfg, timing: dict) -> None:
         "versions": versions(),
         "git_commit": git_commit(),
         "model_files": model_hashes(cfg.sim.robot),
-        "files": _file_hashes(out),
+        "files": _file_hashes(out, planned),
         "wall_seconds": timing,
     }))
 
@@ -240,12 +340,12 @@ def read_run(path) -> dict:
     if not man.is_file():
         raise CpgMjError(f"{p}: no {MANIFEST}: the run did not complete")
     try:
-        m = json.loads(man.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CpgMjError(f"{p}: unreadable {MANIFEST} ({e})") from None
+        m = io.read_json(man, f"{p}: {MANIFEST}")
+    except CpgMjError as e:
+        raise CpgMjError(f"{p}: unreadable {MANIFEST} ({io.shorten(e, 200)})") from None
     if not isinstance(m, dict) or m.get("status") != "complete":
         status = m.get("status") if isinstance(m, dict) else None
-        raise CpgMjError(f"{p}: run status is {status!r}, not complete")
+        raise CpgMjError(f"{p}: run status is {io.excerpt(status)}, not complete: the run did not complete")
     scores = p / "scores.json"
     try:
         data = scores.read_bytes()
@@ -255,24 +355,29 @@ def read_run(path) -> dict:
     want = files.get("scores.json") if isinstance(files, dict) else None
     if want is not None and hashlib.sha256(data).hexdigest() != want:
         raise CpgMjError(f"{p}: scores.json does not match the manifest (changed since the run completed)")
+    if isinstance(files, dict):  # every recording, plot and video the manifest vouches for
+        missing = [n for n in files if isinstance(n, str) and not (p / n).is_file()]
+        if missing:
+            raise CpgMjError(f"{p}: {len(missing)} file(s) the manifest lists are missing, e.g. "
+                             f"{io.excerpt(missing[0])}: the run folder is incomplete")
     try:
-        return json.loads(data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CpgMjError(f"{p}: scores.json is not valid JSON ({e})") from None
+        return io.read_json(scores, f"{p}: scores.json")
+    except CpgMjError as e:
+        raise CpgMjError(f"{p}: scores.json is not valid JSON ({io.shorten(e, 200)})") from None
 
 
-def _html(res, cfg, sel, video_note, by) -> str:
+def _html(res, cfg, sel, video_note, by, none=False) -> str:
     e = html.escape
     rows = []
     for i, r in enumerate(res.rows, 1):
         cot = r["cost_of_transport"]
-        cls = ' class="sel"' if r["name"] == sel.mode else ""
+        cls = ' class="sel"' if r["name"] == sel.mode and not none else ""
         rows.append(
             f"<tr{cls}><td>{i}</td><td>{e(r['name'])}</td><td>{r['score']:.3f} ± {r['score_std']:.3f}</td>"
             + "".join(f"<td>{r[k]:.2f}</td>" for k in TERMS)
             + f"<td>{r['forward_speed_mps']:.3f}</td><td>{'inf' if not np.isfinite(cot) else f'{cot:.2f}'}</td>"
             f"<td>{r['work_j']:.0f}</td><td>{r['roll_rms_deg']:.1f} / {r['pitch_rms_deg']:.1f}</td>"
-            f"<td>{r['phase_error_cycles']:.3f}</td><td>{'yes' if r['upright'] else 'FELL at %.1f s' % r['fell_at']}</td>"
+            f"<td>{r['phase_error_cycles']:.3f}</td><td>{'yes' if r['upright'] else ('FAILED' if r.get('failed') else 'FELL') + ' at %.1f s' % r['fell_at']}</td>"
             f"<td>{'&#9733;' if r['name'] in res.pareto else ''}</td></tr>"
         )
     modes_html = []
@@ -293,7 +398,7 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} tr.sel{{backgrou
 .mode{{display:inline-block;vertical-align:top;margin:1em 1em 2em 0}} img,video{{display:block;margin:4px 0}}</style>
 </head><body>
 <h1>cpg-mj evaluation: {e(cfg.sim.robot)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
-<p><b>Selected: {e(sel.mode)}</b>. {e(sel.why)}</p>
+<p><b>Selected: {e('none: no mode stayed upright in every seed' if none else sel.mode)}</b>. {e(sel.why)}</p>
 <p>Pareto front (forward speed up, cost of transport down, stability up): {e(', '.join(res.pareto) or '(none)')}.
 Weights: {e(terms)}.</p>
 <table><tr><th>rank</th><th>mode</th><th>score</th>{''.join(f'<th>{k}</th>' for k in TERMS)}

@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -214,7 +213,9 @@ class Weights:
 
 def _weight(v, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{where} must be a number, got {v!r}")
+        from .io import excerpt
+
+        raise ParameterError(f"{where} must be a number, got {excerpt(v)}")
     if not math.isfinite(v):
         raise ParameterError(f"{where} must be finite, got {v!r}")
     if v < 0:
@@ -233,22 +234,15 @@ def load_weights(path: str | os.PathLike) -> Weights:
         ParameterError: unreadable file, invalid TOML, unknown key, a value that is not
             a finite number >= 0, or all weights zero; one line naming file and key.
     """
+    from .io import excerpt, read_toml
+
     p = Path(path)
-    try:
-        with open(p, "rb") as f:
-            data = tomllib.load(f)
-    except OSError as exc:
-        raise ParameterError(f"weights file {p}: cannot read it ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        msg = " ".join(str(exc).split())
-        raise ParameterError(f"weights file {p}: invalid TOML: {msg}") from None
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"weights file {p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    data = read_toml(p, f"weights file {p}", ParameterError)
     values = {}
     for key, v in data.items():
         if key not in TERMS:
             raise ParameterError(
-                f"weights file {p}: unknown key {key!r} (the keys are {', '.join(TERMS)})"
+                f"weights file {p}: unknown key {excerpt(key)} (the keys are {', '.join(TERMS)})"
             )
         values[key] = _weight(v, f"weights file {p}: key {key!r}")
     merged = {**Weights().as_dict(), **values}

@@ -51,6 +51,15 @@ _WARNING_NAMES = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in ran
 
 MAX_CPG_SUBSTEPS = 100
 """Most RK4 network steps per control step (a smaller dt is refused, not run for hours)."""
+MAX_NETWORK_STEPS = 10**7
+"""Most RK4 network steps one simulation may need (settling plus the run), about 10 min
+for one network; a configuration needing more (a tiny frequency) is refused at once."""
+MAX_SETTLE_STEPS = 2 * 10**5
+"""Most RK4 steps to settle onto the limit cycle (about 10 s of numpy; 0.005 Hz at 10 cycles)."""
+UPPER_BOUNDS = {"seconds": 3600.0, "frequency_hz": 10.0, "control_hz": 10000.0, "ramp_s": 3600.0,
+                "qpos_noise_rad": 1.0, "phase_noise_rad": 100.0, "state_noise": 10.0,
+                "settle_cycles": 10000.0, "added_mass_kg": 10000.0}
+"""The largest value of each numeric field (the CLI's bounds, for every way a value enters)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,6 +110,8 @@ class SimConfig:
                 raise ParameterError(f"{name} must be a finite number, got {v!r}")
             if (v <= lo) if strict else (v < lo):
                 raise ParameterError(f"{name} must be {'>' if strict else '>='} {lo}, got {v}")
+            if v > UPPER_BOUNDS[name]:
+                raise ParameterError(f"{name} must be <= {UPPER_BOUNDS[name]:g}, got {v:g}")
             object.__setattr__(self, name, float(v))
         if self.mapping is not None and not isinstance(self.mapping, LegMapping):
             raise ParameterError("mapping must be a LegMapping or None")
@@ -114,7 +125,14 @@ class SimConfig:
             object.__setattr__(self, "friction", float(f))
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
-        self.network_params()  # refuses a network step too small for the control rate
+        _, n_sub = self.network_params()  # refuses a network step too small for the control rate
+        settle = self.settle_cycles * n_sub / (self.control_dt * self.frequency_hz)
+        total = settle + self.steps * n_sub
+        if total > MAX_NETWORK_STEPS or settle > MAX_SETTLE_STEPS:
+            raise ParameterError(
+                f"this run needs {total:.3g} RK4 network steps ({settle:.3g} to settle {self.settle_cycles:g} "
+                f"cycles at {self.frequency_hz:g} Hz, {self.steps * n_sub:.3g} to run); at most "
+                f"{MAX_NETWORK_STEPS:.0e} ({MAX_SETTLE_STEPS:.0e} to settle): raise frequency_hz or lower settle_cycles / seconds")
 
     @property
     def control_dt(self) -> float:

@@ -92,6 +92,7 @@ cores; scores do not depend on it.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
 import itertools
@@ -100,7 +101,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +109,8 @@ from .errors import CpgMjError
 from .metrics import json_safe
 
 HASH_LEN = 16
+MAX_POINTS = 2000
+"""Most points in one grid (each 8 modes x seeds runs): a typo like 3000 x 3000 is refused."""
 POINTS = "points"
 LOCK = ".sweep.lock"
 TABLE_CSV = "results.csv"
@@ -123,6 +125,12 @@ class GridError(CpgMjError, ValueError):
 
 class SweepError(CpgMjError, RuntimeError):
     """A sweep cannot run (no scheduler, no workers, folder in use)."""
+
+
+class SweepInterrupted(SweepError):
+    """The sweep was interrupted (SIGINT, Ctrl-C); finished points are kept."""
+
+    exit_status = 130
 
 
 # ------------------------------------------------------------------------- parameters
@@ -223,11 +231,11 @@ def _check_value(params: dict[str, Param], key: str, v, where: str) -> None:
     """Type checks the dataclasses do not make (CPGParams accepts numeric strings)."""
     p = params[key]
     if not _scalar_ok(v):
-        raise GridError(f"{where} {key} has an unsupported value {v!r} (use numbers, strings or lists)")
+        raise GridError(f"{where} {key} has an unsupported value {io.excerpt(v)} (use numbers, strings or lists)")
     if p.numeric and isinstance(v, str):
-        raise GridError(f"{where} {key} must be a number, got {v!r}")
+        raise GridError(f"{where} {key} must be a number, got {io.excerpt(v)}")
     if isinstance(v, list) and not p.sequence:
-        raise GridError(f"{where} {key} must be a single value, got the list {_fmt(v)}")
+        raise GridError(f"{where} {key} must be a single value, got the list {io.excerpt(v)}")
 
 
 def _unknown(params: dict[str, Param], key: str, where: str) -> GridError:
@@ -302,7 +310,7 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
         if k not in ("fixed", "sweep"):
             raise GridError(f"{where}: unknown table or key {k!r} (a grid file has [fixed] and [sweep])")
         if not isinstance(v, dict):
-            raise GridError(f"{where}: {k} must be a table ([{k}]), got {v!r}")
+            raise GridError(f"{where}: {k} must be a table ([{k}]), got {io.excerpt(v)}")
     fixed = _flatten(data.get("fixed", {}), "", where, {})
     swept = _flatten(data.get("sweep", {}), "", where, {})
     for key, v in fixed.items():
@@ -311,13 +319,18 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
         _check_value(params, key, v, f"{where}: [fixed]")
     if not swept:
         raise GridError(f"{where}: [sweep] holds no parameter; give at least one list of values")
+    size = math.prod(len(vs) if isinstance(vs, list) else 1 for vs in swept.values())
+    if size > MAX_POINTS:
+        shape = " x ".join(str(len(vs)) if isinstance(vs, list) else "1" for vs in swept.values())
+        raise GridError(f"{where}: the grid has {size} points ({shape}); at most {MAX_POINTS} "
+                        f"(each point is 8 modes x seeds simulations): split it into several sweeps")
     for key, vs in swept.items():
         if key not in params:
             raise _unknown(params, key, f"{where}: [sweep]")
         if key in fixed:
             raise GridError(f"{where}: {key} is both in [fixed] and in [sweep]")
         if not isinstance(vs, list):
-            raise GridError(f"{where}: [sweep] {key} must be a list of values, got {vs!r}")
+            raise GridError(f"{where}: [sweep] {key} must be a list of values, got {io.excerpt(vs)}")
         if not vs:
             raise GridError(f"{where}: [sweep] {key} is an empty list")
         seen = set()
@@ -362,18 +375,11 @@ def load_grid(path: str | os.PathLike) -> Grid:
     """Read and validate a grid file; raises :class:`GridError` (one line) if it is bad."""
     p = Path(path)
     where = f"grid file {p}"
+    data, text = io.read_toml_text(p, where, GridError)
     try:
-        raw = p.read_bytes()
-    except OSError as e:
-        raise GridError(f"{where}: cannot read it ({e.strerror or e})") from None
-    try:
-        text = raw.decode("utf-8")
-        data = tomllib.loads(text)
-    except UnicodeDecodeError:
-        raise GridError(f"{where}: not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise GridError(f"{where}: invalid TOML: {' '.join(str(e).split())}") from None
-    return parse_grid(data, where, p, text)
+        return parse_grid(data, where, p, text)
+    except GridError as e:
+        raise GridError(io.shorten(e, 600)) from None
 
 
 # ------------------------------------------------------------------------- the work
@@ -384,7 +390,11 @@ def _run_point(cfg, nthread: int) -> dict:
     from .evaluate import run_evaluation
 
     t0 = time.time()
-    res = run_evaluation(dataclasses.replace(cfg, nthread=nthread), progress=False)
+    try:
+        res = run_evaluation(dataclasses.replace(cfg, nthread=nthread), progress=False)
+    except Exception as e:  # noqa: BLE001 - a failed point is a result: which one and why, not a traceback
+        return {"error": io.shorten(f"{'' if isinstance(e, CpgMjError) else type(e).__name__ + ': '}{e}", 300),
+                "wall_s": time.time() - t0, "worker": f"{socket.gethostname()}:{os.getpid()}"}
     return {"rows": json_safe(res.rows), "selected": res.selection.mode, "why": res.selection.why,
             "pareto": list(res.pareto), "wall_s": time.time() - t0,
             "worker": f"{socket.gethostname()}:{os.getpid()}", "nthread": nthread}
@@ -414,11 +424,23 @@ def read_point(path: Path, point: Point | None = None) -> dict | None:
     return rec
 
 
-def _clean_temp(folder: Path) -> int:
+OUTPUT_NAMES = ("grid.toml", "sweep.json", TABLE_CSV, TABLE_JSONL, "summary.txt", "summary.json", HEATMAP)
+"""The files a sweep writes in its folder (besides ``points/<hash>.json``)."""
+
+
+def _is_point_name(name: str) -> bool:
+    import re
+
+    return re.fullmatch(rf"[0-9a-f]{{{HASH_LEN}}}\.json", name) is not None
+
+
+def _clean_temp(folder: Path, names) -> int:
+    """Remove the temporaries a killed sweep left: exactly :func:`io.atomic_path`'s names
+    of files a sweep writes (``names``), nothing else."""
     n = 0
     if folder.is_dir():
         for p in folder.iterdir():
-            if p.is_file() and p.name.startswith(".") and ".tmp" in p.name:
+            if p.is_file() and not p.is_symlink() and io.is_temporary(p, names):
                 p.unlink(missing_ok=True)
                 n += 1
     return n
@@ -443,6 +465,70 @@ class _Lock:
     def __exit__(self, *exc):
         self.path.unlink(missing_ok=True)
         self.f.close()
+
+
+def _failure_text(grid: Grid, failures: list[dict]) -> str:
+    lines = [f"{len(failures)} of {len(grid.points)} point(s) failed (no point file; a rerun retries them):"]
+    for f in sorted(failures, key=lambda f: f["point"]):
+        ctx = ", ".join(f"{k} = {_fmt(v)}" for k, v in f["params"].items())
+        lines.append(f"  point {f['point']} ({ctx}): {f['error']}")
+    return "\n".join(lines)
+
+
+@contextlib.contextmanager
+def _interrupt_guard():
+    """SIGINT sets an event instead of raising anywhere; worker processes ignore SIGINT.
+
+    Worker processes started inside inherit SIG_IGN (Python keeps an ignored SIGINT
+    ignored), so Ctrl-C on the terminal's process group reaches only this process, which
+    stops the sweep at the next poll. Off the main thread nothing is changed.
+    """
+    import signal
+    import threading
+
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+
+    def handler(signum, frame):
+        if stop.is_set():  # a second Ctrl-C: stop waiting for the clean-up
+            raise KeyboardInterrupt
+        stop.set()
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield _Stop(stop, handler, old)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+class _Stop:
+    """The event of :func:`_interrupt_guard`; arms the handler once the workers exist."""
+
+    def __init__(self, event, handler, old):
+        self.event, self.handler, self.old, self.armed = event, handler, old, False
+
+    def is_set(self) -> bool:
+        if not self.armed:  # the first poll comes after the cluster has started
+            import signal
+
+            signal.signal(signal.SIGINT, self.handler)
+            self.armed = True
+        return self.event.is_set()
+
+
+def _quietly_close(client, cluster) -> None:
+    import contextlib as _cl
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    with _cl.suppress(Exception):
+        client.close()
+    if cluster is not None:
+        with _cl.suppress(Exception):
+            cluster.close()
 
 
 def _cores() -> int:
@@ -497,6 +583,21 @@ class SweepResult:
     skipped: int
     wall_s: float
     files: dict[str, Path]
+    failed: list = dataclasses.field(default_factory=list)
+
+
+def check_out(out: str | os.PathLike) -> Path:
+    """Check before any work that ``out`` may hold a sweep: new, empty, or a sweep's folder.
+
+    A sweep folder (one with ``sweep.json`` or ``points/``) is reused: finished points are
+    kept and the sweep's own files replaced. Any other non-empty folder is refused, so a
+    sweep never writes among files it did not make.
+    """
+    p = io.check_dir_creatable(out)
+    if p.is_dir() and any(p.iterdir()) and not ((p / "sweep.json").is_file() or (p / POINTS).is_dir()):
+        raise SweepError(f"folder {p} is not empty and is not a sweep's folder (no sweep.json): "
+                         f"choose a new or empty folder")
+    return p
 
 
 def default_out(grid_path: str | os.PathLike) -> Path:
@@ -509,7 +610,8 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
     from .evaluate import Progress
 
     t0 = time.time()
-    out = io.ensure_dir(default_out(grid.path) if out is None else out)
+    out = check_out(default_out(grid.path) if out is None else out)
+    out = io.ensure_dir(out)
 
     def log(msg):
         if progress:
@@ -517,8 +619,8 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
 
     with _Lock(out):
         points_dir = io.ensure_dir(out / POINTS)
-        _clean_temp(out)
-        _clean_temp(points_dir)
+        _clean_temp(out, OUTPUT_NAMES)
+        _clean_temp(points_dir, _is_point_name)
         io.write_text(out / "grid.toml", grid.text)
         manifest = _manifest(grid, "running", scheduler)
         io.write_json(out / "sweep.json", manifest)
@@ -533,36 +635,64 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
         seeds = sorted({p.config.seeds for p in grid.points})
         head = (f"sweep: {len(grid.points)} points x 8 modes x {'/'.join(map(str, seeds))} seed(s); "
                 f"{skipped} finished before, {len(pending)} to run")
+        failures: list[dict] = []
         if pending:
-            client, cluster, where = _connect(scheduler, workers, len(pending), log)
-            try:
-                nthread = _task_threads(client)
-                log(f"{head} on {where} (batch threads per task: {nthread or 'all cores'})")
-                _compute(client, pending, nthread, points_dir, records,
-                         Progress(f"sweep {len(pending)} points", progress))
-            finally:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+            with _interrupt_guard() as stop:
+                try:
+                    client, cluster, where = _connect(scheduler, workers, len(pending), log)
+                    try:
+                        nthread = _task_threads(client)
+                        log(f"{head} on {where} (batch threads per task: {nthread or 'all cores'})")
+                        _compute(client, pending, nthread, points_dir, records,
+                                 Progress(f"sweep {len(pending)} points", progress), failures, stop)
+                    finally:
+                        _quietly_close(client, cluster)
+                except KeyboardInterrupt:
+                    finished = sum(p.hash in records for p in pending)
+                    manifest.update(status="interrupted", computed=finished, skipped=skipped,
+                                    failed=failures, wall_seconds=time.time() - t0)
+                    io.write_json(out / "sweep.json", manifest)
+                    raise SweepInterrupted(
+                        f"sweep interrupted: {finished} of {len(pending)} point(s) finished and kept in "
+                        f"{points_dir}; rerun the same command to resume") from None
         else:
             log(head)
-        rows, columns = build_table(grid, records)
-        files = write_table(out, rows, columns)
-        summary, text = summarize(grid, rows)
-        files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
-        files["summary.json"] = io.write_json(out / "summary.json", summary)
-        files[HEATMAP] = heatmap(grid, rows, out / HEATMAP)
+        ok = tuple(p for p in grid.points if p.hash in records)
+        files = {}
+        if ok:
+            sub = dataclasses.replace(grid, points=ok)
+            rows, columns = build_table(sub, records)
+            files.update(write_table(out, rows, columns))
+            summary, text = summarize(sub, rows)
+            if failures:
+                text += "\n" + _failure_text(grid, failures)
+            files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
+            files["summary.json"] = io.write_json(out / "summary.json", {**summary, "failed": failures})
+            files[HEATMAP] = heatmap(sub, rows, out / HEATMAP)
+        else:
+            rows, columns, summary = [], list(grid.swept) + list(_LEAD), {"points": 0, "failed": failures}
+            text = _failure_text(grid, failures)
+            files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
+            files["summary.json"] = io.write_json(out / "summary.json", summary)
         wall = time.time() - t0
-        manifest.update(status="complete", computed=len(pending), skipped=skipped, wall_seconds=wall,
-                        files=sorted(str(Path(f).relative_to(out)) for f in files.values()))
+        status = "complete" if not failures else ("failed" if not ok else "partial")
+        manifest.update(status=status, computed=len(pending) - len(failures), skipped=skipped, failed=failures,
+                        wall_seconds=wall, files=sorted(str(Path(f).relative_to(out)) for f in files.values()))
         io.write_json(out / "sweep.json", manifest)
-    return SweepResult(out, grid, records, rows, columns, summary, text, len(pending), skipped, wall, files)
+    return SweepResult(out, grid, records, rows, columns, summary, text, len(pending) - len(failures), skipped, wall,
+                       files, failures)
 
 
-def _compute(client, pending, nthread, points_dir, records, bar) -> None:
+def _compute(client, pending, nthread, points_dir, records, bar, failures=None, stop=None) -> None:
+    """Run the pending points; write each point file as its task finishes.
+
+    A point whose task fails is appended to ``failures`` (its number, hash, values and
+    the one-line reason); the others go on. ``stop`` (a :class:`threading.Event`, set by
+    the SIGINT handler of :func:`run_sweep`) cancels everything not finished.
+    """
     import uuid
 
-    from distributed import as_completed
+    from distributed import wait
 
     token = uuid.uuid4().hex[:8]
     futures = {}
@@ -571,18 +701,36 @@ def _compute(client, pending, nthread, points_dir, records, bar) -> None:
         futures[f] = p
     done = 0
     bar(0, len(pending))
+    left = set(futures)
     try:
-        for fut in as_completed(futures):
-            p = futures[fut]
-            res = fut.result()
-            rec = {"hash": p.hash, "params": p.values, "config": p.config_json,
-                   "env": environment(p.config.sim.robot), "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                   **res}
-            io.write_json(points_dir / f"{p.hash}.json", json_safe(rec))
-            records[p.hash] = json.loads(json.dumps(json_safe(rec)))
-            fut.release()
-            done += 1
-            bar(done, len(pending))
+        while left:
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
+            try:  # short waits, so that an interrupt is seen within a quarter second
+                wait(list(left), timeout=0.25, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for fut in [f for f in futures if f in left and f.done()]:
+                left.discard(fut)
+                p = futures[fut]
+                try:
+                    res = fut.result()
+                except Exception as e:  # noqa: BLE001 - the worker died, or the task could not run there
+                    res = {"error": io.shorten(f"{type(e).__name__}: {e}", 300)}
+                fut.release()
+                done += 1
+                if "error" in res:
+                    if failures is not None:
+                        failures.append({"point": p.index + 1, "hash": p.hash, "params": p.values,
+                                         "error": res["error"]})
+                    bar(done, len(pending))
+                    continue
+                rec = {"hash": p.hash, "params": p.values, "config": p.config_json,
+                       "env": environment(p.config.sim.robot), "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                       **res}
+                io.write_json(points_dir / f"{p.hash}.json", json_safe(rec))
+                records[p.hash] = json.loads(json.dumps(json_safe(rec)))
+                bar(done, len(pending))
     except BaseException:
         for f in futures:
             f.cancel()
@@ -674,6 +822,8 @@ def _majority(hashes: list[str], win: dict[str, dict], score: dict[tuple[str, st
     counts: dict[str, int] = {}
     for h in hashes:
         counts[win[h]["mode"]] = counts.get(win[h]["mode"], 0) + 1
+    if not counts:  # every point here failed
+        return None, 0, counts
 
     def key(m):
         s = [score[(h, m)] for h in hashes if (h, m) in score]
@@ -725,7 +875,7 @@ def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
         cellt = []
         for yv in yvals:
             c = cells[(json.dumps(xv), json.dumps(yv))]
-            cellt.append(c["mode"] + (f" {c['count']}/{c['n']}" if c["n"] > 1 else ""))
+            cellt.append("(failed)" if c["mode"] is None else c["mode"] + (f" {c['count']}/{c['n']}" if c["n"] > 1 else ""))
         lines.append(f"  {_fmt(xv):>12s}" + "".join(f"{t:>{width}s}" for t in cellt))
     by_param = {}
     if len(keys) > 1:
@@ -736,7 +886,7 @@ def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
                 hs = [p.hash for p in grid.points if p.values[k] == v]
                 best, c, _ = _majority(hs, win, score, order)
                 by_param.setdefault(k, []).append({"value": v, "mode": best, "count": c, "n": len(hs)})
-                parts.append(f"{_fmt(v)}: {best} {c}/{len(hs)}")
+                parts.append(f"{_fmt(v)}: {best or '(failed)'} {c}/{len(hs)}")
             lines.append(f"  {k}: " + ", ".join(parts))
     summary = {
         "points": n, "swept": keys, "counts": counts, "regions": regions,
@@ -758,6 +908,10 @@ def _cells(grid: Grid, win, score, order) -> dict:
         for yv in (grid.swept[y] if y else [None]):
             hs = [p.hash for p in grid.points if p.values[x] == xv and (y is None or p.values[y] == yv)]
             best, c, counts = _majority(hs, win, score, order)
+            if best is None:  # no finished point in this cell (they failed)
+                cells[(json.dumps(xv), json.dumps(yv))] = {"mode": None, "count": 0, "n": 0, "score": None,
+                                                           "counts": {}}
+                continue
             sc = [score[(h, best)] for h in hs]
             cell = {"mode": best, "count": c, "n": len(hs), "score": sum(sc) / len(sc), "counts": counts}
             if len(hs) == 1:
@@ -787,6 +941,9 @@ def heatmap(grid: Grid, rows: list[dict], path: Path) -> Path:
     ys = grid.swept[y] if y else [None]
     palette = list(plt.get_cmap("tab10").colors)
     colors = [palette[i % len(palette)] for i in range(len(order))]
+    if any(c["mode"] is None for c in cells.values()):  # cells whose points all failed: grey
+        order = order + [None]
+        colors = colors + [(0.8, 0.8, 0.8)]
     idx = np.zeros((len(ys), len(xs)), dtype=int)
     fig, ax = plt.subplots(figsize=(max(6.5, 1.5 * len(xs) + 2.5), max(3.5, 0.9 * len(ys) + 2.4)))
     for j, yv in enumerate(ys):
@@ -796,6 +953,9 @@ def heatmap(grid: Grid, rows: list[dict], path: Path) -> Path:
     for j, yv in enumerate(ys):
         for i, xv in enumerate(xs):
             c = cells[(json.dumps(xv), json.dumps(yv))]
+            if c["mode"] is None:
+                ax.text(i, j, "failed", ha="center", va="center", fontsize=9, color="black")
+                continue
             if c["n"] > 1:
                 sub = f"{c['count']}/{c['n']} points"
             else:
@@ -827,7 +987,7 @@ def heatmap(grid: Grid, rows: list[dict], path: Path) -> Path:
     width = max(70, int(fig.get_figwidth() * 14))
     ax.set_title("\n".join(textwrap.fill(t, width) for t in (title + "\n" + sub).split("\n")), fontsize=10)
     used = [m for m in order if any(c["mode"] == m for c in cells.values())]
-    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m) for m in used], loc="upper left",
+    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m or "failed") for m in used], loc="upper left",
               bbox_to_anchor=(1.01, 1.0), fontsize=9, title="mode")
     fig.tight_layout()
     with io.atomic_path(path, ".png") as tmp:
@@ -839,12 +999,12 @@ def heatmap(grid: Grid, rows: list[dict], path: Path) -> Path:
 # ------------------------------------------------------------------------- CLI
 def add_parser(subparsers) -> None:
     """Register ``cpg-mj sweep`` on the CLI's subparsers."""
-    from .cli import int_at_least
+    from .cli import int_at_least, out_path
 
     sw = subparsers.add_parser("sweep", help="evaluate all 8 modes over a parameter grid (Dask); which mode wins where")
     sw.add_argument("--grid", type=Path, required=True, help="grid file (TOML: [fixed] and [sweep] tables)")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
-    sw.add_argument("--out", type=Path, default=None, help="output folder (default results/sweep-<grid stem>)")
+    sw.add_argument("--out", type=out_path, default=None, help="output folder (default results/sweep-<grid stem>)")
     sw.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
                     help="local cluster worker processes (default: one per core)")
     sw.add_argument("--quiet", action="store_true", help="no progress output")
@@ -861,6 +1021,7 @@ def cmd_sweep(args) -> int:
     out = default_out(args.grid) if args.out is None else args.out
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} is a file, expected a folder")
+    check_out(out)
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -869,5 +1030,11 @@ def cmd_sweep(args) -> int:
     res = run_sweep(grid, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
     print(res.summary_text)
     print(f"{res.computed} point(s) computed, {res.skipped} reused, {res.wall_s:.1f} s; wrote {res.out}/"
-          f"{TABLE_CSV}, {TABLE_JSONL}, summary.txt, {HEATMAP}")
+          + ", ".join(sorted(str(Path(f).relative_to(res.out)) for f in res.files.values())))
+    if res.failed:
+        first = min(res.failed, key=lambda f: f["point"])
+        print(f"cpg-mj: {len(res.failed)} of {len(res.grid.points)} sweep point(s) failed (status "
+              f"{'failed' if len(res.failed) == len(res.grid.points) else 'partial'} in sweep.json); "
+              f"first: point {first['point']}: {first['error']}", file=sys.stderr)
+        return 1
     return 0
