@@ -237,9 +237,7 @@ def cmd_evaluate(args) -> int:
                     frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
                     mapping=_mapping(args, robot), cpg=_cpg_params(args))
     cfg = EvalConfig(sim=sim, seeds=args.seeds, weights=weights, video=not args.no_video)
-    from .evaluate import nothing_selectable
-
-    from .evaluate import SATURATION_WARNING
+    from .evaluate import SATURATION_WARNING, nothing_selectable
 
     res, _ = evaluate(cfg, args.out, progress=not args.quiet)
     pinned = [f"{r['name']} {r['hip_saturation']:.0%}" for r in res.rows if r["hip_saturation"] > SATURATION_WARNING]

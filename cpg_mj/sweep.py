@@ -73,7 +73,16 @@ that hash and configuration; a changed parameter (or version, or model) gives ne
 hashes, and the table only ever holds the rows of the current grid's hashes. Point
 files of other grids stay in ``points/`` (a cache) and are never read into the table.
 A lock file keeps two sweeps from writing one folder at once; temporary files left by a
-killed run are removed at the next start.
+killed run are removed at the next start (only :func:`cpg_mj.io.atomic_path`'s exact
+names for the files a sweep writes; nothing else in the folder is touched). ``--out``
+must be new, empty, or a sweep's folder.
+
+Failures and interrupts: a point whose task raises is recorded in ``sweep.json``
+(``failed``: number, hash, values, one-line reason) and ``summary.txt``; the other points
+finish; the status is ``complete``, ``partial`` (some failed) or ``failed`` (all), and
+``cpg-mj sweep`` exits 1 when any failed. SIGINT (also Ctrl-C on the process group; the
+local workers ignore SIGINT) cancels the remaining tasks, sets the status to
+``interrupted`` and exits 130 with one line; finished point files are kept.
 
 Table columns: the swept parameters (by name), ``point`` (the hash), ``mode``, ``rank``
 (evaluate's ranking at that point), ``winner`` (True for the selected mode), then every

@@ -99,7 +99,7 @@ def failing_sweep(tmp_path_factory):
 
 
 def test_sweep_deletes_only_its_own_temporaries(failing_sweep):
-    out, res, before, before_points = failing_sweep
+    out, _, before, before_points = failing_sweep
     assert_foreign_untouched(out, before)
     assert_foreign_untouched(out / "points", before_points)
     assert not (out / ".results.csv.k2j4h6g8.tmp").exists()
@@ -168,7 +168,7 @@ def test_full_disk_is_one_line_naming_the_path(tmp_path, capsys, full_disk, comm
         "sweep": ["sweep", "--grid", grid, "--out", tmp_path / "o" / "sw", "--quiet"],
     }[command]
     (tmp_path / "o").mkdir()
-    rc, out, err = run(capsys, *argv)
+    rc, _, err = run(capsys, *argv)
     assert rc != 0
     line = one_line_error(err)
     assert "No space left on device" in line and str(tmp_path / "o") in line, line
@@ -312,11 +312,31 @@ def files_in(folder: Path) -> set:
     return {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() and p.name != "manifest.json"}
 
 
-def test_rerun_replaces_the_previous_run_as_a_whole(tmp_path, capsys):
+class _StubCamera:
+    """Stands in for render.Camera: the run folder logic, not rendering, is tested here
+    (tests/test_evaluate.py renders real videos)."""
+
+    def __init__(self, *a, **k):
+        pass
+
+    def frame(self, *a, **k):
+        return None
+
+    def close(self):
+        pass
+
+
+def test_rerun_replaces_the_previous_run_as_a_whole(tmp_path, capsys, monkeypatch):
+    from cpg_mj import render
+
+    monkeypatch.setattr(render, "gl_problem", lambda: None)
+    monkeypatch.setattr(render, "Camera", _StubCamera)
+    monkeypatch.setattr(render, "write_video", lambda cam, rec, path, name: io.write_text(path, name))
+    monkeypatch.setattr(render, "contact_sheet", lambda frames, path: io.write_text(path, "sheet"))
     out = tmp_path / "R"
     rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "2", "--quiet", "--out", out)
     assert rc == 0, err
-    assert (out / "recordings" / "trot_seed1.npz").is_file()
+    assert (out / "recordings" / "trot_seed1.npz").is_file() and (out / "videos" / "trot.mp4").is_file()
     (out / "notes.txt").write_text("my notes")  # the user's own file in the run folder
     before = snapshot(out)["notes.txt"]
     rc, _, err = run(capsys, "evaluate", *SHORT, "--out", out)
