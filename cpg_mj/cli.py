@@ -22,7 +22,7 @@ from .config import MAX_SEEDS, EvalConfig, parse_number
 from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
 from .cpg import run_network
 from .errors import CpgMjError
-from .evaluation import run_evaluation
+from .evaluation import SATURATION_WARNING, is_simulation_failure, nothing_selectable, run_evaluation
 from .metrics import detect_fall
 from .modes import parse_mode
 from .paper import reproduce
@@ -65,6 +65,13 @@ def int_at_least(name: str, lo: int):
         return v
 
     return parse
+
+
+def out_path(text: str) -> Path:
+    """An argparse type for ``--out``: not empty (``""`` would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must not be empty (it would write into the current folder)")
+    return Path(text)
 
 
 def _positive_int(name):
@@ -229,7 +236,8 @@ def cmd_simulate(args) -> int:
     io.save_recording(out, rec)
     fell_at, reason = detect_fall(rec, rec.standing_height)
     dx = rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0]
-    state = "upright throughout" if fell_at is None else f"FELL at {fell_at:.2f} s: {reason}"
+    state = "upright throughout" if fell_at is None else \
+        f"{'FAILED' if is_simulation_failure(reason) else 'FELL'} at {fell_at:.2f} s: {reason}"
     print(f"{rec.robot} {sched} seed {args.seed}: {sim.seconds:g} s, {state}; "
           f"forward {dx:+.3f} m ({dx / sim.seconds:+.3f} m/s). Wrote {out}")
     return 0 if fell_at is None else 1
@@ -248,22 +256,30 @@ def eval_config_from_args(args) -> EvalConfig:
 def cmd_evaluate(args) -> int:
     cfg = eval_config_from_args(args)
     out = report.default_run_dir(cfg) if args.out is None else args.out
-    if str(out) in ("", "."):
-        raise io.OutputError("--out must name a run folder, got an empty name")
     io.check_dir_creatable(out)
+    report.check_run_dir(out)  # a non-empty folder that is not a previous run: refused now
     res = run_evaluation(cfg, progress=not args.quiet)
     folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet)
     print(report.ranking_table(res.table))
     sel = res.selection
-    print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): "
+    chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
+    print(f"\nselected: {chosen}\n{sel.why}\npareto front (speed, CoT, stability): "
           f"{', '.join(res.pareto) or '(none)'}")
     print(f"run folder: {folder}")
+    pinned = [f"{r['name']} {r['hip_saturation']:.0%}" for r in res.table if r["hip_saturation"] > SATURATION_WARNING]
+    if pinned:
+        print(f"cpg-mj: warning: hip targets pinned at their actuator limit for more than "
+              f"{SATURATION_WARNING:.0%} of the run: {', '.join(pinned)} (lower --hip-amplitude)", file=sys.stderr)
+    if nothing_selectable(res.table):
+        print("cpg-mj: no mode stayed upright in every seed: nothing selected", file=sys.stderr)
+        return 1
     return 0
 
 
 def cmd_bench(args) -> int:
     try:
-        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes else (1, 8, 32, 128)
+        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes is not None \
+            else (1, 8, 32, 128)
     except ValueError:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
@@ -284,6 +300,7 @@ def cmd_sweep(args) -> int:
     out = sweep.default_out(args.grid) if args.out is None else args.out
     if out.exists() and not out.is_dir():
         raise sweep.SweepError(f"--out {out} is a file, expected a folder")
+    sweep.check_out(out)
     try:
         import distributed  # noqa: F401
     except ImportError:
@@ -292,7 +309,13 @@ def cmd_sweep(args) -> int:
     res = sweep.run_sweep(grid, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
     print(res.summary_text)
     print(f"{res.computed} point(s) computed, {res.skipped} reused, {res.wall_s:.1f} s; wrote {res.out}/"
-          f"{sweep.TABLE_CSV}, {sweep.TABLE_JSONL}, summary.txt, {sweep.HEATMAP}")
+          + ", ".join(sorted(str(Path(f).relative_to(res.out)) for f in res.files.values())))
+    if res.failed:
+        first = min(res.failed, key=lambda f: f["point"])
+        print(f"cpg-mj: {len(res.failed)} of {len(res.grid.points)} sweep point(s) failed (status "
+              f"{'failed' if len(res.failed) == len(res.grid.points) else 'partial'} in sweep.json); "
+              f"first: point {first['point']}: {first['error']}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -311,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("signals", help="integrate the bare network through a schedule")
     s.add_argument("--schedule", required=True, help='e.g. "0:bound,1500:mode4,2000:trot"')
     s.add_argument("--steps", type=_at_most(_positive_int("--steps"), "--steps", MAX_SIGNAL_STEPS), required=True)
-    s.add_argument("--out", type=Path, required=True, help="output .npz")
+    s.add_argument("--out", type=out_path, required=True, help="output .npz")
     _add_cpg_flags(s)
     s.set_defaults(func=cmd_signals)
 
@@ -327,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=_at_most(_nonneg_int("--seed"), "--seed", MAX_SEED), default=0)
     sim.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
     sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
-    sim.add_argument("--out", type=Path, required=True, help="output .npz")
+    sim.add_argument("--out", type=out_path, required=True, help="output .npz")
     _add_config_flags(sim)
     _add_mapping_flags(sim)
     _add_cpg_flags(sim)
@@ -343,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="designer constraints file (TOML): evaluate the modes it admits (default: the paper's 8)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
-    ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
+    ev.add_argument("--out", type=out_path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(ev)
     _add_mapping_flags(ev)
@@ -363,7 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="evaluate the modes over a parameter grid (Dask); which mode wins where")
     sw.add_argument("--grid", type=Path, required=True, help="grid file (TOML: [fixed] and [sweep] tables)")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
-    sw.add_argument("--out", type=Path, default=None, help="output folder (default results/sweep-<grid stem>)")
+    sw.add_argument("--out", type=out_path, default=None, help="output folder (default results/sweep-<grid stem>)")
     sw.add_argument("--workers", type=int_at_least("--workers", 1), default=None,
                     help="local cluster worker processes (default: one per core)")
     sw.add_argument("--quiet", action="store_true", help="no progress output")
@@ -371,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=cmd_sweep)
 
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
-    r.add_argument("--out", type=Path, default=Path("results/paper"))
+    r.add_argument("--out", type=out_path, default=Path("results/paper"))
     _add_cpg_flags(r)
     r.set_defaults(func=cmd_paper)
     return p
@@ -382,9 +405,8 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         return args.func(args)
     except CpgMjError as e:
-        msg = " ".join(str(e).split())
-        print(f"cpg-mj: error: {msg}", file=sys.stderr)
-        return EXIT_USAGE
+        print(f"cpg-mj: error: {_one_line(e)}", file=sys.stderr)
+        return getattr(e, "exit_status", EXIT_USAGE)
     except MemoryError:
         print("cpg-mj: error: out of memory: ask for a shorter run or fewer seeds", file=sys.stderr)
         return EXIT_USAGE
@@ -393,6 +415,21 @@ def main(argv=None) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except RecursionError:
+        print("cpg-mj: error: input nested too deeply", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as e:  # a full disk, a folder where a file should go, ... while writing
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"cpg-mj: error: {_one_line(where + (e.strerror or str(e)))}", file=sys.stderr)
+        return EXIT_OS
+
+
+EXIT_OS = 1
+"""Exit status of an operating-system error (disk full, permission) met during the work."""
+
+
+def _one_line(e) -> str:
+    return io.shorten(str(e), 400)
 
 
 if __name__ == "__main__":  # pragma: no cover

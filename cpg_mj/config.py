@@ -415,7 +415,7 @@ def load_file(path: str | os.PathLike) -> dict[str, Any]:
     """
     p = Path(path)
     where = f"config file {p}:"
-    data = read_toml(p, "config file", ConfigError)
+    data = read_toml(p, f"config file {p}", ConfigError)
     settings = flatten(data, where.rstrip(":"))
     for k, v in settings.items():
         check_value(k, v, where)

@@ -14,6 +14,7 @@ import dataclasses
 import sys
 import time
 
+import numpy as np
 from tqdm import tqdm
 
 from .config import EvalConfig
@@ -21,6 +22,7 @@ from .errors import ParameterError
 from .metrics import Metrics, compute_metrics
 from .modes import TransitionMatrix
 from .recording import Recording
+from .robots import get_robot
 from .scoring import TERMS, ModeSummary, Selection, Weights, aggregate, pareto_front, select
 from .sim import simulate
 
@@ -129,7 +131,40 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         **{k: summary.score_std[k] for k in TERMS},
     }
     row["weights"] = weights.as_dict()
+    failures = [r for r in summary.fall_reasons if is_simulation_failure(r)]
+    row["failed"] = bool(failures)  # the simulation broke (diverged), not the robot falling
+    row["failure"] = failures[0] if failures else ""
     return row
+
+
+FAILURE_REASONS = ("CPG network diverged", "non-finite", "MuJoCo warning", "simulation time did not advance")
+"""How the reasons of :mod:`cpg_mj.sim`'s failure checks (and non-finite data) begin."""
+
+
+SATURATION_WARNING = 0.05
+"""Share of the run with hip targets at their actuator's limit above which evaluate warns."""
+
+
+def command_saturation(rec, layout) -> float:
+    """Share of (sample, leg) pairs whose hip target sits at its actuator's ctrl limit.
+
+    The leg mapping's targets are clipped to ``ctrlrange``; a target pinned at a limit is
+    a command the robot never received, so the mode ran with a flattened signal.
+    """
+    hip = np.asarray(rec["ctrl"])[:, layout.hip_ids]
+    lo, hi = layout.lo[layout.hip_ids], layout.hi[layout.hip_ids]
+    tol = 1e-6 * np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    return float(np.mean((hip <= lo + tol) | (hip >= hi - tol))) if hip.size else 0.0
+
+
+def is_simulation_failure(reason: str) -> bool:
+    """Whether a fall reason is a simulation failure (divergence), not a fall."""
+    return isinstance(reason, str) and reason.startswith(FAILURE_REASONS)
+
+
+def nothing_selectable(rows) -> bool:
+    """True when no mode stayed upright in every seed: nothing can be selected."""
+    return not any(r["upright"] for r in rows)
 
 
 def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> Results:
@@ -161,6 +196,9 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     sel = select(summaries, cfg.weights)
     by_name = {m.name: m for m in modes}
     rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
+    layout = get_robot(cfg.sim.robot).layout
+    for r in rows:
+        r["hip_saturation"] = float(np.mean([command_saturation(recordings[r["name"]][s], layout) for s in seeds]))
     order = {name: i for i, (name, _) in enumerate(sel.ranking)}
     rows.sort(key=lambda r: order[r["name"]])
     return Results(

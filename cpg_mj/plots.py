@@ -11,10 +11,16 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import json  # noqa: E402
+import textwrap  # noqa: E402
+
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
-from . import io  # noqa: E402
+from . import io, sweep_table  # noqa: E402
+from .grid import _fmt  # noqa: E402
 from .modes import LEGS  # noqa: E402
 
 LEG_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e")
@@ -155,3 +161,68 @@ def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, p
     ax.set_title("Mode scores")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def sweep_heatmap(grid, rows: list[dict], path) -> Path:
+    """A heat map of the winning mode over the first two swept parameters (PNG, atomic)."""
+    order = sweep_table._mode_order(rows)
+    win = sweep_table._winners(grid, rows)
+    score = {(r["point"], r["mode"]): r["score"] for r in rows}
+    cells = sweep_table._cells(grid, win, score, order)
+    keys = list(grid.swept)
+    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
+    xs = grid.swept[x]
+    ys = grid.swept[y] if y else [None]
+    palette = list(plt.get_cmap("tab10").colors)
+    colors = [palette[i % len(palette)] for i in range(len(order))]
+    if any(c["mode"] is None for c in cells.values()):  # cells whose points all failed: grey
+        order = order + [None]
+        colors = colors + [(0.8, 0.8, 0.8)]
+    idx = np.zeros((len(ys), len(xs)), dtype=int)
+    fig, ax = plt.subplots(figsize=(max(6.5, 1.5 * len(xs) + 2.5), max(3.5, 0.9 * len(ys) + 2.4)))
+    for j, yv in enumerate(ys):
+        for i, xv in enumerate(xs):
+            idx[j, i] = order.index(cells[(json.dumps(xv), json.dumps(yv))]["mode"])
+    ax.imshow(idx, cmap=ListedColormap(colors), vmin=-0.5, vmax=len(order) - 0.5, origin="lower", aspect="auto")
+    for j, yv in enumerate(ys):
+        for i, xv in enumerate(xs):
+            c = cells[(json.dumps(xv), json.dumps(yv))]
+            if c["mode"] is None:
+                ax.text(i, j, "failed", ha="center", va="center", fontsize=9, color="black")
+                continue
+            if c["n"] > 1:
+                sub = f"{c['count']}/{c['n']} points"
+            else:
+                sub = f"{c['score']:.3f}" + (f" (+{c['margin']:.3f})" if c.get("margin") is not None else "")
+            fell = not all(win[h]["upright"] for h in [p.hash for p in grid.points if p.values[x] == xv
+                                                       and (y is None or p.values[y] == yv)])
+            ax.text(i, j, f"{c['mode']}\n{sub}" + (" (fell)" if fell else ""), ha="center", va="center",
+                    fontsize=9, color="black")
+    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs])
+    ax.set_xlabel(x)
+    if y:
+        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
+        ax.set_ylabel(y)
+    else:
+        ax.set_yticks([])
+    others = keys[2:]
+    cfg = grid.points[0].config
+    title = f"winning mode over {x}" + (f" x {y}" if y else "")
+    sub = f"robot {cfg.sim.robot}; {len(grid.points)} points; cell text: winner and "
+    if others:
+        n_other = len(grid.points) // (len(xs) * len(ys))
+        title += (f"\nmajority over the other swept parameters ({n_other} points per cell): "
+                  f"{', '.join(others)}")
+        sub += "points it wins"
+    else:
+        sub += "its score (+ lead over the runner-up)"
+    width = max(70, int(fig.get_figwidth() * 14))
+    ax.set_title("\n".join(textwrap.fill(t, width) for t in (title + "\n" + sub).split("\n")), fontsize=10)
+    used = [m for m in order if any(c["mode"] == m for c in cells.values())]
+    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m or "failed") for m in used], loc="upper left",
+              bbox_to_anchor=(1.01, 1.0), fontsize=9, title="mode")
+    fig.tight_layout()
+    with io.atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(path)

@@ -71,10 +71,14 @@ MAX_FRICTION = 100.0
 MAX_ADDED_MASS_KG = 1000.0
 """Largest mass added to the torso (kg): ten times the heaviest robot we drive."""
 
-MAX_NETWORK_STEPS = 500_000
-"""Most RK4 steps one network may take in a run, settling included. At ~30 us per step
-that is about 15 s (``frequency_hz = 0.01`` with 10 settle cycles needs 1e5); a tiny ``frequency_hz`` (``1e-300``) would otherwise ask for
-1e303 steps and hang, so it is refused when the configuration is made."""
+MAX_NETWORK_STEPS = 10**7
+"""Most RK4 network steps one simulation may need (settling plus the run): a 3600 s run at
+10 Hz needs 2.5e6. A tiny ``frequency_hz`` (``1e-300``) would ask for 1e303 steps and
+hang, so it is refused when the configuration is made."""
+
+MAX_SETTLE_STEPS = 2 * 10**5
+"""Most RK4 steps to settle onto the limit cycle (about 10 s of numpy at ~30 us a step;
+``frequency_hz = 0.01`` with 10 settle cycles needs 1e5)."""
 
 SIM_BOUNDS = {
     "seconds": {"gt": 0, "le": MAX_SECONDS},
@@ -150,12 +154,13 @@ class SimConfig:
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
         self.network_params()  # refuses a network step too small for the control rate
-        work = self.network_steps()
-        if work > MAX_NETWORK_STEPS:
+        settle, run = self.network_steps()
+        if settle + run > MAX_NETWORK_STEPS or settle > MAX_SETTLE_STEPS:
             raise ParameterError(
-                f"this run needs {work:.3g} RK4 network steps per simulation (settling "
-                f"{self.settle_cycles:g} cycles at {self.frequency_hz:g} Hz plus {self.seconds:g} s of run); "
-                f"at most {MAX_NETWORK_STEPS:.0e}: raise frequency_hz or lower settle_cycles / seconds"
+                f"this run needs {settle + run:.3g} RK4 network steps per simulation ({settle:.3g} to settle "
+                f"{self.settle_cycles:g} cycles at {self.frequency_hz:g} Hz, {run:.3g} to run); at most "
+                f"{MAX_NETWORK_STEPS:.0e} ({MAX_SETTLE_STEPS:.0e} to settle): raise frequency_hz or lower "
+                f"settle_cycles / seconds"
             )
 
     @property
@@ -163,8 +168,8 @@ class SimConfig:
         """The robot's name (a RobotSpec's ``name``, or the registry name / path given)."""
         return self.robot.name if isinstance(self.robot, RobotSpec) else str(self.robot)
 
-    def network_steps(self) -> float:
-        """RK4 steps one network takes: settling plus the run (the work the config implies).
+    def network_steps(self) -> tuple[float, float]:
+        """RK4 steps one network takes ``(settling, run)``: the work the config implies.
 
         Settling integrates ``settle_cycles`` periods at the control-mapped step, i.e.
         ``settle_cycles * n / (control_dt * frequency_hz)`` steps with ``n`` RK4 steps per
@@ -173,7 +178,7 @@ class SimConfig:
         per_control = self.control_dt * self.frequency_hz * self.cpg.period
         n = max(1, math.ceil(per_control / self.cpg.dt - 1e-9))
         settle = self.settle_cycles * self.cpg.period / (per_control / n)
-        return float(settle + n * self.seconds * self.control_hz)
+        return float(settle), float(n * self.seconds * self.control_hz)
 
     @property
     def control_dt(self) -> float:

@@ -1,5 +1,9 @@
 """Parameter sweeps: which mode wins for which parameters (``cpg-mj sweep``).
 
+This module runs the points on Dask; :mod:`cpg_mj.grid` parses grid files and hashes
+points, :mod:`cpg_mj.sweep_table` builds the table and summary, and the heat map is
+:func:`cpg_mj.plots.sweep_heatmap`.
+
 ``cpg-mj sweep --grid FILE.toml [--scheduler ADDRESS] [--out DIR] [--workers N]`` runs
 :func:`cpg_mj.evaluate.run_evaluation` (all 8 modes x seeds in one
 :class:`mujoco.batch.Batch`, no video) at every point of a parameter grid on Dask
@@ -73,7 +77,16 @@ that hash and configuration; a changed parameter (or version, or model) gives ne
 hashes, and the table only ever holds the rows of the current grid's hashes. Point
 files of other grids stay in ``points/`` (a cache) and are never read into the table.
 A lock file keeps two sweeps from writing one folder at once; temporary files left by a
-killed run are removed at the next start.
+killed run are removed at the next start (only :func:`cpg_mj.io.atomic_path`'s exact
+names for the files a sweep writes; nothing else in the folder is touched). ``--out``
+must be new, empty, or a sweep's folder.
+
+Failures and interrupts: a point whose task raises is recorded in ``sweep.json``
+(``failed``: number, hash, values, one-line reason) and ``summary.txt``; the other points
+finish; the status is ``complete``, ``partial`` (some failed) or ``failed`` (all), and
+``cpg-mj sweep`` exits 1 when any failed. SIGINT (also Ctrl-C on the process group; the
+local workers ignore SIGINT) cancels the remaining tasks, sets the status to
+``interrupted`` and exits 130 with one line; finished point files are kept.
 
 Table columns: the swept parameters (by name), ``point`` (the hash), ``mode``, ``rank``
 (evaluate's ranking at that point), ``winner`` (True for the selected mode), then every
@@ -92,231 +105,73 @@ cores; scores do not depend on it.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
-import itertools
+import fcntl
 import json
-import math
+import logging
 import os
+import re
+import signal
+import socket
 import sys
+import threading
 import time
+import uuid
 from pathlib import Path
-from typing import Any
 
-from . import __version__, io
-from .config import KEYS, ConfigError, EvalConfig, Key, apply, check_value, flatten, unknown_key
+from . import io, plots
 from .errors import CpgMjError
 from .evaluation import Progress, run_evaluation
+from .grid import (
+    HASH_LEN,
+    MAX_POINTS,
+    Grid,
+    GridError,
+    Point,
+    _fmt,
+    config_json,
+    environment,
+    load_grid,
+    parse_grid,
+    point_hash,
+    resolve,
+)
 from .io import json_safe
-from .provenance import config_dict, model_hashes, versions
-from .sim import check_run
+from .plots import sweep_heatmap as heatmap
+from .provenance import versions
+from .sweep_table import _LEAD, TABLE_CSV, TABLE_JSONL, build_table, summarize, write_table
 
-HASH_LEN = 16
+__all__ = ["run_sweep", "load_grid", "parse_grid", "Grid", "Point", "GridError", "SweepError", "SweepInterrupted",
+           "SweepResult", "build_table", "summarize", "write_table", "heatmap", "config_json", "environment",
+           "point_hash", "resolve", "default_out", "check_out", "HASH_LEN", "MAX_POINTS"]
+
 POINTS = "points"
 LOCK = ".sweep.lock"
-TABLE_CSV = "results.csv"
-TABLE_JSONL = "results.jsonl"
 HEATMAP = "winners.png"
-_NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
-
-
-class GridError(CpgMjError, ValueError):
-    """A grid file is malformed, names an unknown parameter or holds an invalid value."""
 
 
 class SweepError(CpgMjError, RuntimeError):
     """A sweep cannot run (no scheduler, no workers, folder in use)."""
 
 
-# ------------------------------------------------------------------------- parameters
-def parameters() -> dict[str, Key]:
-    """Every parameter a grid file may set, by its key: the configuration's keys."""
-    return KEYS
+class SweepInterrupted(SweepError):
+    """The sweep was interrupted (SIGINT, Ctrl-C); finished points are kept."""
+
+    exit_status = 130
 
 
-# ------------------------------------------------------------------------- the grid
-@dataclasses.dataclass(frozen=True)
-class Point:
-    """One grid point: its swept values, resolved configuration and hash."""
-
-    index: int
-    values: dict[str, Any]
-    config: Any  # EvalConfig
-    config_json: dict
-    hash: str
-
-
-@dataclasses.dataclass(frozen=True)
-class Grid:
-    """A validated grid: fixed settings, swept lists (file order) and every point."""
-
-    path: Path
-    text: str
-    fixed: dict[str, Any]
-    swept: dict[str, list]
-    points: tuple[Point, ...]
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
-
-
-def _flatten(table: dict, prefix: str, where: str, out: dict) -> dict:
-    try:
-        return flatten(table, where, prefix, out)
-    except ConfigError as e:
-        raise GridError(str(e)) from None
-
-
-def _check_value(params, key: str, v, where: str) -> None:
-    """Kind checks the dataclasses do not make (see :func:`cpg_mj.config.check_value`)."""
-    try:
-        check_value(key, v, where)
-    except ConfigError as e:
-        raise GridError(str(e)) from None
-
-
-def _unknown(params, key: str, where: str) -> GridError:
-    return GridError(str(unknown_key(key, where)))
-
-
-def resolve(settings: dict[str, Any], params=None) -> EvalConfig:
-    """The :class:`~cpg_mj.config.EvalConfig` of one point's settings (validated)."""
-    return apply(None, settings)
-
-
-def config_json(cfg) -> dict:
-    """The resolved configuration that identifies a point (the manifest's ``config``)."""
-    return config_dict(cfg)
-
-
-_ENV_CACHE: dict[str, dict] = {}
-
-
-def environment(robot) -> dict:
-    """What else a point's results depend on: versions and the robot's model files."""
-    key = robot if isinstance(robot, str) else getattr(robot, "name", str(robot))
-    if key not in _ENV_CACHE:
-        import mujoco
-
-        files = model_hashes(robot)
-        _ENV_CACHE[key] = {"cpg_mj": __version__, "mujoco": mujoco.__version__, "model_files": files}
-    return _ENV_CACHE[key]
-
-
-def point_hash(cfg_json: dict, env: dict) -> str:
-    """SHA-256 (first :data:`HASH_LEN` hex digits) of a point's configuration and environment."""
-    import hashlib
-
-    text = json.dumps({"config": cfg_json, "env": env}, sort_keys=True, allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()[:HASH_LEN]
-
-
-def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: str = "",
-               base: dict | None = None) -> Grid:
-    """Validate a parsed grid file and resolve every point (see the module docstring).
-
-    ``base`` holds settings from the command line (``--config``, ``--set``): they apply to
-    every point, over the file's ``[fixed]``; a swept key cannot be set there.
-    """
-    params = parameters()
-    for k, v in data.items():
-        if k not in ("fixed", "sweep"):
-            raise GridError(f"{where}: unknown table or key {k!r} (a grid file has [fixed] and [sweep])")
-        if not isinstance(v, dict):
-            raise GridError(f"{where}: {k} must be a table ([{k}]), got {v!r}")
-    fixed = _flatten(data.get("fixed", {}), "", where, {})
-    swept = _flatten(data.get("sweep", {}), "", where, {})
-    for key, v in (base or {}).items():
-        if key in swept:
-            raise GridError(f"{where}: {key} is swept in [sweep] and also set on the command line")
-        fixed[key] = v
-    for key, v in fixed.items():
-        if key not in params:
-            raise _unknown(params, key, f"{where}: [fixed]")
-        _check_value(params, key, v, f"{where}: [fixed]")
-    if not swept:
-        raise GridError(f"{where}: [sweep] holds no parameter; give at least one list of values")
-    for key, vs in swept.items():
-        if key not in params:
-            raise _unknown(params, key, f"{where}: [sweep]")
-        if key in fixed:
-            raise GridError(f"{where}: {key} is both in [fixed] and in [sweep]")
-        if not isinstance(vs, list):
-            raise GridError(f"{where}: [sweep] {key} must be a list of values, got {vs!r}")
-        if not vs:
-            raise GridError(f"{where}: [sweep] {key} is an empty list")
-        seen = set()
-        for v in vs:
-            _check_value(params, key, v, f"{where}: [sweep]")
-            tag = json.dumps(v)
-            if tag in seen:
-                raise GridError(f"{where}: [sweep] {key} repeats the value {_fmt(v)}")
-            seen.add(tag)
-    keys = list(swept)
-    points, hashes, planned = [], {}, set()
-    combos = list(itertools.product(*swept.values()))
-    for i, combo in enumerate(combos):
-        values = dict(zip(keys, combo))
-        ctx = ", ".join(f"{k} = {_fmt(v)}" for k, v in values.items())
-        try:
-            cfg = resolve({**fixed, **values}, params)
-            cfg.sim.network_params()  # the per-point check the simulation makes (RK4 steps)
-            plan_key = (cfg.sim.robot, cfg.sim.control_hz)
-            if plan_key not in planned:  # what only the simulation's planning checks
-                _check_plan(cfg)
-                planned.add(plan_key)
-        except CpgMjError as e:
-            msg = " ".join(str(e).split())
-            raise GridError(f"{where}: point {i + 1} of {len(combos)} ({ctx}): {msg}") from None
-        cj = config_json(cfg)
-        h = point_hash(cj, environment(cfg.sim.robot))
-        if h in hashes:
-            raise GridError(f"{where}: points {hashes[h] + 1} and {i + 1} resolve to the same configuration ({ctx})")
-        hashes[h] = i
-        points.append(Point(i, values, cfg, cj, h))
-    return Grid(path or Path(where), text, fixed, swept, tuple(points))
-
-
-def _check_plan(cfg) -> None:
-    check_run(cfg.sim)
-
-
-def load_grid(path: str | os.PathLike, base: dict | None = None) -> Grid:
-    """Read and validate a grid file; raises :class:`GridError` (one line) if it is bad.
-
-    ``base``: settings from the command line applied to every point (see :func:`parse_grid`).
-    """
-    p = Path(path)
-    text = io.read_input(p, "grid file", GridError)
-    data = io.parse_toml(text, f"grid file {p}", GridError)
-    return parse_grid(data, f"grid file {p}", p, text, base=base)
-
-
-# ------------------------------------------------------------------------- the work
 def _run_point(cfg, nthread: int) -> dict:
     """One task: evaluate one grid point (all modes x seeds in one batch)."""
-    import socket
-
     t0 = time.time()
-    res = run_evaluation(cfg, progress=False, nthread=nthread)
+    try:
+        res = run_evaluation(cfg, progress=False, nthread=nthread)
+    except Exception as e:  # noqa: BLE001 - a failed point is a result: which one and why, not a traceback
+        return {"error": io.shorten(f"{'' if isinstance(e, CpgMjError) else type(e).__name__ + ': '}{e}", 300),
+                "wall_s": time.time() - t0, "worker": f"{socket.gethostname()}:{os.getpid()}"}
     return {"rows": json_safe(res.rows), "selected": res.selection.mode, "why": res.selection.why,
             "pareto": list(res.pareto), "wall_s": time.time() - t0,
             "worker": f"{socket.gethostname()}:{os.getpid()}", "nthread": nthread}
-
-
-def _decode(v, key=""):
-    """Inverse of json_safe's non-finite strings (names and reasons stay strings)."""
-    if isinstance(v, dict):
-        return {k: _decode(x, k) for k, x in v.items()}
-    if isinstance(v, list):
-        return v if key in ("fall_reasons",) else [_decode(x, key) for x in v]
-    if isinstance(v, str) and key not in ("name", "fall_reasons") and v in _NON_FINITE:
-        return _NON_FINITE[v]
-    return v
 
 
 def read_point(path: Path, point: Point | None = None) -> dict | None:
@@ -332,11 +187,21 @@ def read_point(path: Path, point: Point | None = None) -> dict | None:
     return rec
 
 
-def _clean_temp(folder: Path) -> int:
+OUTPUT_NAMES = ("grid.toml", "sweep.json", TABLE_CSV, TABLE_JSONL, "summary.txt", "summary.json", HEATMAP)
+"""The files a sweep writes in its folder (besides ``points/<hash>.json``)."""
+
+
+def _is_point_name(name: str) -> bool:
+    return re.fullmatch(rf"[0-9a-f]{{{HASH_LEN}}}\.json", name) is not None
+
+
+def _clean_temp(folder: Path, names) -> int:
+    """Remove the temporaries a killed sweep left: exactly :func:`io.atomic_path`'s names
+    of files a sweep writes (``names``), nothing else."""
     n = 0
     if folder.is_dir():
         for p in folder.iterdir():
-            if p.is_file() and p.name.startswith(".") and ".tmp" in p.name:
+            if p.is_file() and not p.is_symlink() and io.is_temporary(p, names):
                 p.unlink(missing_ok=True)
                 n += 1
     return n
@@ -348,8 +213,6 @@ class _Lock:
         self.f = None
 
     def __enter__(self):
-        import fcntl
-
         self.f = open(self.path, "a")
         try:
             fcntl.flock(self.f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -363,6 +226,63 @@ class _Lock:
         self.f.close()
 
 
+def _failure_text(grid: Grid, failures: list[dict]) -> str:
+    lines = [f"{len(failures)} of {len(grid.points)} point(s) failed (no point file; a rerun retries them):"]
+    for f in sorted(failures, key=lambda f: f["point"]):
+        ctx = ", ".join(f"{k} = {_fmt(v)}" for k, v in f["params"].items())
+        lines.append(f"  point {f['point']} ({ctx}): {f['error']}")
+    return "\n".join(lines)
+
+
+@contextlib.contextmanager
+def _interrupt_guard():
+    """SIGINT sets an event instead of raising anywhere; worker processes ignore SIGINT.
+
+    Worker processes started inside inherit SIG_IGN (Python keeps an ignored SIGINT
+    ignored), so Ctrl-C on the terminal's process group reaches only this process, which
+    stops the sweep at the next poll. Off the main thread nothing is changed.
+    """
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+
+    def handler(signum, frame):
+        if stop.is_set():  # a second Ctrl-C: stop waiting for the clean-up
+            raise KeyboardInterrupt
+        stop.set()
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield _Stop(stop, handler, old)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+class _Stop:
+    """The event of :func:`_interrupt_guard`; arms the handler once the workers exist."""
+
+    def __init__(self, event, handler, old):
+        self.event, self.handler, self.old, self.armed = event, handler, old, False
+
+    def is_set(self) -> bool:
+        if not self.armed:  # the first poll comes after the cluster has started
+            signal.signal(signal.SIGINT, self.handler)
+            self.armed = True
+        return self.event.is_set()
+
+
+def _quietly_close(client, cluster) -> None:
+    _cl = contextlib
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+    with _cl.suppress(Exception):
+        client.close()
+    if cluster is not None:
+        with _cl.suppress(Exception):
+            cluster.close()
+
+
 def _cores() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -372,8 +292,6 @@ def _cores() -> int:
 
 def _connect(scheduler: str | None, workers: int | None, pending: int, log):
     """A (client, cluster, description) triple; the cluster is None for an external scheduler."""
-    import logging
-
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -389,6 +307,7 @@ def _connect(scheduler: str | None, workers: int | None, pending: int, log):
         return client, None, f"scheduler {scheduler}"
     n = min(workers or _cores(), max(pending, 1))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           scheduler_kwargs={"dashboard": False},
                            silence_logs=logging.ERROR)
     client = Client(cluster)
     return client, cluster, f"a local cluster of {n} worker process{'es' if n != 1 else ''}"
@@ -415,6 +334,21 @@ class SweepResult:
     skipped: int
     wall_s: float
     files: dict[str, Path]
+    failed: list = dataclasses.field(default_factory=list)
+
+
+def check_out(out: str | os.PathLike) -> Path:
+    """Check before any work that ``out`` may hold a sweep: new, empty, or a sweep's folder.
+
+    A sweep folder (one with ``sweep.json`` or ``points/``) is reused: finished points are
+    kept and the sweep's own files replaced. Any other non-empty folder is refused, so a
+    sweep never writes among files it did not make.
+    """
+    p = io.check_dir_creatable(out)
+    if p.is_dir() and any(p.iterdir()) and not ((p / "sweep.json").is_file() or (p / POINTS).is_dir()):
+        raise SweepError(f"folder {p} is not empty and is not a sweep's folder (no sweep.json): "
+                         f"choose a new or empty folder")
+    return p
 
 
 def default_out(grid_path: str | os.PathLike) -> Path:
@@ -425,7 +359,8 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
               workers: int | None = None, progress: bool = True) -> SweepResult:
     """Evaluate every point not finished yet, then write the table, summary and heat map."""
     t0 = time.time()
-    out = io.ensure_dir(default_out(grid.path) if out is None else out)
+    out = check_out(default_out(grid.path) if out is None else out)
+    out = io.ensure_dir(out)
 
     def log(msg):
         if progress:
@@ -433,8 +368,8 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
 
     with _Lock(out):
         points_dir = io.ensure_dir(out / POINTS)
-        _clean_temp(out)
-        _clean_temp(points_dir)
+        _clean_temp(out, OUTPUT_NAMES)
+        _clean_temp(points_dir, _is_point_name)
         io.write_text(out / "grid.toml", grid.text)
         manifest = _manifest(grid, "running", scheduler)
         io.write_json(out / "sweep.json", manifest)
@@ -450,36 +385,62 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
         nmodes = sorted({len(p.config.modes) for p in grid.points})
         head = (f"sweep: {len(grid.points)} points x {'/'.join(map(str, nmodes))} modes x {'/'.join(map(str, seeds))} seed(s); "
                 f"{skipped} finished before, {len(pending)} to run")
+        failures: list[dict] = []
         if pending:
-            client, cluster, where = _connect(scheduler, workers, len(pending), log)
-            try:
-                nthread = _task_threads(client)
-                log(f"{head} on {where} (batch threads per task: {nthread or 'all cores'})")
-                _compute(client, pending, nthread, points_dir, records,
-                         Progress(f"sweep {len(pending)} points", progress))
-            finally:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+            with _interrupt_guard() as stop:
+                try:
+                    client, cluster, where = _connect(scheduler, workers, len(pending), log)
+                    try:
+                        nthread = _task_threads(client)
+                        log(f"{head} on {where} (batch threads per task: {nthread or 'all cores'})")
+                        _compute(client, pending, nthread, points_dir, records,
+                                 Progress(f"sweep {len(pending)} points", progress), failures, stop)
+                    finally:
+                        _quietly_close(client, cluster)
+                except KeyboardInterrupt:
+                    finished = sum(p.hash in records for p in pending)
+                    manifest.update(status="interrupted", computed=finished, skipped=skipped,
+                                    failed=failures, wall_seconds=time.time() - t0)
+                    io.write_json(out / "sweep.json", manifest)
+                    raise SweepInterrupted(
+                        f"sweep interrupted: {finished} of {len(pending)} point(s) finished and kept in "
+                        f"{points_dir}; rerun the same command to resume") from None
         else:
             log(head)
-        rows, columns = build_table(grid, records)
-        files = write_table(out, rows, columns)
-        summary, text = summarize(grid, rows)
-        files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
-        files["summary.json"] = io.write_json(out / "summary.json", summary)
-        files[HEATMAP] = heatmap(grid, rows, out / HEATMAP)
+        ok = tuple(p for p in grid.points if p.hash in records)
+        files = {}
+        if ok:
+            sub = dataclasses.replace(grid, points=ok)
+            rows, columns = build_table(sub, records)
+            files.update(write_table(out, rows, columns))
+            summary, text = summarize(sub, rows)
+            if failures:
+                text += "\n" + _failure_text(grid, failures)
+            files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
+            files["summary.json"] = io.write_json(out / "summary.json", {**summary, "failed": failures})
+            files[HEATMAP] = plots.sweep_heatmap(sub, rows, out / HEATMAP)
+        else:
+            rows, columns, summary = [], list(grid.swept) + list(_LEAD), {"points": 0, "failed": failures}
+            text = _failure_text(grid, failures)
+            files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
+            files["summary.json"] = io.write_json(out / "summary.json", summary)
         wall = time.time() - t0
-        manifest.update(status="complete", computed=len(pending), skipped=skipped, wall_seconds=wall,
-                        files=sorted(str(Path(f).relative_to(out)) for f in files.values()))
+        status = "complete" if not failures else ("failed" if not ok else "partial")
+        manifest.update(status=status, computed=len(pending) - len(failures), skipped=skipped, failed=failures,
+                        wall_seconds=wall, files=sorted(str(Path(f).relative_to(out)) for f in files.values()))
         io.write_json(out / "sweep.json", manifest)
-    return SweepResult(out, grid, records, rows, columns, summary, text, len(pending), skipped, wall, files)
+    return SweepResult(out, grid, records, rows, columns, summary, text, len(pending) - len(failures), skipped, wall,
+                       files, failures)
 
 
-def _compute(client, pending, nthread, points_dir, records, bar) -> None:
-    import uuid
+def _compute(client, pending, nthread, points_dir, records, bar, failures=None, stop=None) -> None:
+    """Run the pending points; write each point file as its task finishes.
 
-    from distributed import as_completed
+    A point whose task fails is appended to ``failures`` (its number, hash, values and
+    the one-line reason); the others go on. ``stop`` (a :class:`threading.Event`, set by
+    the SIGINT handler of :func:`run_sweep`) cancels everything not finished.
+    """
+    from distributed import wait
 
     token = uuid.uuid4().hex[:8]
     futures = {}
@@ -488,18 +449,36 @@ def _compute(client, pending, nthread, points_dir, records, bar) -> None:
         futures[f] = p
     done = 0
     bar(0, len(pending))
+    left = set(futures)
     try:
-        for fut in as_completed(futures):
-            p = futures[fut]
-            res = fut.result()
-            rec = {"hash": p.hash, "params": p.values, "config": p.config_json,
-                   "env": environment(p.config.sim.robot), "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                   **res}
-            io.write_json(points_dir / f"{p.hash}.json", json_safe(rec))
-            records[p.hash] = json.loads(json.dumps(json_safe(rec)))
-            fut.release()
-            done += 1
-            bar(done, len(pending))
+        while left:
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
+            try:  # short waits, so that an interrupt is seen within a quarter second
+                wait(list(left), timeout=0.25, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for fut in [f for f in futures if f in left and f.done()]:
+                left.discard(fut)
+                p = futures[fut]
+                try:
+                    res = fut.result()
+                except Exception as e:  # noqa: BLE001 - the worker died, or the task could not run there
+                    res = {"error": io.shorten(f"{type(e).__name__}: {e}", 300)}
+                fut.release()
+                done += 1
+                if "error" in res:
+                    if failures is not None:
+                        failures.append({"point": p.index + 1, "hash": p.hash, "params": p.values,
+                                         "error": res["error"]})
+                    bar(done, len(pending))
+                    continue
+                rec = {"hash": p.hash, "params": p.values, "config": p.config_json,
+                       "env": environment(p.config.sim.robot), "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                       **res}
+                io.write_json(points_dir / f"{p.hash}.json", json_safe(rec))
+                records[p.hash] = json.loads(json.dumps(json_safe(rec)))
+                bar(done, len(pending))
     except BaseException:
         for f in futures:
             f.cancel()
@@ -519,233 +498,3 @@ def _manifest(grid: Grid, status: str, scheduler) -> dict:
     })
 
 
-# ------------------------------------------------------------------------- the table
-_LEAD = ("point", "mode", "rank", "winner")
-
-
-def build_table(grid: Grid, records: dict[str, dict]) -> tuple[list[dict], list[str]]:
-    """One row per (point, mode), in grid order and, within a point, evaluate's ranking."""
-    rows, columns = [], None
-    for p in grid.points:
-        rec = records[p.hash]
-        for rank, mr in enumerate(rec["rows"], 1):
-            mr = _decode(mr)
-            row = dict(p.values)
-            row.update(point=p.hash, mode=mr["name"], rank=rank, winner=mr["name"] == rec["selected"])
-            for k, v in mr.items():
-                if k in ("name", "weights"):
-                    continue
-                if k == "spread":
-                    row.update({f"spread.{s}": x for s, x in v.items()})
-                else:
-                    row[k] = v
-            rows.append(row)
-            if columns is None:
-                columns = list(row)
-    return rows, columns or list(grid.swept) + list(_LEAD)
-
-
-def _csv_value(v):
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
-    if v is None:
-        return ""
-    if isinstance(v, (list, tuple, dict)):
-        return json.dumps(json_safe(v))
-    return v
-
-
-def write_table(out: Path, rows: list[dict], columns: list[str]) -> dict[str, Path]:
-    """``results.csv`` and ``results.jsonl`` (atomically)."""
-    import csv
-    import io as _io
-
-    buf = _io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(columns)
-    for r in rows:
-        w.writerow([_csv_value(r.get(c)) for c in columns])
-    lines = "".join(json.dumps(json_safe({c: r.get(c) for c in columns}), allow_nan=False) + "\n" for r in rows)
-    return {TABLE_CSV: io.write_text(out / TABLE_CSV, buf.getvalue()),
-            TABLE_JSONL: io.write_text(out / TABLE_JSONL, lines)}
-
-
-# ------------------------------------------------------------------------- summary
-def _mode_order(rows) -> list[str]:
-    from .modes import PAPER_MODES
-
-    names = [m.name for m in PAPER_MODES]
-    extra = [m for m in dict.fromkeys(r["mode"] for r in rows) if m not in names]
-    return names + extra
-
-
-def _winners(grid: Grid, rows: list[dict]) -> dict[str, dict]:
-    """Per point hash: its winning row."""
-    return {r["point"]: r for r in rows if r["winner"]}
-
-
-def _majority(hashes: list[str], win: dict[str, dict], score: dict[tuple[str, str], float], order):
-    """The most frequent winner over some points; ties by mean score there, then mode order."""
-    counts: dict[str, int] = {}
-    for h in hashes:
-        counts[win[h]["mode"]] = counts.get(win[h]["mode"], 0) + 1
-
-    def key(m):
-        s = [score[(h, m)] for h in hashes if (h, m) in score]
-        return (-counts[m], -(sum(s) / len(s)) if s else 0.0, order.index(m))
-
-    best = min(counts, key=key)
-    return best, counts[best], counts
-
-
-def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
-    """Which mode wins where: counts, per-mode regions, a table over the first two swept
-    parameters (majority over the others) and per-parameter majorities."""
-    order = _mode_order(rows)
-    win = _winners(grid, rows)
-    score = {(r["point"], r["mode"]): r["score"] for r in rows}
-    keys = list(grid.swept)
-    n = len(grid.points)
-    counts = {m: sum(w["mode"] == m for w in win.values()) for m in order}
-    counts = {m: c for m, c in sorted(counts.items(), key=lambda kv: (-kv[1], order.index(kv[0]))) if c}
-    fixed = grid.points[0].config
-    lines = [f"sweep of {n} points ({' x '.join(f'{k} ({len(v)})' for k, v in grid.swept.items())}); "
-             f"robot {fixed.sim.robot}" + (f", {fixed.sim.seconds:g} s, {fixed.seeds} seed(s)"
-                                          if "seconds" not in keys and "seeds" not in keys else ""),
-             "winners: " + ", ".join(f"{m} {c}/{n}" for m, c in counts.items())]
-    fell = [h for h, w in win.items() if not w["upright"]]
-    if fell:
-        lines.append(f"at {len(fell)} of {n} points no mode stayed upright in every seed")
-    regions = {}
-    lines.append("where each mode wins:")
-    for m in counts:
-        hs = [p for p in grid.points if win[p.hash]["mode"] == m]
-        reg = {k: [v for v in grid.swept[k] if any(p.values[k] == v for p in hs)] for k in keys}
-        regions[m] = reg
-        desc = "; ".join(f"{k} in {{{', '.join(_fmt(v) for v in vs)}}}" for k, vs in reg.items())
-        best = max(hs, key=lambda p: win[p.hash]["score"])
-        lines.append(f"  {m:8s} {len(hs):3d} point(s): {desc}; best score {win[best.hash]['score']:.3f} at "
-                     + ", ".join(f"{k} = {_fmt(v)}" for k, v in best.values.items()))
-    cells = _cells(grid, win, score, order)
-    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
-    others = keys[2:]
-    title = f"winning mode by {x}" + (f" (rows) and {y} (columns)" if y else "")
-    if others:
-        title += f", majority over {', '.join(others)}"
-    lines.append(title + ":")
-    yvals = grid.swept[y] if y else [None]
-    width = max(8, *(len(_fmt(v)) + 1 for v in yvals if v is not None), *(len(m) + 6 for m in order))
-    lines.append(" " * 14 + "".join(f"{_fmt(v) if v is not None else '':>{width}s}" for v in yvals))
-    for xv in grid.swept[x]:
-        cellt = []
-        for yv in yvals:
-            c = cells[(json.dumps(xv), json.dumps(yv))]
-            cellt.append(c["mode"] + (f" {c['count']}/{c['n']}" if c["n"] > 1 else ""))
-        lines.append(f"  {_fmt(xv):>12s}" + "".join(f"{t:>{width}s}" for t in cellt))
-    by_param = {}
-    if len(keys) > 1:
-        lines.append("majority winner per parameter value:")
-        for k in keys:
-            parts = []
-            for v in grid.swept[k]:
-                hs = [p.hash for p in grid.points if p.values[k] == v]
-                best, c, _ = _majority(hs, win, score, order)
-                by_param.setdefault(k, []).append({"value": v, "mode": best, "count": c, "n": len(hs)})
-                parts.append(f"{_fmt(v)}: {best} {c}/{len(hs)}")
-            lines.append(f"  {k}: " + ", ".join(parts))
-    summary = {
-        "points": n, "swept": keys, "counts": counts, "regions": regions,
-        "winners": [{"point": p.hash, **p.values, "mode": win[p.hash]["mode"], "score": win[p.hash]["score"],
-                     "upright": win[p.hash]["upright"]} for p in grid.points],
-        "heatmap": {"x": x, "y": y, "aggregated_over": others,
-                    "cells": [{x: json.loads(a), **({y: json.loads(b)} if y else {}), **c}
-                              for (a, b), c in cells.items()]},
-        "by_param": by_param,
-    }
-    return summary, "\n".join(lines)
-
-
-def _cells(grid: Grid, win, score, order) -> dict:
-    keys = list(grid.swept)
-    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
-    cells = {}
-    for xv in grid.swept[x]:
-        for yv in (grid.swept[y] if y else [None]):
-            hs = [p.hash for p in grid.points if p.values[x] == xv and (y is None or p.values[y] == yv)]
-            best, c, counts = _majority(hs, win, score, order)
-            sc = [score[(h, best)] for h in hs]
-            cell = {"mode": best, "count": c, "n": len(hs), "score": sum(sc) / len(sc), "counts": counts}
-            if len(hs) == 1:
-                others = sorted((s for (h, m), s in score.items() if h == hs[0] and m != best), reverse=True)
-                cell["margin"] = cell["score"] - others[0] if others else None
-            cells[(json.dumps(xv), json.dumps(yv))] = cell
-    return cells
-
-
-def heatmap(grid: Grid, rows: list[dict], path: Path) -> Path:
-    """A heat map of the winning mode over the first two swept parameters (PNG, atomic)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
-
-    order = _mode_order(rows)
-    win = _winners(grid, rows)
-    score = {(r["point"], r["mode"]): r["score"] for r in rows}
-    cells = _cells(grid, win, score, order)
-    keys = list(grid.swept)
-    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
-    xs = grid.swept[x]
-    ys = grid.swept[y] if y else [None]
-    palette = list(plt.get_cmap("tab10").colors)
-    colors = [palette[i % len(palette)] for i in range(len(order))]
-    idx = np.zeros((len(ys), len(xs)), dtype=int)
-    fig, ax = plt.subplots(figsize=(max(6.5, 1.5 * len(xs) + 2.5), max(3.5, 0.9 * len(ys) + 2.4)))
-    for j, yv in enumerate(ys):
-        for i, xv in enumerate(xs):
-            idx[j, i] = order.index(cells[(json.dumps(xv), json.dumps(yv))]["mode"])
-    ax.imshow(idx, cmap=ListedColormap(colors), vmin=-0.5, vmax=len(order) - 0.5, origin="lower", aspect="auto")
-    for j, yv in enumerate(ys):
-        for i, xv in enumerate(xs):
-            c = cells[(json.dumps(xv), json.dumps(yv))]
-            if c["n"] > 1:
-                sub = f"{c['count']}/{c['n']} points"
-            else:
-                sub = f"{c['score']:.3f}" + (f" (+{c['margin']:.3f})" if c.get("margin") is not None else "")
-            fell = not all(win[h]["upright"] for h in [p.hash for p in grid.points if p.values[x] == xv
-                                                       and (y is None or p.values[y] == yv)])
-            ax.text(i, j, f"{c['mode']}\n{sub}" + (" (fell)" if fell else ""), ha="center", va="center",
-                    fontsize=9, color="black")
-    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs])
-    ax.set_xlabel(x)
-    if y:
-        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
-        ax.set_ylabel(y)
-    else:
-        ax.set_yticks([])
-    others = keys[2:]
-    cfg = grid.points[0].config
-    title = f"winning mode over {x}" + (f" x {y}" if y else "")
-    sub = f"robot {cfg.sim.robot}; {len(grid.points)} points; cell text: winner and "
-    if others:
-        n_other = len(grid.points) // (len(xs) * len(ys))
-        title += (f"\nmajority over the other swept parameters ({n_other} points per cell): "
-                  f"{', '.join(others)}")
-        sub += "points it wins"
-    else:
-        sub += "its score (+ lead over the runner-up)"
-    import textwrap
-
-    width = max(70, int(fig.get_figwidth() * 14))
-    ax.set_title("\n".join(textwrap.fill(t, width) for t in (title + "\n" + sub).split("\n")), fontsize=10)
-    used = [m for m in order if any(c["mode"] == m for c in cells.values())]
-    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m) for m in used], loc="upper left",
-              bbox_to_anchor=(1.01, 1.0), fontsize=9, title="mode")
-    fig.tight_layout()
-    with io.atomic_path(path, ".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(path)

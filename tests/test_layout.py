@@ -8,7 +8,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "cpg_mj"
 # GL backend that may not load): the reason is written beside each import.
 LAZY_OK = {
     "cli.py": {"distributed"},  # sweep's optional extra: checked when the command runs
-    "sweep.py": None,  # (being split by job; checked again once it is)
+    "sweep.py": {"distributed"},  # the optional extra, only when a sweep runs
     "render.py": None,  # the GL backend may not load: mujoco's renderer is imported on demand
     "report.py": {"render"},  # same reason
     "bench.py": None,  # (being rewritten)
