@@ -185,6 +185,8 @@ MAX_SEEDS = 100
 MAX_SIGNAL_STEPS = 10**6
 MAX_BENCH_STEPS = 20000
 MAX_BENCH_SIZE = 1024
+MAX_JOBS = 256
+MAX_BENCH_ROUNDS = 50
 
 
 def cmd_simulate(args) -> int:
@@ -223,7 +225,7 @@ def cmd_evaluate(args) -> int:
                     frequency_hz=args.frequency if args.frequency is not None else SimConfig.frequency_hz,
                     mapping=_mapping(args, robot), cpg=_cpg_params(args))
     cfg = EvalConfig(sim=sim, seeds=args.seeds, weights=weights, video=not args.no_video)
-    evaluate(cfg, args.out, progress=not args.quiet)
+    evaluate(cfg, args.out, progress=not args.quiet, jobs=args.jobs)
     return 0
 
 
@@ -290,6 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
     ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
+    ev.add_argument("--jobs", type=_at_most(_positive_int("--jobs"), "--jobs", MAX_JOBS), default=None,
+                    help="video worker processes (default: one per core)")
     _add_mapping_flags(ev)
     _add_cpg_flags(ev)
     ev.set_defaults(func=cmd_evaluate)

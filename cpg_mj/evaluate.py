@@ -171,8 +171,12 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True) -> EvalResult:
                       {"simulate": t_sim, "metrics": time.time() - t0 - t_sim})
 
 
-def evaluate(cfg: EvalConfig, out_dir: str | Path | None = None, progress: bool = True) -> tuple[EvalResult, Path]:
+def evaluate(cfg: EvalConfig, out_dir: str | Path | None = None, progress: bool = True,
+             jobs: int | None = None) -> tuple[EvalResult, Path]:
     """Run the evaluation and write the run folder; returns the result and the folder.
+
+    ``jobs`` video worker processes (default: one per core) render and encode the videos;
+    the files are the same whatever their number.
 
     The folder is checked first but created only once the simulations succeeded, so a run
     refused or failed before then leaves nothing behind.
@@ -183,5 +187,5 @@ def evaluate(cfg: EvalConfig, out_dir: str | Path | None = None, progress: bool 
     io.check_dir_creatable(out_dir)
     res = run_evaluation(cfg, progress)
     out = report.prepare_run_dir(out_dir, cfg)
-    report.write_run(out, cfg, res, progress=progress)
+    report.write_run(out, cfg, res, progress=progress, jobs=jobs)
     return res, out

@@ -76,6 +76,11 @@ class Camera:
         mj.mj_kinematics(self.model, self.data)
         mj.mj_comPos(self.model, self.data)  # subtree_com, which "trackcom" cameras follow
         mj.mj_camlight(self.model, self.data)
+        # MuJoCo places an infinite plane (the floor) near the camera of the *previous*
+        # scene update, so one update would make a frame depend on the frame before it.
+        # Updating twice makes every frame a function of its pose alone: the same pixels
+        # whichever frames were rendered before, and in whichever process (cpg_mj.videos).
+        self.renderer.update_scene(self.data, camera=self.camera)
         self.renderer.update_scene(self.data, camera=self.camera)
         for k, v in self._flags.items():
             self.renderer.scene.flags[k] = v

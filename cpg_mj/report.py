@@ -121,12 +121,30 @@ def _csv_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def write_run(out: Path, cfg, res, progress: bool = True) -> None:
-    """Write every file of the run folder; the manifest last."""
+def write_run(out: Path, cfg, res, progress: bool = True, jobs: int | None = None) -> None:
+    """Write every file of the run folder; the manifest last.
+
+    Videos are made by ``jobs`` worker processes (default: one per core, see
+    :mod:`cpg_mj.videos`) while the recordings and plots are written; ``jobs=1`` makes
+    them here, after the plots.
+    """
     say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
+    t_start = time.time()
+    videos, video_note = _start_videos(out, cfg, res, say, jobs)
+    try:
+        _write_run(out, cfg, res, say, videos, video_note, t_start)
+    except BaseException:
+        if videos is not None:
+            videos.abort()
+        raise
+
+
+def _write_run(out: Path, cfg, res, say, videos, video_note, t_start) -> None:
     t0 = time.time()
     for (name, seed), rec in res.recordings.items():
         io.save_npz(out / "recordings" / f"{name}_seed{seed}.npz", **{k: np.asarray(v) for k, v in rec.items()})
+    t_recordings = time.time() - t0
+    t0 = time.time()
     by = {m.name: m for m in res.modes}
     sel = res.selection
     for m in res.modes:
@@ -138,39 +156,17 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
     plots.score_chart(res.rows, TERMS, out / "plots" / "scores.png", sel.mode, res.pareto)
     t_plots = time.time() - t0
 
-    video_note = None
     t0 = time.time()
-    frames = {}
-    if cfg.video:
+    video_stats = None
+    if videos is not None:
         from . import render
 
-        problem = render.gl_problem()
-        if problem:
-            video_note = problem
-            # not progress but a missing output: said even with --quiet, on one line
-            print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
-            try:
-                (out / "videos").rmdir()  # no empty folder that looks like missing files
-            except OSError:
-                pass
-        else:
-            from .robots import get_robot
+        results = videos.finish()
+        video_stats = videos.stats
+        render.contact_sheet({r.name: r.sheet for r in results}, out / "contact_sheet.png")
+    t_video = time.time() - t0  # the wait for the videos after the plots
 
-            spec = get_robot(cfg.sim.robot)
-            cam = render.Camera(spec.load_model(), spec.camera)
-            try:
-                for j, m in enumerate(res.modes):
-                    rec = res.recordings[(m.name, 0)]
-                    say(f"rendering videos/{m.name}.mp4 ({j + 1}/{len(res.modes)})")
-                    render.write_video(cam, rec, out / "videos" / f"{m.name}.mp4", m.name)
-                    times = np.linspace(cfg.settle_s, rec["t"][-1], 6)
-                    idx = np.searchsorted(rec["t"], times).clip(0, rec["t"].size - 1)
-                    frames[m.name] = [cam.frame(rec["qpos"][k], f"{m.name} {rec['t'][k]:.1f}s") for k in idx]
-            finally:
-                cam.close()
-            render.contact_sheet(frames, out / "contact_sheet.png")
-    t_video = time.time() - t0
-
+    t0 = time.time()
     summary = {
         "selected": sel.mode,
         "why": sel.why,
@@ -189,9 +185,58 @@ def write_run(out: Path, cfg, res, progress: bool = True) -> None:
     table = ranking_table(res.rows)
     print(table)
     print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): {', '.join(res.pareto) or '(none)'}")
-    timing = dict(res.wall_s, plots=t_plots, video=t_video)
-    _write_manifest(out, cfg, timing)
+    timing = _timing(res.wall_s, t_recordings, t_plots, t_video, time.time() - t0, t_start, video_stats)
+    _write_manifest(out, cfg, timing, video_stats)
     print(f"run folder: {out}")
+    say(time_line(timing, video_stats))
+
+
+def _start_videos(out: Path, cfg, res, say, jobs):
+    """Launch the video workers (or say in one line why there are no videos)."""
+    if not cfg.video:
+        return None, None
+    from . import render, videos
+
+    problem = render.gl_problem()
+    if problem:
+        # not progress but a missing output: said even with --quiet, on one line
+        print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
+        try:
+            (out / "videos").rmdir()  # no empty folder that looks like missing files
+        except OSError:
+            pass
+        return None, problem
+    todo = [videos.VideoJob(cfg.sim.robot, m.name, np.asarray(res.recordings[(m.name, 0)]["t"]),
+                            np.asarray(res.recordings[(m.name, 0)]["qpos"]), str(out / "videos" / f"{m.name}.mp4"),
+                            settle_s=cfg.settle_s) for m in res.modes]
+    run = videos.VideoRun(todo, jobs, say)
+    if run.jobs > 1:
+        say(f"rendering {len(todo)} videos in {run.jobs} worker processes")
+    return run.start(), None
+
+
+def _timing(wall_s: dict, recordings, plots_s, video_wait, writing, t_start, video_stats) -> dict:
+    """``wall_seconds`` of the manifest: every phase, and the total of simulating and writing."""
+    video = video_stats["wall_s"] if video_stats else video_wait
+    total = sum(wall_s.values()) + (time.time() - t_start)
+    return dict(wall_s, plots=plots_s, video=video, video_wait=video_wait, recordings=recordings,
+                writing=recordings + writing, total=total)
+
+
+def time_line(timing: dict, video_stats: dict | None) -> str:
+    """The one-line breakdown ``evaluate`` prints at the end."""
+    parts = [f"physics {timing['simulate']:.1f} s", f"metrics {timing['metrics']:.1f} s",
+             f"plots {timing['plots']:.1f} s"]
+    if video_stats:
+        busy = video_stats["cores_busy"]
+        overlap = "; plots and recordings written meanwhile" if video_stats["jobs"] > 1 else ""
+        parts.append(f"video {timing['video']:.1f} s ({video_stats['videos']} videos, {video_stats['frames']} frames, "
+                     f"{video_stats['jobs']} job{'s' if video_stats['jobs'] > 1 else ''}, "
+                     f"{'?' if busy is None else f'{100 * busy:.0f}%'} of {video_stats['cores']} cores busy{overlap})")
+    else:
+        parts.append("video 0.0 s")
+    parts.append(f"writing {timing['writing']:.1f} s")
+    return f"time: {', '.join(parts)}; total {timing['total']:.1f} s"
 
 
 def _file_hashes(out: Path) -> dict:
@@ -215,7 +260,7 @@ def model_hashes(robot: str) -> dict:
     return out
 
 
-def _write_manifest(out: Path, cfg, timing: dict) -> None:
+def _write_manifest(out: Path, cfg, timing: dict, video_stats: dict | None = None) -> None:
     io.write_json(out / MANIFEST, json_safe({
         "status": "complete",
         "created": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -228,6 +273,7 @@ def _write_manifest(out: Path, cfg, timing: dict) -> None:
         "model_files": model_hashes(cfg.sim.robot),
         "files": _file_hashes(out),
         "wall_seconds": timing,
+        "video_work": video_stats,
     }))
 
 
