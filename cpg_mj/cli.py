@@ -240,8 +240,21 @@ def cmd_bench(args) -> int:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
         raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
+    names = [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else []
+    unknown = [c for c in names if c not in bench.COMMANDS]
+    if unknown or (not names and args.commands != "none"):
+        raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
+                         f"got {args.commands!r}")
+    from .metrics import DEFAULT_SETTLE_S
+    from .robots import get_robot
+
+    get_robot(args.robot)  # an unknown robot is refused before any measurement
+    if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
+        raise CpgMjError(f"--evaluate-seconds must be >= {DEFAULT_SETTLE_S + 1.0:g} (the settle time + 1 s), "
+                         f"got {args.evaluate_seconds:g}")
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
-    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say)
+    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
+                    commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
     if args.json:
         print(_json.dumps(res, indent=2))
     return 0
@@ -306,6 +319,15 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--sizes", default=None, help="simulations at once, e.g. 1,8,32,128")
     bp.add_argument("--video-seconds", type=_at_most(_finite_float("--video-seconds"), "--video-seconds", MAX_SECONDS),
                     default=10.0)
+    bp.add_argument("--rounds", type=_at_most(_positive_int("--rounds"), "--rounds", MAX_BENCH_ROUNDS), default=5,
+                    help="rounds of the alternating limit / pipeline measurement (5)")
+    bp.add_argument("--commands", default="evaluate",
+                    help="commands to time as a user waits for them, comma-separated, or none (evaluate)")
+    bp.add_argument("--evaluate-seconds",
+                    type=_at_most(_finite_float("--evaluate-seconds"), "--evaluate-seconds", MAX_SECONDS),
+                    default=20.0, help="simulated seconds of the timed evaluate runs (20, its default)")
+    bp.add_argument("--compare-jobs", type=_at_most(_nonneg_int("--compare-jobs"), "--compare-jobs", MAX_BENCH_ROUNDS),
+                    default=0, help="pairs of evaluate --jobs 1 against the default jobs, side by side (0: off)")
     bp.set_defaults(func=cmd_bench)
 
     from .sweep import add_parser as _add_sweep

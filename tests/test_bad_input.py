@@ -123,6 +123,9 @@ FLAG_CASES = [
     ("simulate", "--tau", "-1", "tau must be > 0"),
     # evaluate
     ("evaluate", "--robot", "nope", "unknown robot 'nope'"),
+    ("evaluate", "--jobs", "0", "--jobs must be >= 1"),
+    ("evaluate", "--jobs", "two", "--jobs must be an integer"),
+    ("evaluate", "--jobs", "257", "--jobs must be <="),
     ("evaluate", "--seconds", "2.5", "settle time"),
     ("evaluate", "--seconds", "0", "--seconds must be > 0"),
     ("evaluate", "--seconds", "1e5", "--seconds must be <= 3600"),
@@ -172,6 +175,15 @@ FLAG_CASES = [
     ("bench", "--video-seconds", "0", "--video-seconds must be > 0"),
     ("bench", "--video-seconds", "nan", "--video-seconds must be finite"),
     ("bench", "--video-seconds", "1e9", "--video-seconds must be <="),
+    ("bench", "--rounds", "0", "--rounds must be >= 1"),
+    ("bench", "--rounds", "x", "--rounds must be an integer"),
+    ("bench", "--rounds", "51", "--rounds must be <="),
+    ("bench", "--commands", "evaluat", "--commands must be a comma-separated list of evaluate"),
+    ("bench", "--commands", ",", "--commands must be"),
+    ("bench", "--evaluate-seconds", "2", "--evaluate-seconds must be >= 3"),
+    ("bench", "--evaluate-seconds", "nan", "--evaluate-seconds must be finite"),
+    ("bench", "--compare-jobs", "-1", "--compare-jobs must be >= 0"),
+    ("bench", "--compare-jobs", "51", "--compare-jobs must be <="),
 ]
 
 # A weights file with one bad field, given to `evaluate --weights`.
