@@ -10,9 +10,10 @@ videos and the sheet are the same bytes whatever the number of jobs (tested).
 Workers are started with the ``spawn`` context: a fresh interpreter, where ``MUJOCO_GL``
 (and, with several workers, ``LP_NUM_THREADS``) are set before MuJoCo is imported and
 before Mesa creates its screen. Mesa's llvmpipe renders with one thread per core by
-default; with one worker per core that oversubscribes the machine, so each worker gets
-one rasteriser thread unless the user set ``LP_NUM_THREADS``. Thread count does not
-change the pixels (measured, and tested through the byte comparison).
+default; with one worker per core that oversubscribes the machine, so the workers share
+the cores out (one rasteriser thread each with a worker per core) unless the user set
+``LP_NUM_THREADS``. The thread count does not change the pixels (measured, and tested
+through the byte comparison).
 
 With ``jobs == 1`` the videos are made in this process, one after another, exactly as
 before. Rendering reads copies of the recorded poses and never changes a simulation.
@@ -144,11 +145,12 @@ def _worker_make(job: VideoJob) -> VideoResult:
     return make_video(job, cam)
 
 
-def worker_lp_threads(jobs: int) -> str | None:
-    """``LP_NUM_THREADS`` for the workers: the user's if set, else 1 with several workers."""
+def worker_lp_threads(workers: int) -> str | None:
+    """``LP_NUM_THREADS`` for each of ``workers`` workers: the user's if set, else the cores
+    shared out (1 with a worker per core; more when there are fewer videos than cores)."""
     if "LP_NUM_THREADS" in os.environ:
         return os.environ["LP_NUM_THREADS"]
-    return "1" if jobs > 1 else None
+    return str(max(1, default_jobs() // workers)) if workers > 1 else None
 
 
 class VideoRun:
@@ -227,7 +229,8 @@ class VideoRun:
                       "wall_s": wall, "cpu_s": cpu, "cores": cores,
                       "cores_busy": cpu / (wall * cores) if wall > 0 else None,
                       "lp_num_threads": worker_lp_threads(self.jobs) if self.jobs > 1
-                      else os.environ.get("LP_NUM_THREADS")}
+                      else os.environ.get("LP_NUM_THREADS"),
+                      "load_average_1min": os.getloadavg()[0]}
         return results
 
 
