@@ -132,6 +132,9 @@ _WORKER_CAMERAS: dict = {}
 
 def _init_worker(gl_backend: str, lp_threads: str | None) -> None:
     """Runs first in each spawned worker, before MuJoCo is imported there."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle (abort)
     os.environ["MUJOCO_GL"] = gl_backend
     if lp_threads is not None:
         os.environ["LP_NUM_THREADS"] = lp_threads
@@ -218,6 +221,9 @@ class VideoRun:
                         results[i] = make_video(self.todo[i], cam)
                 finally:
                     cam.close()
+        except BaseException:
+            self.abort()
+            raise
         finally:
             if self.pool is not None:
                 self.pool.shutdown(wait=True, cancel_futures=True)  # reaps the workers: their CPU counts
@@ -235,10 +241,14 @@ class VideoRun:
 
 
     def abort(self) -> None:
-        """Stop: cancel the videos not started, wait for the running ones (at most one per worker)."""
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            self.pool = None
+        """Stop now: cancel the videos not started and end the workers (an error or Ctrl-C
+        elsewhere). A video cut short leaves only its hidden temporary file."""
+        if self.pool is None:
+            return
+        pool, self.pool = self.pool, None
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _cpu_seconds() -> float:
