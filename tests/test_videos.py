@@ -130,3 +130,25 @@ def test_time_line_names_every_phase():
         assert needle in line, needle
     assert "\n" not in line
     json.dumps(stats)  # what the manifest records is plain JSON
+
+
+def test_label_drawn_on_the_corner_equals_drawing_on_the_whole_frame():
+    from PIL import Image, ImageDraw
+
+    def whole_frame(img, text):  # the label as first written: Pillow on the full frame
+        im = Image.fromarray(img)
+        draw = ImageDraw.Draw(im)
+        font = render._font(26)
+        box = draw.textbbox((12, 10), text, font=font)
+        draw.rectangle((box[0] - 6, box[1] - 4, box[2] + 6, box[3] + 4), fill=(0, 0, 0))
+        draw.text((12, 10), text, fill=(255, 255, 255), font=font)
+        return np.asarray(im)
+
+    rng = np.random.default_rng(0)
+    for i, text in enumerate(["walk   t =  0.00 s", "gallop   t = 19.95 s", "mode4 12.3s", "q0231 2.0s"]):
+        img = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) if i % 2 else np.full((60, 80, 3), 90, np.uint8)
+        kept = img.copy()
+        out = render._label(img, text)
+        assert np.array_equal(out, whole_frame(img, text)), text
+        assert np.array_equal(img, kept)  # the input frame is not drawn on
+        assert not np.array_equal(out, img)
