@@ -154,7 +154,7 @@ def video_cost(robot: str, seconds: float) -> dict:
     :data:`PER_FRAME_SAMPLE` frames)."""
     import imageio_ffmpeg
 
-    from . import render
+    from . import io, render
     from .modes import NAMED_MODES
     from .robots import get_robot
     from .sim import SimConfig, simulate
@@ -175,14 +175,15 @@ def video_cost(robot: str, seconds: float) -> dict:
             frames = [np.ascontiguousarray(cam.frame(rec["qpos"][k], f"trot   t = {rec['t'][k]:5.2f} s")) for k in idx]
             t_render = time.perf_counter() - t
             t = time.perf_counter()
-            writer = imageio_ffmpeg.write_frames(
-                str(Path(d) / "encode.mp4"), (render.WIDTH, render.HEIGHT), fps=render.FPS, codec="libx264",
-                quality=None, pix_fmt_out="yuv420p", macro_block_size=16,
-                output_params=["-preset", "ultrafast", "-crf", "26", "-f", "mp4"], ffmpeg_log_level="error")
-            writer.send(None)
-            for f in frames:
-                writer.send(f)
-            writer.close()
+            with io.atomic_path(Path(d) / "encode.mp4", ".mp4") as tmp:  # write_video's encoder settings
+                writer = imageio_ffmpeg.write_frames(
+                    str(tmp), (render.WIDTH, render.HEIGHT), fps=render.FPS, codec="libx264",
+                    quality=None, pix_fmt_out="yuv420p", macro_block_size=16,
+                    output_params=["-preset", "ultrafast", "-crf", "26", "-f", "mp4"], ffmpeg_log_level="error")
+                writer.send(None)
+                for f in frames:
+                    writer.send(f)
+                writer.close()
             t_encode = time.perf_counter() - t
     finally:
         cam.close()
