@@ -247,7 +247,7 @@ def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
     contact sheet (the manifests' SHA-256).
     """
     one, many, ratios, same = [], [], [], True
-    busy = []
+    busy, cpu = [], {"jobs_1": [], "default": []}
     with tempfile.TemporaryDirectory() as d:
         for i in range(pairs):
             runs = {}
@@ -260,6 +260,8 @@ def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
             ratios.append(b["wall_s"] / a["wall_s"])
             if b.get("video_work"):
                 busy.append(b["video_work"]["cores_busy"])
+            for key, r in (("jobs_1", a), ("default", b)):
+                cpu[key].append((r.get("video_work") or {}).get("cpu_s"))
             va = {k: v for k, v in a["files"].items() if k.startswith("videos/") or k == "contact_sheet.png"}
             vb = {k: v for k, v in b["files"].items() if k.startswith("videos/") or k == "contact_sheet.png"}
             same = same and bool(va) and va == vb
@@ -267,7 +269,7 @@ def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
                 f"jobs) {b['wall_s']:.1f} s, ratio {ratios[-1]:.2f}")
     return {"pairs": pairs, "jobs_1_wall_s": spread(one), "default_wall_s": spread(many),
             "ratio": _median(ratios), "ratio_spread": spread(ratios), "per_pair_ratio": ratios,
-            "video_cores_busy": spread(busy) if busy else None, "same_videos": same}
+            "video_cores_busy": spread(busy) if busy else None, "video_cpu_s": cpu, "same_videos": same}
 
 
 def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 1000,
