@@ -23,10 +23,11 @@ from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
 from .cpg import run_network
 from .errors import CpgMjError
 from .evaluation import SATURATION_WARNING, is_simulation_failure, nothing_selectable, run_evaluation
-from .metrics import detect_fall
+from .metrics import DEFAULT_SETTLE_S, detect_fall
 from .modes import parse_mode
 from .paper import reproduce
 from .params import DEAD_ZONES, CPGParams
+from .robots import get_robot
 from .schedule import Schedule, parse_schedule
 from .scoring import load_weights
 from .sim import MAX_FREQUENCY_HZ, MAX_SECONDS
@@ -39,6 +40,8 @@ MAX_SEED = 2**63 - 1
 MAX_SIGNAL_STEPS = 10**6
 MAX_BENCH_STEPS = 20000
 MAX_BENCH_SIZE = 1024
+MAX_JOBS = 256
+MAX_BENCH_ROUNDS = 50
 
 
 class _Parser(argparse.ArgumentParser):
@@ -259,7 +262,7 @@ def cmd_evaluate(args) -> int:
     io.check_dir_creatable(out)
     report.check_run_dir(out)  # a non-empty folder that is not a previous run: refused now
     res = run_evaluation(cfg, progress=not args.quiet)
-    folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet)
+    folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
     print(report.ranking_table(res.table))
     sel = res.selection
     chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
@@ -284,8 +287,18 @@ def cmd_bench(args) -> int:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
         raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
+    names = [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else []
+    unknown = [c for c in names if c not in bench.COMMANDS]
+    if unknown or (not names and args.commands != "none"):
+        raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
+                         f"got {args.commands!r}")
+    get_robot(args.robot)  # an unknown robot is refused before any measurement
+    if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
+        raise CpgMjError(f"--evaluate-seconds must be >= {DEFAULT_SETTLE_S + 1.0:g} (the settle time + 1 s), "
+                         f"got {args.evaluate_seconds:g}")
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
-    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say)
+    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
+                    commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
@@ -368,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
     ev.add_argument("--out", type=out_path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
+    ev.add_argument("--jobs", type=_at_most(_positive_int("--jobs"), "--jobs", MAX_JOBS), default=None,
+                    help="video worker processes (default: one per core)")
     _add_config_flags(ev)
     _add_mapping_flags(ev)
     _add_cpg_flags(ev)
@@ -381,6 +396,15 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--sizes", default=None, help="simulations at once, e.g. 1,8,32,128")
     bp.add_argument("--video-seconds", type=_at_most(_finite_float("--video-seconds"), "--video-seconds", MAX_SECONDS),
                     default=10.0)
+    bp.add_argument("--rounds", type=_at_most(_positive_int("--rounds"), "--rounds", MAX_BENCH_ROUNDS), default=5,
+                    help="rounds of the alternating limit / pipeline measurement (5)")
+    bp.add_argument("--commands", default="evaluate",
+                    help="commands to time as a user waits for them, comma-separated, or none (evaluate)")
+    bp.add_argument("--evaluate-seconds",
+                    type=_at_most(_finite_float("--evaluate-seconds"), "--evaluate-seconds", MAX_SECONDS),
+                    default=20.0, help="simulated seconds of the timed evaluate runs (20, its default)")
+    bp.add_argument("--compare-jobs", type=_at_most(_nonneg_int("--compare-jobs"), "--compare-jobs", MAX_BENCH_ROUNDS),
+                    default=0, help="pairs of evaluate --jobs 1 against the default jobs, side by side (0: off)")
     bp.set_defaults(func=cmd_bench)
 
     sw = sub.add_parser("sweep", help="evaluate the modes over a parameter grid (Dask); which mode wins where")

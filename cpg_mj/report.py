@@ -22,12 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io, plots
+from . import io, plots, render, videos
 from .errors import CpgMjError
 from .io import json_safe
 from .metrics import footfall
 from .provenance import config_dict, config_hash, git_commit, model_hashes, versions
-from .robots import get_robot
 from .scoring import TERMS
 
 __all__ = ["write_run", "read_run", "ranking_table", "default_run_dir", "config_dict", "config_hash",
@@ -186,7 +185,8 @@ def _csv_text(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def write_run(results, out_dir=None, *, video: bool = True, progress: bool = True) -> Path:
+def write_run(results, out_dir=None, *, video: bool = True, progress: bool = True,
+              jobs: int | None = None) -> Path:
     """Write the run folder of an evaluation, exactly as ``cpg-mj evaluate`` does.
 
     Args:
@@ -196,7 +196,10 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
             is written.
         video: render a video per mode and the contact sheet (skipped with one line when
             no GL backend works).
-        progress: print progress and the ranking.
+        progress: print progress and, at the end, where the time went.
+        jobs: video worker processes (default: one per core, see :mod:`cpg_mj.videos`);
+            they render while the recordings and plots are written. ``jobs=1`` renders
+            here, after the plots. The files are the same whatever their number.
 
     Returns:
         The run folder. Every file is written atomically; ``manifest.json`` last.
@@ -212,11 +215,23 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
     # first: a manifest that says "writing" and what will be written, so that a killed
     # run is recognised as ours and replaced as a whole by the next run into this folder
     io.write_json(out / MANIFEST, {"tool": TOOL, "status": "writing", "planned": planned})
+    t_start = time.time()
+    run, video_note = _start_videos(out, cfg, res, say, jobs, video)
+    try:
+        _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress)
+    except BaseException:
+        if run is not None:
+            run.abort()
+        raise
+    return out
+
+
+def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress) -> None:
     t0 = time.time()
     for name, by_seed in res.recordings.items():
         for seed, rec in by_seed.items():
             io.save_recording(out / "recordings" / f"{name}_seed{seed}.npz", rec)
-    t_write = time.time() - t0
+    t_recordings = time.time() - t0
     by = {m.name: m for m in res.modes}
     sel = res.selection
     t0 = time.time()
@@ -229,37 +244,15 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
     plots.score_chart(res.rows, TERMS, out / "plots" / "scores.png", sel.mode, res.pareto)
     t_plots = time.time() - t0
 
-    video_note = None
     t0 = time.time()
-    frames = {}
-    if video:
-        from . import render
+    video_stats = None
+    if run is not None:
+        results = run.finish()
+        video_stats = run.stats
+        render.contact_sheet({r.name: r.sheet for r in results}, out / "contact_sheet.png")
+    t_video = time.time() - t0  # the wait for the videos after the plots
 
-        problem = render.gl_problem()
-        if problem:
-            video_note = problem
-            # not progress but a missing output: said even with --quiet, on one line
-            print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
-            try:
-                (out / "videos").rmdir()  # no empty folder that looks like missing files
-            except OSError:
-                pass
-        else:
-            spec = get_robot(cfg.sim.robot)
-            cam = render.Camera(spec.load_model(), spec.camera)
-            try:
-                for j, m in enumerate(res.modes):
-                    rec = res.recordings[m.name][cfg.seed_list[0]]
-                    say(f"rendering videos/{m.name}.mp4 ({j + 1}/{len(res.modes)})")
-                    render.write_video(cam, rec, out / "videos" / f"{m.name}.mp4", m.name)
-                    times = np.linspace(cfg.settle_s, rec["t"][-1], 6)
-                    idx = np.searchsorted(rec["t"], times).clip(0, rec["t"].size - 1)
-                    frames[m.name] = [cam.frame(rec["qpos"][k], f"{m.name} {rec['t'][k]:.1f}s") for k in idx]
-            finally:
-                cam.close()
-            render.contact_sheet(frames, out / "contact_sheet.png")
-    t_video = time.time() - t0
-
+    t0 = time.time()
     none = res.selected is None
     summary = {
         "selected": None if none else sel.mode,
@@ -273,20 +266,60 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
         "seeds": cfg.seed_list,
         "video": video_note or ("rendered" if video else "disabled"),
     }
-    t0 = time.time()
     io.write_json(out / "scores.json", summary)
     io.write_text(out / "scores.csv", _csv_text(res.rows))
     io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video, none))
-    t_write += time.time() - t0
+    timing = _timing(res.timing, t_recordings, t_plots, t_video, time.time() - t0, t_start, video_stats)
+    _write_manifest(out, cfg, timing, planned, video_stats)
     if progress:
-        print(ranking_table(res.rows))
-        print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): "
-              f"{', '.join(res.pareto) or '(none)'}")
-    timing = dict(res.timing, plots=t_plots, video=t_video, write=t_write)
-    _write_manifest(out, cfg, timing, planned)
-    if progress:
-        print(f"run folder: {out}")
-    return out
+        print(time_line(timing, video_stats), file=sys.stderr)
+
+
+def _start_videos(out: Path, cfg, res, say, jobs, video):
+    """Launch the video workers (or say in one line why there are no videos)."""
+    if not video:
+        return None, None
+    problem = render.gl_problem()
+    if problem:
+        # not progress but a missing output: said even with --quiet, on one line
+        print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
+        try:
+            (out / "videos").rmdir()  # no empty folder that looks like missing files
+        except OSError:
+            pass
+        return None, problem
+    seed = cfg.seed_list[0]
+    todo = [videos.VideoJob(cfg.sim.robot, m.name, np.asarray(res.recordings[m.name][seed]["t"]),
+                            np.asarray(res.recordings[m.name][seed]["qpos"]), str(out / "videos" / f"{m.name}.mp4"),
+                            settle_s=cfg.settle_s) for m in res.modes]
+    run = videos.VideoRun(todo, jobs, say)
+    if run.jobs > 1:
+        say(f"rendering {len(todo)} videos in {run.jobs} worker processes")
+    return run.start(), None
+
+
+def _timing(wall_s: dict, recordings, plots_s, video_wait, writing, t_start, video_stats) -> dict:
+    """``wall_seconds`` of the manifest: every phase, and the total of simulating and writing."""
+    video = video_stats["wall_s"] if video_stats else video_wait
+    total = sum(wall_s.values()) + (time.time() - t_start)
+    return dict(wall_s, plots=plots_s, video=video, video_wait=video_wait, recordings=recordings,
+                writing=recordings + writing, total=total)
+
+
+def time_line(timing: dict, video_stats: dict | None) -> str:
+    """The one-line breakdown ``evaluate`` prints at the end."""
+    parts = [f"physics {timing['simulate']:.1f} s", f"metrics {timing['metrics']:.1f} s",
+             f"plots {timing['plots']:.1f} s"]
+    if video_stats:
+        busy = video_stats["cores_busy"]
+        overlap = "; plots and recordings written meanwhile" if video_stats["jobs"] > 1 else ""
+        parts.append(f"video {timing['video']:.1f} s ({video_stats['videos']} videos, {video_stats['frames']} frames, "
+                     f"{video_stats['jobs']} job{'s' if video_stats['jobs'] > 1 else ''}, "
+                     f"{'?' if busy is None else f'{100 * busy:.0f}%'} of {video_stats['cores']} cores busy{overlap})")
+    else:
+        parts.append("video 0.0 s")
+    parts.append(f"writing {timing['writing']:.1f} s")
+    return f"time: {', '.join(parts)}; total {timing['total']:.1f} s"
 
 
 def _file_hashes(out: Path, names=None) -> dict:
@@ -299,7 +332,7 @@ def _file_hashes(out: Path, names=None) -> dict:
     return h
 
 
-def _write_manifest(out: Path, cfg, timing: dict, planned=None) -> None:
+def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dict | None = None) -> None:
     io.write_json(out / MANIFEST, json_safe({
         "tool": TOOL,
         "status": "complete",
@@ -313,6 +346,7 @@ def _write_manifest(out: Path, cfg, timing: dict, planned=None) -> None:
         "model_files": model_hashes(cfg.sim.robot),
         "files": _file_hashes(out, planned),
         "wall_seconds": timing,
+        "video_work": video_stats,
     }))
 
 

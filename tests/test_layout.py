@@ -10,8 +10,8 @@ LAZY_OK = {
     "cli.py": {"distributed"},  # sweep's optional extra: checked when the command runs
     "sweep.py": {"distributed"},  # the optional extra, only when a sweep runs
     "render.py": None,  # the GL backend may not load: mujoco's renderer is imported on demand
-    "report.py": {"render"},  # same reason
-    "bench.py": None,  # (being rewritten)
+    "videos.py": {"signal"},  # set in the spawned worker process only
+    "bench.py": None,  # a benchmark: each measurement imports what it times, after the clock starts
     "_glguard.py": None,
 }
 
