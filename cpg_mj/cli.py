@@ -245,6 +245,33 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_robots(args) -> int:
+    """``cpg-mj robots``: the known robots, their mass, standing height, gains, origin."""
+    from .describe import REGISTRY, describe_robot
+    from .robots import get_robot
+
+    names = args.robot or list(REGISTRY)
+    rows = [describe_robot(get_robot(n)) for n in names]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+
+    def span(v, fmt):
+        if v is None:
+            return "-"
+        lo, hi = v
+        return fmt.format(lo) if abs(hi - lo) < 0.05 * max(abs(hi), 1e-9) else f"{fmt.format(lo)}-{fmt.format(hi)}"
+
+    print("| robot | mass kg | standing height m | hip servo Hz / zeta | knee servo Hz / zeta | servos | model from |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['name']} | {r['mass_kg']:.1f} | {r['standing_height_m']:.3f} | "
+              f"{span(r['hip_hz'], '{:.1f}')} / {span(r['hip_zeta'], '{:.2f}')} | "
+              f"{span(r['knee_hz'], '{:.1f}')} / {span(r['knee_zeta'], '{:.2f}')} | "
+              f"{', '.join(r['servos'])} | {r['origin']} |")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -266,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_signals)
 
     sim = sub.add_parser("simulate", help="drive a MuJoCo quadruped with the network; record a run")
-    sim.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
+    sim.add_argument("--robot", default="quadruped", help="registry name (cpg-mj robots) or description file (.toml)")
     which = sim.add_mutually_exclusive_group(required=True)
     which.add_argument("--mode", help="mode name (cpg-mj modes) or literal matrix")
     which.add_argument("--schedule", help='switches in control steps, e.g. "0:bound,1500:mode4,2000:trot"')
@@ -281,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     ev = sub.add_parser("evaluate", help="main job: run, score and rank all 8 modes; write a run folder")
-    ev.add_argument("--robot", default="quadruped", help="quadruped or dmc-quadruped")
+    ev.add_argument("--robot", default="quadruped", help="registry name (cpg-mj robots) or description file (.toml)")
     ev.add_argument("--seconds", type=_at_most(_finite_float("--seconds"), "--seconds", MAX_SECONDS), default=20.0)
     ev.add_argument("--seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS), default=3)
     ev.add_argument("--frequency", type=_at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ),
@@ -303,6 +330,11 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--video-seconds", type=_at_most(_finite_float("--video-seconds"), "--video-seconds", MAX_SECONDS),
                     default=10.0)
     bp.set_defaults(func=cmd_bench)
+
+    rb = sub.add_parser("robots", help="list the known robots: mass, standing height, derived gains, origin")
+    rb.add_argument("robot", nargs="*", help="registry names or description files (default: the registry)")
+    rb.add_argument("--json", action="store_true", help="print JSON")
+    rb.set_defaults(func=cmd_robots)
 
     from .sweep import add_parser as _add_sweep
     _add_sweep(sub)

@@ -203,16 +203,12 @@ def _file_hashes(out: Path) -> dict:
 
 
 def model_hashes(robot: str) -> dict:
-    """SHA-256 of each MJCF file beside the robot's model file (none for generated models)."""
+    """SHA-256 of the robot's description file and of every model file it loads, and the
+    derived spec (gains, signs, keyframe): :func:`cpg_mj.describe.robot_provenance`."""
+    from .describe import robot_provenance
     from .robots import get_robot
 
-    spec = get_robot(robot)
-    src = Path(spec.source) if Path(spec.source).exists() else None
-    out = {}
-    if src is not None:
-        for p in sorted(src.parent.glob("*.xml")):
-            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return out
+    return robot_provenance(get_robot(robot))
 
 
 def _write_manifest(out: Path, cfg, timing: dict) -> None:

@@ -30,6 +30,7 @@ Two robots are registered (:data:`ROBOTS`):
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import importlib.util
 import math
@@ -131,6 +132,13 @@ class RobotSpec:
             in code (dm_control's quadruped).
         forward_axis: the robot's forward direction in world coordinates at the start.
         mapping: the default CPG-to-joint mapping for this robot (the same for every mode).
+        compiled: a compiled model to copy at each load (robots from description files,
+            :mod:`cpg_mj.describe`); it pickles, so the spec travels to other processes. It
+            is used only while ``xml_path`` is ``provenance["model_path"]``: a copy made
+            with another ``xml_path`` loads that file.
+        description: the description file the spec was derived from, or ``None``.
+        origin: where the model comes from, for ``cpg-mj robots``.
+        provenance: file hashes and derived values (:func:`cpg_mj.describe.robot_provenance`).
     """
 
     name: str
@@ -153,6 +161,10 @@ class RobotSpec:
     builder: Callable[[], mujoco.MjSpec] | None = None
     forward_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     mapping: LegMapping = LegMapping()
+    compiled: mujoco.MjModel | None = dataclasses.field(default=None, repr=False, compare=False)
+    description: Path | None = None
+    origin: str = ""
+    provenance: dict | None = dataclasses.field(default=None, repr=False, compare=False)
     _layout: RobotLayout | None = dataclasses.field(
         default=None, init=False, repr=False, compare=False
     )
@@ -160,8 +172,10 @@ class RobotSpec:
     @property
     def source(self) -> str:
         """Where the model comes from, for messages."""
+        if self.description is not None:
+            return f"{self.description}, model {self.xml_path}"
         if self.builder is not None:
-            return f"{self.builder.__module__}.{self.builder.__qualname__}()"
+            return f"{_callable_name(self.builder)}()"
         return str(self.xml_path)
 
     # ----------------------------------------------------------------------------------
@@ -178,8 +192,12 @@ class RobotSpec:
                 the spec is missing; the message names the file and the element.
         """
         try:
-            if self.builder is not None:
-                model = self.builder().compile()
+            if self.compiled is not None and self.xml_path == (self.provenance or {}).get("model_path"):
+                model = copy.deepcopy(self.compiled)  # a copy with another xml_path loads that
+            elif self.builder is not None:
+                if "_built" not in self.__dict__:  # once per spec (and per builder, below)
+                    object.__setattr__(self, "_built", _built_model(self.builder))
+                model = copy.deepcopy(self.__dict__["_built"])
             elif self.xml_path is not None:
                 path = Path(self.xml_path)
                 if not path.is_file():
@@ -236,6 +254,19 @@ class RobotSpec:
         act = mujoco.mjtObj.mjOBJ_ACTUATOR
         hip_ids = ids(act, self.hip_actuators, "hip_actuators")
         knee_ids = ids(act, self.knee_actuators, "knee_actuators")
+        for field, names_, a_ids in (("hip_actuators", self.hip_actuators, hip_ids),
+                                     ("knee_actuators", self.knee_actuators, knee_ids)):
+            for n, a in zip(names_, a_ids):
+                kind = _servo_kind(model, int(a))
+                if kind == "motor":
+                    raise ModelError(
+                        f"{where}: actuator {n!r} ({field}) is a torque motor: its ctrl is a torque, "
+                        "so the controller's targets in rad would become N m; make it a position "
+                        "servo, or describe the robot in a description file (cpg-mj converts motors)")
+                if kind != "position":
+                    raise ModelError(f"{where}: actuator {n!r} ({field}) is not a position servo "
+                                     "(gain fixed, bias -kp q - kv qdot)")
+
         other_names = [n for n, _ in self.other_neutral]
         other_ids = ids(act, other_names, "other_neutral")
         hip_j = ids(mujoco.mjtObj.mjOBJ_JOINT, self.hip_joints, "hip_joints")
@@ -521,6 +552,39 @@ def _range_location(path: Path, kind: str, attr: str) -> str:
 # The two robots.
 
 
+def _callable_name(fn) -> str:
+    """``module.name`` of a function, also through :func:`functools.partial`."""
+    inner = getattr(fn, "func", fn)
+    name = f"{getattr(inner, '__module__', '?')}.{getattr(inner, '__qualname__', repr(inner))}"
+    if inner is not fn:
+        args = [repr(a) for a in getattr(fn, "args", ())]
+        args += [f"{k}={v!r}" for k, v in getattr(fn, "keywords", {}).items()]
+        name = f"partial({name}, {', '.join(args)})" if args else name
+    return name
+
+
+_BUILT: dict = {}
+
+
+def _built_model(builder) -> mujoco.MjModel:
+    """The compiled model of a builder, made once per process and copied at each load."""
+    import pickle
+
+    try:
+        key = pickle.dumps(builder)
+    except Exception:  # noqa: BLE001 - an unpicklable builder is cached by identity
+        key = id(builder)
+    if key not in _BUILT:
+        _BUILT[key] = builder().compile()
+    return copy.deepcopy(_BUILT[key])
+
+
+def _servo_kind(model: mujoco.MjModel, a: int) -> str:
+    from .describe import actuator_kind
+
+    return actuator_kind(model, a)
+
+
 def _leg_names(fmt: str) -> tuple[str, str, str, str]:
     return tuple(fmt.format(leg) for leg in LEGS)
 
@@ -556,7 +620,7 @@ def dmc_suite_dir() -> Path:
     return Path(list(found.submodule_search_locations)[0]) / "suite"
 
 
-def dmc_quadruped_spec() -> mujoco.MjSpec:
+def dmc_quadruped_spec(path: Path | None = None) -> mujoco.MjSpec:
     """dm_control's suite quadruped as an :class:`mujoco.MjSpec`, ready for cpg-mj.
 
     Read from ``dm_control/suite/quadruped.xml`` of the installed package and edited the
@@ -570,7 +634,7 @@ def dmc_quadruped_spec() -> mujoco.MjSpec:
     Raises:
         ModelError: dm-control is missing, or its quadruped lacks an element edited here.
     """
-    path = dmc_suite_dir() / "quadruped.xml"
+    path = dmc_suite_dir() / "quadruped.xml" if path is None else Path(path)
     if not path.is_file():
         raise ModelError(f"dm-control's quadruped model {path} does not exist")
     spec = mujoco.MjSpec.from_file(str(path))
@@ -651,14 +715,27 @@ ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (QUADRUPED, DMC_QUADRUPED)}
 """Registered robots by name."""
 
 
-def get_robot(name: str) -> RobotSpec:
-    """The registered robot called ``name``.
+def get_robot(name) -> RobotSpec:
+    """A robot from a registry name, a description file's path, or a :class:`RobotSpec`.
+
+    Registry names (:data:`cpg_mj.describe.REGISTRY`) are description files in
+    ``assets/robots/``; a robot loaded from any description in this process is also
+    found by its ``name``. See :func:`cpg_mj.describe.load_description`.
 
     Raises:
         ModelError: unknown name; the message lists the valid names.
     """
-    try:
-        return ROBOTS[name]
-    except (KeyError, TypeError):
-        valid = ", ".join(ROBOTS)
-        raise ModelError(f"unknown robot {name!r}: use one of {valid}") from None
+    from . import describe
+
+    if isinstance(name, RobotSpec):
+        return name
+    if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".toml")):
+        return describe.load_description(name)
+    if isinstance(name, str):
+        spec = describe.loaded(name)
+        if spec is not None:
+            return spec
+        if name in describe.REGISTRY:
+            return describe.load_description(describe.ROBOT_FILES / describe.REGISTRY[name])
+    valid = ", ".join(describe.REGISTRY)
+    raise ModelError(f"unknown robot {name!r}: use one of {valid}, or a description file (.toml)")

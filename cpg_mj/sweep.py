@@ -377,11 +377,19 @@ def load_grid(path: str | os.PathLike) -> Grid:
 
 
 # ------------------------------------------------------------------------- the work
-def _run_point(cfg, nthread: int) -> dict:
-    """One task: evaluate one grid point (all modes x seeds in one batch)."""
+def _run_point(cfg, nthread: int, robot=None) -> dict:
+    """One task: evaluate one grid point (all modes x seeds in one batch).
+
+    ``robot``: the point's :class:`~cpg_mj.robots.RobotSpec` (with its compiled model),
+    sent along so that a worker needs no copy of a description file or its model."""
     import socket
 
     from .evaluate import run_evaluation
+
+    if robot is not None:
+        from .describe import register
+
+        register(robot)
 
     t0 = time.time()
     res = run_evaluation(dataclasses.replace(cfg, nthread=nthread), progress=False)
@@ -564,10 +572,18 @@ def _compute(client, pending, nthread, points_dir, records, bar) -> None:
 
     from distributed import as_completed
 
+    from .robots import get_robot
+
     token = uuid.uuid4().hex[:8]
     futures = {}
+    specs = {}  # each robot's spec (and compiled model) is sent to the workers once
     for p in pending:
-        f = client.submit(_run_point, p.config, nthread, key=f"cpg-mj-point-{p.hash}-{token}", pure=False)
+        name = p.config.sim.robot
+        if name not in specs:
+            spec = get_robot(name)
+            specs[name] = client.scatter(spec, broadcast=True) if spec.compiled is not None else None
+        f = client.submit(_run_point, p.config, nthread, specs[name], key=f"cpg-mj-point-{p.hash}-{token}",
+                          pure=False)
         futures[f] = p
     done = 0
     bar(0, len(pending))

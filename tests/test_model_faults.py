@@ -15,7 +15,7 @@ import mujoco
 import pytest
 
 from cpg_mj.errors import ModelError
-from cpg_mj.robots import MAX_TIMESTEP_S, QUADRUPED_SCENE, get_robot
+from cpg_mj.robots import MAX_TIMESTEP_S, QUADRUPED, QUADRUPED_SCENE, get_robot
 
 ASSETS = QUADRUPED_SCENE.parent
 
@@ -39,7 +39,8 @@ def replace_once(old, new):
 
 
 def spec_for(path, **changes):
-    return dataclasses.replace(get_robot("quadruped"), xml_path=path, **changes)
+    # the Python spec of our quadruped (its description file derives the same spec)
+    return dataclasses.replace(QUADRUPED, xml_path=path, **changes)
 
 
 def load_error(spec) -> str:
