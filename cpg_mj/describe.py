@@ -441,8 +441,11 @@ def load_description(path) -> RobotSpec:  # noqa: F821 - forward reference
 
 
 def register(robot) -> None:
-    """Make a spec (e.g. one received by a Dask worker) known to ``get_robot`` by name."""
-    _BY_NAME.setdefault(robot.name, robot)
+    """Make a spec (e.g. one received by a Dask worker) known to ``get_robot`` by name.
+
+    The spec a task carries replaces any older one of that name: a long-lived worker
+    never runs a task on a stale copy of an edited description."""
+    _BY_NAME[robot.name] = robot
 
 
 def loaded(name: str):

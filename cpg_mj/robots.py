@@ -705,8 +705,10 @@ DMC_QUADRUPED = RobotSpec(
     builder=dmc_quadruped_spec,
     # A 107 kg robot with long legs: the 0.25 rad / 0.4 rad of ours leaves its feet loaded
     # and it shuffles in place (0.0 +- 0.03 m/s in every mode, hip phase errors up to 0.25
-    # cycles). A 0.5 rad swing and a 1.0 rad lift make walk reach +0.32 m/s and trot +0.23.
-    mapping=LegMapping(hip_amplitude=0.5, knee_lift=1.0, duty_factor=0.7),
+    # cycles). A 0.5 rad swing and a 1.0 rad lift make walk reach +0.32 m/s and trot +0.23;
+    # 0.7 rad, 1.2 rad and a 0.6 duty factor move 7 of 8 modes forward (assets/robots/dmc-quadruped.toml,
+    # experiments/tune_mapping.py).
+    mapping=LegMapping(hip_amplitude=0.7, knee_lift=1.2, duty_factor=0.6),
 )
 """dm_control's suite quadruped (about 107 kg), loaded from the installed package."""
 
