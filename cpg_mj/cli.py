@@ -21,6 +21,7 @@ from . import __version__, bench, config, io, report, sweep
 from .config import MAX_SEEDS, EvalConfig, parse_number
 from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
 from .cpg import run_network
+from .describe import REGISTRY, describe_robot
 from .errors import CpgMjError
 from .evaluation import SATURATION_WARNING, is_simulation_failure, nothing_selectable, run_evaluation
 from .metrics import DEFAULT_SETTLE_S, detect_fall
@@ -304,6 +305,30 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_robots(args) -> int:
+    """``cpg-mj robots``: the known robots, their mass, standing height, gains, origin."""
+    names = args.robot or list(REGISTRY)
+    rows = [describe_robot(get_robot(n)) for n in names]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+
+    def span(v, fmt):
+        if v is None:
+            return "-"
+        lo, hi = v
+        return fmt.format(lo) if abs(hi - lo) < 0.05 * max(abs(hi), 1e-9) else f"{fmt.format(lo)}-{fmt.format(hi)}"
+
+    print("| robot | mass kg | standing height m | hip servo Hz / zeta | knee servo Hz / zeta | servos | model from |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['name']} | {r['mass_kg']:.1f} | {r['standing_height_m']:.3f} | "
+              f"{span(r['hip_hz'], '{:.1f}')} / {span(r['hip_zeta'], '{:.2f}')} | "
+              f"{span(r['knee_hz'], '{:.1f}')} / {span(r['knee_zeta'], '{:.2f}')} | "
+              f"{', '.join(r['servos'])} | {r['origin']} |")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     """``cpg-mj sweep``: validate the grid (before any work), run it, print the summary."""
     if args.scheduler and args.workers:
@@ -355,7 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     frequency = _at_most(_finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ)
 
     sim = sub.add_parser("simulate", help="drive a MuJoCo quadruped with the network; record a run")
-    sim.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
+    sim.add_argument("--robot", default=None, help="registry name (cpg-mj robots) or description file .toml (quadruped)")
     which = sim.add_mutually_exclusive_group(required=True)
     which.add_argument("--mode", help="mode name (cpg-mj modes) or literal matrix")
     which.add_argument("--schedule", help='switches in control steps, e.g. "0:bound,1500:mode4,2000:trot"')
@@ -370,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     ev = sub.add_parser("evaluate", help="main job: run, score and rank the modes; write a run folder")
-    ev.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
+    ev.add_argument("--robot", default=None, help="registry name (cpg-mj robots) or description file .toml (quadruped)")
     ev.add_argument("--seconds", type=seconds, default=None, help="simulated time per run, s (20)")
     ev.add_argument("--seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS), default=None,
                     help="seeds per mode (3)")
@@ -416,6 +441,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(sw)
     sw.set_defaults(func=cmd_sweep)
+
+    rb = sub.add_parser("robots", help="list the known robots: mass, standing height, derived gains, origin")
+    rb.add_argument("robot", nargs="*", help="registry names or description files (default: the registry)")
+    rb.add_argument("--json", action="store_true", help="print JSON")
+    rb.set_defaults(func=cmd_robots)
 
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=out_path, default=Path("results/paper"))

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from . import __version__
+from .describe import robot_provenance
 from .io import json_safe
 from .robots import get_robot
 
@@ -57,15 +58,10 @@ def config_hash(cfg) -> str:
 
 
 def model_hashes(robot) -> dict:
-    """SHA-256 of each MJCF file beside the robot's model file (none for generated models).
+    """SHA-256 of the robot's description file and of every model file it loads, and the
+    derived spec (gains, signs, keyframe): :func:`cpg_mj.describe.robot_provenance`.
 
     Args:
         robot: a registry name, a description path or a RobotSpec.
     """
-    spec = get_robot(robot)
-    src = Path(spec.source) if Path(spec.source).exists() else None
-    out = {}
-    if src is not None:
-        for p in sorted(src.parent.glob("*.xml")):
-            out[p.name] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return out
+    return robot_provenance(get_robot(robot))

@@ -151,6 +151,10 @@ class SimConfig:
             raise ParameterError(
                 f"robot must be a registry name, a description file path or a RobotSpec, got {excerpt(self.robot)}"
             )
+        if isinstance(self.robot, str) and self.robot.endswith(".toml"):
+            # a description file: loaded (and registered by its name in this process) once;
+            # the configuration holds the name, and the provenance the file's hashes
+            object.__setattr__(self, "robot", get_robot(self.robot).name)
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
         self.network_params()  # refuses a network step too small for the control rate

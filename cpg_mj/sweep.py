@@ -121,6 +121,7 @@ import uuid
 from pathlib import Path
 
 from . import io, plots
+from .describe import register
 from .errors import CpgMjError
 from .evaluation import Progress, run_evaluation
 from .grid import (
@@ -140,6 +141,7 @@ from .grid import (
 from .io import json_safe
 from .plots import sweep_heatmap as heatmap
 from .provenance import versions
+from .robots import get_robot
 from .sweep_table import _LEAD, TABLE_CSV, TABLE_JSONL, build_table, summarize, write_table
 
 __all__ = ["run_sweep", "load_grid", "parse_grid", "Grid", "Point", "GridError", "SweepError", "SweepInterrupted",
@@ -161,8 +163,13 @@ class SweepInterrupted(SweepError):
     exit_status = 130
 
 
-def _run_point(cfg, nthread: int) -> dict:
-    """One task: evaluate one grid point (all modes x seeds in one batch)."""
+def _run_point(cfg, nthread: int, robot=None) -> dict:
+    """One task: evaluate one grid point (all modes x seeds in one batch).
+
+    ``robot``: the point's :class:`~cpg_mj.robots.RobotSpec` (with its compiled model),
+    sent along so that a worker needs no copy of a description file or its model."""
+    if robot is not None:
+        register(robot)
     t0 = time.time()
     try:
         res = run_evaluation(cfg, progress=False, nthread=nthread)
@@ -444,8 +451,14 @@ def _compute(client, pending, nthread, points_dir, records, bar, failures=None, 
 
     token = uuid.uuid4().hex[:8]
     futures = {}
+    specs = {}  # each robot's spec (and compiled model) is sent to the workers once
     for p in pending:
-        f = client.submit(_run_point, p.config, nthread, key=f"cpg-mj-point-{p.hash}-{token}", pure=False)
+        name = p.config.sim.robot_name
+        if name not in specs:
+            spec = get_robot(p.config.sim.robot)
+            specs[name] = client.scatter(spec, broadcast=True) if spec.compiled is not None else None
+        f = client.submit(_run_point, p.config, nthread, specs[name], key=f"cpg-mj-point-{p.hash}-{token}",
+                          pure=False)
         futures[f] = p
     done = 0
     bar(0, len(pending))

@@ -10,6 +10,7 @@ LAZY_OK = {
     "cli.py": {"distributed"},  # sweep's optional extra: checked when the command runs
     "sweep.py": {"distributed"},  # the optional extra, only when a sweep runs
     "render.py": None,  # the GL backend may not load: mujoco's renderer is imported on demand
+    "robots.py": {"describe"},  # describe builds RobotSpecs: robots reaches it only from functions
     "videos.py": {"signal"},  # set in the spawned worker process only
     "bench.py": None,  # a benchmark: each measurement imports what it times, after the clock starts
     "_glguard.py": None,
@@ -21,7 +22,7 @@ def _graph():
     for path in PACKAGE.glob("*.py"):
         name = path.stem
         deps = set()
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in ast.parse(path.read_text()).body:  # module-level imports (lazy ones: LAZY_OK)
             if isinstance(node, ast.ImportFrom) and node.level == 1:
                 if node.module:
                     deps.add(node.module.split(".")[0])
