@@ -299,6 +299,36 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_transitions(args) -> int:
+    """``cpg-mj transitions``: every ordered pair of modes switched in physics."""
+    from . import transitions as tr  # matplotlib heat maps: loaded only for this command
+
+    settings = settings_from_args(args)
+    sim = config.apply_sim(None, settings)
+    modes = config.resolve_modes([m for m in args.modes.split(",")] if args.modes else None, "--modes")
+    tc = tr.TransitionConfig(
+        sim=sim, modes=modes, seeds=args.n_seeds, phases=args.phases, blend_cycles=args.blend,
+        before_s=args.before, after_s=args.after, safe_cycles=args.safe_cycles,
+    )
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
+    out = Path("results") / f"transitions-{name}" if args.out is None else args.out
+    if str(out) in ("", "."):
+        raise io.OutputError("--out must name a folder, got an empty name")
+    if out.exists() and not out.is_dir():
+        raise io.OutputError(f"--out {out} is a file, expected a folder")
+    io.check_dir_creatable(out)
+    from .evaluation import Progress
+
+    bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
+    res = tr.run_transitions(tc, progress=bar)
+    bar.close()
+    tr.write_transitions(res, out)
+    print(tr.summary_text(res), end="")
+    print(f"wrote {out}/: transitions.json, transitions.csv, runs.csv, heatmap_relock.png, "
+          "heatmap_tilt.png, heatmap_falls.png, summary.txt")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cpg-mj", description=__doc__.splitlines()[0])
@@ -372,6 +402,29 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(sw)
     sw.set_defaults(func=cmd_sweep)
+
+    tp = sub.add_parser("transitions", help="switch every ordered pair of modes in physics; relock, tilt, speed, energy")
+    tp.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
+    tp.add_argument("--modes", default=None, help="comma-separated modes (default: the paper's 8)")
+    tp.add_argument("--seeds", dest="n_seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS),
+                    default=3, help="seeds per pair and phase (3)")
+    tp.add_argument("--phases", type=_at_most(_positive_int("--phases"), "--phases", 16), default=4,
+                    help="switch phases per pair, equally spaced over the gait cycle (4)")
+    tp.add_argument("--blend", type=_at_most(_finite_float("--blend"), "--blend", 10), default=0.5,
+                    help="the smoothed style: blend c linearly over this many cycles (0.5)")
+    tp.add_argument("--before", type=_at_most(_finite_float("--before"), "--before", 600), default=4.0,
+                    help="seconds before the switch (4)")
+    tp.add_argument("--after", type=_at_most(_finite_float("--after"), "--after", 600), default=8.0,
+                    help="seconds observed after the switch (8)")
+    tp.add_argument("--safe-cycles", type=_at_most(_finite_float("--safe-cycles"), "--safe-cycles", 1000),
+                    default=5.0, help="a safe pair relocks within this many cycles in every run (5)")
+    tp.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
+    tp.add_argument("--out", type=Path, default=None, help="output folder (default results/transitions-<robot>)")
+    tp.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_config_flags(tp)
+    _add_mapping_flags(tp)
+    _add_cpg_flags(tp)
+    tp.set_defaults(func=cmd_transitions)
 
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=Path, default=Path("results/paper"))

@@ -82,7 +82,7 @@ def dead_zone(b: np.ndarray, reading: str, width) -> np.ndarray:
     raise ParameterError(f"unknown dead_zone reading {reading!r}")
 
 
-def _as_coeffs(modes: ModesLike, batch: int | None) -> np.ndarray:
+def _as_coeffs(modes: ModesLike, batch: int | None, fractional: bool = False) -> np.ndarray:
     if isinstance(modes, TransitionMatrix):
         arr = modes.array[None]
     elif isinstance(modes, np.ndarray) and modes.dtype != object:
@@ -98,7 +98,10 @@ def _as_coeffs(modes: ModesLike, batch: int | None) -> np.ndarray:
         arr = np.stack([m.array for m in mats]) if mats else np.zeros((0, 1, 2))
     if arr.ndim != 3 or arr.shape[2] != 2:
         raise ModeError(f"transition matrices must have shape (batch, n, 2), got {arr.shape}")
-    if not np.all(np.isin(arr, (-1.0, 0.0, 1.0))):
+    if fractional:
+        if not (np.all(np.isfinite(arr)) and np.all(np.abs(arr) <= 1.0)):
+            raise ModeError("blended coefficients must be finite numbers in [-1, 1]")
+    elif not np.all(np.isin(arr, (-1.0, 0.0, 1.0))):
         raise ModeError("transition matrix coefficients must be -1, 0 or 1")
     if batch is not None and arr.shape[0] not in (1, batch):
         raise ModeError(f"got {arr.shape[0]} transition matrices for a batch of {batch}")
@@ -273,6 +276,28 @@ class CPGNetwork:
                 raise ModeError(f"mode has {new.shape[1]} CPGs, the network has {self.n}")
             self.coeffs[ids] = new
             self._sync_coeffs()
+
+    def set_coeffs(self, coeffs: np.ndarray, ids: Iterable[int]) -> None:
+        """Set fractional coefficients ``c`` (each in [-1, 1]) of networks ``ids``, live.
+
+        Used to blend one transition matrix into another over part of a cycle (a smoothed
+        mode switch, :attr:`cpg_mj.sim.SimConfig.switch_blend_cycles`): eq. (5) is linear in
+        ``c``, so ``X_i = c_i1 x_R + c_i2 tau x_R'`` stays defined for any real ``c``. Integer
+        modes go through :meth:`set_modes`, whose results this method does not change.
+
+        Args:
+            coeffs: array ``(len(ids), n, 2)`` (or ``(n, 2)`` for every id).
+            ids: the networks to change.
+
+        Raises:
+            ModeError: a wrong shape, or a coefficient that is not finite or outside [-1, 1].
+        """
+        ids = np.asarray(list(ids), dtype=int)
+        new = _as_coeffs(np.asarray(coeffs, dtype=float), len(ids), fractional=True)
+        if new.shape[1] != self.n:
+            raise ModeError(f"coefficients have {new.shape[1]} CPGs, the network has {self.n}")
+        self.coeffs[ids] = new
+        self._sync_coeffs()
 
     # -------------------------------------------------------------------- views
     @property

@@ -75,6 +75,9 @@ MAX_NETWORK_STEPS = 500_000
 that is about 15 s (``frequency_hz = 0.01`` with 10 settle cycles needs 1e5); a tiny ``frequency_hz`` (``1e-300``) would otherwise ask for
 1e303 steps and hang, so it is refused when the configuration is made."""
 
+MAX_BLEND_CYCLES = 10.0
+"""Longest blend of a smoothed mode switch (gait cycles)."""
+
 SIM_BOUNDS = {
     "seconds": {"gt": 0, "le": MAX_SECONDS},
     "frequency_hz": {"gt": 0, "le": MAX_FREQUENCY_HZ},
@@ -85,6 +88,7 @@ SIM_BOUNDS = {
     "state_noise": {"ge": 0, "le": 1.0},
     "settle_cycles": {"ge": 0, "le": MAX_SETTLE_CYCLES},
     "added_mass_kg": {"ge": 0, "le": MAX_ADDED_MASS_KG},
+    "switch_blend_cycles": {"ge": 0, "le": MAX_BLEND_CYCLES},
 }
 """Bounds of SimConfig's numeric fields (one set, whichever way a value enters)."""
 
@@ -115,6 +119,11 @@ class SimConfig:
             model's own). MuJoCo uses the larger of a contact pair's coefficients, so
             setting every geom is what makes the foot-floor contact use this value.
         added_mass_kg: mass added to the torso (kg), its inertia scaled with it. >= 0.
+        switch_blend_cycles: how a schedule's mode switch is made. 0 (default): the
+            paper's instant switch of the transition matrix (Fig. 6). > 0: the
+            coefficients ``c`` are blended linearly from the old matrix to the new one
+            over this many gait cycles (rounded to whole control steps), a smoothed
+            switch (:meth:`cpg_mj.cpg.CPGNetwork.set_coeffs`).
     """
 
     robot: str | RobotSpec = "quadruped"
@@ -130,6 +139,7 @@ class SimConfig:
     settle_cycles: float = 10.0
     friction: float | None = None
     added_mass_kg: float = 0.0
+    switch_blend_cycles: float = 0.0
 
     def __post_init__(self):
         for name, bounds in SIM_BOUNDS.items():
@@ -558,6 +568,24 @@ class Simulation:
         self.failure = [""] * self.n
         self.failure_time = np.full(self.n, np.nan)
         self.prev_time = np.zeros(self.n)
+        # smoothed switches: a blend runs from control step blend_k0 over blend_steps steps
+        cyc = config.control_hz / config.frequency_hz
+        self.blend_steps = max(1, round(config.switch_blend_cycles * cyc)) if config.switch_blend_cycles > 0 else 0
+        self.blend_from = np.zeros_like(self.net.coeffs)
+        self.blend_to = np.zeros_like(self.net.coeffs)
+        self.blend_k0 = np.full(self.n, -1, dtype=np.int64)
+
+    def _blend(self, k: int) -> None:
+        """Coefficients of the networks inside a blend, for control step ``k``."""
+        on = np.flatnonzero(self.blend_k0 >= 0)
+        if on.size == 0:
+            return
+        u = (k - self.blend_k0[on] + 1) / self.blend_steps
+        done = u >= 1.0
+        a, b = self.blend_from[on], self.blend_to[on]
+        c = np.where(done[:, None, None], b, a + (b - a) * np.minimum(u, 1.0)[:, None, None])
+        self.net.set_coeffs(c, on)
+        self.blend_k0[on[done]] = -1
 
     def _fail(self, i: int, why: str, t: float) -> None:
         self.failure[i] = f"{why} at t = {t:.2f} s"
@@ -584,8 +612,15 @@ class Simulation:
             if k in self._switch_steps:
                 for i in range(n):
                     if k in self._switches[i]:
-                        net.set_modes(self._switches[i][k], ids=[i])
+                        if self.blend_steps and k > 0:
+                            self.blend_from[i] = net.coeffs[i]
+                            self.blend_to[i] = self._switches[i][k].array
+                            self.blend_k0[i] = k
+                        else:
+                            net.set_modes(self._switches[i][k], ids=[i])
                         self.mode_index[i] = self._entry_index[i][k]
+            if self.blend_steps:
+                self._blend(k)
             hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, _ramp(k * dt, self.config.ramp_s))
             c = self.robot.ctrl(hip, knee)
             # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
@@ -674,6 +709,8 @@ class Simulation:
             "mode_index": self.mode_index.copy(), "alive": self.alive.copy(),
             "failure": np.array(self.failure), "failure_time": self.failure_time.copy(),
             "prev_time": self.prev_time.copy(),
+            "blend_from": self.blend_from.copy(), "blend_to": self.blend_to.copy(),
+            "blend_k0": self.blend_k0.copy(),
             **{f"rec_{name}": arr.copy() for name, arr in self.rec.a.items()},
         }
 
@@ -691,6 +728,10 @@ class Simulation:
         self.failure = [str(x) for x in ckpt["failure"]]
         self.failure_time[:] = ckpt["failure_time"]
         self.prev_time[:] = ckpt["prev_time"]
+        if "blend_k0" in ckpt:
+            self.blend_from[:] = ckpt["blend_from"]
+            self.blend_to[:] = ckpt["blend_to"]
+            self.blend_k0[:] = ckpt["blend_k0"]
         for name, arr in self.rec.a.items():
             arr[...] = ckpt[f"rec_{name}"]
         return self
