@@ -329,6 +329,82 @@ def cmd_transitions(args) -> int:
     return 0
 
 
+def cmd_drive(args) -> int:
+    """``cpg-mj drive``: follow a commanded speed with the criterion-driven selector and baselines."""
+    from . import drive as dr  # matplotlib: loaded only for this command
+
+    file_cmd = None
+    if args.config:  # the configuration file may also hold the command (command = "0:0.1,...")
+        data = io.read_toml(args.config, "config file", config.ConfigError)
+        file_cmd = data.pop("command", None)
+        if file_cmd is not None and not isinstance(file_cmd, str):
+            raise dr.DriveError(f"config file {args.config}: command must be a string like {dr.DEFAULT_COMMAND!r}")
+        base = config.flatten(data, f"config file {args.config}")
+        for k, v in base.items():
+            config.check_value(k, v, f"config file {args.config}:")
+        args.config = None
+        settings = settings_from_args(args)
+        settings = {**base, **settings}
+    else:
+        settings = settings_from_args(args)
+    cmd = dr.parse_command(args.command if args.command is not None else (file_cmd or dr.DEFAULT_COMMAND))
+    thresholds = tuple(float(parse_number(x, "--thresholds")) for x in args.thresholds.split(","))
+    if len(thresholds) != 2:
+        raise dr.DriveError(f"--thresholds needs two speeds V1,V2, got {args.thresholds!r}")
+    dr.check_settings(args.dwell, args.hysteresis, args.max_rate, thresholds)
+    if "seconds" not in settings:
+        settings["seconds"] = max(cmd.times[-1] + 15.0, 10.0)
+    sim = config.apply_sim(None, settings)
+    if cmd.times[-1] >= sim.seconds:
+        raise dr.DriveError(f"the command's last entry ({cmd.times[-1]:g} s) is not before the end of the run "
+                            f"({sim.seconds:g} s)")
+    modes = config.resolve_modes(args.modes.split(",") if args.modes else None, "--modes")
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
+    trans = args.transitions
+    if trans is None:
+        trans = Path("results") / f"transitions-{name}" / "transitions.json"
+        if not trans.exists():
+            raise dr.DriveError(f"no transitions measured: run `cpg-mj transitions` first (looked for {trans}) "
+                                "or pass --transitions FILE")
+    safe = dr.load_safe_pairs(trans, args.style)
+    out = report.default_run_dir(EvalConfig(sim=sim)).with_name(
+        "drive-" + report.default_run_dir(EvalConfig(sim=sim)).name) if args.out is None else args.out
+    if str(out) in ("", "."):
+        raise io.OutputError("--out must name a folder, got an empty name")
+    if out.exists() and not out.is_dir():
+        raise io.OutputError(f"--out {out} is a file, expected a folder")
+    io.check_dir_creatable(out)
+    if args.speed_table:
+        table = dr.SpeedTable.from_dict(io.read_json(args.speed_table, "speed table", dr.DriveError),
+                                        str(args.speed_table))
+    else:
+        freqs = tuple(float(parse_number(x, "--frequencies")) for x in args.frequencies.split(","))
+        for f in freqs:
+            if not 0 < f <= MAX_FREQUENCY_HZ:
+                raise dr.DriveError(f"--frequencies must be in (0, {MAX_FREQUENCY_HZ:g}] Hz, got {f:g}")
+        if len(set(freqs)) < 2:
+            raise dr.DriveError("--frequencies needs at least two different frequencies")
+        if not args.quiet:
+            print(f"measuring the speed table: {len(modes)} modes x {len(freqs)} frequencies", file=sys.stderr)
+        table = dr.speed_table(sim, modes, freqs)
+    dr.check_reachable(cmd, table)
+    res = dr.run_drive(sim, cmd, table, modes, safe, seeds=list(range(args.n_seeds)),
+                       thresholds=thresholds, dwell_s=args.dwell, hysteresis=args.hysteresis,
+                       max_rate_hz_s=args.max_rate)
+    run_settings = {"transitions": str(trans), "style": args.style, "dwell_s": args.dwell,
+                    "hysteresis": args.hysteresis, "max_rate_hz_s": args.max_rate, "thresholds": list(thresholds),
+                    "seeds": args.n_seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe)}
+    folder = dr.write_drive(res, cmd, table, sim, out, run_settings)
+    agg = dr.aggregate_metrics(res["metrics"])
+    print(dr.controllers_text(agg))
+    sw = [(k * sim.control_dt, res["plans"][0].modes[k]) for k in range(1, sim.steps)
+          if res["plans"][0].modes[k] != res["plans"][0].modes[k - 1]]
+    print(f"selector: starts in {res['plans'][0].modes[0]}, switches " +
+          (", ".join(f"to {m} at {t:.2f} s" for t, m in sw) or "never"))
+    print(f"run folder: {folder}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cpg-mj", description=__doc__.splitlines()[0])
@@ -425,6 +501,33 @@ def build_parser() -> argparse.ArgumentParser:
     _add_mapping_flags(tp)
     _add_cpg_flags(tp)
     tp.set_defaults(func=cmd_transitions)
+
+    dp = sub.add_parser("drive", help="follow a commanded speed: criterion-driven mode selection vs baselines")
+    dp.add_argument("--command", default=None, help='speed schedule, s:m/s (default "0:0.1,15:0.3,30:0.5")')
+    dp.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
+    dp.add_argument("--modes", default=None, help="comma-separated modes (default: the paper's 8)")
+    dp.add_argument("--seconds", type=seconds, default=None, help="run length, s (last command time + 15)")
+    dp.add_argument("--seeds", dest="n_seeds", type=_at_most(_positive_int("--seeds"), "--seeds", MAX_SEEDS),
+                    default=1, help="seeds per controller (1)")
+    dp.add_argument("--transitions", type=Path, default=None,
+                    help="transitions.json of `cpg-mj transitions` (default results/transitions-<robot>/)")
+    dp.add_argument("--style", choices=("instant", "blend"), default="instant",
+                    help="which switch style's safe pairs to use (instant: the switch the drive makes)")
+    dp.add_argument("--speed-table", type=Path, default=None, help="speed_table.json of an earlier drive run")
+    dp.add_argument("--frequencies", default="1.0,1.5,2.0,2.5,3.0,3.5", help="speed table frequencies, Hz")
+    dp.add_argument("--dwell", type=_at_most(_finite_float("--dwell", positive=False), "--dwell", 3600),
+                    default=3.0, help="minimum time between switches, s (3)")
+    dp.add_argument("--hysteresis", type=_finite_float("--hysteresis", positive=False), default=0.01,
+                    help="criterion margin a new mode must win by (0.01)")
+    dp.add_argument("--max-rate", type=_finite_float("--max-rate"), default=1.0,
+                    help="fastest gait-frequency change, Hz/s (1)")
+    dp.add_argument("--thresholds", default="0.2,0.45", help="threshold switcher: walk < V1 <= trot < V2 <= gallop")
+    dp.add_argument("--out", type=Path, default=None, help="run folder (default results/drive-<time>-<robot>)")
+    dp.add_argument("--quiet", action="store_true", help="no progress output")
+    _add_config_flags(dp)
+    _add_mapping_flags(dp)
+    _add_cpg_flags(dp)
+    dp.set_defaults(func=cmd_drive)
 
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=Path, default=Path("results/paper"))

@@ -544,7 +544,8 @@ class Simulation:
     Args: see :func:`simulate`.
     """
 
-    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0):
+    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0,
+                 frequencies=None):
         schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
         seeds = list(seeds)
         if len(schedules) != len(seeds) or not schedules:
@@ -574,6 +575,51 @@ class Simulation:
         self.blend_from = np.zeros_like(self.net.coeffs)
         self.blend_to = np.zeros_like(self.net.coeffs)
         self.blend_k0 = np.full(self.n, -1, dtype=np.int64)
+        self.cpg_substeps = plan.cpg_substeps
+        self._freq = self._frequency_plan(frequencies)
+
+    def _frequency_plan(self, frequencies):
+        """Per-simulation gait-frequency schedules: ``{control step: Hz}`` each, or None.
+
+        Without one every simulation runs at ``config.frequency_hz`` exactly as before.
+        With one, the RK4 steps per control step are fixed for the whole run by the
+        fastest frequency of any schedule (so the network step never exceeds ``cpg.dt``)
+        and each network's step is ``control_dt * f * 2 pi / B / substeps`` from the
+        entry's control step on: the network's phase is continuous, only its rate changes.
+        """
+        if frequencies is None:
+            return None
+        freqs = list(frequencies)
+        if len(freqs) != self.n:
+            raise ParameterError(f"need one frequency schedule per simulation, got {len(freqs)} for {self.n}")
+        out, fmax = [], self.config.frequency_hz
+        for i, entries in enumerate(freqs):
+            d = {}
+            prev = -1
+            for step, hz in entries:
+                if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or not prev < step < self.T:
+                    raise ParameterError(f"frequency schedule {i}: steps must increase within the run, got {step!r}")
+                d[int(step)] = number(hz, "frequency_hz", gt=0, le=MAX_FREQUENCY_HZ)
+                prev = step
+            if 0 not in d:
+                raise ParameterError(f"frequency schedule {i} must start at control step 0")
+            fmax = max(fmax, *d.values())
+            out.append(d)
+        per = self.config.control_dt * fmax * self.config.cpg.period
+        self.cpg_substeps = max(self.cpg_substeps, math.ceil(per / self.config.cpg.dt - 1e-9))
+        if self.cpg_substeps > MAX_CPG_SUBSTEPS:
+            raise ParameterError(f"frequency {fmax:g} Hz needs {self.cpg_substeps} RK4 steps per control step "
+                                 f"(at most {MAX_CPG_SUBSTEPS})")
+        self.net.dt = self.net.dt.copy()
+        self.frequency = np.full(self.n, self.config.frequency_hz)
+        return out
+
+    def _set_frequency(self, k: int) -> None:
+        for i, d in enumerate(self._freq):
+            hz = d.get(k)
+            if hz is not None:
+                self.frequency[i] = hz
+                self.net.dt[i, 0] = self.config.control_dt * hz * self.config.cpg.period / self.cpg_substeps
 
     def _blend(self, k: int) -> None:
         """Coefficients of the networks inside a blend, for control step ``k``."""
@@ -621,6 +667,8 @@ class Simulation:
                         self.mode_index[i] = self._entry_index[i][k]
             if self.blend_steps:
                 self._blend(k)
+            if self._freq is not None:
+                self._set_frequency(k)
             hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, _ramp(k * dt, self.config.ramp_s))
             c = self.robot.ctrl(hip, knee)
             # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
@@ -632,7 +680,7 @@ class Simulation:
             bad_ctrl[:, j] = bad
             cpg_x[:, j] = net.outputs
             mode[:, j] = self.mode_index
-            net.step(self.plan.cpg_substeps)
+            net.step(self.cpg_substeps)
             bad_net[:, j] = ~net.check_finite()
         return ctrl, cpg_x, mode, bad_ctrl, bad_net
 
@@ -710,7 +758,7 @@ class Simulation:
             "failure": np.array(self.failure), "failure_time": self.failure_time.copy(),
             "prev_time": self.prev_time.copy(),
             "blend_from": self.blend_from.copy(), "blend_to": self.blend_to.copy(),
-            "blend_k0": self.blend_k0.copy(),
+            "blend_k0": self.blend_k0.copy(), "net_dt": self.net.dt.copy(),
             **{f"rec_{name}": arr.copy() for name, arr in self.rec.a.items()},
         }
 
@@ -728,6 +776,8 @@ class Simulation:
         self.failure = [str(x) for x in ckpt["failure"]]
         self.failure_time[:] = ckpt["failure_time"]
         self.prev_time[:] = ckpt["prev_time"]
+        if "net_dt" in ckpt:
+            self.net.dt = np.array(ckpt["net_dt"])
         if "blend_k0" in ckpt:
             self.blend_from[:] = ckpt["blend_from"]
             self.blend_to[:] = ckpt["blend_to"]
@@ -773,6 +823,7 @@ def simulate(
     batched: bool = True,
     nthread: int = 0,
     progress=None,
+    frequencies=None,
 ) -> list[Recording]:
     """Run one physics simulation per (schedule, seed) pair.
 
@@ -783,6 +834,9 @@ def simulate(
         batched: use :class:`mujoco.batch.Batch` (default) or a loop over MjData.
         nthread: batch threads (0: all cores).
         progress: optional callable ``progress(done_steps, total_steps)``.
+        frequencies: optional gait-frequency schedule per simulation, a list of
+            ``(control step, Hz)`` entries starting at step 0 (see
+            :meth:`Simulation._frequency_plan`); ``None``: ``config.frequency_hz`` throughout.
 
     Returns:
         One :class:`~cpg_mj.recording.Recording` per simulation: the arrays of
@@ -791,7 +845,7 @@ def simulate(
         ``schedule`` (text), ``robot``, ``frequency_hz``, ``standing_height``,
         ``hip_height``, ``control_dt``.
     """
-    return Simulation(config, schedules, seeds, batched, nthread).run(progress=progress).recordings()
+    return Simulation(config, schedules, seeds, batched, nthread, frequencies).run(progress=progress).recordings()
 
 
 def save_recording(path, rec) -> None:
