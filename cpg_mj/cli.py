@@ -367,6 +367,11 @@ def cmd_drive(args) -> int:
             raise dr.DriveError(f"no transitions measured: run `cpg-mj transitions` first (looked for {trans}) "
                                 "or pass --transitions FILE")
     safe = dr.load_safe_pairs(trans, args.style)
+    if args.style == "blend":  # switch the way the safe pairs were measured
+        blend = io.read_json(trans, "transitions file", dr.DriveError).get("settings", {}).get("blend_cycles")
+        if not isinstance(blend, (int, float)) or not blend > 0:
+            raise dr.DriveError(f"transitions file {trans} holds no blend_cycles setting")
+        sim = dataclasses.replace(sim, switch_blend_cycles=float(blend))
     out = report.default_run_dir(EvalConfig(sim=sim)).with_name(
         "drive-" + report.default_run_dir(EvalConfig(sim=sim)).name) if args.out is None else args.out
     if str(out) in ("", "."):
@@ -394,7 +399,8 @@ def cmd_drive(args) -> int:
     run_settings = {"transitions": str(trans), "style": args.style, "dwell_s": args.dwell,
                     "hysteresis": args.hysteresis, "max_rate_hz_s": args.max_rate, "thresholds": list(thresholds),
                     "seeds": args.n_seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe)}
-    folder = dr.write_drive(res, cmd, table, sim, out, run_settings)
+    folder = dr.write_drive(res, cmd, table, sim, out, run_settings, video=not args.no_video,
+                            say=lambda m: print(m, file=sys.stderr))
     agg = dr.aggregate_metrics(res["metrics"])
     print(dr.controllers_text(agg))
     sw = [(k * sim.control_dt, res["plans"][0].modes[k]) for k in range(1, sim.steps)
@@ -522,6 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--max-rate", type=_finite_float("--max-rate"), default=1.0,
                     help="fastest gait-frequency change, Hz/s (1)")
     dp.add_argument("--thresholds", default="0.2,0.45", help="threshold switcher: walk < V1 <= trot < V2 <= gallop")
+    dp.add_argument("--no-video", action="store_true", help="skip the video")
     dp.add_argument("--out", type=Path, default=None, help="run folder (default results/drive-<time>-<robot>)")
     dp.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(dp)

@@ -494,12 +494,41 @@ def speed_plot(res: dict, cmd: Command, path: Path, title: str) -> Path:
     return path
 
 
+def drive_video(res: dict, cmd: Command, sim: SimConfig, path: Path) -> str | None:
+    """The selector's run as a video: mode, commanded and actual speed, time on screen.
+
+    Returns None, or the one-line reason there is no video (no working OpenGL backend).
+    """
+    from . import render
+    from .robots import get_robot
+
+    problem = render.gl_problem()
+    if problem is not None:
+        return problem
+    plan = res["plans"][0]
+    rec = res["recordings"][plan.name][0]
+    v = moving_speed(rec)
+    t = np.asarray(rec["t"])
+    vc = cmd.at(t - sim.control_dt)
+    spec = get_robot(sim.robot)
+    cam = render.Camera(spec.load_model(), spec.camera)
+    try:
+        render.write_video(cam, rec, path, "", label_at=lambda k: (
+            f"{plan.modes[k]}  {plan.frequency[k]:.2f} Hz  cmd {vc[k]:.2f}  actual "
+            f"{'  -  ' if not np.isfinite(v[k]) else f'{v[k]:.2f}'} m/s  t {t[k]:5.1f} s"))
+    finally:
+        cam.close()
+    return None
+
+
 METRIC_COLUMNS = ("controller", "seeds", "falls", "switches", "energy_per_m_j", "tracking_rms_mps",
                   "mean_speed_mps", "unreached_s", "modes_used")
 
 
-def write_drive(res: dict, cmd: Command, table: SpeedTable, sim: SimConfig, out_dir, settings: dict) -> Path:
-    """The run folder: drive.json, controllers.csv, speed_table.json, speed.png, recordings."""
+def write_drive(res: dict, cmd: Command, table: SpeedTable, sim: SimConfig, out_dir, settings: dict,
+                video: bool = True, say=print) -> Path:
+    """The run folder: drive.json, controllers.csv, speed_table.json, speed.png, recordings,
+    selector.mp4 (unless ``video`` is False or rendering is unavailable, said in one line)."""
     from .provenance import config_dict, git_commit, versions
 
     out = io.ensure_dir(out_dir)
@@ -515,6 +544,10 @@ def write_drive(res: dict, cmd: Command, table: SpeedTable, sim: SimConfig, out_
     agg = aggregate_metrics(res["metrics"])
     speed_plot(res, cmd, out / "speed.png", f"{sim.robot_name}: criterion-driven selector on {cmd}")
     io.write_json(out / "speed_table.json", table.to_dict())
+    if video:
+        why = drive_video(res, cmd, sim, out / "selector.mp4")
+        if why:
+            say(f"no video: {why}")
     io.write_text(out / "controllers.csv", io.csv_text(METRIC_COLUMNS, agg))
     io.write_json(out / "drive.json", {
         "command": str(cmd), "settings": settings, "sim": config_dict(sim), "controllers": agg,

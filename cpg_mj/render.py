@@ -117,8 +117,12 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     return np.clip(np.searchsorted(t, times - 1e-9), 0, t.size - 1)
 
 
-def write_video(camera: Camera, rec: dict, path: str | Path, label: str, fps: float = FPS) -> int:
-    """Render a recorded run to an H.264 mp4 (atomically); returns the frame count."""
+def write_video(camera: Camera, rec: dict, path: str | Path, label: str, fps: float = FPS, label_at=None) -> int:
+    """Render a recorded run to an H.264 mp4 (atomically); returns the frame count.
+
+    ``label_at``: optional ``label_at(sample index) -> str``, the on-screen text of each
+    frame (default: ``label`` and the time).
+    """
     import imageio_ffmpeg  # imageio's FFMPEG plugin without its check of the file extension
 
     idx = frame_indices(np.asarray(rec["t"]), fps)
@@ -127,7 +131,8 @@ def write_video(camera: Camera, rec: dict, path: str | Path, label: str, fps: fl
         try:
             for k in idx:
                 t = rec["t"][k]
-                img = np.ascontiguousarray(camera.frame(rec["qpos"][k], f"{label}   t = {t:5.2f} s"))
+                text = label_at(int(k)) if label_at is not None else f"{label}   t = {t:5.2f} s"
+                img = np.ascontiguousarray(camera.frame(rec["qpos"][k], text))
                 if writer is None:
                     writer = imageio_ffmpeg.write_frames(
                         str(tmp), (img.shape[1], img.shape[0]), fps=fps, codec="libx264",
