@@ -111,3 +111,27 @@ def test_cli_bad_commands_one_line_exit_2_nothing_written(command, tmp_path, cap
     assert not (tmp_path / "run").exists()
     if command.endswith("0.9"):
         assert "no mode reaches 0.9" in err
+
+
+def test_cli_drive_run_writes_its_folder(tmp_path, capsys):
+    table = tmp_path / "speed.json"
+    table.write_text(json.dumps(_table().to_dict()))
+    trans = tmp_path / "transitions.json"
+    trans.write_text(json.dumps({"pairs": [{"style": "instant", "from": "gallop", "to": "trot", "safe": True,
+                                            "control": False}]}))
+    out = tmp_path / "run"
+    rc = cli.main(["drive", "--command", "0:0.1,3:0.45", "--seconds", "6", "--speed-table", str(table),
+                   "--transitions", str(trans), "--modes", "walk,trot,gallop", "--no-video", "--dwell", "1",
+                   "--out", str(out)])
+    assert rc == 0
+    doc = json.loads((out / "drive.json").read_text())
+    assert doc["status"] == "complete"
+    assert doc["selector_switches"] == [{"t": 3.0, "from": "gallop", "to": "trot"}]
+    names = {r["controller"] for r in doc["controllers"]}
+    assert names == {"selector", "fixed walk", "fixed trot", "fixed gallop", "threshold walk/trot/gallop"}
+    for f in ("controllers.csv", "speed_table.json", "speed.png", "selector_plan.npz",
+              "recordings/selector_seed0.npz"):
+        assert (out / f).stat().st_size > 0, f
+    sel = next(r for r in doc["controllers"] if r["controller"] == "selector")
+    assert sel["falls"] == 0 and sel["switches"] == 1 and 0 < sel["energy_per_m_j"] < 1e4
+    assert "switches to trot at 3.00 s" in capsys.readouterr().out
