@@ -304,6 +304,9 @@ def cmd_transitions(args) -> int:
     from . import transitions as tr  # matplotlib heat maps: loaded only for this command
 
     settings = settings_from_args(args)
+    if "switch_blend_cycles" in settings or "seconds" in settings:
+        key = "switch_blend_cycles" if "switch_blend_cycles" in settings else "seconds"
+        raise config.ConfigError(f"transitions sets {key} itself: use --blend, --before and --after")
     sim = config.apply_sim(None, settings)
     modes = config.resolve_modes([m for m in args.modes.split(",")] if args.modes else None, "--modes")
     tc = tr.TransitionConfig(
@@ -380,8 +383,8 @@ def cmd_drive(args) -> int:
         raise io.OutputError(f"--out {out} is a file, expected a folder")
     io.check_dir_creatable(out)
     if args.speed_table:
-        table = dr.SpeedTable.from_dict(io.read_json(args.speed_table, "speed table", dr.DriveError),
-                                        str(args.speed_table))
+        st = args.speed_table / "speed_table.json" if args.speed_table.is_dir() else args.speed_table
+        table = dr.SpeedTable.from_dict(io.read_json(st, "speed table", dr.DriveError), str(st))
     else:
         freqs = tuple(float(parse_number(x, "--frequencies")) for x in args.frequencies.split(","))
         for f in freqs:
@@ -519,7 +522,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="transitions.json of `cpg-mj transitions` (default results/transitions-<robot>/)")
     dp.add_argument("--style", choices=("instant", "blend"), default="instant",
                     help="which switch style's safe pairs to use (instant: the switch the drive makes)")
-    dp.add_argument("--speed-table", type=Path, default=None, help="speed_table.json of an earlier drive run")
+    dp.add_argument("--speed-table", type=Path, default=None,
+                    help="speed_table.json, or the folder of an earlier drive run holding one")
     dp.add_argument("--frequencies", default="1.0,1.5,2.0,2.5,3.0,3.5", help="speed table frequencies, Hz")
     dp.add_argument("--dwell", type=_at_most(_finite_float("--dwell", positive=False), "--dwell", 3600),
                     default=3.0, help="minimum time between switches, s (3)")

@@ -18,7 +18,8 @@ from cpg_mj.drive import (
 )
 from cpg_mj.errors import ParameterError
 from cpg_mj.modes import parse_mode
-from cpg_mj.sim import SimConfig, simulate
+from cpg_mj.schedule import Schedule
+from cpg_mj.sim import SimConfig, Simulation, simulate
 
 TROT = parse_mode("trot")
 
@@ -135,3 +136,14 @@ def test_cli_drive_run_writes_its_folder(tmp_path, capsys):
     sel = next(r for r in doc["controllers"] if r["controller"] == "selector")
     assert sel["falls"] == 0 and sel["switches"] == 1 and 0 < sel["energy_per_m_j"] < 1e4
     assert "switches to trot at 3.00 s" in capsys.readouterr().out
+
+
+def test_checkpoint_mid_blend_and_frequency_change_resumes_bit_for_bit():
+    cfg = SimConfig(seconds=3.0, switch_blend_cycles=1.0)  # a 50-step blend from step 120
+    scheds = [Schedule(((0, parse_mode("bound")), (120, TROT)))] * 2
+    freqs = [[(0, 2.0), (140, 2.6)], [(0, 1.5)]]
+    full = Simulation(cfg, scheds, [0, 1], frequencies=freqs).run().recordings()
+    ck = Simulation(cfg, scheds, [0, 1], frequencies=freqs).run(150).checkpoint()
+    resumed = Simulation(cfg, scheds, [0, 1], frequencies=freqs).restore(ck).run().recordings()
+    for a, b in zip(full, resumed):
+        assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.cpg_x, b.cpg_x)

@@ -131,6 +131,7 @@ def test_cli_tiny_run_writes_its_files(tmp_path, capsys):
 @pytest.mark.parametrize("argv", [
     ["--modes", "trot"], ["--modes", "trot,nope"], ["--seeds", "0"], ["--phases", "17"], ["--blend", "0"],
     ["--blend", "nan"], ["--before", "0.5"], ["--after", "1"], ["--set", "seeds=2"], ["--modes", "trot,trot"],
+    ["--set", "switch_blend_cycles=1"], ["--set", "seconds=5"],
 ])
 def test_cli_bad_input_is_one_line_exit_2(argv, tmp_path, capsys):
     rc = cli.main(["transitions", *argv, "--out", str(tmp_path / "x")])
