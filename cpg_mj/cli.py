@@ -362,6 +362,7 @@ def cmd_drive(args) -> int:
         raise dr.DriveError(f"the command's last entry ({cmd.times[-1]:g} s) is not before the end of the run "
                             f"({sim.seconds:g} s)")
     modes = config.resolve_modes(args.modes.split(",") if args.modes else None, "--modes")
+    dr.check_size((len(modes) + 2) * args.n_seeds, sim.steps)
     name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
     trans = args.transitions
     if trans is None:

@@ -58,6 +58,8 @@ DEFAULT_COMMAND = "0:0.1,15:0.3,30:0.5"
 DEFAULT_FREQUENCIES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5)
 MAX_COMMAND_ENTRIES = 1000
 MAX_SPEED_MPS = 100.0
+MAX_SAMPLES = 5_000_000
+"""Most recorded samples (runs x control steps) of one drive: all recordings are kept."""
 
 
 class DriveError(CpgMjError, ValueError):
@@ -405,6 +407,13 @@ def check_reachable(cmd: Command, table: SpeedTable) -> None:
             )
 
 
+def check_size(runs: int, steps: int) -> None:
+    """Refuse a drive whose recordings would not fit in memory (before any work)."""
+    if runs * steps > MAX_SAMPLES:
+        raise DriveError(f"{runs} runs x {steps} control steps is more than {MAX_SAMPLES:.0e} recorded samples "
+                         "(about 0.5 kB each): fewer seeds, modes or seconds")
+
+
 def run_drive(sim: SimConfig, cmd: Command, table: SpeedTable, modes: Sequence[TransitionMatrix],
               safe: set | None, seeds: Sequence[int] = (0,), thresholds=(0.2, 0.45), dwell_s: float = 3.0,
               hysteresis: float = 0.01, max_rate_hz_s: float = 1.0, nthread: int = 0) -> dict:
@@ -427,6 +436,7 @@ def run_drive(sim: SimConfig, cmd: Command, table: SpeedTable, modes: Sequence[T
     plans += [plan_fixed(cmd, table, m, steps, dt, max_rate_hz_s) for m in names]
     plans.append(plan_threshold(cmd, table, steps, dt, thresholds[0], thresholds[1], max_rate_hz_s))
     jobs = [(p, s) for p in plans for s in seeds]
+    check_size(len(jobs), steps)
     recs = simulate(sim, [p.schedule(by_name) for p, _ in jobs], [s for _, s in jobs], nthread=nthread,
                     frequencies=[p.frequency_entries() for p, _ in jobs])
     out_recs: dict[str, list] = {}

@@ -54,7 +54,7 @@ import numpy as np
 
 from . import io, phase
 from .cpg import CPGNetwork
-from .errors import CpgMjError, ParameterError
+from .errors import ParameterError
 from .legs import oscillator_phase
 from .metrics import FallRule, detect_fall, quat_to_rpy
 from .modes import TransitionMatrix
@@ -72,8 +72,9 @@ MAX_RUNS = 20000
 styles is 1344 plus the controls)."""
 
 
-class TransitionError(CpgMjError, ValueError):
-    """A transitions study was asked for with bad settings."""
+MAX_BATCH_SAMPLES = 2_000_000
+"""Most recorded samples (simulations x control steps) held at once, about 1 GB; a batch
+is made smaller for long runs (results do not depend on the batch size)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -328,10 +329,12 @@ def run_transitions(tc: TransitionConfig, progress=None, nthread: int = 0) -> Tr
     jobs = [(a, b, s, k) for a, b in tc.pairs for s in seeds for k in range(len(phases))]
     runs: list[dict] = []
     done, total = 0, len(jobs) * len(STYLES)
+    # recordings are kept per batch only: at most MAX_BATCH_SAMPLES samples (~0.5 kB each)
+    size = max(1, min(tc.batch, MAX_BATCH_SAMPLES // base.steps))
     for style in STYLES:
         cfg = tc.style_config(style)
-        for lo in range(0, len(jobs), tc.batch):
-            part = jobs[lo:lo + tc.batch]
+        for lo in range(0, len(jobs), size):
+            part = jobs[lo:lo + size]
             scheds, sds, ks = [], [], []
             for a, b, s, k in part:
                 kk = int(st[where[(a.name, s)], k])
