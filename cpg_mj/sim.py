@@ -610,6 +610,9 @@ class Simulation:
         if self.cpg_substeps > MAX_CPG_SUBSTEPS:
             raise ParameterError(f"frequency {fmax:g} Hz needs {self.cpg_substeps} RK4 steps per control step "
                                  f"(at most {MAX_CPG_SUBSTEPS})")
+        if self.cpg_substeps * self.T > MAX_NETWORK_STEPS:
+            raise ParameterError(f"frequency {fmax:g} Hz over {self.config.seconds:g} s needs "
+                                 f"{self.cpg_substeps * self.T:.3g} RK4 network steps, at most {MAX_NETWORK_STEPS:.0e}")
         self.net.dt = self.net.dt.copy()
         self.frequency = np.full(self.n, self.config.frequency_hz)
         return out
@@ -837,6 +840,8 @@ def simulate(
         frequencies: optional gait-frequency schedule per simulation, a list of
             ``(control step, Hz)`` entries starting at step 0 (see
             :meth:`Simulation._frequency_plan`); ``None``: ``config.frequency_hz`` throughout.
+            Recordings keep ``config.frequency_hz`` as their ``frequency_hz``: the schedule
+            is the caller's to keep beside them.
 
     Returns:
         One :class:`~cpg_mj.recording.Recording` per simulation: the arrays of
