@@ -80,6 +80,9 @@ MAX_SETTLE_STEPS = 2 * 10**5
 """Most RK4 steps to settle onto the limit cycle (about 10 s of numpy at ~30 us a step;
 ``frequency_hz = 0.01`` with 10 settle cycles needs 1e5)."""
 
+MAX_BLEND_CYCLES = 10.0
+"""Longest blend of a smoothed mode switch (gait cycles)."""
+
 SIM_BOUNDS = {
     "seconds": {"gt": 0, "le": MAX_SECONDS},
     "frequency_hz": {"gt": 0, "le": MAX_FREQUENCY_HZ},
@@ -90,6 +93,7 @@ SIM_BOUNDS = {
     "state_noise": {"ge": 0, "le": 1.0},
     "settle_cycles": {"ge": 0, "le": MAX_SETTLE_CYCLES},
     "added_mass_kg": {"ge": 0, "le": MAX_ADDED_MASS_KG},
+    "switch_blend_cycles": {"ge": 0, "le": MAX_BLEND_CYCLES},
 }
 """Bounds of SimConfig's numeric fields (one set, whichever way a value enters)."""
 
@@ -120,6 +124,11 @@ class SimConfig:
             model's own). MuJoCo uses the larger of a contact pair's coefficients, so
             setting every geom is what makes the foot-floor contact use this value.
         added_mass_kg: mass added to the torso (kg), its inertia scaled with it. >= 0.
+        switch_blend_cycles: how a schedule's mode switch is made. 0 (default): the
+            paper's instant switch of the transition matrix (Fig. 6). > 0: the
+            coefficients ``c`` are blended linearly from the old matrix to the new one
+            over this many gait cycles (rounded to whole control steps), a smoothed
+            switch (:meth:`cpg_mj.cpg.CPGNetwork.set_coeffs`).
     """
 
     robot: str | RobotSpec = "quadruped"
@@ -135,6 +144,7 @@ class SimConfig:
     settle_cycles: float = 10.0
     friction: float | None = None
     added_mass_kg: float = 0.0
+    switch_blend_cycles: float = 0.0
 
     def __post_init__(self):
         for name, bounds in SIM_BOUNDS.items():
@@ -544,7 +554,8 @@ class Simulation:
     Args: see :func:`simulate`.
     """
 
-    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0):
+    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0,
+                 frequencies=None):
         schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
         seeds = list(seeds)
         if len(schedules) != len(seeds) or not schedules:
@@ -568,6 +579,72 @@ class Simulation:
         self.failure = [""] * self.n
         self.failure_time = np.full(self.n, np.nan)
         self.prev_time = np.zeros(self.n)
+        # smoothed switches: a blend runs from control step blend_k0 over blend_steps steps
+        cyc = config.control_hz / config.frequency_hz
+        self.blend_steps = max(1, round(config.switch_blend_cycles * cyc)) if config.switch_blend_cycles > 0 else 0
+        self.blend_from = np.zeros_like(self.net.coeffs)
+        self.blend_to = np.zeros_like(self.net.coeffs)
+        self.blend_k0 = np.full(self.n, -1, dtype=np.int64)
+        self.cpg_substeps = plan.cpg_substeps
+        self._freq = self._frequency_plan(frequencies)
+
+    def _frequency_plan(self, frequencies):
+        """Per-simulation gait-frequency schedules: ``{control step: Hz}`` each, or None.
+
+        Without one every simulation runs at ``config.frequency_hz`` exactly as before.
+        With one, the RK4 steps per control step are fixed for the whole run by the
+        fastest frequency of any schedule (so the network step never exceeds ``cpg.dt``)
+        and each network's step is ``control_dt * f * 2 pi / B / substeps`` from the
+        entry's control step on: the network's phase is continuous, only its rate changes.
+        """
+        if frequencies is None:
+            return None
+        freqs = list(frequencies)
+        if len(freqs) != self.n:
+            raise ParameterError(f"need one frequency schedule per simulation, got {len(freqs)} for {self.n}")
+        out, fmax = [], self.config.frequency_hz
+        for i, entries in enumerate(freqs):
+            d = {}
+            prev = -1
+            for step, hz in entries:
+                if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or not prev < step < self.T:
+                    raise ParameterError(f"frequency schedule {i}: steps must increase within the run, got {step!r}")
+                d[int(step)] = number(hz, "frequency_hz", gt=0, le=MAX_FREQUENCY_HZ)
+                prev = step
+            if 0 not in d:
+                raise ParameterError(f"frequency schedule {i} must start at control step 0")
+            fmax = max(fmax, *d.values())
+            out.append(d)
+        per = self.config.control_dt * fmax * self.config.cpg.period
+        self.cpg_substeps = max(self.cpg_substeps, math.ceil(per / self.config.cpg.dt - 1e-9))
+        if self.cpg_substeps > MAX_CPG_SUBSTEPS:
+            raise ParameterError(f"frequency {fmax:g} Hz needs {self.cpg_substeps} RK4 steps per control step "
+                                 f"(at most {MAX_CPG_SUBSTEPS})")
+        if self.cpg_substeps * self.T > MAX_NETWORK_STEPS:
+            raise ParameterError(f"frequency {fmax:g} Hz over {self.config.seconds:g} s needs "
+                                 f"{self.cpg_substeps * self.T:.3g} RK4 network steps, at most {MAX_NETWORK_STEPS:.0e}")
+        self.net.dt = self.net.dt.copy()
+        self.frequency = np.full(self.n, self.config.frequency_hz)
+        return out
+
+    def _set_frequency(self, k: int) -> None:
+        for i, d in enumerate(self._freq):
+            hz = d.get(k)
+            if hz is not None:
+                self.frequency[i] = hz
+                self.net.dt[i, 0] = self.config.control_dt * hz * self.config.cpg.period / self.cpg_substeps
+
+    def _blend(self, k: int) -> None:
+        """Coefficients of the networks inside a blend, for control step ``k``."""
+        on = np.flatnonzero(self.blend_k0 >= 0)
+        if on.size == 0:
+            return
+        u = (k - self.blend_k0[on] + 1) / self.blend_steps
+        done = u >= 1.0
+        a, b = self.blend_from[on], self.blend_to[on]
+        c = np.where(done[:, None, None], b, a + (b - a) * np.minimum(u, 1.0)[:, None, None])
+        self.net.set_coeffs(c, on)
+        self.blend_k0[on[done]] = -1
 
     def _fail(self, i: int, why: str, t: float) -> None:
         self.failure[i] = f"{why} at t = {t:.2f} s"
@@ -594,8 +671,17 @@ class Simulation:
             if k in self._switch_steps:
                 for i in range(n):
                     if k in self._switches[i]:
-                        net.set_modes(self._switches[i][k], ids=[i])
+                        if self.blend_steps and k > 0:
+                            self.blend_from[i] = net.coeffs[i]
+                            self.blend_to[i] = self._switches[i][k].array
+                            self.blend_k0[i] = k
+                        else:
+                            net.set_modes(self._switches[i][k], ids=[i])
                         self.mode_index[i] = self._entry_index[i][k]
+            if self.blend_steps:
+                self._blend(k)
+            if self._freq is not None:
+                self._set_frequency(k)
             hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, _ramp(k * dt, self.config.ramp_s))
             c = self.robot.ctrl(hip, knee)
             # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
@@ -607,7 +693,7 @@ class Simulation:
             bad_ctrl[:, j] = bad
             cpg_x[:, j] = net.outputs
             mode[:, j] = self.mode_index
-            net.step(self.plan.cpg_substeps)
+            net.step(self.cpg_substeps)
             bad_net[:, j] = ~net.check_finite()
         return ctrl, cpg_x, mode, bad_ctrl, bad_net
 
@@ -684,6 +770,8 @@ class Simulation:
             "mode_index": self.mode_index.copy(), "alive": self.alive.copy(),
             "failure": np.array(self.failure), "failure_time": self.failure_time.copy(),
             "prev_time": self.prev_time.copy(),
+            "blend_from": self.blend_from.copy(), "blend_to": self.blend_to.copy(),
+            "blend_k0": self.blend_k0.copy(), "net_dt": self.net.dt.copy(),
             **{f"rec_{name}": arr.copy() for name, arr in self.rec.a.items()},
         }
 
@@ -699,6 +787,12 @@ class Simulation:
         self.failure = [str(x) for x in ckpt["failure"]]
         self.failure_time[:] = ckpt["failure_time"]
         self.prev_time[:] = ckpt["prev_time"]
+        if "net_dt" in ckpt:
+            self.net.dt = np.array(ckpt["net_dt"])
+        if "blend_k0" in ckpt:
+            self.blend_from[:] = ckpt["blend_from"]
+            self.blend_to[:] = ckpt["blend_to"]
+            self.blend_k0[:] = ckpt["blend_k0"]
         for name, arr in self.rec.a.items():
             arr[...] = ckpt[f"rec_{name}"]
         return self
@@ -738,6 +832,7 @@ def simulate(
     batched: bool = True,
     nthread: int = 0,
     progress=None,
+    frequencies=None,
 ) -> list[Recording]:
     """Run one physics simulation per (schedule, seed) pair.
 
@@ -748,6 +843,11 @@ def simulate(
         batched: use :class:`mujoco.batch.Batch` (default) or a loop over MjData.
         nthread: batch threads (0: all cores).
         progress: optional callable ``progress(done_steps, total_steps)``.
+        frequencies: optional gait-frequency schedule per simulation, a list of
+            ``(control step, Hz)`` entries starting at step 0 (see
+            :meth:`Simulation._frequency_plan`); ``None``: ``config.frequency_hz`` throughout.
+            Recordings keep ``config.frequency_hz`` as their ``frequency_hz``: the schedule
+            is the caller's to keep beside them.
 
     Returns:
         One :class:`~cpg_mj.recording.Recording` per simulation: the arrays of
@@ -756,7 +856,7 @@ def simulate(
         ``schedule`` (text), ``robot``, ``frequency_hz``, ``standing_height``,
         ``hip_height``, ``control_dt``.
     """
-    return Simulation(config, schedules, seeds, batched, nthread).run(progress=progress).recordings()
+    return Simulation(config, schedules, seeds, batched, nthread, frequencies).run(progress=progress).recordings()
 
 
 def save_recording(path, rec) -> None:
