@@ -21,6 +21,7 @@ from .errors import ParameterError
 from .metrics import Metrics, compute_metrics
 from .modes import TransitionMatrix
 from .recording import Recording
+from .robots import get_robot
 from .scoring import TERMS, ModeSummary, Selection, Weights, aggregate, pareto_front, select
 from .sim import simulate
 
@@ -89,6 +90,12 @@ class Progress:
             self.bar = None
 
 
+def _majority(values):
+    """The most common value (the first seen among equals)."""
+    values = list(values)
+    return max(dict.fromkeys(values), key=values.count) if values else None
+
+
 def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
     """The flat per-mode row of ``scores.json`` / ``scores.csv``."""
     mean, std = summary.mean, summary.std
@@ -114,6 +121,17 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "phase_lags": list(mean["phase_lags"]),
         "gait_period_s": mean["gait_period_s"],
         "duty_factor": list(mean["duty_factor"]),
+        "positive_work_j": mean["positive_work_j"],
+        "electrical_energy_j": mean["electrical_energy_j"],
+        "cot_positive": mean["cot_positive"],
+        "cot_electrical": mean["cot_electrical"],
+        "touchdown_lags": list(mean["touchdown_lags"]),
+        "touchdown_lag_errors": list(mean["touchdown_lag_errors"]),
+        "footfall_error_cycles": mean["footfall_error_cycles"],
+        "hind_duty_factor": mean["hind_duty_factor"],
+        "limb_phase": mean["limb_phase"],
+        "gait_class": _majority([m.gait_class for m in summary.runs]),
+        "walking": _majority([bool(m.walking) for m in summary.runs]),
     }
     for k in TERMS:
         row[k] = summary.score_mean[k]
@@ -148,13 +166,14 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     recs = simulate(cfg.sim, [m for m, _ in pairs], [s for _, s in pairs], nthread=nthread, progress=bar)
     bar.close()
     t_sim = time.time() - t0
+    motor = get_robot(cfg.sim.robot).motor
     recordings: dict[str, dict[int, Recording]] = {m.name: {} for m in modes}
     metrics: dict[str, dict[int, Metrics]] = {m.name: {} for m in modes}
     for (m, s), rec in zip(pairs, recs):
         recordings[m.name][s] = rec
         metrics[m.name][s] = compute_metrics(
             rec, intended_lags=m.intended_lags, standing_height=rec.standing_height,
-            hip_height=rec.hip_height, settle=cfg.settle_s,
+            hip_height=rec.hip_height, settle=cfg.settle_s, motor=motor,
         )
     summaries = aggregate({m.name: [metrics[m.name][s] for s in seeds] for m in modes}, cfg.weights)
     front = pareto_front(summaries)

@@ -37,6 +37,8 @@ from typing import Any
 import numpy as np
 
 from . import phase
+from .energy import DEFAULT_MOTOR, MotorModel, electrical_energy, positive_work
+from .footfalls import footfall_measures
 from .errors import ParameterError
 from .io import json_safe
 from .modes import LEGS
@@ -424,6 +426,20 @@ class Metrics:
         duty_factor_mean: mean of duty_factor.
         settle_s: start of the window, s.
         duration_s: window length (last - first window sample), s.
+        positive_work_j: positive mechanical work (:mod:`cpg_mj.energy`), J; NaN if the
+            recording has no ``actuator_power``.
+        electrical_energy_j: electrical energy with motor Joule heating, J.
+        cot_positive: positive work / (m g d).
+        cot_electrical: electrical energy / (m g d).
+        touchdown_lags: lag of each foot's touchdown behind LF, cycles
+            (:mod:`cpg_mj.footfalls`).
+        touchdown_lag_errors: circular error of each against the intended lag, cycles.
+        footfall_error_cycles: max of touchdown_lag_errors over RF, LH, RH.
+        hind_duty_factor: mean duty factor of LH and RH.
+        limb_phase: Hildebrand's limb phase (fore touchdown after ipsilateral hind), cycles.
+        walking: hind duty factor > 0.5 (Hildebrand: walking; else running).
+        gait_class: Hildebrand's class of the footfalls (``"lateral-sequence walk"``,
+            ``"walking trot"``, ``"bound"``, ...).
     """
 
     upright: bool
@@ -453,6 +469,17 @@ class Metrics:
     duty_factor_mean: float
     settle_s: float
     duration_s: float
+    positive_work_j: float = math.nan
+    electrical_energy_j: float = math.nan
+    cot_positive: float = math.nan
+    cot_electrical: float = math.nan
+    touchdown_lags: tuple[float, ...] = (math.nan,) * 4
+    touchdown_lag_errors: tuple[float, ...] = (math.nan,) * 4
+    footfall_error_cycles: float = math.nan
+    hind_duty_factor: float = math.nan
+    limb_phase: float = math.nan
+    walking: bool = False
+    gait_class: str = "undetermined"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dict (``json.dumps(..., allow_nan=False)`` works).
@@ -477,11 +504,13 @@ class Metrics:
         kw = {}
         for f in dataclasses.fields(cls):
             if f.name not in d:
+                if f.default is not dataclasses.MISSING:  # a field added later keeps its default
+                    continue
                 raise ParameterError(f"metrics: missing field {f.name!r}")
             v = d[f.name]
-            if f.name in ("upright", "advancing"):
+            if f.name in ("upright", "advancing", "walking"):
                 kw[f.name] = bool(v)
-            elif f.name == "fall_reason":
+            elif f.name in ("fall_reason", "gait_class"):
                 kw[f.name] = str(v)
             elif f.name == "gait_cycles":
                 kw[f.name] = int(v)
@@ -516,6 +545,7 @@ def compute_metrics(
     hip_height: float,
     settle: float = DEFAULT_SETTLE_S,
     fall: FallRule = FallRule(),
+    motor: MotorModel | None = None,
 ) -> Metrics:
     """All metrics of one run (see :class:`Metrics` and each metric's function).
 
@@ -527,6 +557,8 @@ def compute_metrics(
         hip_height: hip height, m: the leg length ``l`` of the Froude number.
         settle: ramp-in time excluded from the window, s.
         fall: the fall rule (applied to the whole run).
+        motor: the motor model of the electrical estimate (default
+            :data:`cpg_mj.energy.DEFAULT_MOTOR`).
 
     Raises:
         ParameterError: a bad recording or argument; or a run that did not fall but
@@ -576,6 +608,12 @@ def compute_metrics(
     end_yaw = float(quat_to_rpy(r.torso_quat[w][-1])[2]) if quat_ok else math.nan
     gp = gait_phase(r.hip_angle[w], r.dt, intended)
     duty = duty_factor(contact_float(r.foot_contact[w]))
+    ap = None if r.actuator_power is None else r.actuator_power[w]
+    af = None if r.actuator_force_sq is None else r.actuator_force_sq[w]
+    e_pos = positive_work(t, ap)
+    e_el = electrical_energy(t, ap, af, DEFAULT_MOTOR if motor is None else motor)
+    period = 1.0 / r.frequency_hz if math.isfinite(r.frequency_hz) and r.frequency_hz > 0 else gp.period_s
+    ff = footfall_measures(t, r.foot_contact[w], period, intended, r.dt)
     return Metrics(
         upright=fell_at is None,
         fell_at=fell_at,
@@ -604,6 +642,17 @@ def compute_metrics(
         duty_factor_mean=float(np.mean(duty)),
         settle_s=settle,
         duration_s=duration,
+        positive_work_j=e_pos,
+        electrical_energy_j=e_el,
+        cot_positive=cost_of_transport(e_pos, r.mass, fwd, duration),
+        cot_electrical=cost_of_transport(e_el, r.mass, fwd, duration),
+        touchdown_lags=ff.touchdown_lags,
+        touchdown_lag_errors=ff.touchdown_lag_errors,
+        footfall_error_cycles=ff.footfall_error_cycles,
+        hind_duty_factor=ff.hind_duty_factor,
+        limb_phase=ff.limb_phase,
+        walking=ff.walking,
+        gait_class=ff.gait_class,
     )
 
 

@@ -25,6 +25,12 @@ legs in the paper's order LF, RF, LH, RH):
 ``ctrl``            (T, nu)     actuator targets sent (optional)
 ``mode_index``      (T,)        index of the schedule entry in force (optional)
 ``qpos``            (T, nq)     MuJoCo generalized positions (optional; for rendering)
+``actuator_power``  (T, nu)     signed force x velocity of each actuator, W, mean over
+                                the physics substeps (optional; positive work)
+``actuator_force_sq`` (T, nu)   force^2 of each actuator, mean over the substeps
+                                (optional; the motor model's Joule heating)
+``push_time_s``     (P,)        times of velocity kicks, s (optional; push scenario)
+``push_dv_mps``     (P, 3)      each kick's change of torso linear velocity, world, m/s
 ``failure``         str         '' or why the simulation stopped (diverged, warning)
 ``failure_time``    scalar      when it did, s (NaN if it did not)
 ``seed``            int         the run's seed (-1 if unknown)
@@ -60,7 +66,8 @@ LEGS = ("LF", "RF", "LH", "RH")
 PER_SAMPLE_FIELDS = ("torso_pos", "torso_quat", "torso_up", "hip_angle", "foot_contact", "power")
 """Required per-sample fields, in the order their non-finite check runs."""
 
-OPTIONAL_ARRAYS = ("knee_angle", "foot_force", "cpg_x", "ctrl", "mode_index", "qpos")
+OPTIONAL_ARRAYS = ("knee_angle", "foot_force", "cpg_x", "ctrl", "mode_index", "qpos", "actuator_power",
+                   "actuator_force_sq")
 """Per-sample fields a recording may leave out (a hand-made one for the metrics)."""
 
 SCALARS = ("mass", "failure", "failure_time", "seed", "schedule", "robot", "frequency_hz",
@@ -90,6 +97,10 @@ class Recording(Mapping):
     ctrl: np.ndarray | None = None
     mode_index: np.ndarray | None = None
     qpos: np.ndarray | None = None
+    actuator_power: np.ndarray | None = None
+    actuator_force_sq: np.ndarray | None = None
+    push_time_s: np.ndarray | None = None
+    push_dv_mps: np.ndarray | None = None
     failure: str = ""
     failure_time: float = _NAN
     seed: int = -1
@@ -196,6 +207,13 @@ class Recording(Mapping):
                 shape = f"(T, {want_w})" if want_w else "(T,)" if key in ("torso_up", "power", "mode_index") else "(T, n)"
                 raise ParameterError(f"recording field {key!r} must have shape {shape} with T = {T}, got {a.shape}")
             kw[key] = a
+        if rec.get("push_time_s") is not None or rec.get("push_dv_mps") is not None:
+            pt = np.asarray(rec.get("push_time_s", np.empty(0)), dtype=float).reshape(-1)
+            pv = np.asarray(rec.get("push_dv_mps", np.empty((0, 3))), dtype=float)
+            if pv.ndim != 2 or pv.shape != (pt.size, 3):
+                raise ParameterError(
+                    f"recording field 'push_dv_mps' must have shape (P, 3) with P = {pt.size} push times, got {pv.shape}")
+            kw["push_time_s"], kw["push_dv_mps"] = pt, pv
         for key in SCALARS:
             if key not in rec:
                 continue

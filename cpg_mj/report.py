@@ -39,7 +39,8 @@ CSV_COLUMNS = (
     "rank", "name", "c", "upright", "fell_at", "score", "score_std", *TERMS, "forward_speed_mps",
     "cost_of_transport", "work_j", "mean_power_w", "roll_rms_deg", "pitch_rms_deg", "min_torso_up",
     "lateral_drift_m", "heading_change_deg", "froude", "phase_error_cycles", "gait_period_s",
-    "duty_factor",
+    "duty_factor", "positive_work_j", "electrical_energy_j", "cot_positive", "cot_electrical",
+    "footfall_error_cycles", "hind_duty_factor", "limb_phase", "gait_class",
 )
 
 

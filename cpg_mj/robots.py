@@ -42,6 +42,7 @@ from typing import Callable, Sequence
 import mujoco
 import numpy as np
 
+from .energy import MotorModel
 from .errors import ModelError
 from .legs import LegMapping
 
@@ -145,6 +146,9 @@ class RobotSpec:
             in code (dm_control's quadruped).
         forward_axis: the robot's forward direction in world coordinates at the start.
         mapping: the default CPG-to-joint mapping for this robot (the same for every mode).
+        motor: the actuators' motor model for the electrical energy estimate
+            (:class:`cpg_mj.energy.MotorModel`), or ``None`` for
+            :data:`cpg_mj.energy.DEFAULT_MOTOR`.
     """
 
     name: str
@@ -167,6 +171,7 @@ class RobotSpec:
     builder: Callable[[], mujoco.MjSpec] | None = None
     forward_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     mapping: LegMapping = LegMapping()
+    motor: MotorModel | None = None
     _layout: RobotLayout | None = dataclasses.field(
         default=None, init=False, repr=False, compare=False
     )

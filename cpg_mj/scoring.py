@@ -323,7 +323,7 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     return mean, std
 
 
-_SKIP = {"upright", "advancing", "fell_at", "fall_reason"}
+_SKIP = {"upright", "advancing", "fell_at", "fall_reason", "walking", "gait_class"}
 _NUMERIC = tuple(f.name for f in dataclasses.fields(Metrics) if f.name not in _SKIP)
 
 

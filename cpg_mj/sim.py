@@ -44,7 +44,7 @@ from .validation import excerpt, number
 
 RECORD_FIELDS = (
     "t", "torso_pos", "torso_quat", "torso_up", "hip_angle", "knee_angle", "foot_contact",
-    "foot_force", "power", "cpg_x", "ctrl", "mode_index", "qpos",
+    "foot_force", "power", "cpg_x", "ctrl", "mode_index", "qpos", "actuator_power", "actuator_force_sq",
 )
 """Per-sample arrays of a recording (sample k is the state after k + 1 control steps)."""
 
@@ -332,6 +332,8 @@ class _Recorder:
             "ctrl": np.empty((n, T, plan.model.nu)),
             "mode_index": np.empty((n, T), dtype=np.int64),
             "qpos": np.empty((n, T, plan.model.nq)),
+            "actuator_power": np.empty((n, T, plan.model.nu)),
+            "actuator_force_sq": np.empty((n, T, plan.model.nu)),
         }
         lay = plan.robot.layout
         self.p = plan
@@ -340,9 +342,12 @@ class _Recorder:
         self.foot_adr = lay.foot_adr
         self.f = plan.free_qpos
 
-    def store(self, k0: int, ids: np.ndarray, n: int, qpos, sensordata, power, cpg_x, ctrl, mode_index):
+    def store(self, k0: int, ids: np.ndarray, n: int, qpos, sensordata, power, cpg_x, ctrl, mode_index,
+              act_power=None, act_force_sq=None):
         """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...))."""
         a, f = self.a, self.f
+        a["actuator_power"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_power[:, :n]
+        a["actuator_force_sq"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_force_sq[:, :n]
         sl = (ids[:, None], np.arange(k0, k0 + n)[None, :])
         a["torso_pos"][sl] = qpos[:, :n, f:f + 3]
         quat = qpos[:, :n, f + 3:f + 7]
@@ -371,6 +376,8 @@ class _Recorder:
             else:
                 arr[ids, k0:k1] = arr[ids, k0 - 1][:, None]
         self.a["power"][ids, k0:k1] = 0.0
+        self.a["actuator_power"][ids, k0:k1] = 0.0
+        self.a["actuator_force_sq"][ids, k0:k1] = 0.0
 
 
 _CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -387,6 +394,12 @@ def _power(force: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     return np.abs(force * velocity).sum(axis=-1).mean(axis=-1)
 
 
+def _actuator_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per actuator, mean over substeps of the signed power ``force x velocity`` (W) and of
+    ``force^2`` (N^2 or (N m)^2): (..., nsteps, sub, nu) -> two (..., nsteps, nu)."""
+    return (force * velocity).mean(axis=-2), (force * force).mean(axis=-2)
+
+
 @dataclasses.dataclass
 class _Chunk:
     """What the physics did over one chunk, per simulation and control step."""
@@ -396,6 +409,8 @@ class _Chunk:
     sensordata: np.ndarray
     time: np.ndarray
     power: np.ndarray
+    act_power: np.ndarray  # (n, nsteps, nu) signed actuator power, mean over substeps
+    act_force_sq: np.ndarray  # (n, nsteps, nu) mean over substeps of force^2
     warn: np.ndarray  # (n, NWARNING) counters at the end of the chunk
     fail_substep: np.ndarray  # (n,) substep at which warnings rose, -1 if none
 
@@ -403,21 +418,23 @@ class _Chunk:
     def empty(cls, n, nsteps, m):
         return cls(np.empty((n, nsteps, m.nq)), np.empty((n, nsteps, m.nv)),
                    np.empty((n, nsteps, m.nsensordata)), np.empty((n, nsteps)), np.empty((n, nsteps)),
+                   np.empty((n, nsteps, m.nu)), np.empty((n, nsteps, m.nu)),
                    np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
 
 
 class _SingleBackend:
     """A loop over one MjData per simulation (the reference path)."""
 
-    def __init__(self, plan: _Plan):
+    def __init__(self, plan: _Plan, models=None):
         self.plan = plan
+        self.models = list(models) if models is not None else [plan.model] * len(plan.schedules)
         self.datas = []
         for i in range(len(plan.schedules)):
-            d = mujoco.MjData(plan.model)
+            d = mujoco.MjData(self.models[i])
             d.qpos[:] = plan.qpos0[i]
             d.qvel[:] = plan.qvel0[i]
             d.ctrl[:] = plan.ctrl0[i]
-            mujoco.mj_forward(plan.model, d)
+            mujoco.mj_forward(self.models[i], d)
             self.datas.append(d)
         nu = plan.model.nu
         self._f = np.empty((plan.substeps, nu))
@@ -432,6 +449,7 @@ class _SingleBackend:
         v = np.empty((nsteps * sub, m.nu))
         for j, i in enumerate(ids):
             d = self.datas[i]
+            m = self.models[i]
             failed = -1
             for k in range(nsteps):
                 d.ctrl[:] = ctrl[j, k]
@@ -450,7 +468,16 @@ class _SingleBackend:
                 c.time[j, k] = d.time
             c.fail_substep[j] = failed
             c.power[j] = _power(f.reshape(nsteps, sub, m.nu), v.reshape(nsteps, sub, m.nu))
+            c.act_power[j], c.act_force_sq[j] = _actuator_stats(f.reshape(nsteps, sub, m.nu),
+                                                                v.reshape(nsteps, sub, m.nu))
         return c
+
+    def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
+        """Add ``dv`` to simulation ``i``'s velocity components ``dofs``."""
+        self.datas[i].qvel[dofs] += dv
+
+    def velocity(self, i: int) -> np.ndarray:
+        return self.datas[i].qvel.copy()
 
     def get_state(self) -> np.ndarray:
         m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
@@ -463,17 +490,19 @@ class _SingleBackend:
         m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
         for i, d in enumerate(self.datas):
             mujoco.mj_setState(m, d, np.ascontiguousarray(state[i]), sig)
-            mujoco.mj_forward(m, d)
+            mujoco.mj_forward(self.models[i], d)
 
 
 
 class _BatchBackend:
     """All simulations in one :class:`mujoco.batch.Batch`."""
 
-    def __init__(self, plan: _Plan, nthread: int):
+    def __init__(self, plan: _Plan, nthread: int, models=None):
         self.plan = plan
         n = len(plan.schedules)
         self.b = mujoco.batch.Batch(plan.model, n, nthread=nthread)
+        if models is not None:
+            self.b.set_models(list(models))
         self.b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         self.qpos = self.b.bind("qpos")
         self.qvel = self.b.bind("qvel")
@@ -506,6 +535,8 @@ class _BatchBackend:
         c.time[:] = t[:, last]
         c.power[:] = _power(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
                             out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
+        c.act_power[:], c.act_force_sq[:] = _actuator_stats(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
+                                                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
         c.warn[:] = self.b.warning[ids, :, 1]
         # A simulation whose warnings rise stops stepping and repeats its last record: its
         # failing substep is the one before its time stops advancing (or the chunk's last).
@@ -514,6 +545,13 @@ class _BatchBackend:
         first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
         c.fail_substep[:] = np.where(warned, first, -1)
         return c
+
+    def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
+        """Add ``dv`` to simulation ``i``'s velocity components ``dofs`` (between rollouts)."""
+        self.qvel[i, dofs] += dv
+
+    def velocity(self, i: int) -> np.ndarray:
+        return np.array(self.qvel[i])
 
     def get_state(self) -> np.ndarray:
         return np.array(self.b.state)
@@ -534,7 +572,8 @@ class Simulation:
     Args: see :func:`simulate`.
     """
 
-    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0):
+    def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0,
+                 models=None, kicks=None):
         schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
         seeds = list(seeds)
         if len(schedules) != len(seeds) or not schedules:
@@ -544,7 +583,22 @@ class Simulation:
         self.config = config
         self.plan = plan = _plan(config, schedules, seeds)
         self.n, self.T = len(schedules), config.steps
-        self.backend = _BatchBackend(plan, nthread) if batched else _SingleBackend(plan)
+        if models is not None:
+            models = list(models)
+            if len(models) != self.n or not all(isinstance(m, mujoco.MjModel) for m in models):
+                raise ParameterError(f"models must be one MjModel per simulation ({self.n}), got {len(models)}")
+            for m in models:
+                if (m.nq, m.nv, m.nu, m.nsensordata) != (plan.model.nq, plan.model.nv, plan.model.nu,
+                                                          plan.model.nsensordata):
+                    raise ParameterError("every per-simulation model needs the layout of the robot's model")
+        self.models = models
+        self.backend = _BatchBackend(plan, nthread, models) if batched else _SingleBackend(plan, models)
+        self._kicks = _check_kicks(kicks, self.n, self.T)
+        jnt = plan.model.body_jntadr[plan.robot.layout.torso_id]
+        a = int(plan.model.jnt_dofadr[jnt])
+        self._free_lin = slice(a, a + 3)
+        self.push_time = [[] for _ in range(self.n)]
+        self.push_dv = [[] for _ in range(self.n)]
         self.net = CPGNetwork(plan.net_params, [s.entries[0][1] for s in schedules], x0=plan.x0, v0=plan.v0)
         self.rec = _Recorder(plan, self.T)
         self.robot = plan.robot
@@ -630,13 +684,13 @@ class Simulation:
             if full.any():
                 f = np.flatnonzero(full)
                 self.rec.store(k0, ids[f], nsteps, c.qpos[f], c.sensordata[f], c.power[f], cpg_x[ids[f]],
-                               ctrl[ids[f]], mode[ids[f]])
+                               ctrl[ids[f]], mode[ids[f]], c.act_power[f], c.act_force_sq[f])
                 self.prev_time[ids[f]] = c.time[f, -1]
             for jj in np.flatnonzero(~full):
                 i, b = ids[jj], int(keep[jj])
                 if b:
                     self.rec.store(k0, ids[[jj]], b, c.qpos[[jj]], c.sensordata[[jj]], c.power[[jj]],
-                                   cpg_x[[i]], ctrl[[i]], mode[[i]])
+                                   cpg_x[[i]], ctrl[[i]], mode[[i]], c.act_power[[jj]], c.act_force_sq[[jj]])
                 self.rec.hold(np.array([i]), k0 + b, k0 + nsteps)
                 t_fail = (k0 + b + (0 if b == j_net[jj] else 1)) * dt
                 if b == j_net[jj]:  # the root cause when its NaN controls follow at once
@@ -657,11 +711,29 @@ class Simulation:
         until = self.T if until is None else int(until)
         if not self.k <= until <= self.T:
             raise ParameterError(f"cannot run from step {self.k} to step {until} (run has {self.T})")
+        kick_steps = sorted({k for ks in self._kicks for k, _ in ks})
         while self.k < until:
-            self._advance(min(CHUNK_STEPS, until - self.k))
+            nxt = next((k for k in kick_steps if k > self.k), None)
+            stop = until if nxt is None else min(until, nxt)
+            self._advance(min(CHUNK_STEPS, stop - self.k))
+            if self.k in kick_steps:
+                self._apply_kicks(self.k)
             if progress is not None:
                 progress(self.k, self.T)
         return self
+
+    def _apply_kicks(self, k: int) -> None:
+        """The velocity kicks due after control step ``k``: free-joint linear velocity += dv."""
+        for i, ks in enumerate(self._kicks):
+            for kk, dv in ks:
+                if kk == k and self.alive[i]:
+                    self.backend.kick(i, self._free_lin, dv)
+                    self.push_time[i].append(k * self.config.control_dt)
+                    self.push_dv[i].append(np.array(dv, dtype=float))
+
+    def torso_velocity(self) -> np.ndarray:
+        """Current linear velocity of every simulation's free joint, world frame, (n, 3), m/s."""
+        return np.array([self.backend.velocity(i)[self._free_lin] for i in range(self.n)])
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict:
@@ -721,8 +793,33 @@ class Simulation:
                 standing_height=plan.robot.standing_height,
                 hip_height=plan.robot.hip_height,
                 control_dt=self.config.control_dt,
+                **({"push_time_s": np.array(self.push_time[i], dtype=float),
+                    "push_dv_mps": np.array(self.push_dv[i], dtype=float).reshape(-1, 3)}
+                   if self._kicks[i] else {}),
             ))
         return out
+
+
+def _check_kicks(kicks, n: int, steps: int) -> list[list[tuple[int, np.ndarray]]]:
+    """Per simulation, a list of ``(control_step, dv (3,))`` velocity kicks (checked)."""
+    if kicks is None:
+        return [[] for _ in range(n)]
+    kicks = list(kicks)
+    if len(kicks) != n:
+        raise ParameterError(f"kicks must give one list per simulation ({n}), got {len(kicks)}")
+    out = []
+    for ks in kicks:
+        row = []
+        for item in ks or ():
+            k, dv = item
+            dv = np.asarray(dv, dtype=float)
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 < k < steps:
+                raise ParameterError(f"a kick's control step must be an integer in (0, {steps}), got {k!r}")
+            if dv.shape != (3,) or not np.all(np.isfinite(dv)):
+                raise ParameterError(f"a kick's dv must be 3 finite numbers (m/s), got {dv!r}")
+            row.append((int(k), dv))
+        out.append(row)
+    return out
 
 
 def simulate(
@@ -732,6 +829,8 @@ def simulate(
     batched: bool = True,
     nthread: int = 0,
     progress=None,
+    models=None,
+    kicks=None,
 ) -> list[Recording]:
     """Run one physics simulation per (schedule, seed) pair.
 
@@ -742,6 +841,12 @@ def simulate(
         batched: use :class:`mujoco.batch.Batch` (default) or a loop over MjData.
         nthread: batch threads (0: all cores).
         progress: optional callable ``progress(done_steps, total_steps)``.
+        models: optional compiled model per simulation (the robot's model with other
+            physical parameters: friction, masses, gravity, a heightfield; the same
+            layout), run through ``Batch.set_models``; ``None``: the config's model.
+        kicks: optional per simulation list of ``(control_step, dv)``: after that many
+            control steps the torso's free-joint linear velocity (world frame) changes by
+            ``dv`` (3,) m/s; recorded as ``push_time_s`` / ``push_dv_mps``.
 
     Returns:
         One :class:`~cpg_mj.recording.Recording` per simulation: the arrays of
@@ -750,7 +855,8 @@ def simulate(
         ``schedule`` (text), ``robot``, ``frequency_hz``, ``standing_height``,
         ``hip_height``, ``control_dt``.
     """
-    return Simulation(config, schedules, seeds, batched, nthread).run(progress=progress).recordings()
+    return Simulation(config, schedules, seeds, batched, nthread, models=models,
+                      kicks=kicks).run(progress=progress).recordings()
 
 
 def save_recording(path, rec) -> None:

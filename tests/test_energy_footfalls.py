@@ -1,0 +1,78 @@
+"""Honest energy (positive, absolute, electrical) and footfall gait measures."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cpg_mj.energy import MotorModel, electrical_energy, positive_work
+from cpg_mj.errors import ParameterError
+from cpg_mj.footfalls import classify, debounce, footfall_measures
+from cpg_mj.metrics import compute_metrics, work
+from cpg_mj.modes import NAMED_MODES
+from cpg_mj.sim import SimConfig, simulate
+
+
+def _contact(lags, duty, period=0.5, seconds=4.0, dt=0.01):
+    t = np.arange(0, seconds, dt)
+    ph = (t[:, None] / period - np.asarray(lags)[None, :]) % 1.0
+    return t, ph < duty
+
+
+@pytest.mark.parametrize("lags, duty, name", [
+    ((0, 0.5, 0.5, 0.0), 0.7, "walking trot"),
+    ((0, 0.5, 0.75, 0.25), 0.7, "lateral-sequence walk"),
+    ((0, 0.5, 0.25, 0.75), 0.7, "diagonal-sequence walk"),
+    ((0, 0.5, 0.0, 0.5), 0.4, "running pace"),
+    ((0, 0.0, 0.5, 0.5), 0.4, "bound"),
+    ((0, 0.2, 0.55, 0.75), 0.4, "gallop"),
+])
+def test_footfalls_give_the_lags_and_hildebrand_class_of_a_synthetic_gait(lags, duty, name):
+    t, c = _contact(lags, duty)
+    ff = footfall_measures(t, c, 0.5, lags, 0.01)
+    assert ff.gait_class == name
+    assert ff.walking == (duty > 0.5)
+    assert ff.footfall_error_cycles < 0.021
+    assert ff.hind_duty_factor == pytest.approx(duty, abs=0.02)
+    # against another mode's lags, the error is large
+    other = (0, 0.25, 0.25, 0.25)
+    assert footfall_measures(t, c, 0.5, other, 0.01).footfall_error_cycles > 0.2
+
+
+def test_a_bounce_is_not_a_touchdown():
+    t, c = _contact((0, 0.5, 0.75, 0.25), 0.7)
+    bounced = c.copy()
+    bounced[5:7, 0] = False  # LF lifts for 2 samples just after touching down
+    assert debounce(bounced, 7)[:, 0].tolist() == c[:, 0].tolist()
+    ff = footfall_measures(t, bounced, 0.5, (0, 0.5, 0.75, 0.25), 0.01)
+    assert ff.footfall_error_cycles < 0.021
+
+
+def test_classify_undetermined_without_touchdowns():
+    assert classify((0, math.nan, 0.5, 0.0), 0.7)[2] == "undetermined"
+
+
+def test_positive_work_and_electrical_energy_of_known_power():
+    t = np.linspace(0, 1, 101)
+    p = np.stack([np.full_like(t, 2.0), np.full_like(t, -1.0)], axis=1)  # one driving, one braking
+    f2 = np.stack([np.full_like(t, 4.0), np.full_like(t, 1.0)], axis=1)
+    assert positive_work(t, p) == pytest.approx(2.0)
+    assert work(t, np.abs(p).sum(axis=1)) == pytest.approx(3.0)
+    m = MotorModel(torque_constant_nm_per_a=0.5, winding_resistance_ohm=1.0, gear_ratio=2.0)  # R/(N kt)^2 = 1
+    # actuator 1: 2 + 4 = 6 W; actuator 2: -1 + 1 = 0 W (no regeneration: clipped at 0)
+    assert electrical_energy(t, p, f2, m) == pytest.approx(6.0)
+    assert electrical_energy(t, p, f2, MotorModel(winding_resistance_ohm=0.0)) == pytest.approx(2.0)
+    with pytest.raises(ParameterError, match="gear_ratio"):
+        MotorModel(gear_ratio=0)
+
+
+def test_recorded_actuator_power_matches_the_absolute_power_and_orders_the_energies():
+    rec = simulate(SimConfig(seconds=3.0), [NAMED_MODES["trot"]], [0])[0]
+    # sum_j |mean f v| <= mean sum_j |f v| (equal when no sign change within a control step)
+    assert np.all(np.abs(rec.actuator_power).sum(axis=1) <= rec.power + 1e-9)
+    assert np.abs(rec.actuator_power).sum() > 0.9 * rec.power.sum()
+    m = compute_metrics(rec, intended_lags=NAMED_MODES["trot"], standing_height=rec.standing_height,
+                        hip_height=rec.hip_height, settle=1.0)
+    assert 0 < m.positive_work_j < m.work_j < m.electrical_energy_j
+    assert m.cot_positive < m.cot < m.cot_electrical
+    assert m.gait_class == "walking trot"
