@@ -16,6 +16,7 @@ import time
 
 from tqdm import tqdm
 
+from .confidence import Decision, decide, row_intervals
 from .config import EvalConfig
 from .errors import ParameterError
 from .metrics import Metrics, compute_metrics
@@ -46,6 +47,11 @@ class Results:
         metrics: ``metrics[mode][seed]``, a :class:`~cpg_mj.metrics.Metrics`.
         summaries: per-mode :class:`~cpg_mj.scoring.ModeSummary` over seeds.
         timing: wall seconds per stage (``simulate``, ``metrics``).
+        decision: the :class:`~cpg_mj.confidence.Decision`: whether ``selected`` beats
+            every other mode beyond the 95% interval of the paired difference of totals.
+        tie: the modes that cannot be told apart from the best-ranked one (itself first;
+            just ``(selected,)`` when the selection is decided). ``selected`` stays the
+            best-ranked mode either way; a tie is reported by ``tie`` / ``decision``.
     """
 
     config: EvalConfig
@@ -58,6 +64,8 @@ class Results:
     metrics: dict[str, dict[int, Metrics]]
     summaries: tuple[ModeSummary, ...]
     timing: dict[str, float]
+    decision: Decision | None = None
+    tie: tuple[str, ...] = ()
 
     @property
     def rows(self) -> list[dict]:
@@ -146,6 +154,14 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "phase_error_cycles": std["phase_error_cycles"],
         **{k: summary.score_std[k] for k in TERMS},
     }
+    fields = {"forward_speed_mps": "forward_speed_mps", "cost_of_transport": "cot", "work_j": "work_j",
+              "positive_work_j": "positive_work_j", "electrical_energy_j": "electrical_energy_j",
+              "cot_positive": "cot_positive", "cot_electrical": "cot_electrical", "roll_rms_deg": "roll_rms_deg",
+              "pitch_rms_deg": "pitch_rms_deg", "min_torso_up": "min_torso_up",
+              "phase_error_cycles": "phase_error_cycles", "footfall_error_cycles": "footfall_error_cycles",
+              "hind_duty_factor": "hind_duty_factor", **{k: k for k in TERMS}, "score": "score"}
+    hw = row_intervals(summary, list(fields.values()))
+    row["ci95"] = {k: hw[f] for k, f in fields.items()}
     row["weights"] = weights.as_dict()
     return row
 
@@ -178,6 +194,8 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     summaries = aggregate({m.name: [metrics[m.name][s] for s in seeds] for m in modes}, cfg.weights)
     front = pareto_front(summaries)
     sel = select(summaries, cfg.weights)
+    decision = decide(summaries, [n for n, _ in sel.ranking])
+    sel = dataclasses.replace(sel, why=f"{sel.why}; {decision.text()}")
     by_name = {m.name: m for m in modes}
     rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
     order = {name: i for i, (name, _) in enumerate(sel.ranking)}
@@ -186,4 +204,5 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
         config=cfg, modes=tuple(modes), table=rows, selected=sel.mode if sel.upright else None,
         selection=sel, pareto=front, recordings=recordings, metrics=metrics, summaries=summaries,
         timing={"simulate": t_sim, "metrics": time.time() - t0 - t_sim},
+        decision=decision, tie=decision.tie,
     )

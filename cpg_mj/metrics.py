@@ -38,8 +38,8 @@ import numpy as np
 
 from . import phase
 from .energy import DEFAULT_MOTOR, MotorModel, electrical_energy, positive_work
-from .footfalls import footfall_measures
 from .errors import ParameterError
+from .footfalls import footfall_measures
 from .io import json_safe
 from .modes import LEGS
 from .params import finite_number

@@ -173,6 +173,9 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
 
     summary = {
         "selected": sel.mode,
+        "tie": list(res.tie) if res.tie else [sel.mode],
+        "decided": bool(res.decision.decided) if res.decision else None,
+        "decision": res.decision.to_dict() if res.decision else None,
         "why": sel.why,
         "pareto": list(res.pareto),
         "ranking": [[n, t] for n, t in sel.ranking],

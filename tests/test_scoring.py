@@ -283,3 +283,28 @@ def test_select_errors_and_single_mode():
         S.select([])
     sel = S.select(S.aggregate({"gallop": [BASE]}))
     assert sel.mode == "gallop" and sel.runner_up is None and "only mode" in sel.why
+
+
+def test_a_tie_is_reported_as_a_tie_and_a_clear_lead_is_not():
+    from cpg_mj.confidence import decide, seeds_to_separate, t_interval
+
+    def summ(mode, totals):
+        runs = [mk(cot=1.0, forward_speed_mps=0.3) for _ in totals]
+        s = S.summarize(mode, runs)
+        scores = tuple(dataclasses.replace(sc, total=t) for sc, t in zip(s.scores, totals))
+        return dataclasses.replace(s, scores=scores)
+
+    a = summ("trot", [0.675, 0.676, 0.674])
+    b = summ("mode2", [0.676, 0.673, 0.675])   # mean 0.001 behind, spread larger than that
+    c = summ("walk", [0.60, 0.61, 0.59])
+    d = decide([a, b, c], ["trot", "mode2", "walk"])
+    assert not d.decided and d.tie == ("trot", "mode2")
+    assert "TIE" in d.text()
+    assert decide([a, c], ["trot", "walk"]).decided
+    # one seed: nothing can be told apart
+    assert t_interval([0.5])[1] == float("inf")
+    assert not decide([summ("trot", [0.7]), summ("walk", [0.6])], ["trot", "walk"]).decided
+    # the seeds needed grow as the spread grows
+    assert seeds_to_separate(0.001, 0.001) < seeds_to_separate(0.001, 0.003)
+    m, hw = t_interval([1.0, 2.0, 3.0])
+    assert m == 2.0 and abs(hw - 4.302652729911275 * 1.0 / 3 ** 0.5) < 1e-9
