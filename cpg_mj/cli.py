@@ -243,6 +243,8 @@ def eval_config_from_args(args) -> EvalConfig:
         if any(k.startswith("weights.") for k in settings):
             raise config.ConfigError("give the weights either by --weights FILE or by weights.* settings")
         settings["weights"] = load_weights(args.weights)
+    if getattr(args, "scenario", None):
+        settings["scenarios"] = list(args.scenario)
     return config.apply(None, settings)
 
 
@@ -346,6 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="designer constraints file (TOML): evaluate the modes it admits (default: the paper's 8)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
+    ev.add_argument("--scenario", action="append", metavar="NAME",
+                    help="also run a scenario: flat, push, friction, slope, rough, payload, or all "
+                         "(all also sweeps the CoT-speed range); repeatable")
     ev.add_argument("--out", type=Path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(ev)

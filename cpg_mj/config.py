@@ -132,6 +132,8 @@ class EvalConfig:
         modes: the transition matrices evaluated; empty means the paper's 8 (Tables 1
             and 3, the modes Table 2's constraints admit). Every mode gets the same
             robot, leg mapping and CPG parameters.
+        scenarios: the scenarios of :mod:`cpg_mj.scenarios` evaluated besides flat
+            ground (``("all",)`` for every one; ``cpg-mj evaluate --scenario``).
     """
 
     sim: SimConfig = SimConfig()
@@ -139,6 +141,7 @@ class EvalConfig:
     weights: Weights = Weights()
     settle_s: float = DEFAULT_SETTLE_S
     modes: tuple[TransitionMatrix, ...] = ()
+    scenarios: tuple[str, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
@@ -158,6 +161,10 @@ class EvalConfig:
             if m.n != self.sim.cpg.n:
                 raise ParameterError(f"mode {m.name} has {m.n} CPGs; the quadruped needs {self.sim.cpg.n}")
         object.__setattr__(self, "modes", modes)
+        from .scenarios import parse_scenarios
+
+        sc = self.scenarios
+        object.__setattr__(self, "scenarios", parse_scenarios(list(sc) if isinstance(sc, (list, tuple)) else sc))
 
     @property
     def seed_list(self) -> list[int]:

@@ -49,6 +49,8 @@ class Results:
         timing: wall seconds per stage (``simulate``, ``metrics``).
         decision: the :class:`~cpg_mj.confidence.Decision`: whether ``selected`` beats
             every other mode beyond the 95% interval of the paired difference of totals.
+        scenarios: the scenario suite (:func:`cpg_mj.scenarios.run_suite`), or None.
+        speed: the CoT-speed curves (:func:`cpg_mj.speedrange.speed_range`), or None.
         tie: the modes that cannot be told apart from the best-ranked one (itself first;
             just ``(selected,)`` when the selection is decided). ``selected`` stays the
             best-ranked mode either way; a tie is reported by ``tie`` / ``decision``.
@@ -66,6 +68,8 @@ class Results:
     timing: dict[str, float]
     decision: Decision | None = None
     tie: tuple[str, ...] = ()
+    scenarios: dict | None = None
+    speed: dict | None = None
 
     @property
     def rows(self) -> list[dict]:
@@ -200,9 +204,22 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
     order = {name: i for i, (name, _) in enumerate(sel.ranking)}
     rows.sort(key=lambda r: order[r["name"]])
-    return Results(
+    res = Results(
         config=cfg, modes=tuple(modes), table=rows, selected=sel.mode if sel.upright else None,
         selection=sel, pareto=front, recordings=recordings, metrics=metrics, summaries=summaries,
         timing={"simulate": t_sim, "metrics": time.time() - t0 - t_sim},
         decision=decision, tie=decision.tie,
     )
+    if cfg.scenarios:
+        from .scenarios import SCENARIOS, run_suite
+
+        say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else None
+        res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, say=say)
+        if set(cfg.scenarios) == set(SCENARIOS):  # "all" also sweeps the speed range
+            from .speedrange import speed_range
+
+            t1 = time.time()
+            res.speed = speed_range(cfg.replace(scenarios=[]), nthread=nthread)
+            if say:
+                say(f"speed range: {time.time() - t1:.1f} s")
+    return res

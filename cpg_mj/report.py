@@ -186,10 +186,28 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
         "seeds": cfg.seed_list,
         "video": video_note or ("rendered" if video else "disabled"),
     }
+    extra_html = ""
+    if res.scenarios or res.speed:
+        from . import scenarios as _sc
+        from . import speedrange as _sr
+
+        if res.scenarios:
+            summary["scenarios"] = res.scenarios
+            io.write_json(out / "robustness.json", res.scenarios)
+            io.write_text(out / "robustness.md", _sc.robustness_table(res.scenarios) + "\n\n"
+                          + _sc.selection_lines(res.scenarios) + "\n")
+            _sc.heatmap(res.scenarios, out / "plots" / "scenario_heatmap.png")
+        if res.speed:
+            summary["speed_range"] = res.speed
+            io.write_json(out / "speed_range.json", res.speed)
+            _sr.plot(res.speed, out / "plots" / "cot_speed.png")
+        extra_html = _sc.html_section(res.scenarios, res.speed) if res.scenarios else ""
+    extra_html += _footfall_html(res.rows)
     t0 = time.time()
     io.write_json(out / "scores.json", summary)
     io.write_text(out / "scores.csv", _csv_text(res.rows))
-    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video))
+    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video).replace(
+        "<h2>Contact sheet</h2>", extra_html + "<h2>Contact sheet</h2>"))
     t_write += time.time() - t0
     if progress:
         print(ranking_table(res.rows))
@@ -252,6 +270,19 @@ def read_run(path) -> dict:
         return json.loads(data)
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise CpgMjError(f"{p}: scores.json is not valid JSON ({e})") from None
+
+
+def _footfall_html(rows) -> str:
+    """The footfall classification table of index.html."""
+    e = html.escape
+    body = "".join(
+        f"<tr><td>{e(r['name'])}</td><td>{' '.join(f'{x:.2f}' for x in r['touchdown_lags'])}</td>"
+        f"<td>{r['footfall_error_cycles']:.3f}</td><td>{' '.join(f'{x:.2f}' for x in r['duty_factor'])}</td>"
+        f"<td>{r['hind_duty_factor']:.2f}</td><td>{r['limb_phase']:.2f}</td><td>{e(str(r['gait_class']))}</td></tr>"
+        for r in rows)
+    return ("<h2>Footfalls (Hildebrand)</h2><table><tr><th>mode</th><th>touchdown lags behind LF (LF RF LH RH)</th>"
+            "<th>footfall error (cycles)</th><th>duty factor</th><th>hind duty</th><th>limb phase</th><th>class</th></tr>"
+            f"{body}</table>")
 
 
 def _html(res, cfg, sel, video_note, by, video) -> str:

@@ -500,7 +500,7 @@ class _BatchBackend:
     def __init__(self, plan: _Plan, nthread: int, models=None):
         self.plan = plan
         n = len(plan.schedules)
-        self.b = mujoco.batch.Batch(plan.model, n, nthread=nthread)
+        self.b = mujoco.batch.Batch(plan.model if models is None else models[0], n, nthread=nthread)
         if models is not None:
             self.b.set_models(list(models))
         self.b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)

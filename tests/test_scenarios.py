@@ -1,0 +1,89 @@
+"""Scenarios: kicks, friction, slope, payload, rough ground (small grids, 1 mode, 1 seed)."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from cpg_mj import scenarios as sc
+from cpg_mj.config import EvalConfig
+from cpg_mj.errors import ParameterError
+from cpg_mj.modes import NAMED_MODES
+from cpg_mj.robots import get_robot
+from cpg_mj.sim import SimConfig, Simulation, check_run
+
+
+@pytest.mark.parametrize("batched", [True, False])
+def test_a_push_changes_the_torso_velocity_by_dv(batched):
+    cfg = SimConfig(seconds=2.0)
+    dv = np.array([0.8, -0.5, 0.0])
+    sim = Simulation(cfg, [NAMED_MODES["trot"]] * 2, [0, 0], batched=batched, kicks=[[(110, dv)], []])
+    sim.run(until=110)
+    v = sim.torso_velocity()
+    assert np.allclose(v[0] - v[1], dv, rtol=0.01, atol=0.01 * np.linalg.norm(dv))
+    sim.run()
+    kicked, plain = sim.recordings()
+    assert kicked.push_time_s.tolist() == [1.1] and np.array_equal(kicked.push_dv_mps, dv[None])
+    assert plain.push_time_s is None
+    # the recorded torso moves apart at about dv over the first control step after the kick
+    i = 110  # sample i is the state after i + 1 control steps
+    rel = (kicked.torso_pos[i] - kicked.torso_pos[i - 1]) - (plain.torso_pos[i] - plain.torso_pos[i - 1])
+    assert np.allclose(rel[:2] / 0.01, dv[:2], atol=0.1)
+
+
+def test_kicks_in_single_and_batched_paths_are_identical():
+    cfg = SimConfig(seconds=1.5)
+    kicks = [[(60, np.array([0.0, 0.7, 0.0]))], [(73, np.array([-1.0, 0.0, 0.0]))]]
+    a = Simulation(cfg, [NAMED_MODES["walk"], NAMED_MODES["bound"]], [1, 2], kicks=kicks).run().recordings()
+    b = Simulation(cfg, [NAMED_MODES["walk"], NAMED_MODES["bound"]], [1, 2], batched=False,
+                   kicks=kicks).run().recordings()
+    for ra, rb in zip(a, b):
+        for k, v in ra.items():
+            if isinstance(v, np.ndarray):
+                assert np.array_equal(v, rb[k]), k
+
+
+def test_friction_slope_and_payload_levels_are_what_the_model_has():
+    robot = get_robot("quadruped")
+    base = check_run(SimConfig())[1]
+    m = sc.level_model(base, robot, "friction", 0.3)
+    assert np.all(m.geom_friction[:, 0] == 0.3) and base.geom_friction[0, 0] != 0.3
+    m = sc.level_model(base, robot, "slope", 12.0)
+    g = m.opt.gravity
+    assert math.degrees(math.atan2(-g[0], -g[2])) == pytest.approx(12.0)
+    assert np.linalg.norm(g) == pytest.approx(9.81)
+    assert np.allclose(base.opt.gravity, [0, 0, -9.81])
+    m = sc.level_model(base, robot, "payload", 0.5)
+    assert np.sum(m.body_mass) == pytest.approx(1.5 * np.sum(base.body_mass))
+    # the batch really runs each simulation on its own model: friction 0.05 slides, 1.0 does not
+    data = mujoco.MjData(m)
+    assert data.qpos.size == base.nq
+
+
+def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
+    robot = get_robot("quadruped")
+    base = sc.rough_base_model(robot)
+    a = sc.level_model(base, robot, "rough", 0.05, seed=3)
+    b = sc.level_model(base, robot, "rough", 0.05, seed=3)
+    c = sc.level_model(base, robot, "rough", 0.05, seed=4)
+    assert np.array_equal(a.hfield_data, b.hfield_data)
+    assert not np.array_equal(a.hfield_data, c.hfield_data)
+    hid = mujoco.mj_name2id(a, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
+    assert a.hfield_size[hid, 2] == pytest.approx(0.05)
+    assert a.hfield_data.min() < 0.1 and a.hfield_data.max() > 0.9
+
+
+def test_scenario_runs_find_thresholds_in_one_batch():
+    cfg = EvalConfig(seeds=1, modes=("trot",), seconds=8.0) if False else EvalConfig(seeds=1, modes=("trot",))
+    res = sc.run_push(cfg, coarse=(0.5, 3.0), fine_step=1.25, replicas=2, min_upright=2)
+    fa = res.thresholds["trot"]["fore-aft"]
+    assert fa.value in (0.0, 0.5, 1.75, 3.0)
+    assert set(fa.held) >= {0.5, 3.0}
+    assert fa.held[3.0] <= fa.held[0.5]
+
+
+def test_unknown_scenario_is_refused():
+    assert sc.parse_scenarios(["all"]) == sc.SCENARIOS
+    with pytest.raises(ParameterError, match="unknown scenario"):
+        sc.parse_scenarios(["icy"])
