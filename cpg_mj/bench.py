@@ -135,3 +135,23 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         f"video target <= 0.5 s per s")
     return out
 
+
+
+def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print) -> dict:
+    """Wall time of the full evaluation suite on one robot, without video: the flat run
+    (8 modes x seeds, 20 s), every scenario of :mod:`cpg_mj.scenarios` and the CoT-speed
+    sweep, as ``cpg-mj evaluate --scenario all --no-video`` runs them (nothing written)."""
+    from .config import EvalConfig
+    from .evaluation import run_evaluation
+    from .scenarios import SCENARIOS
+
+    cfg = EvalConfig(seeds=seeds).replace(robot=robot)
+    t = time.perf_counter()
+    res = run_evaluation(cfg.replace(scenarios=list(SCENARIOS)), progress=False)
+    total = time.perf_counter() - t
+    parts = {name: d["wall_s"] for name, d in res.scenarios["scenarios"].items()}
+    runs = sum(d["runs"] for d in res.scenarios["scenarios"].values())
+    out = {"suite_wall_s": total, "suite_runs": runs, "suite_parts_s": parts, "cpus": os.cpu_count()}
+    say(f"full suite ({robot}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
+        f"sweep on {os.cpu_count()} cores ({', '.join(f'{k} {v:.1f} s' for k, v in parts.items())}); target < 600 s")
+    return out

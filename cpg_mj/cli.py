@@ -243,6 +243,11 @@ def eval_config_from_args(args) -> EvalConfig:
         if any(k.startswith("weights.") for k in settings):
             raise config.ConfigError("give the weights either by --weights FILE or by weights.* settings")
         settings["weights"] = load_weights(args.weights)
+        from .scoring import load_scenario_weights
+
+        sw = load_scenario_weights(args.weights)
+        if sw:
+            settings["scenario_weights"] = [list(x) for x in sw]
     if getattr(args, "scenario", None):
         settings["scenarios"] = list(args.scenario)
     return config.apply(None, settings)
@@ -260,6 +265,16 @@ def cmd_evaluate(args) -> int:
     sel = res.selection
     print(f"\nselected: {sel.mode}\n{sel.why}\npareto front (speed, CoT, stability): "
           f"{', '.join(res.pareto) or '(none)'}")
+    if res.scenarios:
+        from .scenarios import robustness_table, selection_lines
+
+        print("\nrobustness (threshold [last held, first failed)):")
+        print(robustness_table(res.scenarios))
+        print(selection_lines(res.scenarios))
+    if res.speed:
+        from .speedrange import speed_table
+
+        print("\n" + speed_table(res.speed))
     print(f"run folder: {folder}")
     return 0
 
@@ -273,6 +288,8 @@ def cmd_bench(args) -> int:
         raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
     res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say)
+    if getattr(args, "suite", False):
+        res.update(bench.suite_wall_time(args.robot, say=say))
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
@@ -360,6 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
     bp.add_argument("--robot", default="quadruped")
+    bp.add_argument("--suite", action="store_true",
+                    help="also time the full suite (evaluate --scenario all --no-video; minutes)")
     bp.add_argument("--json", action="store_true", help="print one JSON object")
     bp.add_argument("--steps", type=_at_most(_positive_int("--steps"), "--steps", MAX_BENCH_STEPS), default=1000,
                     help="control steps per run (1000 = 10 s)")

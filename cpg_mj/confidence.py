@@ -124,6 +124,9 @@ class Decision:
             return (f"{self.best} beats the runner-up {d.b} beyond the {self.level:.0%} interval "
                     f"(difference {d.mean:.3f} +- {d.half_width:.3f} over {d.n} seeds)")
         others = [d for d in self.differences if d.b in self.tie]
+        if others and others[0].n < 2:
+            return (f"TIE: {', '.join(self.tie)} cannot be told apart: one seed measures no spread "
+                    f"(best {self.best}; run at least 2 seeds, better 3 or more)")
         parts = ", ".join(
             f"{d.b} ({d.mean:+.3f} +- {'inf' if not math.isfinite(d.half_width) else f'{d.half_width:.3f}'}; "
             f"{'>' + str(MAX_SEEDS_REPORTED) if not math.isfinite(d.seeds_needed) else int(d.seeds_needed)}"

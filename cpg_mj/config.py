@@ -134,6 +134,9 @@ class EvalConfig:
             robot, leg mapping and CPG parameters.
         scenarios: the scenarios of :mod:`cpg_mj.scenarios` evaluated besides flat
             ground (``("all",)`` for every one; ``cpg-mj evaluate --scenario``).
+        scenario_weights: ``((scenario, weight), ...)`` of the overall selection over
+            scenarios (a scenario left out weighs 1); also the ``[scenarios]`` table of
+            a weights file.
     """
 
     sim: SimConfig = SimConfig()
@@ -142,6 +145,7 @@ class EvalConfig:
     settle_s: float = DEFAULT_SETTLE_S
     modes: tuple[TransitionMatrix, ...] = ()
     scenarios: tuple[str, ...] = ()
+    scenario_weights: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
@@ -165,6 +169,15 @@ class EvalConfig:
 
         sc = self.scenarios
         object.__setattr__(self, "scenarios", parse_scenarios(list(sc) if isinstance(sc, (list, tuple)) else sc))
+        sw = []
+        for item in self.scenario_weights:
+            if not (isinstance(item, (list, tuple)) and len(item) == 2):
+                raise ParameterError(f"scenario_weights entries must be [scenario, weight] pairs, got {excerpt(item)}")
+            name = parse_scenarios([item[0]])
+            if len(name) != 1:
+                raise ParameterError(f"scenario_weights: {item[0]!r} names more than one scenario")
+            sw.append((name[0], number(item[1], f"scenario_weights.{name[0]}", ge=0, le=1e6)))
+        object.__setattr__(self, "scenario_weights", tuple(sw))
 
     @property
     def seed_list(self) -> list[int]:

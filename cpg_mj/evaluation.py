@@ -214,7 +214,8 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
         from .scenarios import SCENARIOS, run_suite
 
         say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else None
-        res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, say=say)
+        w = {n: 1.0 for n in cfg.scenarios} | dict(cfg.scenario_weights)
+        res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, weights=w, say=say)
         if set(cfg.scenarios) == set(SCENARIOS):  # "all" also sweeps the speed range
             from .speedrange import speed_range
 

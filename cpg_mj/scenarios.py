@@ -32,8 +32,9 @@ batch's ``qvel`` between rollout chunks), then reads off a *threshold* per mode:
     stays upright. Thresholds: the steepest angle such that it and every gentler one hold.
 ``rough``
     A seeded random heightfield (:func:`heightfield`: uniform heights on a 5 cm grid over
-    10 m x 4 m, a flat 0.8 m x 0.6 m patch under the start) of peak-to-peak amplitude
-    each level of :data:`ROUGH_LEVELS_M`, its mean at the floor's height; the plane floor
+    10 m x 4 m, a flat 0.8 m x 0.6 m patch under the start) of amplitude ``a`` each
+    level of :data:`ROUGH_LEVELS_M`: heights uniform in ``[-a, a]`` about the floor's
+    height (peak to peak ``2a``, up to 10 cm); the plane floor
     is moved 1 m down. Holds when every seed stays upright; threshold the largest.
 ``payload``
     Mass added to the torso, as a fraction of the robot's mass (:data:`PAYLOAD_LEVELS`,
@@ -159,15 +160,15 @@ def level_model(base: mujoco.MjModel, robot: RobotSpec, kind: str, level: float,
         add = level * float(np.sum(base.body_mass))
         m.body_mass[torso] = m0 + add
         m.body_inertia[torso] *= (m0 + add) / m0
-    elif kind == "rough":  # level: peak-to-peak amplitude, m
+    elif kind == "rough":  # level: amplitude a, m: heights uniform in [-a, a] about the floor
         hid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
         gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cpg_rough")
         nrow, ncol = int(m.hfield_nrow[hid]), int(m.hfield_ncol[hid])
         adr = int(m.hfield_adr[hid])
         m.hfield_data[adr:adr + nrow * ncol] = heightfield(seed, nrow, ncol).ravel()
         amp = max(float(level), 1e-4)
-        m.hfield_size[hid, 2] = amp
-        m.geom_pos[gid, 2] = -amp / 2
+        m.hfield_size[hid, 2] = 2 * amp
+        m.geom_pos[gid, 2] = -amp
         for g in range(m.ngeom):  # the plane floor goes 1 m down, under the field
             if m.geom_bodyid[g] == 0 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
                 m.geom_pos[g, 2] = -1.0
@@ -305,7 +306,7 @@ def run_payload(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
 def run_rough(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
     t0 = time.time()
     res, _ = run_levels(cfg, "rough", ROUGH_LEVELS_M, False, nthread)
-    th = _summarize_levels(res, ROUGH_LEVELS_M, 0.0, "m peak to peak")
+    th = _summarize_levels(res, ROUGH_LEVELS_M, 0.0, "m amplitude (heights in [-a, a])")
     return ScenarioResult("rough", {m: {"largest": t} for m, t in th.items()},
                           len(ROUGH_LEVELS_M) * len(cfg.modes) * cfg.seeds, time.time() - t0)
 
@@ -518,8 +519,8 @@ def heatmap(suite: dict, path) -> None:
     for i in range(len(rows)):
         for j in range(len(modes)):
             ax.text(j, i, f"{a[i, j]:.2f}", ha="center", va="center", color="w" if a[i, j] < 0.6 else "k", fontsize=8)
-    fig.colorbar(im, ax=ax, label="score (flat: total; others: threshold / hardest level)")
-    ax.set_title("scores by scenario and mode")
+    fig.colorbar(im, ax=ax, label="score")
+    ax.set_title("scores by scenario and mode\n(flat: total; others: threshold / hardest level)", fontsize=9)
     fig.tight_layout()
     _save(fig, path)
 

@@ -249,6 +249,8 @@ def load_weights(path: str | os.PathLike) -> Weights:
         raise ParameterError(f"weights file {p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     values = {}
     for key, v in data.items():
+        if key == "scenarios" and isinstance(v, dict):
+            continue  # the overall selection's scenario weights: see load_scenario_weights
         if key not in TERMS:
             raise ParameterError(
                 f"weights file {p}: unknown key {key!r} (the keys are {', '.join(TERMS)})"
@@ -264,6 +266,26 @@ def load_weights(path: str | os.PathLike) -> Weights:
         return Weights(**merged)
     except ParameterError as exc:
         raise ParameterError(f"weights file {p}: {exc}") from None
+
+
+def load_scenario_weights(path: str | os.PathLike) -> tuple[tuple[str, float], ...]:
+    """The ``[scenarios]`` table of a weights file (``push = 2``, ...), as pairs for
+    ``EvalConfig.scenario_weights``; empty when the file has none.
+
+    Raises:
+        ParameterError: unreadable file or invalid TOML (as :func:`load_weights`).
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            data = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        load_weights(p)  # raises the one-line error
+        raise
+    table = data.get("scenarios", {})
+    if not isinstance(table, dict):
+        raise ParameterError(f"weights file {p}: scenarios must be a table of scenario = weight")
+    return tuple((str(k), _weight(v, f"weights file {p}: scenarios.{k}")) for k, v in table.items())
 
 
 # --------------------------------------------------------------------------------------

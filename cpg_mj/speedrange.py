@@ -104,6 +104,25 @@ def speed_range(cfg: EvalConfig, frequencies=FREQUENCIES_HZ, seconds: float = SE
                           {"walk", "trot"} <= set(curves) else None)}
 
 
+def speed_table(data: dict) -> str:
+    """Per mode: minimum CoT and its speed, the fastest speed (Markdown), then the crossings."""
+    lines = ["| mode | min CoT | at m/s (Froude) | fastest m/s (Froude) |", "|---|---|---|---|"]
+    for name in data["curves"]:
+        mc, fz = data["min_cot"][name], data["fastest"][name]
+        if mc is None:
+            lines.append(f"| {name} | - | - | - |")
+            continue
+        lines.append(f"| {name} | {mc['cot']:.2f} | {mc['speed_mps']:.3f} ({mc['froude']:.3f}) | "
+                     f"{fz['speed_mps']:.3f} ({fz['froude']:.3f}) |")
+    cr = ", ".join(f"{'/'.join(c['modes'])} at {c['speed_mps']:.3f} m/s (Fr {c['froude']:.3f})"
+                   for c in data["crossings"])
+    wt = walk_trot_crossing(data)
+    wtt = ("; ".join(f"{c['speed_mps']:.3f} m/s, Froude {c['froude']:.3f}" for c in wt) or "none in the range") \
+        if data.get("walk_trot") else "walk or trot not evaluated"
+    return "\n".join(lines) + f"\n\ncrossings: {cr or 'none'}\nwalk-trot crossing: {wtt} " \
+        f"(horses: Froude {BIOLOGICAL_WALK_TROT_FROUDE})"
+
+
 def walk_trot_crossing(data: dict) -> list[dict]:
     """The walk-trot crossings of :func:`speed_range`'s data (may be empty)."""
     return [] if not data.get("walk_trot") else list(data["walk_trot"]["crossings"])

@@ -70,8 +70,14 @@ def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
     assert np.array_equal(a.hfield_data, b.hfield_data)
     assert not np.array_equal(a.hfield_data, c.hfield_data)
     hid = mujoco.mj_name2id(a, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
-    assert a.hfield_size[hid, 2] == pytest.approx(0.05)
+    assert a.hfield_size[hid, 2] == pytest.approx(0.10)  # heights in [-a, a], a = 5 cm
     assert a.hfield_data.min() < 0.1 and a.hfield_data.max() > 0.9
+    # the robot stands on the field (not on the plane, moved 1 m down) and the field is rough
+    cfg = SimConfig(seconds=3.0)
+    rec = Simulation(cfg, [NAMED_MODES["trot"]], [0], models=[a]).run().recordings()[0]
+    flat = Simulation(cfg, [NAMED_MODES["trot"]], [0]).run().recordings()[0]
+    assert rec.torso_pos[-1, 2] > 0.15
+    assert not np.array_equal(rec.torso_pos, flat.torso_pos)
 
 
 def test_scenario_runs_find_thresholds_in_one_batch():
@@ -87,3 +93,35 @@ def test_unknown_scenario_is_refused():
     assert sc.parse_scenarios(["all"]) == sc.SCENARIOS
     with pytest.raises(ParameterError, match="unknown scenario"):
         sc.parse_scenarios(["icy"])
+
+
+def test_speed_range_gives_curves_minimum_cot_fastest_and_crossings(tmp_path):
+    from cpg_mj.speedrange import plot, speed_range, speed_table
+
+    cfg = EvalConfig(seeds=1, modes=("walk", "trot"))
+    data = speed_range(cfg, frequencies=(1.5, 3.0), seconds=4.0)
+    assert set(data["curves"]) == {"walk", "trot"} and len(data["curves"]["trot"]) == 2
+    fast = data["curves"]["trot"][1]
+    assert fast["speed_mps"] > data["curves"]["trot"][0]["speed_mps"] > 0  # a faster gait goes faster
+    assert data["fastest"]["trot"]["speed_mps"] == fast["speed_mps"]
+    assert data["min_cot"]["trot"]["cot"] == min(p["cot"] for p in data["curves"]["trot"])
+    for c in data["crossings"]:
+        assert c["froude"] == pytest.approx(c["speed_mps"] ** 2 / (9.81 * data["hip_height_m"]))
+    assert "walk-trot crossing" in speed_table(data)
+    plot(data, tmp_path / "c.png")
+    assert (tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_path):
+    import json
+
+    import cpg_mj
+
+    res = cpg_mj.evaluate("quadruped", modes=["trot"], seeds=1, seconds=4, scenarios=["payload"])
+    assert set(res.scenarios["scenarios"]) == {"payload"}
+    th = res.scenarios["scenarios"]["payload"]["thresholds"]["trot"]["largest"]
+    assert set(th["held"]) == {repr(x) for x in sc.PAYLOAD_LEVELS}
+    out = cpg_mj.write_run(res, tmp_path / "run", video=False, progress=False)
+    data = json.loads((out / "scores.json").read_text())
+    assert data["selected"] == "trot" and data["tie"] == ["trot"] and "scenarios" in data
+    assert (out / "plots" / "scenario_heatmap.png").is_file() and "Robustness" in (out / "index.html").read_text()
