@@ -422,12 +422,22 @@ def scenario_scores(name: str, res: ScenarioResult) -> dict[str, float]:
     return out
 
 
-def select_scenario(scores: dict[str, float], res: ScenarioResult | None = None) -> dict:
-    """The best mode(s) of one scenario: every mode with the top score is a tie (the
-    thresholds are found at the search's resolution, so equal values cannot be told apart)."""
+SCORE_RESOLUTION = {"push": PUSH_FINE_STEP / 3.0 / 2, "friction": 0.1 / (FRICTION_LEVELS[0] - FRICTION_LEVELS[-1]),
+                    "slope": (SLOPE_LEVELS_DEG[1] - SLOPE_LEVELS_DEG[0]) / SLOPE_LEVELS_DEG[-1] / 2,
+                    "rough": (ROUGH_LEVELS_M[1] - ROUGH_LEVELS_M[0]) / ROUGH_LEVELS_M[-1],
+                    "payload": (PAYLOAD_LEVELS[1] - PAYLOAD_LEVELS[0]) / PAYLOAD_LEVELS[-1]}
+"""Score of one level step of each scenario's search: thresholds closer than this are
+not told apart. The overall selection's tie margin is their weighted mean (with the flat
+run's largest 95% half-width of the total for ``flat``)."""
+
+
+def select_scenario(scores: dict[str, float], margin: float = 0.0) -> dict:
+    """The best mode(s): every mode within ``margin`` of the top score is in the tie (per
+    scenario the margin is 0: thresholds are found at the search's resolution, so only
+    equal values cannot be told apart; the overall uses :data:`SCORE_RESOLUTION`)."""
     top = max(scores.values())
-    tie = [m for m, v in scores.items() if v >= top - 1e-12]
-    return {"selected": tie[0], "tie": tie, "decided": len(tie) == 1, "score": top}
+    tie = sorted((m for m, v in scores.items() if v >= top - margin - 1e-12), key=lambda m: -scores[m])
+    return {"selected": tie[0], "tie": tie, "decided": len(tie) == 1, "score": top, "margin": margin}
 
 
 # ------------------------------------------------------------------------------ the suite
@@ -469,7 +479,10 @@ def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None,
     total_w = sum(weights.values()) or 1.0
     overall = {m.name: sum(weights[n] * out["scenarios"][n]["scores"][m.name] for n in names) / total_w
                for m in cfg.modes}
-    out["overall"] = {"scores": overall, "selection": select_scenario(overall)}
+    flat_hw = [r["ci95"]["score"] for r in results.table if math.isfinite(r["ci95"]["score"])]
+    res_of = dict(SCORE_RESOLUTION, flat=max(flat_hw) if len(flat_hw) == len(results.table) else 1.0)
+    margin = sum(weights[n] * res_of[n] for n in names) / total_w
+    out["overall"] = {"scores": overall, "selection": select_scenario(overall, margin), "tie_margin": margin}
     return out
 
 

@@ -27,7 +27,7 @@ from .config import EvalConfig
 from .evaluation import run_evaluation
 from .metrics import G
 
-FREQUENCIES_HZ = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5)
+FREQUENCIES_HZ = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0)
 """Gait frequencies swept, Hz."""
 
 SECONDS = 8.0
@@ -37,8 +37,9 @@ BIOLOGICAL_WALK_TROT_FROUDE = 0.35
 """Walk-trot transition of horses (Griffin et al. 2004)."""
 
 
-def _crossings(a: list[dict], b: list[dict], key: str) -> list[float]:
-    """Speeds where the CoT(speed) curves of two modes cross (linear interpolation)."""
+def _crossings(a: list[dict], b: list[dict], key: str) -> list[tuple[float, bool]]:
+    """Speeds where the CoT(speed) curves of two modes cross (linear interpolation), each
+    with whether ``a`` is the cheaper one just below the crossing."""
     pa = sorted((p["speed_mps"], p[key]) for p in a if p["upright"] and math.isfinite(p[key]))
     pb = sorted((p["speed_mps"], p[key]) for p in b if p["upright"] and math.isfinite(p[key]))
     if len(pa) < 2 or len(pb) < 2:
@@ -49,7 +50,7 @@ def _crossings(a: list[dict], b: list[dict], key: str) -> list[float]:
     v = np.linspace(lo, hi, 400)
     d = np.interp(v, *zip(*pa)) - np.interp(v, *zip(*pb))
     idx = np.flatnonzero(np.sign(d[:-1]) * np.sign(d[1:]) < 0)
-    return [float(v[i] - d[i] * (v[i + 1] - v[i]) / (d[i + 1] - d[i])) for i in idx]
+    return [(float(v[i] - d[i] * (v[i + 1] - v[i]) / (d[i + 1] - d[i])), bool(d[i] < 0)) for i in idx]
 
 
 def speed_range(cfg: EvalConfig, frequencies=FREQUENCIES_HZ, seconds: float = SECONDS, nthread: int = 0,
@@ -94,8 +95,9 @@ def speed_range(cfg: EvalConfig, frequencies=FREQUENCIES_HZ, seconds: float = SE
             fastest[name] = None
     crossings = []
     for a, b in itertools.combinations(curves, 2):
-        for v in _crossings(curves[a], curves[b], key):
-            crossings.append({"modes": [a, b], "speed_mps": v, "froude": v * v / (G * hip)})
+        for v, a_below in _crossings(curves[a], curves[b], key):
+            crossings.append({"modes": [a, b], "speed_mps": v, "froude": v * v / (G * hip),
+                              "cheaper_below": a if a_below else b, "cheaper_above": b if a_below else a})
     crossings.sort(key=lambda c: c["speed_mps"])
     wt = [c for c in crossings if set(c["modes"]) == {"walk", "trot"}]
     return {"frequencies_hz": list(map(float, frequencies)), "hip_height_m": hip, "energy": key, "curves": curves,
@@ -117,7 +119,8 @@ def speed_table(data: dict) -> str:
     cr = ", ".join(f"{'/'.join(c['modes'])} at {c['speed_mps']:.3f} m/s (Fr {c['froude']:.3f})"
                    for c in data["crossings"])
     wt = walk_trot_crossing(data)
-    wtt = ("; ".join(f"{c['speed_mps']:.3f} m/s, Froude {c['froude']:.3f}" for c in wt) or "none in the range") \
+    wtt = ("; ".join(f"{c['speed_mps']:.3f} m/s, Froude {c['froude']:.3f} ({c['cheaper_below']} cheaper below, "
+                     f"{c['cheaper_above']} above)" for c in wt) or "none in the range") \
         if data.get("walk_trot") else "walk or trot not evaluated"
     return "\n".join(lines) + f"\n\ncrossings: {cr or 'none'}\nwalk-trot crossing: {wtt} " \
         f"(horses: Froude {BIOLOGICAL_WALK_TROT_FROUDE})"

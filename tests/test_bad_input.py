@@ -139,6 +139,8 @@ FLAG_CASES = [
     ("evaluate", "--weights", "{dir}/missing.toml", "cannot read it"),
     ("evaluate", "--weights", "{dir}", "cannot read it"),
     ("evaluate", "--no-video", "=1", "--no-video"),
+    ("evaluate", "--scenario", "icy", "unknown scenario 'icy'"),
+    ("evaluate", "--scenario", None, "expected one argument"),
     ("evaluate", "--out", "{dir}/existing.txt", "is not a folder"),
     ("evaluate", "--out", "{dir}/existing.txt/run", "is not a folder"),
     ("evaluate", "--quiet", "=1", "--quiet"),
@@ -167,6 +169,7 @@ FLAG_CASES = [
     # bench
     ("bench", "--robot", "nope", "unknown robot 'nope'"),
     ("bench", "--json", "=1", "--json"),
+    ("bench", "--suite", "=1", "--suite"),
     ("simulate", "--config", "{dir}/missing.toml", "not found"),
     ("simulate", "--config", "{dir}", "is a folder"),
     ("simulate", "--set", "cpg.AA=1", "unknown parameter 'cpg.AA' (did you mean 'cpg.A'?)"),
