@@ -11,6 +11,7 @@ constraints admit) -> batched simulation (every mode x seed in one
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 
@@ -19,6 +20,7 @@ from tqdm import tqdm
 from .confidence import Decision, decide, row_intervals
 from .config import EvalConfig
 from .errors import ParameterError
+from .footfalls import circ_mean
 from .metrics import Metrics, compute_metrics
 from .modes import TransitionMatrix
 from .recording import Recording
@@ -137,11 +139,15 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "electrical_energy_j": mean["electrical_energy_j"],
         "cot_positive": mean["cot_positive"],
         "cot_electrical": mean["cot_electrical"],
-        "touchdown_lags": list(mean["touchdown_lags"]),
+        # phases: circular means over seeds (0.99 and 0.01 average to 0, not 0.5)
+        "touchdown_lags": [circ_mean([m.touchdown_lags[j] for m in summary.runs])
+                           if all(math.isfinite(m.touchdown_lags[j]) for m in summary.runs) else math.nan
+                           for j in range(len(mean["touchdown_lags"]))],
         "touchdown_lag_errors": list(mean["touchdown_lag_errors"]),
         "footfall_error_cycles": mean["footfall_error_cycles"],
         "hind_duty_factor": mean["hind_duty_factor"],
-        "limb_phase": mean["limb_phase"],
+        "limb_phase": (circ_mean([m.limb_phase for m in summary.runs])
+                       if all(math.isfinite(m.limb_phase) for m in summary.runs) else math.nan),
         "gait_class": _majority([m.gait_class for m in summary.runs]),
         "walking": _majority([bool(m.walking) for m in summary.runs]),
     }
