@@ -55,7 +55,8 @@ def circ_mean(x) -> float:
     z = np.mean(np.exp(2j * np.pi * x))
     if abs(z) < 1e-12:
         return math.nan
-    return float((np.angle(z) / (2 * np.pi)) % 1.0)
+    r = float((np.angle(z) / (2 * np.pi)) % 1.0)
+    return 0.0 if r > 1.0 - 1e-9 else r
 
 
 def debounce(contact: np.ndarray, min_gap: int) -> np.ndarray:
