@@ -60,7 +60,7 @@ from .config import EvalConfig
 from .errors import ParameterError
 from .metrics import compute_metrics, detect_fall
 from .robots import RobotSpec, get_robot
-from .sim import SimConfig, check_run, simulate
+from .sim import SimConfig, apply_physics_overrides, check_run, simulate
 
 SCENARIOS = ("flat", "push", "friction", "slope", "rough", "payload")
 """Scenario names, in report order (``all`` means every one)."""
@@ -227,8 +227,15 @@ class ScenarioResult:
         return {mode: {k: t.to_dict() for k, t in d.items()} for mode, d in self.thresholds.items()}
 
 
-def _scenario_sim(cfg: EvalConfig, seconds: float) -> SimConfig:
-    return dataclasses.replace(cfg.sim, seconds=seconds, friction=None, added_mass_kg=0.0)
+def _scenario_sim(cfg: EvalConfig, seconds: float, kind: str = "") -> SimConfig:
+    """The run of a scenario: the evaluation's settings, except the one the scenario sets
+    (friction for ``friction``, added mass for ``payload``)."""
+    changes = {"seconds": seconds}
+    if kind == "friction":
+        changes["friction"] = None
+    if kind == "payload":
+        changes["added_mass_kg"] = 0.0
+    return dataclasses.replace(cfg.sim, **changes)
 
 
 def _pass_rows(cfg, sim, modes, seeds, models, need_advance, kicks=None, nthread=0):
@@ -250,8 +257,12 @@ def _pass_rows(cfg, sim, modes, seeds, models, need_advance, kicks=None, nthread
 def run_levels(cfg: EvalConfig, kind: str, levels, need_advance, nthread: int = 0, keep: bool = False):
     """Every mode x seed x level of one kind in one batch; ``{mode: {level: (passed, fraction)}}``."""
     robot = get_robot(cfg.sim.robot)
-    sim = _scenario_sim(cfg, SCENARIO_SECONDS)
-    base = rough_base_model(robot) if kind == "rough" else check_run(sim)[1]
+    sim = _scenario_sim(cfg, SCENARIO_SECONDS, kind)
+    if kind == "rough":
+        base = rough_base_model(robot)
+        apply_physics_overrides(base, robot, sim)
+    else:
+        base = check_run(sim)[1]
     modes, seeds = list(cfg.modes), cfg.seed_list
     cache = {}
     models, cases = [], []

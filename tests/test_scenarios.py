@@ -125,3 +125,11 @@ def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_pa
     data = json.loads((out / "scores.json").read_text())
     assert data["selected"] == "trot" and data["tie"] == ["trot"] and "scenarios" in data
     assert (out / "plots" / "scenario_heatmap.png").is_file() and "Robustness" in (out / "index.html").read_text()
+
+
+def test_a_scenario_keeps_the_evaluations_other_physics_settings():
+    cfg = EvalConfig(seeds=1).replace(friction=0.5, added_mass_kg=1.0)
+    s = sc._scenario_sim(cfg, 8.0, "slope")
+    assert (s.friction, s.added_mass_kg, s.seconds) == (0.5, 1.0, 8.0)
+    assert sc._scenario_sim(cfg, 8.0, "friction").friction is None
+    assert sc._scenario_sim(cfg, 8.0, "payload").added_mass_kg == 0.0
