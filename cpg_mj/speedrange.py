@@ -7,8 +7,10 @@ Froude number ``v^2 / (g l)`` (l the hip height). From the curves (:func:`speed_
 
 * each mode's minimum CoT and the speed where it occurs (over the frequencies tried);
 * the fastest mean speed each mode reaches (upright in every seed);
-* the *crossings*: the speeds at which one mode's CoT-speed curve (linear between the
-  points, over the speeds both modes reach) crosses another's, with their Froude number.
+* the *crossings*: the speeds at which one mode's CoT-speed curve (its points sorted by
+  speed, linear between them, over the speeds both modes reach) crosses another's, with
+  their Froude number and which mode is cheaper below and above. Where a mode's speed
+  does not rise with frequency (bound above 3 Hz) this is an approximation.
 
 Animals switch from walk to trot near Froude 0.35 (horses: Griffin, Main and Farley 2004,
 J Exp Biol 207:4215); :func:`walk_trot_crossing` gives where our robot's walk and trot
@@ -146,7 +148,7 @@ def plot(data: dict, path) -> None:
         ok = [p for p in pts if p["upright"] and math.isfinite(p[key]) and p["speed_mps"] > 0]
         if not ok:
             continue
-        ok.sort(key=lambda p: p["speed_mps"])
+        ok.sort(key=lambda p: p["frequency_hz"])  # the line follows the sweep (speed need not rise with it)
         for ax, x in zip(axes, ("speed_mps", "froude")):
             ax.plot([p[x] for p in ok], [p[key] for p in ok], "o-", label=name, ms=4)
     axes[1].axvline(BIOLOGICAL_WALK_TROT_FROUDE, color="k", ls="--", lw=1)
@@ -164,7 +166,7 @@ def plot(data: dict, path) -> None:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, ncol=2)
     fig.suptitle(f"CoT against speed, gait frequency {data['frequencies_hz'][0]:g}-{data['frequencies_hz'][-1]:g} Hz "
-                 "(dotted: walk-trot crossings)")
+                 "(points in frequency order; dotted: walk-trot crossings)")
     fig.tight_layout()
     _save(fig, path)
 
