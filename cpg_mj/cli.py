@@ -31,10 +31,12 @@ from .modes import parse_mode
 from .paper import reproduce
 from .params import DEAD_ZONES, CPGParams
 from .robots import get_robot
+from .scenarios import robustness_table, selection_lines
 from .schedule import Schedule, parse_schedule
-from .scoring import load_weights
+from .scoring import load_scenario_weights, load_weights
 from .sim import MAX_FREQUENCY_HZ, MAX_SECONDS
 from .sim import simulate as sim_simulate
+from .speedrange import speed_table
 
 EXIT_USAGE = 2
 
@@ -256,6 +258,12 @@ def eval_config_from_args(args) -> EvalConfig:
         if any(k.startswith("weights.") for k in settings):
             raise config.ConfigError("give the weights either by --weights FILE or by weights.* settings")
         settings["weights"] = load_weights(args.weights)
+
+        sw = load_scenario_weights(args.weights)
+        if sw:
+            settings["scenario_weights"] = [list(x) for x in sw]
+    if getattr(args, "scenario", None):
+        settings["scenarios"] = list(args.scenario)
     return config.apply(None, settings)
 
 
@@ -271,6 +279,14 @@ def cmd_evaluate(args) -> int:
     chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
     print(f"\nselected: {chosen}\n{sel.why}\npareto front (speed, CoT, stability): "
           f"{', '.join(res.pareto) or '(none)'}")
+    if res.scenarios:
+
+        print("\nrobustness (threshold [last held, first failed)):")
+        print(robustness_table(res.scenarios))
+        print(selection_lines(res.scenarios))
+    if res.speed:
+
+        print("\n" + speed_table(res.speed))
     print(f"run folder: {folder}")
     pinned = [f"{r['name']} {r['hip_saturation']:.0%}" for r in res.table if r["hip_saturation"] > SATURATION_WARNING]
     if pinned:
@@ -302,6 +318,8 @@ def cmd_bench(args) -> int:
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
     res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
                     commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
+    if getattr(args, "suite", False):
+        res.update(bench.suite_wall_time(args.robot, say=say))
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
@@ -519,6 +537,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="designer constraints file (TOML): evaluate the modes it admits (default: the paper's 8)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
     ev.add_argument("--no-video", action="store_true", help="skip videos and the contact sheet")
+    ev.add_argument("--scenario", action="append", metavar="NAME",
+                    help="also run a scenario: flat, push, friction, slope, rough, payload, or all "
+                         "(all also sweeps the CoT-speed range); repeatable")
     ev.add_argument("--out", type=out_path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     ev.add_argument("--jobs", type=_at_most(_positive_int("--jobs"), "--jobs", MAX_JOBS), default=None,
@@ -530,6 +551,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
     bp.add_argument("--robot", default="quadruped")
+    bp.add_argument("--suite", action="store_true",
+                    help="also time the full suite (evaluate --scenario all --no-video; minutes)")
     bp.add_argument("--json", action="store_true", help="print one JSON object")
     bp.add_argument("--steps", type=_at_most(_positive_int("--steps"), "--steps", MAX_BENCH_STEPS), default=1000,
                     help="control steps per run (1000 = 10 s)")

@@ -95,11 +95,22 @@ import mujoco
 import numpy as np
 
 from .errors import ModelError, ParameterError
+from .energy import MotorModel
 from .legs import LegMapping
 from .robots import ASSETS, RobotSpec, _safe_scan
 
 LEGS = ("LF", "RF", "LH", "RH")
 ROBOT_FILES = ASSETS / "robots"
+
+_SPECS: dict[str, mujoco.MjSpec] = {}
+"""The derived MjSpec of each description loaded in this process, by robot name."""
+
+
+def derived_spec(robot) -> mujoco.MjSpec | None:
+    """A copy of the edited MjSpec behind a described robot (servos, sensors, keyframe),
+    for models built on it (the rough-ground scenario); None if not derived here."""
+    spec = _SPECS.get(getattr(robot, "name", robot))
+    return None if spec is None else spec.copy()
 """The description files of the registered robots."""
 
 REGISTRY = {
@@ -126,7 +137,7 @@ MIN_UPRIGHT = math.cos(math.radians(18.0))
 DEFAULT_SETTLE_S = 2.0
 
 _TOP_KEYS = {"name", "model", "builder", "torso", "camera", "keyframe", "settle_s", "origin",
-             "mapping", "servo", "legs"}
+             "mapping", "servo", "legs", "motor"}
 _LEG_KEYS = {"hip", "knee", "hold", "foot", "foot_pos", "touch", "hip_actuator", "knee_actuator",
              "hip_neutral", "knee_neutral"}
 _SERVO_KEYS = {"torque_limit", "kp", "kv"}
@@ -281,9 +292,18 @@ def _parse(data: dict, where: str):
         raise _err(where, f"settle_s must be in (0, 30] s, got {settle:g}")
     opt = {k: (_string(data[k], where, k) if k in data else None)
            for k in ("builder", "camera", "keyframe", "origin")}
+    motor = data.get("motor")
+    if motor is not None:
+        if not isinstance(motor, dict):
+            raise _err(where, "[motor] must be a table")
+        _check_keys(motor, {f.name for f in dataclasses.fields(MotorModel)}, where, "[motor]")
+        try:
+            motor = MotorModel(**motor)
+        except ParameterError as e:
+            raise _err(where, f"[motor]: {e}") from None
     return dict(name=name, model=_string(data["model"], where, "model"),
                 torso=_string(data["torso"], where, "torso"), mapping=mapping, servo=servo_vals,
-                legs=tuple(parsed), settle_s=settle, **opt)
+                legs=tuple(parsed), settle_s=settle, motor=motor, **opt)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -785,6 +805,8 @@ def _derive(d: dict, path: Path, raw: bytes, where: str):
             signs[role].append(1.0 if dv[axis] > 0 else -1.0)
     mujoco.mj_resetDataKeyframe(model, data, k)
 
+    _SPECS[d["name"]] = spec  # kept in step with the model above: scenarios edit a copy
+
     def per(role, field):
         return tuple(next(p for p in plan if p[0] == leg and p[1] == role)[field] for leg in LEGS)
 
@@ -807,7 +829,7 @@ def _derive(d: dict, path: Path, raw: bytes, where: str):
         hip_neutral=per("hip", 6), knee_neutral=per("knee", 6),
         other_neutral=other, torso_body=d["torso"], foot_sensors=tuple(sensors),
         standing_height=standing, hip_height=hip_height, home_key="cpgmj_home", camera=camera,
-        xml_path=model_path, mapping=d["mapping"], compiled=model, description=path,
+        xml_path=model_path, mapping=d["mapping"], compiled=model, description=path, motor=d.get("motor"),
         origin=d["origin"] or str(model_path),
         provenance={"files": file_hashes, "derived": derived, "model_path": model_path},
     )

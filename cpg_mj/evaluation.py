@@ -11,14 +11,17 @@ constraints admit) -> batched simulation (every mode x seed in one
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from .confidence import Decision, decide, row_intervals
 from .config import EvalConfig
 from .errors import ParameterError
+from .footfalls import circ_mean
 from .metrics import Metrics, compute_metrics
 from .modes import TransitionMatrix
 from .recording import Recording
@@ -47,6 +50,13 @@ class Results:
         metrics: ``metrics[mode][seed]``, a :class:`~cpg_mj.metrics.Metrics`.
         summaries: per-mode :class:`~cpg_mj.scoring.ModeSummary` over seeds.
         timing: wall seconds per stage (``simulate``, ``metrics``).
+        decision: the :class:`~cpg_mj.confidence.Decision`: whether ``selected`` beats
+            every other mode beyond the 95% interval of the paired difference of totals.
+        scenarios: the scenario suite (:func:`cpg_mj.scenarios.run_suite`), or None.
+        speed: the CoT-speed curves (:func:`cpg_mj.speedrange.speed_range`), or None.
+        tie: the modes that cannot be told apart from the best-ranked one (itself first;
+            just ``(selected,)`` when the selection is decided). ``selected`` stays the
+            best-ranked mode either way; a tie is reported by ``tie`` / ``decision``.
     """
 
     config: EvalConfig
@@ -59,6 +69,10 @@ class Results:
     metrics: dict[str, dict[int, Metrics]]
     summaries: tuple[ModeSummary, ...]
     timing: dict[str, float]
+    decision: Decision | None = None
+    tie: tuple[str, ...] = ()
+    scenarios: dict | None = None
+    speed: dict | None = None
 
     @property
     def rows(self) -> list[dict]:
@@ -91,6 +105,12 @@ class Progress:
             self.bar = None
 
 
+def _majority(values):
+    """The most common value (the first seen among equals)."""
+    values = list(values)
+    return max(dict.fromkeys(values), key=values.count) if values else None
+
+
 def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
     """The flat per-mode row of ``scores.json`` / ``scores.csv``."""
     mean, std = summary.mean, summary.std
@@ -116,6 +136,21 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "phase_lags": list(mean["phase_lags"]),
         "gait_period_s": mean["gait_period_s"],
         "duty_factor": list(mean["duty_factor"]),
+        "positive_work_j": mean["positive_work_j"],
+        "electrical_energy_j": mean["electrical_energy_j"],
+        "cot_positive": mean["cot_positive"],
+        "cot_electrical": mean["cot_electrical"],
+        # phases: circular means over seeds (0.99 and 0.01 average to 0, not 0.5)
+        "touchdown_lags": [circ_mean([m.touchdown_lags[j] for m in summary.runs])
+                           if all(math.isfinite(m.touchdown_lags[j]) for m in summary.runs) else math.nan
+                           for j in range(len(mean["touchdown_lags"]))],
+        "touchdown_lag_errors": list(mean["touchdown_lag_errors"]),
+        "footfall_error_cycles": mean["footfall_error_cycles"],
+        "hind_duty_factor": mean["hind_duty_factor"],
+        "limb_phase": (circ_mean([m.limb_phase for m in summary.runs])
+                       if all(math.isfinite(m.limb_phase) for m in summary.runs) else math.nan),
+        "gait_class": _majority([m.gait_class for m in summary.runs]),
+        "walking": _majority([bool(m.walking) for m in summary.runs]),
     }
     for k in TERMS:
         row[k] = summary.score_mean[k]
@@ -130,6 +165,14 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "phase_error_cycles": std["phase_error_cycles"],
         **{k: summary.score_std[k] for k in TERMS},
     }
+    fields = {"forward_speed_mps": "forward_speed_mps", "cost_of_transport": "cot", "work_j": "work_j",
+              "positive_work_j": "positive_work_j", "electrical_energy_j": "electrical_energy_j",
+              "cot_positive": "cot_positive", "cot_electrical": "cot_electrical", "roll_rms_deg": "roll_rms_deg",
+              "pitch_rms_deg": "pitch_rms_deg", "min_torso_up": "min_torso_up",
+              "phase_error_cycles": "phase_error_cycles", "footfall_error_cycles": "footfall_error_cycles",
+              "hind_duty_factor": "hind_duty_factor", **{k: k for k in TERMS}, "score": "score"}
+    hw = row_intervals(summary, list(fields.values()))
+    row["ci95"] = {k: hw[f] for k, f in fields.items()}
     row["weights"] = weights.as_dict()
     failures = [r for r in summary.fall_reasons if is_simulation_failure(r)]
     row["failed"] = bool(failures)  # the simulation broke (diverged), not the robot falling
@@ -183,17 +226,20 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     recs = simulate(cfg.sim, [m for m, _ in pairs], [s for _, s in pairs], nthread=nthread, progress=bar)
     bar.close()
     t_sim = time.time() - t0
+    motor = get_robot(cfg.sim.robot).motor
     recordings: dict[str, dict[int, Recording]] = {m.name: {} for m in modes}
     metrics: dict[str, dict[int, Metrics]] = {m.name: {} for m in modes}
     for (m, s), rec in zip(pairs, recs):
         recordings[m.name][s] = rec
         metrics[m.name][s] = compute_metrics(
             rec, intended_lags=m.intended_lags, standing_height=rec.standing_height,
-            hip_height=rec.hip_height, settle=cfg.settle_s,
+            hip_height=rec.hip_height, settle=cfg.settle_s, motor=motor,
         )
     summaries = aggregate({m.name: [metrics[m.name][s] for s in seeds] for m in modes}, cfg.weights)
     front = pareto_front(summaries)
     sel = select(summaries, cfg.weights)
+    decision = decide(summaries, [n for n, _ in sel.ranking])
+    sel = dataclasses.replace(sel, why=f"{sel.why}; {decision.text()}")
     by_name = {m.name: m for m in modes}
     rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
     layout = get_robot(cfg.sim.robot).layout
@@ -201,8 +247,23 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
         r["hip_saturation"] = float(np.mean([command_saturation(recordings[r["name"]][s], layout) for s in seeds]))
     order = {name: i for i, (name, _) in enumerate(sel.ranking)}
     rows.sort(key=lambda r: order[r["name"]])
-    return Results(
+    res = Results(
         config=cfg, modes=tuple(modes), table=rows, selected=sel.mode if sel.upright else None,
         selection=sel, pareto=front, recordings=recordings, metrics=metrics, summaries=summaries,
         timing={"simulate": t_sim, "metrics": time.time() - t0 - t_sim},
+        decision=decision, tie=decision.tie,
     )
+    if cfg.scenarios:
+        from .scenarios import SCENARIOS, run_suite
+
+        say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else None
+        w = {n: 1.0 for n in cfg.scenarios} | dict(cfg.scenario_weights)
+        res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, weights=w, say=say)
+        if set(cfg.scenarios) == set(SCENARIOS):  # "all" also sweeps the speed range
+            from .speedrange import speed_range
+
+            t1 = time.time()
+            res.speed = speed_range(cfg.replace(scenarios=[]), nthread=nthread)
+            if say:
+                say(f"speed range: {time.time() - t1:.1f} s")
+    return res

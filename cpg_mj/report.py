@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io, plots, render, videos
+from . import io, plots, render, scenarios, speedrange, videos
 from .errors import CpgMjError
 from .io import json_safe
 from .metrics import footfall
@@ -37,7 +37,8 @@ CSV_COLUMNS = (
     "rank", "name", "c", "upright", "fell_at", "score", "score_std", *TERMS, "forward_speed_mps",
     "cost_of_transport", "work_j", "mean_power_w", "roll_rms_deg", "pitch_rms_deg", "min_torso_up",
     "lateral_drift_m", "heading_change_deg", "froude", "phase_error_cycles", "gait_period_s",
-    "duty_factor",
+    "duty_factor", "positive_work_j", "electrical_energy_j", "cot_positive", "cot_electrical",
+    "footfall_error_cycles", "hind_duty_factor", "limb_phase", "gait_class",
 )
 
 
@@ -143,6 +144,10 @@ def planned_files(res, video: bool) -> list[str]:
     names.append("plots/scores.png")
     if video:
         names += [f"videos/{m.name}.mp4" for m in res.modes] + ["contact_sheet.png"]
+    if getattr(res, "scenarios", None):
+        names += ["robustness.json", "robustness.md", "plots/scenario_heatmap.png"]
+    if getattr(res, "speed", None):
+        names += ["speed_range.json", "plots/cot_speed.png"]
     return names + ["scores.json", "scores.csv", "index.html"]
 
 
@@ -257,6 +262,9 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
     summary = {
         "selected": None if none else sel.mode,
         "why": ("no mode stayed upright in every seed, so none is selected; " + sel.why) if none else sel.why,
+        "tie": list(res.tie) if res.tie else ([sel.mode] if not none else []),
+        "decided": bool(res.decision.decided) if res.decision else None,
+        "decision": res.decision.to_dict() if res.decision else None,
         "pareto": list(res.pareto),
         "ranking": [[n, t] for n, t in sel.ranking],
         "weights": cfg.weights.as_dict(),
@@ -266,9 +274,24 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
         "seeds": cfg.seed_list,
         "video": video_note or ("rendered" if video else "disabled"),
     }
+    extra_html = ""
+    if res.scenarios or res.speed:
+        if res.scenarios:
+            summary["scenarios"] = res.scenarios
+            io.write_json(out / "robustness.json", res.scenarios)
+            io.write_text(out / "robustness.md", scenarios.robustness_table(res.scenarios) + "\n\n"
+                          + scenarios.selection_lines(res.scenarios) + "\n")
+            scenarios.heatmap(res.scenarios, out / "plots" / "scenario_heatmap.png")
+        if res.speed:
+            summary["speed_range"] = res.speed
+            io.write_json(out / "speed_range.json", res.speed)
+            speedrange.plot(res.speed, out / "plots" / "cot_speed.png")
+        extra_html = scenarios.html_section(res.scenarios, res.speed) if res.scenarios else ""
+    extra_html += _footfall_html(res.rows)
     io.write_json(out / "scores.json", summary)
     io.write_text(out / "scores.csv", _csv_text(res.rows))
-    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video, none))
+    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video, none).replace(
+        "<h2>Contact sheet</h2>", extra_html + "<h2>Contact sheet</h2>"))
     timing = _timing(res.timing, t_recordings, t_plots, t_video, time.time() - t0, t_start, video_stats)
     _write_manifest(out, cfg, timing, planned, video_stats)
     if progress:
@@ -381,6 +404,19 @@ def read_run(path) -> dict:
         return io.read_json(scores, f"{p}: scores.json")
     except CpgMjError as e:
         raise CpgMjError(f"{p}: scores.json is not valid JSON ({io.shorten(e, 200)})") from None
+
+
+def _footfall_html(rows) -> str:
+    """The footfall classification table of index.html."""
+    e = html.escape
+    body = "".join(
+        f"<tr><td>{e(r['name'])}</td><td>{' '.join(f'{x:.2f}' for x in r['touchdown_lags'])}</td>"
+        f"<td>{r['footfall_error_cycles']:.3f}</td><td>{' '.join(f'{x:.2f}' for x in r['duty_factor'])}</td>"
+        f"<td>{r['hind_duty_factor']:.2f}</td><td>{r['limb_phase']:.2f}</td><td>{e(str(r['gait_class']))}</td></tr>"
+        for r in rows)
+    return ("<h2>Footfalls (Hildebrand)</h2><table><tr><th>mode</th><th>touchdown lags behind LF (LF RF LH RH)</th>"
+            "<th>footfall error (cycles)</th><th>duty factor</th><th>hind duty</th><th>limb phase</th><th>class</th></tr>"
+            f"{body}</table>")
 
 
 def _html(res, cfg, sel, video_note, by, video, none=False) -> str:

@@ -44,6 +44,7 @@ from typing import Callable, Sequence
 import mujoco
 import numpy as np
 
+from .energy import MotorModel
 from .errors import ModelError
 from .legs import LegMapping
 
@@ -154,6 +155,9 @@ class RobotSpec:
         description: the description file the spec was derived from, or ``None``.
         origin: where the model comes from, for ``cpg-mj robots``.
         provenance: file hashes and derived values (:func:`cpg_mj.describe.robot_provenance`).
+        motor: the actuators' motor model for the electrical energy estimate
+            (:class:`cpg_mj.energy.MotorModel`), or ``None`` for
+            :data:`cpg_mj.energy.DEFAULT_MOTOR`.
     """
 
     name: str
@@ -180,6 +184,7 @@ class RobotSpec:
     description: Path | None = None
     origin: str = ""
     provenance: dict | None = dataclasses.field(default=None, repr=False, compare=False)
+    motor: MotorModel | None = None
     _layout: RobotLayout | None = dataclasses.field(
         default=None, init=False, repr=False, compare=False
     )

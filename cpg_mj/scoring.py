@@ -240,6 +240,8 @@ def load_weights(path: str | os.PathLike) -> Weights:
     data = read_toml(p, f"weights file {p}", ParameterError)
     values = {}
     for key, v in data.items():
+        if key == "scenarios" and isinstance(v, dict):
+            continue  # the overall selection's scenario weights: see load_scenario_weights
         if key not in TERMS:
             raise ParameterError(
                 f"weights file {p}: unknown key {excerpt(key)} (the keys are {', '.join(TERMS)})"
@@ -255,6 +257,21 @@ def load_weights(path: str | os.PathLike) -> Weights:
         return Weights(**merged)
     except ParameterError as exc:
         raise ParameterError(f"weights file {p}: {exc}") from None
+
+
+def load_scenario_weights(path: str | os.PathLike) -> tuple[tuple[str, float], ...]:
+    """The ``[scenarios]`` table of a weights file (``push = 2``, ...), as pairs for
+    ``EvalConfig.scenario_weights``; empty when the file has none.
+
+    Raises:
+        ParameterError: unreadable file or invalid TOML (as :func:`load_weights`).
+    """
+    p = Path(path)
+    data = read_toml(p, f"weights file {p}", ParameterError)
+    table = data.get("scenarios", {})
+    if not isinstance(table, dict):
+        raise ParameterError(f"weights file {p}: scenarios must be a table of scenario = weight")
+    return tuple((str(k), _weight(v, f"weights file {p}: scenarios.{k}")) for k, v in table.items())
 
 
 # --------------------------------------------------------------------------------------
@@ -314,7 +331,7 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     return mean, std
 
 
-_SKIP = {"upright", "advancing", "fell_at", "fall_reason"}
+_SKIP = {"upright", "advancing", "fell_at", "fall_reason", "walking", "gait_class"}
 _NUMERIC = tuple(f.name for f in dataclasses.fields(Metrics) if f.name not in _SKIP)
 
 

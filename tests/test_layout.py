@@ -7,6 +7,10 @@ PACKAGE = Path(__file__).resolve().parent.parent / "cpg_mj"
 # Modules that import a dependency inside a function on purpose (an optional extra, or a
 # GL backend that may not load): the reason is written beside each import.
 LAZY_OK = {
+    # the scenario suite and the speed range are run by the evaluation and build on it:
+    # they import config and evaluation at their top, so these two reach them from functions
+    "config.py": {"scenarios"},
+    "evaluation.py": {"scenarios", "speedrange"},
     "cli.py": {"distributed"},  # sweep's optional extra: checked when the command runs
     "sweep.py": {"distributed"},  # the optional extra, only when a sweep runs
     "render.py": None,  # the GL backend may not load: mujoco's renderer is imported on demand

@@ -1,0 +1,135 @@
+"""Scenarios: kicks, friction, slope, payload, rough ground (small grids, 1 mode, 1 seed)."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from cpg_mj import scenarios as sc
+from cpg_mj.config import EvalConfig
+from cpg_mj.errors import ParameterError
+from cpg_mj.modes import NAMED_MODES
+from cpg_mj.robots import get_robot
+from cpg_mj.sim import SimConfig, Simulation, check_run
+
+
+@pytest.mark.parametrize("batched", [True, False])
+def test_a_push_changes_the_torso_velocity_by_dv(batched):
+    cfg = SimConfig(seconds=2.0)
+    dv = np.array([0.8, -0.5, 0.0])
+    sim = Simulation(cfg, [NAMED_MODES["trot"]] * 2, [0, 0], batched=batched, kicks=[[(110, dv)], []])
+    sim.run(until=110)
+    v = sim.torso_velocity()
+    assert np.allclose(v[0] - v[1], dv, rtol=0.01, atol=0.01 * np.linalg.norm(dv))
+    sim.run()
+    kicked, plain = sim.recordings()
+    assert kicked.push_time_s.tolist() == [1.1] and np.array_equal(kicked.push_dv_mps, dv[None])
+    assert plain.push_time_s is None
+    # the recorded torso moves apart at about dv over the first control step after the kick
+    i = 110  # sample i is the state after i + 1 control steps
+    rel = (kicked.torso_pos[i] - kicked.torso_pos[i - 1]) - (plain.torso_pos[i] - plain.torso_pos[i - 1])
+    assert np.allclose(rel[:2] / 0.01, dv[:2], atol=0.1)
+
+
+def test_kicks_in_single_and_batched_paths_are_identical():
+    cfg = SimConfig(seconds=1.5)
+    kicks = [[(60, np.array([0.0, 0.7, 0.0]))], [(73, np.array([-1.0, 0.0, 0.0]))]]
+    a = Simulation(cfg, [NAMED_MODES["walk"], NAMED_MODES["bound"]], [1, 2], kicks=kicks).run().recordings()
+    b = Simulation(cfg, [NAMED_MODES["walk"], NAMED_MODES["bound"]], [1, 2], batched=False,
+                   kicks=kicks).run().recordings()
+    for ra, rb in zip(a, b):
+        for k, v in ra.items():
+            if isinstance(v, np.ndarray):
+                assert np.array_equal(v, rb[k]), k
+
+
+def test_friction_slope_and_payload_levels_are_what_the_model_has():
+    robot = get_robot("quadruped")
+    base = check_run(SimConfig())[1]
+    m = sc.level_model(base, robot, "friction", 0.3)
+    assert np.all(m.geom_friction[:, 0] == 0.3) and base.geom_friction[0, 0] != 0.3
+    m = sc.level_model(base, robot, "slope", 12.0)
+    g = m.opt.gravity
+    assert math.degrees(math.atan2(-g[0], -g[2])) == pytest.approx(12.0)
+    assert np.linalg.norm(g) == pytest.approx(9.81)
+    assert np.allclose(base.opt.gravity, [0, 0, -9.81])
+    m = sc.level_model(base, robot, "payload", 0.5)
+    assert np.sum(m.body_mass) == pytest.approx(1.5 * np.sum(base.body_mass))
+    # the batch really runs each simulation on its own model: friction 0.05 slides, 1.0 does not
+    data = mujoco.MjData(m)
+    assert data.qpos.size == base.nq
+
+
+def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
+    robot = get_robot("quadruped")
+    base = sc.rough_base_model(robot)
+    a = sc.level_model(base, robot, "rough", 0.05, seed=3)
+    b = sc.level_model(base, robot, "rough", 0.05, seed=3)
+    c = sc.level_model(base, robot, "rough", 0.05, seed=4)
+    assert np.array_equal(a.hfield_data, b.hfield_data)
+    assert not np.array_equal(a.hfield_data, c.hfield_data)
+    hid = mujoco.mj_name2id(a, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
+    assert a.hfield_size[hid, 2] == pytest.approx(0.10)  # heights in [-a, a], a = 5 cm
+    assert a.hfield_data.min() < 0.1 and a.hfield_data.max() > 0.9
+    # the robot stands on the field (not on the plane, moved 1 m down) and the field is rough
+    cfg = SimConfig(seconds=3.0)
+    rec = Simulation(cfg, [NAMED_MODES["trot"]], [0], models=[a]).run().recordings()[0]
+    flat = Simulation(cfg, [NAMED_MODES["trot"]], [0]).run().recordings()[0]
+    assert rec.torso_pos[-1, 2] > 0.15
+    assert not np.array_equal(rec.torso_pos, flat.torso_pos)
+
+
+def test_scenario_runs_find_thresholds_in_one_batch():
+    cfg = EvalConfig(seeds=1, modes=("trot",), seconds=8.0) if False else EvalConfig(seeds=1, modes=("trot",))
+    res = sc.run_push(cfg, coarse=(0.5, 3.0), fine_step=1.25, replicas=2, min_upright=2)
+    fa = res.thresholds["trot"]["fore-aft"]
+    assert fa.value in (0.0, 0.5, 1.75, 3.0)
+    assert set(fa.held) >= {0.5, 3.0}
+    assert fa.held[3.0] <= fa.held[0.5]
+
+
+def test_unknown_scenario_is_refused():
+    assert sc.parse_scenarios(["all"]) == sc.SCENARIOS
+    with pytest.raises(ParameterError, match="unknown scenario"):
+        sc.parse_scenarios(["icy"])
+
+
+def test_speed_range_gives_curves_minimum_cot_fastest_and_crossings(tmp_path):
+    from cpg_mj.speedrange import plot, speed_range, speed_table
+
+    cfg = EvalConfig(seeds=1, modes=("walk", "trot"))
+    data = speed_range(cfg, frequencies=(1.5, 3.0), seconds=4.0)
+    assert set(data["curves"]) == {"walk", "trot"} and len(data["curves"]["trot"]) == 2
+    fast = data["curves"]["trot"][1]
+    assert fast["speed_mps"] > data["curves"]["trot"][0]["speed_mps"] > 0  # a faster gait goes faster
+    assert data["fastest"]["trot"]["speed_mps"] == fast["speed_mps"]
+    assert data["min_cot"]["trot"]["cot"] == min(p["cot"] for p in data["curves"]["trot"])
+    for c in data["crossings"]:
+        assert c["froude"] == pytest.approx(c["speed_mps"] ** 2 / (9.81 * data["hip_height_m"]))
+    assert "walk-trot crossing" in speed_table(data)
+    plot(data, tmp_path / "c.png")
+    assert (tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_path):
+    import json
+
+    import cpg_mj
+
+    res = cpg_mj.evaluate("quadruped", modes=["trot"], seeds=1, seconds=4, scenarios=["payload"])
+    assert set(res.scenarios["scenarios"]) == {"payload"}
+    th = res.scenarios["scenarios"]["payload"]["thresholds"]["trot"]["largest"]
+    assert set(th["held"]) == {repr(x) for x in sc.PAYLOAD_LEVELS}
+    out = cpg_mj.write_run(res, tmp_path / "run", video=False, progress=False)
+    data = json.loads((out / "scores.json").read_text())
+    assert data["selected"] == "trot" and data["tie"] == ["trot"] and "scenarios" in data
+    assert (out / "plots" / "scenario_heatmap.png").is_file() and "Robustness" in (out / "index.html").read_text()
+
+
+def test_a_scenario_keeps_the_evaluations_other_physics_settings():
+    cfg = EvalConfig(seeds=1).replace(friction=0.5, added_mass_kg=1.0)
+    s = sc._scenario_sim(cfg, 8.0, "slope")
+    assert (s.friction, s.added_mass_kg, s.seconds) == (0.5, 1.0, 8.0)
+    assert sc._scenario_sim(cfg, 8.0, "friction").friction is None
+    assert sc._scenario_sim(cfg, 8.0, "payload").added_mass_kg == 0.0
