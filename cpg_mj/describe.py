@@ -94,8 +94,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .errors import ModelError, ParameterError
 from .energy import MotorModel
+from .errors import ModelError, ParameterError
 from .legs import LegMapping
 from .robots import ASSETS, RobotSpec, _safe_scan
 
