@@ -144,6 +144,7 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
                            if all(math.isfinite(m.touchdown_lags[j]) for m in summary.runs) else math.nan
                            for j in range(len(mean["touchdown_lags"]))],
         "touchdown_lag_errors": list(mean["touchdown_lag_errors"]),
+        "touchdowns_per_cycle": list(mean["touchdowns_per_cycle"]),
         "footfall_error_cycles": mean["footfall_error_cycles"],
         "hind_duty_factor": mean["hind_duty_factor"],
         "limb_phase": (circ_mean([m.limb_phase for m in summary.runs])

@@ -6,7 +6,9 @@ recording's ``foot_contact`` over the metrics window:
 * **Touchdowns.** Contact is first *debounced*: a loss of contact shorter than
   :data:`BOUNCE_FRACTION` of the gait period is a bounce, not a step, and is filled in
   (our walk's front feet bounce after touchdown). A touchdown is a rising edge of the
-  debounced contact.
+  debounced contact; per cycle (windows of one period) the touchdown that starts the
+  longest contact is the foot's *main* touchdown (a foot that lands, lifts and lands
+  again in one cycle counts ``touchdowns_per_cycle`` 2).
 * **Touchdown lag** of leg i behind LF: for each LF touchdown ``t0`` (the period ``T``
   is the commanded one, ``1 / frequency_hz``), the first touchdown of leg i in
   ``[t0, t0 + T)`` gives ``(t_i - t0) / T``; the lags are circular means, cycles in
@@ -86,6 +88,38 @@ def touchdowns(contact: np.ndarray, t: np.ndarray) -> list[np.ndarray]:
     return out
 
 
+def main_touchdowns(contact: np.ndarray, t: np.ndarray, period_s: float) -> tuple[list[np.ndarray], list[float]]:
+    """One touchdown per leg and gait cycle: the start of the cycle's longest contact.
+
+    A foot may touch down more than once per cycle (our walk's front feet land, lift and
+    land again); the touchdown that carries the weight is the one that starts the
+    longest contact. Cycles are consecutive windows of ``period_s`` from ``t[0]``.
+
+    Returns:
+        ``(touchdown times per leg, touchdowns per cycle per leg)``: the second is the
+        mean number of (debounced) touchdowns per cycle, 1 for a clean step.
+    """
+    c = np.asarray(contact, dtype=bool)
+    t = np.asarray(t)
+    ncycles = max((t[-1] - t[0]) / period_s, 1e-9)
+    out, per_cycle = [], []
+    for j in range(c.shape[1]):
+        x = np.concatenate(([False], c[:, j], [False])).astype(np.int8)
+        d = np.diff(x)
+        starts = np.flatnonzero(d == 1)
+        ends = np.flatnonzero(d == -1)
+        real = starts > 0  # a contact already on at the first sample is not a touchdown
+        starts, ends = starts[real], ends[real]
+        per_cycle.append(float(starts.size / ncycles))
+        best: dict[int, tuple[int, float]] = {}
+        for a, b in zip(starts, ends):
+            k = int((t[a] - t[0]) // period_s)
+            if k not in best or b - a > best[k][0]:
+                best[k] = (b - a, float(t[a]))
+        out.append(np.array(sorted(v[1] for v in best.values())))
+    return out, per_cycle
+
+
 def touchdown_lags(td: list[np.ndarray], period_s: float) -> tuple[float, ...]:
     """Lag of each leg's touchdown behind LF's, cycles in [0, 1) (LF itself 0); NaN for a
     leg with no touchdown within a period after an LF touchdown."""
@@ -107,6 +141,7 @@ class Footfall:
 
     touchdown_lags: tuple[float, ...]
     touchdown_lag_errors: tuple[float, ...]
+    touchdowns_per_cycle: tuple[float, ...]
     footfall_error_cycles: float
     hind_duty_factor: float
     limb_phase: float
@@ -152,16 +187,16 @@ def footfall_measures(t, foot_contact, period_s: float, intended_lags, dt: float
     c = np.asarray(foot_contact)
     if not np.all(np.isfinite(c.astype(float))) or not (math.isfinite(period_s) and period_s > 0):
         nan4 = (math.nan,) * 4
-        return Footfall(nan4, nan4, math.nan, math.nan, math.nan, False, "undetermined")
+        return Footfall(nan4, nan4, nan4, math.nan, math.nan, math.nan, False, "undetermined")
     c = c != 0
     min_gap = max(1, int(round(BOUNCE_FRACTION * period_s / dt)))
-    td = touchdowns(debounce(c, min_gap), np.asarray(t))
+    td, per_cycle = main_touchdowns(debounce(c, min_gap), np.asarray(t), period_s)
     lags = touchdown_lags(td, period_s)
     errs = tuple(circ_dist(a, b) if not math.isnan(a) else math.nan for a, b in zip(lags, intended_lags))
     worst = float(max(errs[1:])) if not any(math.isnan(e) for e in errs[1:]) else math.nan
     hind = float(np.mean(c[:, 2:]))
     limb, walking, name = classify(lags, hind)
-    return Footfall(lags, errs, worst, hind, limb, walking, name)
+    return Footfall(lags, errs, tuple(per_cycle), worst, hind, limb, walking, name)
 
 
 def intended_class(intended_lags, duty_factor: float) -> str:

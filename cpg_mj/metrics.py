@@ -434,6 +434,7 @@ class Metrics:
         touchdown_lags: lag of each foot's touchdown behind LF, cycles
             (:mod:`cpg_mj.footfalls`).
         touchdown_lag_errors: circular error of each against the intended lag, cycles.
+        touchdowns_per_cycle: mean touchdowns per gait cycle of each foot (1: clean).
         footfall_error_cycles: max of touchdown_lag_errors over RF, LH, RH.
         hind_duty_factor: mean duty factor of LH and RH.
         limb_phase: Hildebrand's limb phase (fore touchdown after ipsilateral hind), cycles.
@@ -475,6 +476,7 @@ class Metrics:
     cot_electrical: float = math.nan
     touchdown_lags: tuple[float, ...] = (math.nan,) * 4
     touchdown_lag_errors: tuple[float, ...] = (math.nan,) * 4
+    touchdowns_per_cycle: tuple[float, ...] = (math.nan,) * 4
     footfall_error_cycles: float = math.nan
     hind_duty_factor: float = math.nan
     limb_phase: float = math.nan
@@ -648,6 +650,7 @@ def compute_metrics(
         cot_electrical=cost_of_transport(e_el, r.mass, fwd, duration),
         touchdown_lags=ff.touchdown_lags,
         touchdown_lag_errors=ff.touchdown_lag_errors,
+        touchdowns_per_cycle=ff.touchdowns_per_cycle,
         footfall_error_cycles=ff.footfall_error_cycles,
         hind_duty_factor=ff.hind_duty_factor,
         limb_phase=ff.limb_phase,

@@ -277,11 +277,12 @@ def _footfall_html(rows) -> str:
     e = html.escape
     body = "".join(
         f"<tr><td>{e(r['name'])}</td><td>{' '.join(f'{x:.2f}' for x in r['touchdown_lags'])}</td>"
-        f"<td>{r['footfall_error_cycles']:.3f}</td><td>{' '.join(f'{x:.2f}' for x in r['duty_factor'])}</td>"
+        f"<td>{r['footfall_error_cycles']:.3f}</td><td>{' '.join(f'{x:.1f}' for x in r['touchdowns_per_cycle'])}</td>"
+        f"<td>{' '.join(f'{x:.2f}' for x in r['duty_factor'])}</td>"
         f"<td>{r['hind_duty_factor']:.2f}</td><td>{r['limb_phase']:.2f}</td><td>{e(str(r['gait_class']))}</td></tr>"
         for r in rows)
     return ("<h2>Footfalls (Hildebrand)</h2><table><tr><th>mode</th><th>touchdown lags behind LF (LF RF LH RH)</th>"
-            "<th>footfall error (cycles)</th><th>duty factor</th><th>hind duty</th><th>limb phase</th><th>class</th></tr>"
+            "<th>footfall error (cycles)</th><th>touchdowns per cycle</th><th>duty factor</th><th>hind duty</th><th>limb phase</th><th>class</th></tr>"
             f"{body}</table>")
 
 

@@ -76,3 +76,15 @@ def test_recorded_actuator_power_matches_the_absolute_power_and_orders_the_energ
     assert 0 < m.positive_work_j < m.work_j < m.electrical_energy_j
     assert m.cot_positive < m.cot < m.cot_electrical
     assert m.gait_class == "walking trot"
+
+
+def test_a_foot_that_lands_twice_per_cycle_counts_two_touchdowns_and_the_longer_contact_is_the_footfall():
+    lags = (0, 0.5, 0.5, 0.0)
+    t, c = _contact(lags, 0.5)
+    # LF also taps the ground briefly 0.2 cycles after lifting off (gaps longer than a bounce)
+    ph = (t / 0.5) % 1.0
+    c[:, 0] |= (ph > 0.7) & (ph < 0.74)
+    ff = footfall_measures(t, c, 0.5, lags, 0.01)
+    assert ff.touchdowns_per_cycle[0] == pytest.approx(2.0, abs=0.3)
+    assert ff.touchdowns_per_cycle[1] == pytest.approx(1.0, abs=0.3)
+    assert ff.footfall_error_cycles < 0.03  # within 1.5 samples (a sample is 0.02 cycles)
