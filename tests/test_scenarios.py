@@ -32,6 +32,16 @@ def test_a_push_changes_the_torso_velocity_by_dv(batched):
     assert np.allclose(rel[:2] / 0.01, dv[:2], atol=0.1)
 
 
+def test_push_fields_survive_saving_a_recording(tmp_path):
+    from cpg_mj.recording import Recording
+
+    rec = Simulation(SimConfig(seconds=1.5), [NAMED_MODES["trot"]], [0],
+                     kicks=[[(100, np.array([0.5, 0.0, 0.0]))]]).run().recordings()[0]
+    back = Recording.load(rec.save(tmp_path / "k.npz"))
+    assert back.push_time_s.tolist() == [1.0] and back.push_dv_mps.tolist() == [[0.5, 0.0, 0.0]]
+    assert np.array_equal(back.actuator_power, rec.actuator_power)
+
+
 def test_kicks_in_single_and_batched_paths_are_identical():
     cfg = SimConfig(seconds=1.5)
     kicks = [[(60, np.array([0.0, 0.7, 0.0]))], [(73, np.array([-1.0, 0.0, 0.0]))]]
