@@ -110,6 +110,12 @@ def _majority(values):
     return max(dict.fromkeys(values), key=values.count) if values else None
 
 
+def _circular(runs, field: str) -> list[float]:
+    """Per-leg circular mean over seeds of a tuple of phases (NaN if a seed's is NaN)."""
+    cols = zip(*(getattr(m, field) for m in runs))
+    return [circ_mean(c) if all(math.isfinite(x) for x in c) else math.nan for c in cols]
+
+
 def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
     """The flat per-mode row of ``scores.json`` / ``scores.csv``."""
     mean, std = summary.mean, summary.std
@@ -132,7 +138,7 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "heading_change_deg": mean["heading_change_deg"],
         "froude": mean["froude"],
         "phase_error_cycles": mean["phase_error_cycles"],
-        "phase_lags": list(mean["phase_lags"]),
+        "phase_lags": _circular(summary.runs, "phase_lags"),
         "gait_period_s": mean["gait_period_s"],
         "duty_factor": list(mean["duty_factor"]),
         "positive_work_j": mean["positive_work_j"],
@@ -140,9 +146,7 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
         "cot_positive": mean["cot_positive"],
         "cot_electrical": mean["cot_electrical"],
         # phases: circular means over seeds (0.99 and 0.01 average to 0, not 0.5)
-        "touchdown_lags": [circ_mean([m.touchdown_lags[j] for m in summary.runs])
-                           if all(math.isfinite(m.touchdown_lags[j]) for m in summary.runs) else math.nan
-                           for j in range(len(mean["touchdown_lags"]))],
+        "touchdown_lags": _circular(summary.runs, "touchdown_lags"),
         "touchdown_lag_errors": list(mean["touchdown_lag_errors"]),
         "touchdowns_per_cycle": list(mean["touchdowns_per_cycle"]),
         "footfall_error_cycles": mean["footfall_error_cycles"],
