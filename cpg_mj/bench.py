@@ -360,21 +360,44 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
 
 
 
-def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print) -> dict:
+def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, scheduler: str | None = None) -> dict:
     """Wall time of the full evaluation suite on one robot, without video: the flat run
     (8 modes x seeds, 20 s), every scenario of :mod:`cpg_mj.scenarios` and the CoT-speed
-    sweep, as ``cpg-mj evaluate --scenario all --no-video`` runs them (nothing written)."""
+    sweep, as ``cpg-mj evaluate --scenario all --no-video`` runs them (nothing written).
+
+    With ``scheduler`` (a Dask scheduler's address) the suite runs as one task on that
+    cluster's workers (which need cpg_mj installed) and its results travel back."""
     from .config import EvalConfig
     from .evaluation import run_evaluation
     from .scenarios import SCENARIOS
 
-    cfg = EvalConfig(seeds=seeds).replace(robot=robot)
+    cfg = EvalConfig(seeds=seeds).replace(robot=robot).replace(scenarios=list(SCENARIOS))
     t = time.perf_counter()
-    res = run_evaluation(cfg.replace(scenarios=list(SCENARIOS)), progress=False)
+    if scheduler:
+        from distributed import Client
+
+        from .sweep import SweepError
+
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as e:
+            raise SweepError(f"cannot connect to the scheduler at {scheduler}: {' '.join(str(e).split())}") from None
+        try:
+            res = client.submit(run_evaluation, cfg, progress=False, pure=False).result()
+        except Exception as e:  # noqa: BLE001 - a worker's failure is one line, not its traceback
+            from . import io
+
+            raise SweepError(f"the suite failed on the cluster at {scheduler}: "
+                             f"{io.shorten(f'{type(e).__name__}: {e}', 300)}") from None
+        finally:
+            client.close()
+    else:
+        res = run_evaluation(cfg, progress=False)
     total = time.perf_counter() - t
     parts = {name: d["wall_s"] for name, d in res.scenarios["scenarios"].items()}
     runs = sum(d["runs"] for d in res.scenarios["scenarios"].values())
-    out = {"suite_wall_s": total, "suite_runs": runs, "suite_parts_s": parts, "cpus": os.cpu_count()}
+    out = {"suite_wall_s": total, "suite_runs": runs, "suite_parts_s": parts, "cpus": os.cpu_count(),
+           "suite_where": f"Dask scheduler {scheduler}" if scheduler else "this process"}
     say(f"full suite ({robot}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
         f"sweep on {os.cpu_count()} cores ({', '.join(f'{k} {v:.1f} s' for k, v in parts.items())}); target < 600 s")
     return out

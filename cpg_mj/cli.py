@@ -319,7 +319,9 @@ def cmd_bench(args) -> int:
     res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
                     commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
     if getattr(args, "suite", False):
-        res.update(bench.suite_wall_time(args.robot, say=say))
+        res.update(bench.suite_wall_time(args.robot, say=say, scheduler=args.scheduler))
+    elif args.scheduler:
+        raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
@@ -551,6 +553,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
     bp.add_argument("--robot", default="quadruped")
+    bp.add_argument("--scheduler", default=None,
+                    help="with --suite: run the suite on the Dask scheduler at this address")
     bp.add_argument("--suite", action="store_true",
                     help="also time the full suite (evaluate --scenario all --no-video; minutes)")
     bp.add_argument("--json", action="store_true", help="print one JSON object")

@@ -173,6 +173,7 @@ FLAG_CASES = [
     ("bench", "--robot", "nope", "unknown robot 'nope'"),
     ("bench", "--json", "=1", "--json"),
     ("bench", "--suite", "=1", "--suite"),
+    ("bench", "--scheduler", "tcp://127.0.0.1:1", "give --suite too"),
     ("simulate", "--config", "{dir}/missing.toml", "not found"),
     ("simulate", "--config", "{dir}", "cannot read it"),
     ("simulate", "--set", "cpg.AA=1", "unknown parameter 'cpg.AA' (did you mean 'cpg.A'?)"),
