@@ -312,6 +312,8 @@ def cmd_bench(args) -> int:
         raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
                          f"got {args.commands!r}")
     get_robot(args.robot)  # an unknown robot is refused before any measurement
+    if args.scheduler and not args.suite:
+        raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
     if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
         raise CpgMjError(f"--evaluate-seconds must be >= {DEFAULT_SETTLE_S + 1.0:g} (the settle time + 1 s), "
                          f"got {args.evaluate_seconds:g}")
@@ -320,8 +322,6 @@ def cmd_bench(args) -> int:
                     commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
     if getattr(args, "suite", False):
         res.update(bench.suite_wall_time(args.robot, say=say, scheduler=args.scheduler))
-    elif args.scheduler:
-        raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
