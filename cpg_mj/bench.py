@@ -374,14 +374,9 @@ def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, schedul
     cfg = EvalConfig(seeds=seeds).replace(robot=robot).replace(scenarios=list(SCENARIOS))
     t = time.perf_counter()
     if scheduler:
-        from distributed import Client
+        from .sweep import SweepError, connect
 
-        from .sweep import SweepError
-
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SweepError(f"cannot connect to the scheduler at {scheduler}: {' '.join(str(e).split())}") from None
+        client, _, _ = connect(scheduler, None, 1, say)
         try:
             res = client.submit(run_evaluation, cfg, progress=False, pure=False).result()
         except Exception as e:  # noqa: BLE001 - a worker's failure is one line, not its traceback

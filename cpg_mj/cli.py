@@ -605,7 +605,7 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--safe-cycles", type=_at_most(_finite_float("--safe-cycles"), "--safe-cycles", 1000),
                     default=5.0, help="a safe pair relocks within this many cycles in every run (5)")
     tp.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
-    tp.add_argument("--out", type=Path, default=None, help="output folder (default results/transitions-<robot>)")
+    tp.add_argument("--out", type=out_path, default=None, help="output folder (default results/transitions-<robot>)")
     tp.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(tp)
     _add_mapping_flags(tp)
@@ -634,7 +634,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fastest gait-frequency change, Hz/s (1)")
     dp.add_argument("--thresholds", default="0.2,0.45", help="threshold switcher: walk < V1 <= trot < V2 <= gallop")
     dp.add_argument("--no-video", action="store_true", help="skip the video")
-    dp.add_argument("--out", type=Path, default=None, help="run folder (default results/drive-<time>-<robot>)")
+    dp.add_argument("--out", type=out_path, default=None, help="run folder (default results/drive-<time>-<robot>)")
     dp.add_argument("--quiet", action="store_true", help="no progress output")
     _add_config_flags(dp)
     _add_mapping_flags(dp)

@@ -219,6 +219,21 @@ class _Leg:
     knee_neutral: float
 
 
+def _table_as(data: dict, key: str, cls, where: str, default):
+    """The ``[key]`` table as a ``cls`` dataclass (its fields the only keys), or None when
+    absent and ``default`` is None; errors name the table."""
+    table = data.get(key, default)
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise _err(where, f"[{key}] must be a table")
+    _check_keys(table, {f.name for f in dataclasses.fields(cls)}, where, f"[{key}]")
+    try:
+        return cls(**table)
+    except ParameterError as e:
+        raise _err(where, f"[{key}]: {e}") from None
+
+
 def _parse(data: dict, where: str):
     _check_keys(data, _TOP_KEYS, where, "the description")
     for k in ("name", "torso"):
@@ -229,14 +244,7 @@ def _parse(data: dict, where: str):
     name = _string(data["name"], where, "name")
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
         raise _err(where, f"name {name!r} must be letters, digits, '-', '_' or '.'")
-    mapping = data.get("mapping", {})
-    if not isinstance(mapping, dict):
-        raise _err(where, "[mapping] must be a table")
-    _check_keys(mapping, {f.name for f in dataclasses.fields(LegMapping)}, where, "[mapping]")
-    try:
-        mapping = LegMapping(**mapping)
-    except ParameterError as e:
-        raise _err(where, f"[mapping]: {e}") from None
+    mapping = _table_as(data, "mapping", LegMapping, where, default={})
     servo = data.get("servo", {})
     if not isinstance(servo, dict):
         raise _err(where, "[servo] must be a table")
@@ -292,15 +300,7 @@ def _parse(data: dict, where: str):
         raise _err(where, f"settle_s must be in (0, 30] s, got {settle:g}")
     opt = {k: (_string(data[k], where, k) if k in data else None)
            for k in ("builder", "camera", "keyframe", "origin")}
-    motor = data.get("motor")
-    if motor is not None:
-        if not isinstance(motor, dict):
-            raise _err(where, "[motor] must be a table")
-        _check_keys(motor, {f.name for f in dataclasses.fields(MotorModel)}, where, "[motor]")
-        try:
-            motor = MotorModel(**motor)
-        except ParameterError as e:
-            raise _err(where, f"[motor]: {e}") from None
+    motor = _table_as(data, "motor", MotorModel, where, default=None)
     return dict(name=name, model=_string(data["model"], where, "model"),
                 torso=_string(data["torso"], where, "torso"), mapping=mapping, servo=servo_vals,
                 legs=tuple(parsed), settle_s=settle, motor=motor, **opt)

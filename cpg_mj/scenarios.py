@@ -307,28 +307,29 @@ def _summarize_levels(res, levels, base, unit, min_pass=None):
     return out
 
 
-def run_friction(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
+def _run_level_scenario(cfg: EvalConfig, name: str, levels, flag: bool, base: float, unit: str, key: str,
+                        nthread: int) -> ScenarioResult:
+    """One graded scenario: every level x mode x seed in one batch, its threshold per mode."""
     t0 = time.time()
-    res, _ = run_levels(cfg, "friction", FRICTION_LEVELS, True, nthread)
-    th = _summarize_levels(res, FRICTION_LEVELS, math.nan, "friction coefficient")
-    return ScenarioResult("friction", {m: {"lowest": t} for m, t in th.items()},
-                          len(FRICTION_LEVELS) * len(cfg.modes) * cfg.seeds, time.time() - t0)
+    res, _ = run_levels(cfg, name, levels, flag, nthread)
+    th = _summarize_levels(res, levels, base, unit)
+    return ScenarioResult(name, {m: {key: t} for m, t in th.items()},
+                          len(levels) * len(cfg.modes) * cfg.seeds, time.time() - t0)
+
+
+def run_friction(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
+    return _run_level_scenario(cfg, "friction", FRICTION_LEVELS, True, math.nan, "friction coefficient",
+                               "lowest", nthread)
 
 
 def run_payload(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
-    t0 = time.time()
-    res, _ = run_levels(cfg, "payload", PAYLOAD_LEVELS, True, nthread)
-    th = _summarize_levels(res, PAYLOAD_LEVELS, 0.0, "fraction of robot mass")
-    return ScenarioResult("payload", {m: {"largest": t} for m, t in th.items()},
-                          len(PAYLOAD_LEVELS) * len(cfg.modes) * cfg.seeds, time.time() - t0)
+    return _run_level_scenario(cfg, "payload", PAYLOAD_LEVELS, True, 0.0, "fraction of robot mass",
+                               "largest", nthread)
 
 
 def run_rough(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
-    t0 = time.time()
-    res, _ = run_levels(cfg, "rough", ROUGH_LEVELS_M, False, nthread)
-    th = _summarize_levels(res, ROUGH_LEVELS_M, 0.0, "m amplitude (heights in [-a, a])")
-    return ScenarioResult("rough", {m: {"largest": t} for m, t in th.items()},
-                          len(ROUGH_LEVELS_M) * len(cfg.modes) * cfg.seeds, time.time() - t0)
+    return _run_level_scenario(cfg, "rough", ROUGH_LEVELS_M, False, 0.0, "m amplitude (heights in [-a, a])",
+                               "largest", nthread)
 
 
 def run_slope(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:

@@ -189,9 +189,8 @@ class SimConfig:
         ``settle_cycles * n / (control_dt * frequency_hz)`` steps with ``n`` RK4 steps per
         control step; the run takes ``n`` per control step.
         """
-        per_control = self.control_dt * self.frequency_hz * self.cpg.period
-        n = max(1, math.ceil(per_control / self.cpg.dt - 1e-9))
-        settle = self.settle_cycles * self.cpg.period / (per_control / n)
+        params, n = self.network_params()
+        settle = self.settle_cycles * self.cpg.period / params.dt
         return float(settle), float(n * self.seconds * self.control_hz)
 
     @property

@@ -297,7 +297,7 @@ def _cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _connect(scheduler: str | None, workers: int | None, pending: int, log):
+def connect(scheduler: str | None, workers: int | None, pending: int, log):
     """A (client, cluster, description) triple; the cluster is None for an external scheduler."""
     from distributed import Client, LocalCluster
 
@@ -396,7 +396,7 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
         if pending:
             with _interrupt_guard() as stop:
                 try:
-                    client, cluster, where = _connect(scheduler, workers, len(pending), log)
+                    client, cluster, where = connect(scheduler, workers, len(pending), log)
                     try:
                         nthread = _task_threads(client)
                         log(f"{head} on {where} (batch threads per task: {nthread or 'all cores'})")

@@ -213,16 +213,21 @@ def _constraints_file(tmp_path, n, kinds):
     return f
 
 
-def test_n8_enumerates_in_bounded_memory(tmp_path):
-    f = _constraints_file(tmp_path, 8, ["kind = 'fixed'\ncpg = 1\nc = [1, 0]", "kind = 'sum_zero'",
-                                        "kind = 'single_target'"])
-    n, cons = load_constraints(f)
+def _enumerate_with_peak(path):
+    """The modes a constraints file admits, and the peak traced memory (bytes) of finding them."""
+    n, cons = load_constraints(path)
     tracemalloc.start()
     try:
         modes = enumerate_modes(n, cons)
-        peak = tracemalloc.get_traced_memory()[1]
+        return modes, tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
+
+
+def test_n8_enumerates_in_bounded_memory(tmp_path):
+    f = _constraints_file(tmp_path, 8, ["kind = 'fixed'\ncpg = 1\nc = [1, 0]", "kind = 'sum_zero'",
+                                        "kind = 'single_target'"])
+    modes, peak = _enumerate_with_peak(f)
     assert len(modes) == 1225 and all(m.c[0] == (1, 0) for m in modes)
     assert all(sum(r[0] for r in m.c) == 0 and sum(r[1] for r in m.c) == 0 for m in modes)
     assert peak < 50e6, peak
@@ -232,13 +237,7 @@ def test_n7_without_row_constraints_scans_in_chunks(tmp_path):
     """No constraint prunes a row: all 3^14 candidates are checked, a chunk at a time."""
     f = _constraints_file(tmp_path, 7, ["kind = 'sum_zero'",
                                         "kind = 'linear'\nexpr = 'c11 + c21 + c31 + c41 + c51 + c61 + c71 == 7'"])
-    n, cons = load_constraints(f)
-    tracemalloc.start()
-    try:
-        modes = enumerate_modes(n, cons)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    modes, peak = _enumerate_with_peak(f)
     assert modes == []  # seven 1s cannot sum to 0
     assert peak < 100e6, peak  # the old code held all 3^14 matrices at once: ~0.6 GB
 
