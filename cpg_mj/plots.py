@@ -135,7 +135,7 @@ def gait_diagram(intervals: dict, mode_name: str, path, t0: float, t1: float, in
     return _save(fig, path)
 
 
-def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, pareto) -> Path:
+def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, pareto, tie=()) -> Path:
     """Stacked weighted score terms per mode (bars sum to the total), best first."""
     names = [r["name"] for r in rows]
     fig, ax = plt.subplots(figsize=(10, 0.5 * len(rows) + 1.6))
@@ -148,7 +148,8 @@ def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, p
                 label=f"{k} (w = {rows[0]['weights'][k]:g})")
         left += vals
     for i, r in enumerate(rows):
-        tag = " selected" if r["name"] == selected else ""
+        tag = (" best (tie)" if len(tie) > 1 and r["name"] in tie else " selected") if r["name"] == selected else (
+            " tied" if len(tie) > 1 and r["name"] in tie else "")
         tag += " pareto" if r["name"] in pareto else ""
         tag += "" if r["upright"] else " FELL"
         ax.errorbar([r["score"]], [i], xerr=[[r["score_std"]], [r["score_std"]]], color="k", capsize=3, lw=1)

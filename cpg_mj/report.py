@@ -246,7 +246,7 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
         t1 = float(rec["t"][-1])
         plots.gait_diagram(footfall(rec, cfg.settle_s), m.name, out / "plots" / f"gait_{m.name}.png",
                            max(cfg.settle_s, t1 - 4.0), t1, m.intended_lags)
-    plots.score_chart(res.rows, TERMS, out / "plots" / "scores.png", sel.mode, res.pareto)
+    plots.score_chart(res.rows, TERMS, out / "plots" / "scores.png", sel.mode, res.pareto, res.tie)
     t_plots = time.time() - t0
 
     t0 = time.time()
@@ -452,7 +452,9 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} tr.sel{{backgrou
 .mode{{display:inline-block;vertical-align:top;margin:1em 1em 2em 0}} img,video{{display:block;margin:4px 0}}</style>
 </head><body>
 <h1>cpg-mj evaluation: {e(cfg.sim.robot_name)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
-<p><b>Selected: {e('none: no mode stayed upright in every seed' if none else sel.mode)}</b>. {e(sel.why)}</p>
+<p><b>Selected: {e('none: no mode stayed upright in every seed' if none else
+    (sel.mode + ', tied with ' + ', '.join(m for m in res.tie if m != sel.mode) + ' (cannot be told apart at 95%)')
+    if len(res.tie) > 1 else sel.mode)}</b>. {e(sel.why)}</p>
 <p>Pareto front (forward speed up, cost of transport down, stability up): {e(', '.join(res.pareto) or '(none)')}.
 Weights: {e(terms)}.</p>
 <table><tr><th>rank</th><th>mode</th><th>score</th>{''.join(f'<th>{k}</th>' for k in TERMS)}
