@@ -3,9 +3,10 @@ rendering never changes a simulation.
 
 Broken backends tried, each in a subprocess with no DISPLAY:
 
-* ``MUJOCO_GL=osmesa``: no libOSMesa here, so a bare ``import mujoco`` fails (NOTES.md);
+* ``MUJOCO_GL=osmesa``: no libOSMesa here (whether a bare ``import mujoco`` then fails
+  depends on the PyOpenGL release, so nothing here asserts it);
 * ``MUJOCO_GL=glx``: imports, but no X display to render on;
-* ``MUJOCO_GL=bogus``: an invalid value, which also makes a bare ``import mujoco`` fail.
+* ``MUJOCO_GL=bogus``: an invalid value.
 
 cpg_mj guards MuJoCo's backend import (cpg_mj._glguard), so ``import cpg_mj`` and then
 ``import mujoco`` work under all three, and ``cpg-mj evaluate`` writes everything except
@@ -45,11 +46,34 @@ def cli(args, backend, cwd, timeout=300):
                           env=env_for(backend), cwd=cwd, timeout=timeout)
 
 
-@pytest.mark.parametrize("backend", ["osmesa", "bogus"])
-def test_bare_import_mujoco_fails_under_this_backend(backend):
-    """What the guard is for (if MuJoCo ever fixes this, the guard is merely redundant)."""
-    res = py("import mujoco", backend)
-    assert res.returncode != 0 and "Traceback" in res.stderr
+def test_the_guard_turns_any_backend_failure_into_an_import_error(tmp_path):
+    """What the guard is for, shown on a backend module of our own that fails the way
+    PyOpenGL releases have (an AttributeError at import), so the test does not depend
+    on which release the package index serves."""
+    (tmp_path / "fake_gl_backend.py").write_text("raise AttributeError('no libOSMesa')\n")
+    code = (
+        "import sys; sys.path.insert(0, %r)\n"
+        "from cpg_mj import _glguard\n"
+        "_glguard.GL_MODULES = ('fake_gl_backend',)\n"
+        "try:\n"
+        "    import fake_gl_backend\n"
+        "except ImportError as e:\n"
+        "    print('ImportError:', e)\n"
+        "print(_glguard.IMPORT_ERROR)\n"
+        "try:\n"
+        "    import fake_gl_backend\n"
+        "except ImportError:\n"
+        "    print('again ImportError')\n"
+    ) % str(tmp_path)
+    res = py(code, "egl")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("ImportError: MuJoCo's OpenGL backend failed to load: AttributeError: no libOSMesa")
+    assert lines[1] == "AttributeError: no libOSMesa"
+    assert lines[2] == "again ImportError"
+    # and without the guard the same module breaks the import outright
+    res = py("import sys; sys.path.insert(0, %r)\nimport fake_gl_backend\n" % str(tmp_path), "egl")
+    assert res.returncode != 0 and "AttributeError: no libOSMesa" in res.stderr
 
 
 @pytest.mark.parametrize("backend", BROKEN)
