@@ -1,9 +1,9 @@
 """cpg-mj: a MuJoCo testbed for the van der Pol CPG network of Tokiwa & Yamakawa.
 
-Data flows one way: parameters (:mod:`cpg_mj.params`, :mod:`cpg_mj.config`) -> network
-(:mod:`cpg_mj.cpg`) -> modes and constraints (:mod:`cpg_mj.modes`,
-:mod:`cpg_mj.constraints`) -> leg mapping (:mod:`cpg_mj.legs`) -> simulation
-(:mod:`cpg_mj.sim`, :mod:`cpg_mj.recording`) -> metrics -> scores -> reports.
+Data flows one way: parameters (:mod:`cpg_mj.network.params`, :mod:`cpg_mj.selection.config`) -> network
+(:mod:`cpg_mj.network.cpg`) -> modes and constraints (:mod:`cpg_mj.network.modes`,
+:mod:`cpg_mj.network.constraints`) -> leg mapping (:mod:`cpg_mj.robots.legs`) -> simulation
+(:mod:`cpg_mj.sim.simulation`, :mod:`cpg_mj.sim.recording`) -> metrics -> scores -> reports.
 
 From Python::
 
@@ -22,16 +22,14 @@ if not _os.environ.get("MUJOCO_GL"):
     _os.environ["MUJOCO_GL"] = "egl"
 
 # A backend that cannot load (MUJOCO_GL=osmesa without libOSMesa, an invalid value) must
-# cost the videos only, not `import mujoco` and with it the physics: see _glguard.
-from . import _glguard  # noqa: E402
+# cost the videos only, not `import mujoco` and with it the physics: see cpg_mj.util.glguard.
+from cpg_mj.util import glguard  # noqa: E402
 
-_glguard.install()
+glguard.install()
 
-__version__ = "0.2.0"
-
-from .api import evaluate, make_config, simulate  # noqa: E402
-from .config import KEYS, EvalConfig, apply, load_file, parse_set  # noqa: E402
-from .constraints import (  # noqa: E402
+from cpg_mj.api import evaluate, make_config, simulate  # noqa: E402
+from cpg_mj.metrics.measures import Metrics, compute_metrics  # noqa: E402
+from cpg_mj.network.constraints import (  # noqa: E402
     PAPER_CONSTRAINTS,
     AllOf,
     Constraint,
@@ -43,21 +41,22 @@ from .constraints import (  # noqa: E402
     enumerate_modes,
     load_constraints,
 )
-from .cpg import CPGNetwork, run_network  # noqa: E402
-from .errors import CpgMjError, ModelError, ParameterError  # noqa: E402
-from .evaluation import Results, run_evaluation  # noqa: E402
-from .legs import LegMapping  # noqa: E402
-from .metrics import Metrics, compute_metrics  # noqa: E402
-from .modes import NAMED_MODES, PAPER_MODES, TransitionMatrix, parse_mode  # noqa: E402
-from .paper import dead_zone_study, steady_state  # noqa: E402
-from .paper import reproduce as reproduce_paper  # noqa: E402
-from .params import CPGParams  # noqa: E402
-from .recording import Recording  # noqa: E402
-from .report import read_run, write_run  # noqa: E402
-from .robots import ROBOTS, RobotSpec, get_robot  # noqa: E402
-from .schedule import Schedule, parse_schedule  # noqa: E402
-from .scoring import Weights  # noqa: E402
-from .sim import SimConfig, Simulation  # noqa: E402
+from cpg_mj.network.cpg import CPGNetwork, run_network  # noqa: E402
+from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES, TransitionMatrix, parse_mode  # noqa: E402
+from cpg_mj.network.params import CPGParams  # noqa: E402
+from cpg_mj.network.schedule import Schedule, parse_schedule  # noqa: E402
+from cpg_mj.robots.legs import LegMapping  # noqa: E402
+from cpg_mj.robots.spec import ROBOTS, RobotSpec, get_robot  # noqa: E402
+from cpg_mj.selection.config import KEYS, EvalConfig, apply, load_file, parse_set  # noqa: E402
+from cpg_mj.selection.evaluation import Results, run_evaluation  # noqa: E402
+from cpg_mj.selection.scoring import Weights  # noqa: E402
+from cpg_mj.sim.recording import Recording  # noqa: E402
+from cpg_mj.sim.simulation import SimConfig, Simulation  # noqa: E402
+from cpg_mj.studies.paper import dead_zone_study, steady_state  # noqa: E402
+from cpg_mj.studies.paper import reproduce as reproduce_paper  # noqa: E402
+from cpg_mj.studies.report import read_run, write_run  # noqa: E402
+from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError  # noqa: E402
+from cpg_mj.util.version import VERSION as __version__  # noqa: E402
 
 __all__ = [
     "evaluate", "simulate", "make_config", "write_run", "read_run", "run_evaluation", "Results",

@@ -5,7 +5,7 @@
 >>> r.selected, r.table[0]["forward_speed_mps"]    # doctest: +SKIP
 
 The command line (:mod:`cpg_mj.cli`) is a thin layer over these functions and
-:func:`cpg_mj.report.write_run`.
+:func:`cpg_mj.studies.report.write_run`.
 """
 
 from __future__ import annotations
@@ -13,17 +13,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 
-from . import config as _config
-from .config import EvalConfig
-from .evaluation import Results, run_evaluation
-from .legs import LegMapping
-from .modes import TransitionMatrix, parse_mode
-from .params import CPGParams
-from .recording import Recording
-from .schedule import Schedule, parse_schedule
-from .scoring import Weights
-from .sim import SimConfig
-from .sim import simulate as _simulate
+from cpg_mj.network.modes import TransitionMatrix, parse_mode
+from cpg_mj.network.params import CPGParams
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.robots.legs import LegMapping
+from cpg_mj.selection import config as _config
+from cpg_mj.selection.config import EvalConfig
+from cpg_mj.selection.evaluation import Results, run_evaluation
+from cpg_mj.selection.scoring import Weights
+from cpg_mj.sim.recording import Recording
+from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.sim.simulation import simulate as _simulate
 
 _WHOLE = (CPGParams, LegMapping, Weights)
 
@@ -61,7 +61,7 @@ def evaluate(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = 
 
     Args:
         robot: a registry name (``"quadruped"``, ``"dmc-quadruped"``), a robot description
-            file path, or a :class:`~cpg_mj.robots.RobotSpec`. Default: the config's robot,
+            file path, or a :class:`~cpg_mj.robots.spec.RobotSpec`. Default: the config's robot,
             else ``"quadruped"``.
         modes: mode names (``["walk", "trot"]``), flat matrices, TransitionMatrix
             objects, a constraints file path, or a list of constraint objects. Default:
@@ -70,13 +70,13 @@ def evaluate(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = 
         config: an :class:`EvalConfig` to start from (default ``EvalConfig()``).
         nthread: batch threads (0: all cores); the numbers do not depend on it.
         progress: show a progress bar on a terminal.
-        **overrides: any setting of :data:`cpg_mj.config.KEYS` by name, e.g.
+        **overrides: any setting of :data:`cpg_mj.selection.config.KEYS` by name, e.g.
             ``seconds=5``, ``frequency_hz=2.5``, ``cpg={"A": 0.6}``,
             ``mapping={"knee_lift": 0.5}``, or whole objects ``cpg=CPGParams(...)``,
             ``weights=Weights(...)``.
 
     Returns:
-        :class:`~cpg_mj.evaluation.Results`: ``table`` (rows as in ``scores.json``),
+        :class:`~cpg_mj.selection.evaluation.Results`: ``table`` (rows as in ``scores.json``),
         ``selected``, ``pareto``, ``recordings[mode][seed]``, ``metrics[mode][seed]``.
 
     Raises:
@@ -94,7 +94,7 @@ def simulate(robot=None, mode="trot", *, seeds: Sequence[int] | int = (0,), conf
         robot: as for :func:`evaluate` (default: the config's, else ``"quadruped"``).
         mode: a mode name, a literal matrix, a :class:`TransitionMatrix`, a schedule string
             (``"0:bound,1500:mode4,2000:trot"``, steps at the control rate) or a
-            :class:`~cpg_mj.schedule.Schedule`.
+            :class:`~cpg_mj.network.schedule.Schedule`.
         seeds: the seeds (one simulation each), or a single seed.
         config: a :class:`SimConfig` to start from.
         batched, nthread: run in one :class:`mujoco.batch.Batch` (default) or a loop.

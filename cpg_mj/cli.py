@@ -1,11 +1,11 @@
 """Command line: ``cpg-mj <command>`` (also ``python -m cpg_mj``).
 
 A thin layer over the library: each command turns its flags into settings of the one
-configuration (:mod:`cpg_mj.config`; ``--config FILE.toml`` and ``--set KEY=VALUE`` on
+configuration (:mod:`cpg_mj.selection.config`; ``--config FILE.toml`` and ``--set KEY=VALUE`` on
 simulate, evaluate and sweep, the other flags as shorthands for common keys), calls the
 same functions a Python user calls, and prints. Every user error prints one line,
 ``cpg-mj: error: ...``, and exits with status 2; no result file is left half-written
-(see :mod:`cpg_mj.io`).
+(see :mod:`cpg_mj.util.io`).
 """
 
 from __future__ import annotations
@@ -17,26 +17,36 @@ import logging
 import sys
 from pathlib import Path
 
-from . import __version__, bench, config, io, report, sweep
-from . import drive as dr
-from . import transitions as tr
-from .config import MAX_SEEDS, EvalConfig, parse_number
-from .constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
-from .cpg import run_network
-from .describe import REGISTRY, describe_robot
-from .errors import CpgMjError
-from .evaluation import SATURATION_WARNING, Progress, is_simulation_failure, nothing_selectable, run_evaluation
-from .metrics import DEFAULT_SETTLE_S, detect_fall
-from .modes import parse_mode
-from .paper import reproduce
-from .params import DEAD_ZONES, CPGParams
-from .robots import get_robot
-from .scenarios import robustness_table, selection_lines
-from .schedule import Schedule, parse_schedule
-from .scoring import load_scenario_weights, load_weights
-from .sim import MAX_FREQUENCY_HZ, MAX_SECONDS
-from .sim import simulate as sim_simulate
-from .speedrange import speed_table
+from cpg_mj.metrics.measures import DEFAULT_SETTLE_S, detect_fall
+from cpg_mj.network.constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
+from cpg_mj.network.cpg import run_network
+from cpg_mj.network.modes import parse_mode
+from cpg_mj.network.params import DEAD_ZONES, CPGParams
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.robots.describe import REGISTRY, describe_robot
+from cpg_mj.robots.spec import get_robot
+from cpg_mj.scale import bench, sweep
+from cpg_mj.selection import config
+from cpg_mj.selection.config import MAX_SEEDS, EvalConfig, parse_number
+from cpg_mj.selection.evaluation import (
+    SATURATION_WARNING,
+    Progress,
+    is_simulation_failure,
+    nothing_selectable,
+    run_evaluation,
+)
+from cpg_mj.selection.scoring import load_scenario_weights, load_weights
+from cpg_mj.sim.simulation import MAX_FREQUENCY_HZ, MAX_SECONDS
+from cpg_mj.sim.simulation import simulate as sim_simulate
+from cpg_mj.studies import drive as dr
+from cpg_mj.studies import report
+from cpg_mj.studies import transitions as tr
+from cpg_mj.studies.paper import reproduce
+from cpg_mj.studies.scenarios import robustness_table, selection_lines
+from cpg_mj.studies.speedrange import speed_table
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
+from cpg_mj.util.version import VERSION as __version__
 
 EXIT_USAGE = 2
 

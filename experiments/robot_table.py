@@ -6,7 +6,7 @@ weights, the robot's own mapping; no videos), ``--seconds`` and ``--seeds`` as g
 the numbers are those of ``cpg-mj evaluate --robot NAME --seconds 20 --seeds 3
 --no-video``. A cell is forward speed (m/s) / cost of transport / worst hip phase error
 over the seeds (cycles); the selected mode is bold. The last columns are
-:func:`cpg_mj.describe.acceptance`.
+:func:`cpg_mj.robots.describe.acceptance`.
 
     python experiments/robot_table.py                          # every registered robot
     python experiments/robot_table.py go1 tests/data/aliengo.toml --seconds 20 --seeds 3
@@ -18,9 +18,9 @@ import argparse
 import time
 
 import cpg_mj
-from cpg_mj.describe import REGISTRY, acceptance
-from cpg_mj.modes import PAPER_MODES
-from cpg_mj.robots import get_robot
+from cpg_mj.network.modes import PAPER_MODES
+from cpg_mj.robots.describe import REGISTRY, acceptance
+from cpg_mj.robots.spec import get_robot
 
 
 def main(argv=None) -> int:
@@ -52,8 +52,8 @@ def main(argv=None) -> int:
         out[robot.name] = {"acceptance": acc, "selected": res.selection.mode, "rows": res.rows,
                            "mapping": vars(robot.mapping), "wall_s": time.time() - t0}
     if a.json:
-        from cpg_mj import io
-        from cpg_mj.metrics import json_safe
+        from cpg_mj.metrics.measures import json_safe
+        from cpg_mj.util import io
 
         io.write_json(a.json, json_safe(out))
     return 0

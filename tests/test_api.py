@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 
 import cpg_mj
-from cpg_mj import config, io
 from cpg_mj.cli import main
-from cpg_mj.config import EvalConfig
-from cpg_mj.errors import CpgMjError, ParameterError
-from cpg_mj.provenance import config_dict, config_hash
-from cpg_mj.recording import Recording
-from cpg_mj.sim import SimConfig
+from cpg_mj.output.provenance import config_dict, config_hash
+from cpg_mj.selection import config
+from cpg_mj.selection.config import EvalConfig
+from cpg_mj.sim.recording import Recording
+from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError, ParameterError
 
 ROOT = Path(__file__).resolve().parent.parent
 WALK_TROT = (ROOT / "cpg_mj" / "data" / "paper_constraints.toml").read_text() + """
@@ -165,7 +166,7 @@ def test_one_set_of_bounds_whichever_way_a_value_enters(tmp_path):
             config.apply(None, {key: value})
         g = tmp_path / f"{key}.toml"
         g.write_text(f"[fixed]\n{key} = {value!r}\n[sweep]\ncpg.k = [1.0]\n")
-        from cpg_mj.sweep import GridError, load_grid
+        from cpg_mj.scale.sweep import GridError, load_grid
         with pytest.raises(GridError, match=key.split("_")[0]):
             load_grid(g)
 
@@ -194,7 +195,7 @@ def test_recording_saves_and_loads_bit_for_bit(tmp_path):
 def test_one_formula_for_torso_up_and_hip_angle():
     spec = cpg_mj.get_robot("quadruped")
     rec = cpg_mj.simulate(spec, "trot", seconds=1.2)[0]
-    from cpg_mj.robots import torso_up_from_quat
+    from cpg_mj.robots.spec import torso_up_from_quat
 
     assert np.array_equal(rec.torso_up, torso_up_from_quat(rec.torso_quat))
     assert np.array_equal(rec.hip_angle, spec.hip_angles_from_qpos(rec.qpos))

@@ -1,4 +1,4 @@
-"""Nothing lost: every result file goes through cpg_mj.io, and a killed writer leaves either
+"""Nothing lost: every result file goes through cpg_mj.util.io, and a killed writer leaves either
 the complete old file or the complete new one, never a partial file that looks like a result.
 
 * An audit of the package source: no module but io.py opens a file for writing or calls a
@@ -24,8 +24,9 @@ import numpy as np
 import pytest
 
 import cpg_mj
-from cpg_mj import io, report
-from cpg_mj.errors import CpgMjError
+from cpg_mj.studies import report
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
 
 PACKAGE = Path(cpg_mj.__file__).resolve().parent
 
@@ -84,7 +85,7 @@ def test_every_result_writer_goes_through_io():
     for path in sorted(PACKAGE.glob("*.py")):
         if path.name != "io.py":
             found += _unrouted_writers(path)
-    assert found == [], "direct writers outside cpg_mj.io: " + "; ".join(found)
+    assert found == [], "direct writers outside cpg_mj.util.io: " + "; ".join(found)
 
 
 def test_the_audit_sees_a_direct_writer(tmp_path):
@@ -153,7 +154,7 @@ WRITER = r"""
 import sys
 from pathlib import Path
 import numpy as np
-from cpg_mj import io
+from cpg_mj.util import io
 
 kind, dest, n = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
 k = int(sys.argv[4])
@@ -278,8 +279,8 @@ def test_read_run_refuses_scores_that_are_not_the_manifests(tmp_path):
 
 
 def test_rerun_into_a_folder_invalidates_it_until_it_completes(tmp_path):
-    from cpg_mj.evaluation import EvalConfig
-    from cpg_mj.sim import SimConfig
+    from cpg_mj.selection.evaluation import EvalConfig
+    from cpg_mj.sim.simulation import SimConfig
 
     run = fake_run(tmp_path / "r")
     report.prepare_run_dir(run, EvalConfig(sim=SimConfig(seconds=3.0), seeds=1), video=False)

@@ -27,11 +27,11 @@ import numpy as np
 import pytest
 
 from cpg_mj.cli import build_parser, main
-from cpg_mj.constraints import Linear, all_matrices, load_constraints
-from cpg_mj.errors import ConstraintError, CpgMjError, ModeError, ParameterError, ScheduleError
-from cpg_mj.modes import TransitionMatrix, parse_mode
-from cpg_mj.schedule import Schedule, parse_schedule
-from cpg_mj.scoring import Weights, load_weights
+from cpg_mj.network.constraints import Linear, all_matrices, load_constraints
+from cpg_mj.network.modes import TransitionMatrix, parse_mode
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.selection.scoring import Weights, load_weights
+from cpg_mj.util.errors import ConstraintError, CpgMjError, ModeError, ParameterError, ScheduleError
 
 SIG = ["signals", "--schedule", "0:bound", "--steps", "10", "--out", "{dir}/out.npz"]
 SIM = ["simulate", "--mode", "trot", "--seconds", "3", "--out", "{dir}/out.npz"]
@@ -395,7 +395,7 @@ def test_constraints_file_fields_in_process(tmp_path, label, text, needle):
 
 
 def test_paper_constraints_file_loads():
-    from cpg_mj.constraints import PAPER_CONSTRAINTS_FILE, enumerate_modes
+    from cpg_mj.network.constraints import PAPER_CONSTRAINTS_FILE, enumerate_modes
 
     n, cons = load_constraints(PAPER_CONSTRAINTS_FILE)
     assert n == 4 and len(enumerate_modes(n, cons)) == 8

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from cpg_mj import bench
+from cpg_mj.scale import bench
 
 
 def fake_runners(monkeypatch, limits, pipes, calls):

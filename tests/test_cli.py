@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from cpg_mj import phase
 from cpg_mj.cli import main
+from cpg_mj.network import phase
 
 
 def run(*args, cwd=None):

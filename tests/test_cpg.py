@@ -5,13 +5,21 @@ import math
 import numpy as np
 import pytest
 
-from cpg_mj import phase
-from cpg_mj.cpg import CPGNetwork, dead_band_cycles, dead_zone, ideal_state, limit_cycle_state, measure_tau, run_network
-from cpg_mj.errors import ModeError, ParameterError, SimulationFailure
-from cpg_mj.modes import PAPER_MODES, TransitionMatrix
-from cpg_mj.paper import AMPLITUDE_TOL, LOCK_TOL_CYCLES, PERIOD_TOL, steady_state
-from cpg_mj.params import CPGParams
-from cpg_mj.schedule import Schedule, parse_schedule
+from cpg_mj.network import phase
+from cpg_mj.network.cpg import (
+    CPGNetwork,
+    dead_band_cycles,
+    dead_zone,
+    ideal_state,
+    limit_cycle_state,
+    measure_tau,
+    run_network,
+)
+from cpg_mj.network.modes import PAPER_MODES, TransitionMatrix
+from cpg_mj.network.params import CPGParams
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.studies.paper import AMPLITUDE_TOL, LOCK_TOL_CYCLES, PERIOD_TOL, steady_state
+from cpg_mj.util.errors import ModeError, ParameterError, SimulationFailure
 
 PAPER = CPGParams()
 

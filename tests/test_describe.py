@@ -14,13 +14,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from cpg_mj import describe
 from cpg_mj.cli import main as cli_main
-from cpg_mj.describe import REGISTRY, acceptance, load_description, robot_provenance
-from cpg_mj.errors import ModelError
-from cpg_mj.evaluation import EvalConfig, run_evaluation
-from cpg_mj.robots import DMC_QUADRUPED, QUADRUPED, RobotSpec, dmc_quadruped_spec, get_robot
-from cpg_mj.sim import SimConfig
+from cpg_mj.robots import describe
+from cpg_mj.robots.describe import REGISTRY, acceptance, load_description, robot_provenance
+from cpg_mj.robots.spec import DMC_QUADRUPED, QUADRUPED, RobotSpec, dmc_quadruped_spec, get_robot
+from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
+from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.util.errors import ModelError
 
 DATA = Path(__file__).parent / "data"
 
@@ -245,7 +245,7 @@ def test_provenance_hashes_description_model_files_and_derived_spec(tmp_path):
 
 
 def test_manifest_records_robot_provenance(tmp_path):
-    from cpg_mj import report
+    from cpg_mj.studies import report
 
     cfg = EvalConfig(sim=SimConfig(robot="go1", seconds=3.5), seeds=1)
     (tmp_path / "run").mkdir()
@@ -268,9 +268,9 @@ def test_spec_travels_to_a_process_in_another_directory_without_the_files(tmp_pa
     elsewhere.mkdir()
     code = textwrap.dedent(f"""
         import pickle
-        from cpg_mj.describe import register
-        from cpg_mj.modes import parse_mode
-        from cpg_mj.sim import SimConfig, simulate
+        from cpg_mj.robots.describe import register
+        from cpg_mj.network.modes import parse_mode
+        from cpg_mj.sim.simulation import SimConfig, simulate
         spec = pickle.loads(open({str(blob)!r}, "rb").read())
         register(spec)
         rec = simulate(SimConfig(robot="toy-travel", seconds=1.0), [parse_mode("trot")], [0])[0]
@@ -291,7 +291,7 @@ def test_cli_robots_lists_every_robot_with_gains_and_origin(capsys):
 
 
 def test_sweep_over_two_description_files_runs_on_workers_without_the_files(tmp_path):
-    from cpg_mj.sweep import load_grid, run_sweep
+    from cpg_mj.scale.sweep import load_grid, run_sweep
 
     src = tmp_path / "robots"
     src.mkdir()

@@ -1,12 +1,16 @@
-"""Speed-commanded gait selection (cpg_mj.drive) and the frequency schedule in physics."""
+"""Speed-commanded gait selection (cpg_mj.studies.drive) and the frequency schedule in physics."""
 
 import json
 
 import numpy as np
 import pytest
 
-from cpg_mj import cli, phase
-from cpg_mj.drive import (
+from cpg_mj import cli
+from cpg_mj.network import phase
+from cpg_mj.network.modes import parse_mode
+from cpg_mj.network.schedule import Schedule
+from cpg_mj.sim.simulation import SimConfig, Simulation, simulate
+from cpg_mj.studies.drive import (
     Command,
     DriveError,
     SpeedTable,
@@ -16,10 +20,7 @@ from cpg_mj.drive import (
     plan_selector,
     plan_threshold,
 )
-from cpg_mj.errors import ParameterError
-from cpg_mj.modes import parse_mode
-from cpg_mj.schedule import Schedule
-from cpg_mj.sim import SimConfig, Simulation, simulate
+from cpg_mj.util.errors import ParameterError
 
 TROT = parse_mode("trot")
 

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from cpg_mj.energy import MotorModel, electrical_energy, positive_work
-from cpg_mj.errors import ParameterError
-from cpg_mj.footfalls import classify, debounce, footfall_measures
-from cpg_mj.metrics import compute_metrics, work
-from cpg_mj.modes import NAMED_MODES
-from cpg_mj.sim import SimConfig, simulate
+from cpg_mj.metrics.footfalls import classify, debounce, footfall_measures
+from cpg_mj.metrics.measures import compute_metrics, work
+from cpg_mj.network.modes import NAMED_MODES
+from cpg_mj.robots.motor import MotorModel, electrical_energy, positive_work
+from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.util.errors import ParameterError
 
 
 def _contact(lags, duty, period=0.5, seconds=4.0, dt=0.01):

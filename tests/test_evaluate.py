@@ -9,12 +9,12 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
-from cpg_mj.evaluation import EvalConfig, run_evaluation
-from cpg_mj.modes import PAPER_MODES
-from cpg_mj.render import FPS, frame_indices
-from cpg_mj.report import read_run
-from cpg_mj.scoring import TERMS, Weights, select
-from cpg_mj.sim import SimConfig
+from cpg_mj.network.modes import PAPER_MODES
+from cpg_mj.output.render import FPS, frame_indices
+from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
+from cpg_mj.selection.scoring import TERMS, Weights, select
+from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.studies.report import read_run
 
 SECONDS = 4.0
 NAMES = [m.name for m in PAPER_MODES]
@@ -90,7 +90,7 @@ def test_manifest_marks_the_run_complete(run_dir, tmp_path):
     assert "scores.json" in man["files"] and man["seeds"] == [0, 1]
     assert read_run(out)["selected"] in NAMES
     (tmp_path / "scores.json").write_text("{}")
-    from cpg_mj.errors import CpgMjError
+    from cpg_mj.util.errors import CpgMjError
 
     with pytest.raises(CpgMjError, match="did not complete"):
         read_run(tmp_path)

@@ -11,11 +11,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cpg_mj import io, report
-from cpg_mj.constraints import load_constraints
-from cpg_mj.errors import CpgMjError
-from cpg_mj.scoring import load_weights
-from cpg_mj.sweep import load_grid
+from cpg_mj.network.constraints import load_constraints
+from cpg_mj.scale.sweep import load_grid
+from cpg_mj.selection.scoring import load_weights
+from cpg_mj.studies import report
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
 
 MAX_MESSAGE = 600
 

@@ -1,46 +1,74 @@
-"""The package's layout: no import cycle between its modules, imports at module top."""
+"""The package's layout: subpackages by layer, no import circle (function bodies and
+``__init__`` included), no private name used outside its module, no module too long."""
 
 import ast
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parent.parent / "cpg_mj"
-# Modules that import a dependency inside a function on purpose (an optional extra, or a
-# GL backend that may not load): the reason is written beside each import.
-LAZY_OK = {
-    # the scenario suite and the speed range are run by the evaluation and build on it:
-    # they import config and evaluation at their top, so these two reach them from functions
-    "config.py": {"scenarios"},
-    "evaluation.py": {"scenarios", "speedrange"},
-    "cli.py": {"distributed"},  # sweep's optional extra: checked when the command runs
-    "sweep.py": {"distributed"},  # the optional extra, only when a sweep runs
-    "render.py": None,  # the GL backend may not load: mujoco's renderer is imported on demand
-    "robots.py": {"describe"},  # describe builds RobotSpecs: robots reaches it only from functions
-    "videos.py": {"signal"},  # set in the spawned worker process only
-    "bench.py": None,  # a benchmark: each measurement imports what it times, after the clock starts
-    "_glguard.py": None,
-}
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "cpg_mj"
+MAX_MODULE_LINES = 600
+
+# The layers, lowest first: a module may import only from its own layer or the ones below.
+LAYERS = ("util", "network", "robots", "sim", "metrics", "selection", "output", "studies", "scale")
+TOP = ("api", "cli", "__main__")  # above every layer; cpg_mj/__init__.py re-exports the public names
 
 
-def _graph():
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def modules() -> dict[str, Path]:
+    return {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def _imports(path: Path, mods: dict) -> list[tuple[str, list[str], int]]:
+    """(imported cpg_mj module, names taken from it, line) for every import anywhere in the file."""
+    me = module_name(path)
+    pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if not target.startswith("cpg_mj"):
+                continue
+            names = [a.name for a in node.names]
+            sub = [n for n in names if f"{target}.{n}" in mods]
+            if sub:  # "from cpg_mj.robots import describe": the submodule is what is imported
+                found += [(f"{target}.{n}", [], node.lineno) for n in sub]
+            rest = [n for n in names if n not in sub]
+            if rest:
+                found.append((target, rest, node.lineno))
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("cpg_mj"):
+                    found.append((a.name, [], node.lineno))
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    mods = modules()
     g = {}
-    for path in PACKAGE.glob("*.py"):
-        name = path.stem
+    for name, path in mods.items():
         deps = set()
-        for node in ast.parse(path.read_text()).body:  # module-level imports (lazy ones: LAZY_OK)
-            if isinstance(node, ast.ImportFrom) and node.level == 1:
-                if node.module:
-                    deps.add(node.module.split(".")[0])
-                else:
-                    deps.update(a.name for a in node.names)
-        g[name] = deps & {p.stem for p in PACKAGE.glob("*.py")}
+        for target, names, _ in _imports(path, mods):
+            if target == "cpg_mj" and not names:
+                continue
+            deps.add(target)
+        deps.discard(name)
+        g[name] = deps
     return g
 
 
-def test_no_import_cycle_between_modules():
-    g = _graph()
-    g.pop("__init__", None)
-    for deps in g.values():
-        deps.discard("__init__")
+def find_cycle(g: dict[str, set[str]]):
     state, stack = {}, []
 
     def visit(n):
@@ -48,34 +76,97 @@ def test_no_import_cycle_between_modules():
         stack.append(n)
         for d in sorted(g.get(n, ())):
             if state.get(d) == 1:
-                raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(d):] + [d]))
+                return stack[stack.index(d):] + [d]
             if d not in state:
-                visit(d)
+                c = visit(d)
+                if c:
+                    return c
         stack.pop()
         state[n] = 2
+        return None
 
     for n in sorted(g):
         if n not in state:
-            visit(n)
+            c = visit(n)
+            if c:
+                return c
+    return None
 
 
-def test_package_imports_are_at_module_top():
-    found = []
-    for path in sorted(PACKAGE.glob("*.py")):
-        allowed = LAZY_OK.get(path.name, set())
-        if allowed is None:
-            continue
+def test_the_checker_finds_a_planted_cycle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_no_import_circle_anywhere():
+    cycle = find_cycle(graph())
+    assert cycle is None, "import circle: " + " -> ".join(cycle)
+
+
+def layer_of(name: str) -> int:
+    parts = name.split(".")
+    if len(parts) == 1:
+        return len(LAYERS) + 1  # cpg_mj/__init__.py
+    if parts[1] in TOP:
+        return len(LAYERS)
+    return LAYERS.index(parts[1])
+
+
+def test_every_module_sits_in_a_layer():
+    for name in modules():
+        parts = name.split(".")
+        assert len(parts) == 1 or parts[1] in LAYERS + TOP or parts[1] == "data" or parts[1] == "assets", name
+
+
+def test_no_layer_reaches_up():
+    bad = []
+    for name, deps in graph().items():
+        for d in deps:
+            if layer_of(d) > layer_of(name):
+                bad.append(f"{name} imports {d}")
+    assert bad == []
+
+
+def test_no_private_name_used_outside_its_module():
+    mods = modules()
+    bad = []
+    for name, path in mods.items():
         tree = ast.parse(path.read_text())
-        for fn in ast.walk(tree):
-            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        aliases = set()
+        for target, names, line in _imports(path, mods):
+            if target == name:
                 continue
-            for node in ast.walk(fn):
-                if isinstance(node, ast.ImportFrom):
-                    mod = (node.module or node.names[0].name).split(".")[0]
-                elif isinstance(node, ast.Import):
-                    mod = node.names[0].name.split(".")[0]
-                else:
-                    continue
-                if mod not in allowed:
-                    found.append(f"{path.name}:{node.lineno} {fn.name}() imports {mod}")
-    assert found == []
+            if target.rpartition(".")[2].startswith("_") and not target.endswith("__init__"):
+                bad.append(f"{name}:{line} imports private module {target}")
+            for n in names:
+                if n.startswith("_") and not n.startswith("__"):
+                    bad.append(f"{name}:{line} imports {target}.{n}")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("cpg_mj"):
+                for a in node.names:
+                    if f"{node.module}.{a.name}" in mods:
+                        aliases.add(a.asname or a.name)
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.startswith("cpg_mj") and a.asname:
+                        aliases.add(a.asname)
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
+                    and node.attr.startswith("_") and not node.attr.startswith("__")):
+                bad.append(f"{name}:{node.lineno} uses {node.value.id}.{node.attr}")
+    assert bad == []
+
+
+def test_tests_and_experiments_use_no_private_name_of_the_package():
+    bad = []
+    for path in sorted(list((ROOT / "tests").glob("*.py")) + list((ROOT / "experiments").glob("*.py"))):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("cpg_mj"):
+                bad += [f"{path.name}:{node.lineno} {node.module}.{a.name}" for a in node.names
+                        if a.name.startswith("_") and not a.name.startswith("__")]
+    assert bad == []
+
+
+def test_no_module_is_too_long():
+    long = {n: len(p.read_text().splitlines()) for n, p in modules().items()}
+    assert {n: k for n, k in long.items() if k > MAX_MODULE_LINES} == {}

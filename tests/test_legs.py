@@ -1,4 +1,4 @@
-"""Tests of cpg_mj.legs: the CPG -> hip/knee mapping."""
+"""Tests of cpg_mj.robots.legs: the CPG -> hip/knee mapping."""
 
 import dataclasses
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from cpg_mj.errors import ParameterError
-from cpg_mj.legs import SWING_CENTRE, LegMapping, leg_targets, lift_window, oscillator_phase
+from cpg_mj.robots.legs import SWING_CENTRE, LegMapping, leg_targets, lift_window, oscillator_phase
+from cpg_mj.util.errors import ParameterError
 
 AMP = 2.0  # the CPG's 2A
 OMEGA = 1.3  # the CPG's B

@@ -1,4 +1,4 @@
-"""Tests of cpg_mj.metrics on synthetic recordings with hand-computed answers."""
+"""Tests of cpg_mj.metrics.measures on synthetic recordings with hand-computed answers."""
 
 import json
 import math
@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from cpg_mj import metrics as M
-from cpg_mj.errors import ParameterError
-from cpg_mj.modes import NAMED_MODES
+from cpg_mj.metrics import measures as M
+from cpg_mj.network.modes import NAMED_MODES
+from cpg_mj.util.errors import ParameterError
 
 DT = 0.01
 T_END = 12.0  # samples at 0, 0.01, ..., 11.99; window t >= 2 has 1000 samples

@@ -14,8 +14,8 @@ import math
 import mujoco
 import pytest
 
-from cpg_mj.errors import ModelError
-from cpg_mj.robots import MAX_TIMESTEP_S, QUADRUPED, QUADRUPED_SCENE, get_robot
+from cpg_mj.robots.spec import MAX_TIMESTEP_S, QUADRUPED, QUADRUPED_SCENE, get_robot
+from cpg_mj.util.errors import ModelError
 
 ASSETS = QUADRUPED_SCENE.parent
 

@@ -6,7 +6,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from cpg_mj.constraints import (
+from cpg_mj.network.constraints import (
     CONSTRAINT_1,
     CONSTRAINT_2,
     CONSTRAINT_3,
@@ -23,8 +23,8 @@ from cpg_mj.constraints import (
     enumerate_modes,
     load_constraints,
 )
-from cpg_mj.errors import ConstraintError, ModeError
-from cpg_mj.modes import NAMED_MODES, PAPER_MODES, TABLE1, TABLE3, TransitionMatrix, parse_mode
+from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES, TABLE1, TABLE3, TransitionMatrix, parse_mode
+from cpg_mj.util.errors import ConstraintError, ModeError
 
 # Tables 1 and 3, typed in from the paper in its flat order.
 PAPER_TABLES = {

@@ -21,11 +21,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cpg_mj.cpg import CPGNetwork, ideal_state, run_network
-from cpg_mj.errors import ParameterError, SimulationFailure
-from cpg_mj.modes import NAMED_MODES, PAPER_MODES, TransitionMatrix
-from cpg_mj.params import CPGParams
-from cpg_mj.schedule import Schedule
+from cpg_mj.network.cpg import CPGNetwork, ideal_state, run_network
+from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES, TransitionMatrix
+from cpg_mj.network.params import CPGParams
+from cpg_mj.network.schedule import Schedule
+from cpg_mj.util.errors import ParameterError, SimulationFailure
 
 PROPERTY = settings(deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow])

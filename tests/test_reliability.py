@@ -18,11 +18,12 @@ from pathlib import Path
 
 import pytest
 
-from cpg_mj import io, report
 from cpg_mj.cli import main
-from cpg_mj.constraints import enumerate_modes, load_constraints
-from cpg_mj.errors import CpgMjError
-from cpg_mj.sweep import GridError, parse_grid
+from cpg_mj.network.constraints import enumerate_modes, load_constraints
+from cpg_mj.scale.sweep import GridError, parse_grid
+from cpg_mj.studies import report
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
 
 SHORT = ["--seconds", "3", "--seeds", "1", "--no-video", "--quiet"]
 
@@ -134,7 +135,7 @@ def test_temporary_name_pattern_is_exact():
 # ---------------------------------------------------------------- 2: full disk, a folder in the way
 @pytest.fixture
 def full_disk(monkeypatch):
-    """Every temporary file of cpg_mj.io is a symlink to /dev/full: writes fail with ENOSPC."""
+    """Every temporary file of cpg_mj.util.io is a symlink to /dev/full: writes fail with ENOSPC."""
     real_mkstemp, real_chmod = tempfile.mkstemp, os.chmod
 
     def mkstemp(*a, **k):
@@ -326,7 +327,7 @@ class _StubCamera:
 
 
 def test_rerun_replaces_the_previous_run_as_a_whole(tmp_path, capsys, monkeypatch):
-    from cpg_mj import render
+    from cpg_mj.output import render
 
     monkeypatch.setattr(render, "gl_problem", lambda: None)
     monkeypatch.setattr(render, "Camera", _StubCamera)
@@ -430,7 +431,7 @@ def test_every_mode_falls_nothing_selected(tmp_path, capsys):
 
 
 def test_divergence_is_not_a_fall():
-    from cpg_mj.evaluation import is_simulation_failure
+    from cpg_mj.selection.evaluation import is_simulation_failure
 
     rows = [{"name": "trot", "upright": False, "fell_at": 1.0, "failed": True, "score": 0.0, "score_std": 0.0,
              **{k: 0.0 for k in ("stability", "energy", "speed", "gait", "forward_speed_mps", "work_j",
@@ -450,14 +451,14 @@ def test_divergence_is_not_a_fall():
 ])
 def test_rough_edges_refused_before_the_work(tmp_path, capsys, monkeypatch, argv, needle):
     import cpg_mj.cli
-    import cpg_mj.evaluation
-    import cpg_mj.sim
+    import cpg_mj.selection.evaluation
+    import cpg_mj.sim.simulation
 
     def no_work(*a, **k):
         raise AssertionError("the simulation ran before the input was checked")
 
-    monkeypatch.setattr(cpg_mj.sim, "simulate", no_work)
-    monkeypatch.setattr(cpg_mj.evaluation, "simulate", no_work)
+    monkeypatch.setattr(cpg_mj.sim.simulation, "simulate", no_work)
+    monkeypatch.setattr(cpg_mj.selection.evaluation, "simulate", no_work)
     monkeypatch.setattr(cpg_mj.cli, "sim_simulate", no_work)
     rc, _, err = run(capsys, *[a.replace("{d}", str(tmp_path)) for a in argv])
     assert rc == 2 and needle in one_line_error(err)

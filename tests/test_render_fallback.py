@@ -8,7 +8,7 @@ Broken backends tried, each in a subprocess with no DISPLAY:
 * ``MUJOCO_GL=glx``: imports, but no X display to render on;
 * ``MUJOCO_GL=bogus``: an invalid value.
 
-cpg_mj guards MuJoCo's backend import (cpg_mj._glguard), so ``import cpg_mj`` and then
+cpg_mj guards MuJoCo's backend import (cpg_mj.util.glguard), so ``import cpg_mj`` and then
 ``import mujoco`` work under all three, and ``cpg-mj evaluate`` writes everything except
 videos, saying so in one line with the fix.
 """
@@ -22,10 +22,11 @@ import sys
 import numpy as np
 import pytest
 
-from cpg_mj import render, report
-from cpg_mj.modes import NAMED_MODES
-from cpg_mj.robots import get_robot
-from cpg_mj.sim import SimConfig, simulate
+from cpg_mj.network.modes import NAMED_MODES
+from cpg_mj.output import render
+from cpg_mj.robots.spec import get_robot
+from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.studies import report
 
 BROKEN = ["osmesa", "glx", "bogus"]
 
@@ -53,13 +54,13 @@ def test_the_guard_turns_any_backend_failure_into_an_import_error(tmp_path):
     (tmp_path / "fake_gl_backend.py").write_text("raise AttributeError('no libOSMesa')\n")
     code = (
         "import sys; sys.path.insert(0, %r)\n"
-        "from cpg_mj import _glguard\n"
-        "_glguard.GL_MODULES = ('fake_gl_backend',)\n"
+        "from cpg_mj.util import glguard\n"
+        "glguard.GL_MODULES = ('fake_gl_backend',)\n"
         "try:\n"
         "    import fake_gl_backend\n"
         "except ImportError as e:\n"
         "    print('ImportError:', e)\n"
-        "print(_glguard.IMPORT_ERROR)\n"
+        "print(glguard.IMPORT_ERROR)\n"
         "try:\n"
         "    import fake_gl_backend\n"
         "except ImportError:\n"
@@ -80,10 +81,10 @@ def test_the_guard_turns_any_backend_failure_into_an_import_error(tmp_path):
 def test_import_cpg_mj_and_physics_work(backend):
     code = (
         "import cpg_mj, mujoco\n"
-        "from cpg_mj.robots import get_robot\n"
+        "from cpg_mj.robots.spec import get_robot\n"
         "r = get_robot('quadruped'); m = r.load_model(); d = mujoco.MjData(m); r.reset(m, d)\n"
         "mujoco.mj_step(m, d, 50)\n"
-        "from cpg_mj import render\n"
+        "from cpg_mj.output import render\n"
         "p = render.gl_problem()\n"
         "print(round(d.time, 6)); print(p)\n"
     )
@@ -139,7 +140,7 @@ def test_evaluate_finishes_everything_but_videos(fallback_run):
 
 
 def io_stale(folder):
-    from cpg_mj import io
+    from cpg_mj.util import io
 
     return io.stale_temporaries(folder)
 

@@ -7,13 +7,13 @@ import sys
 import numpy as np
 import pytest
 
-from cpg_mj import sim as sim_mod
-from cpg_mj.evaluation import EvalConfig, run_evaluation
-from cpg_mj.metrics import compute_metrics
-from cpg_mj.modes import NAMED_MODES, PAPER_MODES
-from cpg_mj.schedule import parse_schedule
-from cpg_mj.scoring import score
-from cpg_mj.sim import SimConfig, Simulation, simulate
+from cpg_mj.metrics.measures import compute_metrics
+from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES
+from cpg_mj.network.schedule import parse_schedule
+from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
+from cpg_mj.selection.scoring import score
+from cpg_mj.sim import simulation as sim_mod
+from cpg_mj.sim.simulation import SimConfig, Simulation, simulate
 
 
 def _equal_recordings(a, b):
@@ -107,7 +107,7 @@ def test_non_finite_control_is_a_failed_run_never_a_result(monkeypatch, bad, bat
 
 
 def test_physics_knobs_change_the_model_and_validate():
-    from cpg_mj.errors import ParameterError
+    from cpg_mj.util.errors import ParameterError
 
     heavy = simulate(SimConfig(seconds=0.3, added_mass_kg=3.0), [NAMED_MODES["trot"]], [0])[0]
     assert heavy["mass"] == pytest.approx(15.0)

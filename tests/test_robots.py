@@ -1,4 +1,4 @@
-"""Tests of cpg_mj.robots and the models in assets/."""
+"""Tests of cpg_mj.robots.spec and the models in assets/."""
 
 import dataclasses
 from pathlib import Path
@@ -7,8 +7,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from cpg_mj.errors import ModelError
-from cpg_mj.robots import LEGS, QUADRUPED_SCENE, ROBOTS, get_robot
+from cpg_mj.robots.spec import LEGS, QUADRUPED_SCENE, ROBOTS, get_robot
+from cpg_mj.util.errors import ModelError
 
 NAMES = list(ROBOTS)
 

@@ -6,12 +6,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from cpg_mj import scenarios as sc
-from cpg_mj.config import EvalConfig
-from cpg_mj.errors import ParameterError
-from cpg_mj.modes import NAMED_MODES
-from cpg_mj.robots import get_robot
-from cpg_mj.sim import SimConfig, Simulation, check_run
+from cpg_mj.network.modes import NAMED_MODES
+from cpg_mj.robots.spec import get_robot
+from cpg_mj.selection.config import EvalConfig
+from cpg_mj.sim.simulation import SimConfig, Simulation, check_run
+from cpg_mj.studies import scenarios as sc
+from cpg_mj.util.errors import ParameterError
 
 
 @pytest.mark.parametrize("batched", [True, False])
@@ -33,7 +33,7 @@ def test_a_push_changes_the_torso_velocity_by_dv(batched):
 
 
 def test_push_fields_survive_saving_a_recording(tmp_path):
-    from cpg_mj.recording import Recording
+    from cpg_mj.sim.recording import Recording
 
     rec = Simulation(SimConfig(seconds=1.5), [NAMED_MODES["trot"]], [0],
                      kicks=[[(100, np.array([0.5, 0.0, 0.0]))]]).run().recordings()[0]
@@ -106,7 +106,7 @@ def test_unknown_scenario_is_refused():
 
 
 def test_speed_range_gives_curves_minimum_cot_fastest_and_crossings(tmp_path):
-    from cpg_mj.speedrange import plot, speed_range, speed_table
+    from cpg_mj.studies.speedrange import plot, speed_range, speed_table
 
     cfg = EvalConfig(seeds=1, modes=("walk", "trot"))
     data = speed_range(cfg, frequencies=(1.5, 3.0), seconds=4.0)

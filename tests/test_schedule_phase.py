@@ -7,11 +7,11 @@ import string
 import numpy as np
 import pytest
 
-from cpg_mj import phase
-from cpg_mj.errors import ScheduleError
-from cpg_mj.paper import FIG6_SCHEDULE, FIG6_STEPS, relock_report
-from cpg_mj.params import CPGParams
-from cpg_mj.schedule import Schedule, parse_schedule
+from cpg_mj.network import phase
+from cpg_mj.network.params import CPGParams
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.studies.paper import FIG6_SCHEDULE, FIG6_STEPS, relock_report
+from cpg_mj.util.errors import ScheduleError
 
 
 def test_parse_fig6_schedule():

@@ -1,4 +1,4 @@
-"""Tests of cpg_mj.scoring: bounded terms, weighted totals, aggregation, selection."""
+"""Tests of cpg_mj.selection.scoring: bounded terms, weighted totals, aggregation, selection."""
 
 import dataclasses
 import json
@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cpg_mj import scoring as S
-from cpg_mj.errors import ParameterError
-from cpg_mj.metrics import Metrics
+from cpg_mj.metrics.measures import Metrics
+from cpg_mj.selection import scoring as S
+from cpg_mj.util.errors import ParameterError
 
 BASE = Metrics(
     upright=True, fell_at=None, fall_reason="",
@@ -286,7 +286,7 @@ def test_select_errors_and_single_mode():
 
 
 def test_a_tie_is_reported_as_a_tie_and_a_clear_lead_is_not():
-    from cpg_mj.confidence import decide, seeds_to_separate, t_interval
+    from cpg_mj.metrics.confidence import decide, seeds_to_separate, t_interval
 
     def summ(mode, totals):
         runs = [mk(cot=1.0, forward_speed_mps=0.3) for _ in totals]

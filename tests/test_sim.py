@@ -6,13 +6,13 @@ import sys
 import numpy as np
 import pytest
 
-from cpg_mj import phase
-from cpg_mj.errors import ParameterError
-from cpg_mj.metrics import FallRule
-from cpg_mj.modes import NAMED_MODES, PAPER_MODES
-from cpg_mj.robots import get_robot
-from cpg_mj.schedule import Schedule, parse_schedule
-from cpg_mj.sim import SimConfig, simulate
+from cpg_mj.metrics.measures import FallRule
+from cpg_mj.network import phase
+from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.robots.spec import get_robot
+from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.util.errors import ParameterError
 
 SEEDS = (0, 1, 2)
 SECONDS = 20.0
@@ -140,7 +140,7 @@ def test_run_starts_from_standing_without_a_jolt():
 def test_divergence_is_recorded_not_hidden():
     """A diverging physics state (huge joint velocity) is reported, never silently reset."""
     cfg = SimConfig(seconds=1.0)
-    from cpg_mj import sim as sim_mod
+    from cpg_mj.sim import simulation as sim_mod
 
     orig = sim_mod._plan
 

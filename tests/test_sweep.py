@@ -12,12 +12,10 @@ import time
 
 import pytest
 
-from cpg_mj.evaluation import EvalConfig, run_evaluation
-from cpg_mj.legs import LegMapping
-from cpg_mj.metrics import json_safe
-from cpg_mj.modes import PAPER_MODES
-from cpg_mj.sim import SimConfig
-from cpg_mj.sweep import (
+from cpg_mj.metrics.measures import json_safe
+from cpg_mj.network.modes import PAPER_MODES
+from cpg_mj.robots.legs import LegMapping
+from cpg_mj.scale.sweep import (
     GridError,
     build_table,
     config_json,
@@ -29,6 +27,8 @@ from cpg_mj.sweep import (
     run_sweep,
     summarize,
 )
+from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
+from cpg_mj.sim.simulation import SimConfig
 
 NAMES = [m.name for m in PAPER_MODES]
 SECONDS = 3.5  # the shortest run evaluate accepts is settle (2 s) + 1 s
@@ -301,7 +301,7 @@ def test_build_table_uses_only_the_grid_points(tiny):
 
 
 def test_import_and_other_commands_do_not_need_dask():
-    code = ("import sys, cpg_mj, cpg_mj.cli, cpg_mj.sweep; cpg_mj.cli.build_parser(); "
+    code = ("import sys, cpg_mj, cpg_mj.cli, cpg_mj.scale.sweep; cpg_mj.cli.build_parser(); "
             "print(any(m.split('.')[0] in ('dask', 'distributed') for m in sys.modules))")
     res = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr

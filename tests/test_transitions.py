@@ -1,4 +1,4 @@
-"""Mode-to-mode transitions in physics (cpg_mj.transitions, issue 12 part 1)."""
+"""Mode-to-mode transitions in physics (cpg_mj.studies.transitions, issue 12 part 1)."""
 
 import json
 
@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from cpg_mj import cli
-from cpg_mj.cpg import CPGNetwork, run_network
-from cpg_mj.errors import ModeError
-from cpg_mj.modes import PAPER_MODES, parse_mode
-from cpg_mj.paper import FIG6_SCHEDULE, FIG6_STEPS, relock_report
-from cpg_mj.params import CPGParams
-from cpg_mj.phase import circular_error
-from cpg_mj.schedule import Schedule, parse_schedule
-from cpg_mj.sim import SimConfig, Simulation, simulate
-from cpg_mj.transitions import TransitionConfig, measure_run, relock_cycles, run_transitions
+from cpg_mj.network.cpg import CPGNetwork, run_network
+from cpg_mj.network.modes import PAPER_MODES, parse_mode
+from cpg_mj.network.params import CPGParams
+from cpg_mj.network.phase import circular_error
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.sim.simulation import SimConfig, Simulation, simulate
+from cpg_mj.studies.paper import FIG6_SCHEDULE, FIG6_STEPS, relock_report
+from cpg_mj.studies.transitions import TransitionConfig, measure_run, relock_cycles, run_transitions
+from cpg_mj.util.errors import ModeError
 
 PAPER = CPGParams()
 BOUND, MODE4, TROT = (parse_mode(n) for n in ("bound", "mode4", "trot"))

@@ -1,4 +1,4 @@
-"""Videos on every core (cpg_mj.videos): worker processes write the same bytes as one job.
+"""Videos on every core (cpg_mj.output.videos): worker processes write the same bytes as one job.
 
 Short recordings (1.5 s, 31 frames per video) keep this fast; nothing is timed.
 """
@@ -9,10 +9,11 @@ import json
 import numpy as np
 import pytest
 
-from cpg_mj import render, report, videos
-from cpg_mj.errors import ParameterError
-from cpg_mj.modes import NAMED_MODES
-from cpg_mj.sim import SimConfig, simulate
+from cpg_mj.network.modes import NAMED_MODES
+from cpg_mj.output import render, videos
+from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.studies import report
+from cpg_mj.util.errors import ParameterError
 
 NAMES = ["walk", "trot", "bound"]
 
@@ -82,7 +83,7 @@ def test_cpu_use_is_measured_over_the_phase(both):
 
 def test_a_frame_depends_on_its_pose_only(recs):
     """MuJoCo places the floor near the previous update's camera; Camera.frame must not show it."""
-    from cpg_mj.robots import get_robot
+    from cpg_mj.robots.spec import get_robot
 
     spec = get_robot("quadruped")
     q_far, q = recs[0]["qpos"][-1].copy(), recs[1]["qpos"][0]

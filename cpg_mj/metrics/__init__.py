@@ -1,0 +1,1 @@
+"""Metrics from recordings: stability, energy, speed, footfalls, confidence intervals."""

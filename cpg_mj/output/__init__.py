@@ -1,0 +1,1 @@
+"""Outputs: plots, offscreen rendering and videos, provenance, run folders."""

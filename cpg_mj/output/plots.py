@@ -1,0 +1,230 @@
+"""Figures: CPG signals (Fig. 4, Fig. 6), gait phase diagrams (Fig. 5, Table 3).
+
+Matplotlib with the Agg backend, so nothing needs a display. Every function writes one
+PNG atomically and returns its path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import json  # noqa: E402
+import textwrap  # noqa: E402
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+
+from cpg_mj.network.modes import LEGS  # noqa: E402
+from cpg_mj.scale import sweep_table  # noqa: E402
+from cpg_mj.scale.grid import _fmt  # noqa: E402
+from cpg_mj.util import io
+
+LEG_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e")
+
+
+def _save(fig, path) -> Path:
+    with io.atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
+def signals_figure(rec: dict, params, path, schedule=None, title="", show_b=False) -> Path:
+    """x_i against steps (and b_i below it with the dead-zone line if ``show_b``)."""
+    n = rec["x"].shape[1]
+    rows = 2 if show_b else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(11, 3.2 * rows + 0.6), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    for i in range(n):
+        lbl = f"x{i + 1} ({LEGS[i]})" if i < len(LEGS) else f"x{i + 1}"
+        ax.plot(rec["t"], rec["x"][:, i], lw=1.0, color=LEG_COLORS[i % 4] if n <= 4 else None, label=lbl)
+    ax.set_ylabel("x_i")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    ax.set_title(title or "CPG outputs")
+    ax.grid(alpha=0.3)
+    if show_b:
+        axb = axes[1, 0]
+        for i in range(n):
+            axb.plot(rec["t"], rec["b"][:, i], lw=1.0, color=LEG_COLORS[i % 4] if n <= 4 else None, label=f"b{i + 1}")
+        axb.axhline(params.dead_zone_width, color="k", ls="--", lw=0.8, label=f"b = {params.dead_zone_width}")
+        axb.set_ylabel("b_i")
+        axb.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+        axb.grid(alpha=0.3)
+    if schedule is not None:
+        for s, m in schedule.entries:
+            for a in axes[:, 0]:
+                a.axvline(s, color="0.3", lw=0.8)
+            ax.annotate(m.name, (s, 1.0), xycoords=("data", "axes fraction"), xytext=(4, -12),
+                        textcoords="offset points", fontsize=9, weight="bold")
+    axes[-1, 0].set_xlabel(f"step (dt = {params.dt})")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def gait_phase_figure(modes, path) -> Path:
+    """Intended leg phases per mode, drawn on the body layout (as the paper's Fig. 3, 5).
+
+    Each panel is one mode seen from above, head up: LF top left, RF top right, LH bottom
+    left, RH bottom right; each leg shows its lag behind LF in cycles, coloured by lag.
+    """
+    pos = {"LF": (0, 1), "RF": (1, 1), "LH": (0, 0), "RH": (1, 0)}
+    cmap = plt.get_cmap("twilight")
+    cols = 4
+    rows = int(np.ceil(len(modes) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.9 * rows), squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, m in zip(axes.flat, modes):
+        ax.add_patch(plt.Rectangle((0.2, -0.15), 0.6, 1.3, color="0.9", zorder=0))
+        ax.annotate("", (0.5, 1.35), (0.5, 1.1), arrowprops=dict(arrowstyle="->", color="0.4"))
+        for i, lag in enumerate(m.intended_lags[:4]):
+            x, y = pos[LEGS[i]]
+            txt = "-" if not np.isfinite(lag) else f"{lag:g}"
+            color = cmap(lag) if np.isfinite(lag) else "0.7"
+            ax.scatter([x], [y], s=900, color=color, edgecolor="k", zorder=2)
+            ax.text(x, y, txt, ha="center", va="center", fontsize=9, zorder=3,
+                    color="w" if np.isfinite(lag) and 0.2 < lag < 0.8 else "k")
+            ax.text(x, y - 0.32, LEGS[i], ha="center", va="center", fontsize=8, color="0.3")
+        ax.set_xlim(-0.45, 1.45)
+        ax.set_ylim(-0.6, 1.5)
+        ax.set_title(m.name, fontsize=11)
+    fig.suptitle("Intended lag of each leg behind LF (cycles); head up")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def mode_signals_figure(rec: dict, mode_name: str, path, seconds: float = 3.0) -> Path:
+    """CPG outputs and measured hip angles of one physics run over its last ``seconds``."""
+    t = rec["t"]
+    sel = t >= t[-1] - seconds
+    fig, axes = plt.subplots(2, 1, figsize=(9, 4.6), sharex=True)
+    for i in range(4):
+        axes[0].plot(t[sel], rec["cpg_x"][sel, i], color=LEG_COLORS[i], lw=1.2, label=LEGS[i])
+        axes[1].plot(t[sel], np.degrees(rec["hip_angle"][sel, i]), color=LEG_COLORS[i], lw=1.2)
+    axes[0].set_ylabel("CPG x_i")
+    axes[1].set_ylabel("hip angle (deg)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    axes[0].set_title(f"{mode_name}: network output and hip angle in physics")
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def gait_diagram(intervals: dict, mode_name: str, path, t0: float, t1: float, intended=None) -> Path:
+    """Footfall diagram: a bar per leg wherever its foot touches the ground."""
+    fig, ax = plt.subplots(figsize=(9, 2.4))
+    for row, leg in enumerate(LEGS):
+        spans = [(a, b - a) for a, b in intervals.get(leg, []) if b > t0 and a < t1]
+        ax.broken_barh(spans, (row - 0.38, 0.76), color=LEG_COLORS[row])
+    ax.set_yticks(range(4), LEGS)
+    ax.set_ylim(3.6, -0.6)
+    ax.set_xlim(t0, t1)
+    ax.set_xlabel("time (s)   (bars: foot on the ground)")
+    title = f"{mode_name}: gait diagram"
+    if intended is not None:
+        title += "   intended lags " + " ".join(f"{LEGS[i]} {x:g}" for i, x in enumerate(intended))
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, pareto, tie=()) -> Path:
+    """Stacked weighted score terms per mode (bars sum to the total), best first."""
+    names = [r["name"] for r in rows]
+    fig, ax = plt.subplots(figsize=(10, 0.5 * len(rows) + 1.6))
+    left = np.zeros(len(rows))
+    colors = ("#4c72b0", "#55a868", "#c44e52", "#8172b2", "#ccb974")
+    wsum = sum(rows[0]["weights"][k] for k in terms) if rows else 1.0
+    for j, k in enumerate(terms):
+        vals = np.array([0.0 if not r["upright"] else r["weights"][k] * r[k] / wsum for r in rows])
+        ax.barh(range(len(rows)), vals, left=left, color=colors[j % len(colors)],
+                label=f"{k} (w = {rows[0]['weights'][k]:g})")
+        left += vals
+    for i, r in enumerate(rows):
+        tag = (" best (tie)" if len(tie) > 1 and r["name"] in tie else " selected") if r["name"] == selected else (
+            " tied" if len(tie) > 1 and r["name"] in tie else "")
+        tag += " pareto" if r["name"] in pareto else ""
+        tag += "" if r["upright"] else " FELL"
+        ax.errorbar([r["score"]], [i], xerr=[[r["score_std"]], [r["score_std"]]], color="k", capsize=3, lw=1)
+        ax.text(max(left[i], r["score"]) + 0.01, i, f"{r['score']:.3f}{tag}", va="center", fontsize=9)
+    ax.set_yticks(range(len(rows)), names)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1.05)
+    ax.set_xlabel("score (weighted terms; bar = mean total, whisker = spread over seeds)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Mode scores")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def sweep_heatmap(grid, rows: list[dict], path) -> Path:
+    """A heat map of the winning mode over the first two swept parameters (PNG, atomic)."""
+    order = sweep_table._mode_order(rows)
+    win = sweep_table._winners(grid, rows)
+    score = {(r["point"], r["mode"]): r["score"] for r in rows}
+    cells = sweep_table._cells(grid, win, score, order)
+    keys = list(grid.swept)
+    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
+    xs = grid.swept[x]
+    ys = grid.swept[y] if y else [None]
+    palette = list(plt.get_cmap("tab10").colors)
+    colors = [palette[i % len(palette)] for i in range(len(order))]
+    if any(c["mode"] is None for c in cells.values()):  # cells whose points all failed: grey
+        order = order + [None]
+        colors = colors + [(0.8, 0.8, 0.8)]
+    idx = np.zeros((len(ys), len(xs)), dtype=int)
+    fig, ax = plt.subplots(figsize=(max(6.5, 1.5 * len(xs) + 2.5), max(3.5, 0.9 * len(ys) + 2.4)))
+    for j, yv in enumerate(ys):
+        for i, xv in enumerate(xs):
+            idx[j, i] = order.index(cells[(json.dumps(xv), json.dumps(yv))]["mode"])
+    ax.imshow(idx, cmap=ListedColormap(colors), vmin=-0.5, vmax=len(order) - 0.5, origin="lower", aspect="auto")
+    for j, yv in enumerate(ys):
+        for i, xv in enumerate(xs):
+            c = cells[(json.dumps(xv), json.dumps(yv))]
+            if c["mode"] is None:
+                ax.text(i, j, "failed", ha="center", va="center", fontsize=9, color="black")
+                continue
+            if c["n"] > 1:
+                sub = f"{c['count']}/{c['n']} points"
+            else:
+                sub = f"{c['score']:.3f}" + (f" (+{c['margin']:.3f})" if c.get("margin") is not None else "")
+            fell = not all(win[h]["upright"] for h in [p.hash for p in grid.points if p.values[x] == xv
+                                                       and (y is None or p.values[y] == yv)])
+            ax.text(i, j, f"{c['mode']}\n{sub}" + (" (fell)" if fell else ""), ha="center", va="center",
+                    fontsize=9, color="black")
+    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs])
+    ax.set_xlabel(x)
+    if y:
+        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
+        ax.set_ylabel(y)
+    else:
+        ax.set_yticks([])
+    others = keys[2:]
+    cfg = grid.points[0].config
+    title = f"winning mode over {x}" + (f" x {y}" if y else "")
+    sub = f"robot {cfg.sim.robot}; {len(grid.points)} points; cell text: winner and "
+    if others:
+        n_other = len(grid.points) // (len(xs) * len(ys))
+        title += (f"\nmajority over the other swept parameters ({n_other} points per cell): "
+                  f"{', '.join(others)}")
+        sub += "points it wins"
+    else:
+        sub += "its score (+ lead over the runner-up)"
+    width = max(70, int(fig.get_figwidth() * 14))
+    ax.set_title("\n".join(textwrap.fill(t, width) for t in (title + "\n" + sub).split("\n")), fontsize=10)
+    used = [m for m in order if any(c["mode"] == m for c in cells.values())]
+    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m or "failed") for m in used], loc="upper left",
+              bbox_to_anchor=(1.01, 1.0), fontsize=9, title="mode")
+    fig.tight_layout()
+    with io.atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,1 @@
+"""Studies at scale: sweep grids, Dask execution, benchmarks."""

@@ -1,0 +1,399 @@
+"""Benchmarks: how close the full pipeline gets to MuJoCo's own stepping, and where users wait.
+
+``cpg-mj bench`` measures, on the same model and the same number of steps:
+
+- the physics limit: :meth:`mujoco.batch.Batch.rollout` of the robot with precomputed
+  controls (the standing posture), all threads;
+- the full pipeline: :func:`cpg_mj.sim.simulation.simulate` as ``evaluate`` runs it (CPG network,
+  leg mapping, physics, per-step checks, recording), batched;
+- their ratio at 1, 8, 32 and 128 simulations. The two are measured *alternately*, for
+  several rounds (the order swapped every round), on the same simulations and steps; the
+  median and spread of each and the median of the per-round ratios are reported. A ratio
+  above :data:`FAULT_RATIO` (the pipeline does strictly more work than the limit) can only
+  come from noise, a busy machine slowing the limit's turn: it is reported as a
+  measurement fault, with its spread, never as a result (issue 14);
+- the CPG network alone, per network step, at batch 1 and 128;
+- video: wall seconds per second of 640x480 video (simulation, rendering and encoding),
+  and the cost per frame of rendering and of encoding, measured separately;
+- a line per user-facing command (:data:`COMMANDS`; today ``evaluate``): its wall time as
+  a user sees it (a fresh process) and the share of it that is physics;
+- optionally (``--compare-jobs``) ``evaluate`` with one video job against the default
+  (one per core), side by side.
+
+Numbers are printed; nothing is asserted (tests do not time anything).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+FAULT_RATIO = 1.05
+"""A pipeline / limit ratio above this is a measurement fault, not a result."""
+
+
+def _machine() -> dict:
+    import mujoco
+
+    return {"cpus": os.cpu_count(), "machine": platform.machine(), "python": platform.python_version(),
+            "mujoco": mujoco.__version__, "numpy": np.__version__, "processor": platform.processor() or ""}
+
+
+def _median(xs) -> float:
+    return float(np.median(np.asarray(xs, dtype=float)))
+
+
+def spread(xs) -> dict:
+    """Min, quartiles and max of ``xs`` (the spread reported beside each median)."""
+    a = np.asarray(xs, dtype=float)
+    q1, med, q3 = np.percentile(a, [25, 50, 75])
+    return {"min": float(a.min()), "q1": float(q1), "median": float(med), "q3": float(q3), "max": float(a.max())}
+
+
+def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """A function timing one ``Batch.rollout`` (steps/s); the model and controls are prepared once."""
+    import mujoco
+    import mujoco.batch
+
+    from cpg_mj.robots.spec import get_robot
+    from cpg_mj.sim.simulation import SimConfig
+
+    spec = get_robot(robot)
+    model = spec.load_model()
+    nstep = control_steps * round(SimConfig().control_dt / model.opt.timestep)
+    ctrl = np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (nsim, nstep, model.nu)))
+    key = model.key(spec.home_key).id if spec.home_key else -1
+
+    def once() -> float:
+        b = mujoco.batch.Batch(model, nsim, nthread=nthread)
+        b.reset(keyframe=key)
+        t = time.perf_counter()
+        b.rollout(nstep, ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=("qpos",))
+        return nsim * nstep / (time.perf_counter() - t)
+
+    return once
+
+
+def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """A function timing one batched :func:`cpg_mj.sim.simulation.simulate` (physics steps/s)."""
+    from cpg_mj.network.modes import PAPER_MODES
+    from cpg_mj.robots.spec import get_robot
+    from cpg_mj.sim.simulation import SimConfig, simulate
+
+    model = get_robot(robot).load_model()
+    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
+    nstep = control_steps * round(cfg.control_dt / model.opt.timestep)
+    modes = [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)]
+
+    def once() -> float:
+        t = time.perf_counter()
+        simulate(cfg, modes, list(range(nsim)), nthread=nthread)
+        return nsim * nstep / (time.perf_counter() - t)
+
+    return once
+
+
+def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
+    """The physics limit and the pipeline, measured alternately for ``rounds`` rounds.
+
+    Round ``r`` times the limit then the pipeline (odd rounds: the other way round) on
+    ``nsim`` simulations of ``control_steps`` control steps. Returns the medians, the
+    median of the per-round ratios, their spreads and every round; ``ratio`` is None and
+    ``fault`` says why when the median ratio exceeds :data:`FAULT_RATIO`.
+    """
+    lim, pipe = _limit_runner(robot, nsim, control_steps, nthread), _pipeline_runner(robot, nsim, control_steps, nthread)
+    L, P = [], []
+    for r in range(rounds):
+        if r % 2 == 0:
+            L.append(lim())
+            P.append(pipe())
+        else:
+            P.append(pipe())
+            L.append(lim())
+    R = [p / ll for p, ll in zip(P, L)]
+    ratio = _median(R)
+    out = {"limit_steps_per_s": _median(L), "pipeline_steps_per_s": _median(P), "ratio": ratio, "rounds": rounds,
+           "spread": {"limit_steps_per_s": spread(L), "pipeline_steps_per_s": spread(P), "ratio": spread(R)},
+           "per_round": {"limit_steps_per_s": L, "pipeline_steps_per_s": P, "ratio": R}}
+    if ratio > FAULT_RATIO:
+        sp = out["spread"]["ratio"]
+        out["ratio"] = None
+        out["fault"] = (f"pipeline / limit measured at {ratio:.2f} (rounds {sp['min']:.2f} to {sp['max']:.2f}, "
+                        f"{rounds} rounds), above {FAULT_RATIO}: a measurement fault (a busy machine), not a result")
+    return out
+
+
+def cpg_cost_us(batch: int, steps: int = 2000) -> float:
+    """Microseconds per network step (per network) of the CPG alone."""
+    from cpg_mj.network.cpg import CPGNetwork
+    from cpg_mj.network.modes import PAPER_MODES
+    from cpg_mj.network.params import CPGParams
+
+    net = CPGNetwork(CPGParams(), [PAPER_MODES[i % 8] for i in range(batch)])
+    net.step(10)
+    t = time.perf_counter()
+    net.step(steps)
+    return (time.perf_counter() - t) / steps / batch * 1e6
+
+
+PER_FRAME_SAMPLE = 200
+"""Frames over which rendering and encoding are timed separately."""
+
+
+def video_cost(robot: str, seconds: float) -> dict:
+    """Video cost: wall seconds per second of 640x480 video (simulate, render and encode one run)
+    and, separately, milliseconds per frame of rendering and of encoding (first
+    :data:`PER_FRAME_SAMPLE` frames)."""
+    import imageio_ffmpeg
+
+    from cpg_mj.network.modes import NAMED_MODES
+    from cpg_mj.output import render
+    from cpg_mj.robots.spec import get_robot
+    from cpg_mj.sim.simulation import SimConfig, simulate
+    from cpg_mj.util import io
+
+    problem = render.gl_problem()
+    if problem:
+        raise render.RenderUnavailable(problem)
+    spec = get_robot(robot)
+    t = time.perf_counter()
+    rec = simulate(SimConfig(robot=robot, seconds=seconds), [NAMED_MODES["trot"]], [0])[0]
+    cam = render.Camera(spec.load_model(), spec.camera)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            render.write_video(cam, rec, Path(d) / "bench.mp4", "trot")
+            wall = (time.perf_counter() - t) / seconds
+            idx = render.frame_indices(np.asarray(rec["t"]), render.FPS)[:PER_FRAME_SAMPLE]
+            t = time.perf_counter()
+            frames = [np.ascontiguousarray(cam.frame(rec["qpos"][k], f"trot   t = {rec['t'][k]:5.2f} s")) for k in idx]
+            t_render = time.perf_counter() - t
+            t = time.perf_counter()
+            with io.atomic_path(Path(d) / "encode.mp4", ".mp4") as tmp:  # write_video's encoder settings
+                writer = imageio_ffmpeg.write_frames(
+                    str(tmp), (render.WIDTH, render.HEIGHT), fps=render.FPS, codec="libx264",
+                    quality=None, pix_fmt_out="yuv420p", macro_block_size=16,
+                    output_params=["-preset", "ultrafast", "-crf", "26", "-f", "mp4"], ffmpeg_log_level="error")
+                writer.send(None)
+                for f in frames:
+                    writer.send(f)
+                writer.close()
+            t_encode = time.perf_counter() - t
+    finally:
+        cam.close()
+    n = len(frames)
+    return {"wall_s_per_s": wall, "render_ms_per_frame": 1e3 * t_render / n, "encode_ms_per_frame": 1e3 * t_encode / n,
+            "frames_timed": n, "lp_num_threads": os.environ.get("LP_NUM_THREADS")}
+
+
+# ----------------------------------------------------------------- user-facing commands
+def _cpu_children() -> float:
+    t = os.times()
+    return t.children_user + t.children_system
+
+
+def timed_command(argv: list[str], folder: Path) -> dict:
+    """Run ``cpg-mj ARGV`` in a fresh process (as a user would); wall and CPU time, and its manifest.
+
+    The command must write ``folder/manifest.json`` whose ``wall_seconds`` has a
+    ``simulate`` entry (the physics); the physics share is that over the wall time.
+    """
+    c0, t0 = _cpu_children(), time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "cpg_mj", *argv], capture_output=True, text=True, check=False)
+    wall, cpu = time.perf_counter() - t0, _cpu_children() - c0
+    if res.returncode != 0:
+        tail = " ".join(res.stderr.strip().splitlines()[-1:]) or f"exit status {res.returncode}"
+        raise RuntimeError(f"cpg-mj {' '.join(argv)} failed: {tail}")
+    man = json.loads((folder / "manifest.json").read_text())
+    ws = man.get("wall_seconds", {})
+    physics = ws.get("simulate")
+    return {"argv": list(argv), "wall_s": wall, "cores_busy": cpu / (wall * (os.cpu_count() or 1)),
+            "physics_s": physics, "physics_share": physics / wall if physics is not None else None,
+            "wall_seconds": ws, "video_work": man.get("video_work"), "files": man.get("files", {})}
+
+
+def command_evaluate(robot: str, seconds: float, folder: Path, jobs: int | None = None) -> dict:
+    """``cpg-mj evaluate`` (3 seeds, videos) into ``folder``: see :func:`timed_command`."""
+    argv = ["evaluate", "--robot", robot, "--seconds", f"{seconds:g}", "--quiet", "--out", str(folder)]
+    if jobs is not None:
+        argv += ["--jobs", str(jobs)]
+    return timed_command(argv, folder)
+
+
+COMMANDS = {"evaluate": command_evaluate}
+"""The commands ``bench`` times, a line each: name -> fn(robot, seconds, folder). New
+commands that make users wait (the scenario suite, transitions) add themselves here."""
+
+
+def _command_line(name: str, r: dict) -> str:
+    ws = r["wall_seconds"]
+    parts = ", ".join(f"{k} {ws[k]:.1f} s" for k in ("metrics", "plots", "video", "writing") if k in ws)
+    vw = r.get("video_work") or {}
+    jobs = f", {vw['jobs']} video jobs ({100 * vw['cores_busy']:.0f}% of cores busy making videos)" if vw else ""
+    return (f"{name}: {r['wall_s']:.1f} s wall, physics {r['physics_s']:.1f} s = {100 * r['physics_share']:.0f}% "
+            f"of it ({parts}{jobs})")
+
+
+def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
+    """``evaluate`` with ``--jobs 1`` against the default jobs, ``pairs`` times side by side.
+
+    The order alternates every pair. Also checks that both wrote the same videos and
+    contact sheet (the manifests' SHA-256).
+    """
+    one, many, ratios, same = [], [], [], True
+    busy, cpu = [], {"jobs_1": [], "default": []}
+    with tempfile.TemporaryDirectory() as d:
+        for i in range(pairs):
+            runs = {}
+            for jobs in ((1, None) if i % 2 == 0 else (None, 1)):
+                folder = Path(d) / f"run{i}_{jobs or 'default'}"
+                runs[jobs] = command_evaluate(robot, seconds, folder, jobs)
+            a, b = runs[1], runs[None]
+            one.append(a["wall_s"])
+            many.append(b["wall_s"])
+            ratios.append(b["wall_s"] / a["wall_s"])
+            if b.get("video_work"):
+                busy.append(b["video_work"]["cores_busy"])
+            for key, r in (("jobs_1", a), ("default", b)):
+                cpu[key].append((r.get("video_work") or {}).get("cpu_s"))
+            va = {k: v for k, v in a["files"].items() if k.startswith("videos/") or k == "contact_sheet.png"}
+            vb = {k: v for k, v in b["files"].items() if k.startswith("videos/") or k == "contact_sheet.png"}
+            same = same and bool(va) and va == vb
+            say(f"  pair {i + 1}: --jobs 1 {a['wall_s']:.1f} s, default ({(b.get('video_work') or {}).get('jobs')} "
+                f"jobs) {b['wall_s']:.1f} s, ratio {ratios[-1]:.2f}")
+    return {"pairs": pairs, "jobs_1_wall_s": spread(one), "default_wall_s": spread(many),
+            "ratio": _median(ratios), "ratio_spread": spread(ratios), "per_pair_ratio": ratios,
+            "video_cores_busy": spread(busy) if busy else None, "video_cpu_s": cpu, "same_videos": same}
+
+
+def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 1000,
+        video_seconds: float = 10.0, say=print, rounds: int = 5, commands=("evaluate",),
+        evaluate_seconds: float = 20.0, compare_pairs: int = 0) -> dict:
+    """Measure everything; returns the numbers (also printed line by line through ``say``)."""
+    out = {"robot": robot, "control_steps": control_steps, "rounds": rounds, "machine": _machine(),
+           "load_before": list(os.getloadavg()), "sizes": {}}
+    say(f"load average {out['load_before'][0]:.2f} (1 min) on {os.cpu_count()} cores; "
+        f"limit and pipeline alternate, {rounds} rounds each")
+    for n in sizes:
+        m = limit_and_pipeline(robot, n, control_steps, rounds)
+        out["sizes"][str(n)] = m
+        sp = m["spread"]
+        line = (f"{n:4d} sims: physics limit {m['limit_steps_per_s']:9.0f} steps/s "
+                f"({sp['limit_steps_per_s']['min']:.0f}-{sp['limit_steps_per_s']['max']:.0f}), pipeline "
+                f"{m['pipeline_steps_per_s']:9.0f} ({sp['pipeline_steps_per_s']['min']:.0f}-"
+                f"{sp['pipeline_steps_per_s']['max']:.0f}), ")
+        if m["ratio"] is None:
+            say(line + f"MEASUREMENT FAULT: {m['fault']}")
+        else:
+            say(line + f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f})")
+    eligible = {int(k): v for k, v in out["sizes"].items() if int(k) >= 32} or \
+        {int(k): v for k, v in out["sizes"].items()}
+    valid = {k: v for k, v in eligible.items() if v["ratio"] is not None}
+    if valid:
+        best_n = max(valid, key=lambda k: valid[k]["ratio"])
+        out["best_batch"] = best_n
+        out["pipeline_over_limit"] = valid[best_n]["ratio"]
+        out["pipeline_over_limit_spread"] = valid[best_n]["spread"]["ratio"]
+        out["limit_steps_per_s"] = valid[best_n]["limit_steps_per_s"]
+        out["pipeline_steps_per_s"] = valid[best_n]["pipeline_steps_per_s"]
+    else:
+        out["best_batch"] = out["pipeline_over_limit"] = None
+        out["limit_steps_per_s"] = out["pipeline_steps_per_s"] = None
+        out["pipeline_over_limit_fault"] = "; ".join(f"{k} sims: {v['fault']}" for k, v in eligible.items())
+    faults = {k: v["fault"] for k, v in out["sizes"].items() if v.get("fault")}
+    if faults:
+        out["faults"] = faults
+    out["cpg_us_per_network_step"] = {"1": cpg_cost_us(1), "128": cpg_cost_us(128)}
+    say(f"CPG alone: {out['cpg_us_per_network_step']['1']:.1f} us per network step at batch 1, "
+        f"{out['cpg_us_per_network_step']['128']:.2f} us at batch 128")
+    try:
+        v = video_cost(robot, video_seconds)
+        out["video_wall_s_per_s"] = v["wall_s_per_s"]
+        out["video_per_frame"] = v
+        say(f"video: {v['wall_s_per_s']:.3f} wall s per s of 640x480 video (simulation + rendering + encoding); "
+            f"per frame: render {v['render_ms_per_frame']:.1f} ms, encode {v['encode_ms_per_frame']:.1f} ms")
+    except Exception as e:  # noqa: BLE001 - reported, not fatal
+        out["video_wall_s_per_s"] = None
+        out["video_error"] = " ".join(str(e).split())
+        say(f"video: not measured ({out['video_error']})")
+    out["commands"] = {}
+    for name in commands:
+        try:
+            with tempfile.TemporaryDirectory() as d:
+                r = COMMANDS[name](robot, evaluate_seconds, Path(d) / "run")
+            r.pop("files", None)
+            out["commands"][name] = r
+            say(_command_line(name, r))
+        except Exception as e:  # noqa: BLE001 - reported, not fatal
+            out["commands"][name] = {"error": " ".join(str(e).split())}
+            say(f"{name}: not measured ({out['commands'][name]['error']})")
+    if compare_pairs:
+        say(f"evaluate ({evaluate_seconds:g} s, 3 seeds, videos): --jobs 1 against the default, side by side")
+        try:
+            c = compare_jobs(robot, evaluate_seconds, compare_pairs, say)
+            out["compare_jobs"] = c
+            busy = c["video_cores_busy"]
+            busy_s = "?" if busy is None else f"{100 * busy['median']:.0f}%"
+            say(f"default / --jobs 1 wall time: {c['ratio']:.2f} (pairs {c['ratio_spread']['min']:.2f}-"
+                f"{c['ratio_spread']['max']:.2f}; target <= 0.8); cores busy making videos "
+                f"{busy_s} (target >= 85%); "
+                f"same videos: {'yes' if c['same_videos'] else 'NO'}")
+        except Exception as e:  # noqa: BLE001 - reported, not fatal
+            out["compare_jobs"] = {"error": " ".join(str(e).split())}
+            say(f"compare jobs: not measured ({out['compare_jobs']['error']})")
+    out["load_after"] = list(os.getloadavg())
+    if out["pipeline_over_limit"] is None:
+        say(f"best batch >= 32: no valid measurement ({out['pipeline_over_limit_fault']}); "
+            f"load average {out['load_after'][0]:.2f}")
+    else:
+        sp = out["pipeline_over_limit_spread"]
+        say(f"best batch >= 32: {out['best_batch']} sims, pipeline / limit = {out['pipeline_over_limit']:.2f} "
+            f"({sp['min']:.2f}-{sp['max']:.2f} over {rounds} rounds; target >= 0.7); video target <= 0.5 s per s; "
+            f"load average {out['load_after'][0]:.2f}")
+    return out
+
+
+
+def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, scheduler: str | None = None) -> dict:
+    """Wall time of the full evaluation suite on one robot, without video: the flat run
+    (8 modes x seeds, 20 s), every scenario of :mod:`cpg_mj.studies.scenarios` and the CoT-speed
+    sweep, as ``cpg-mj evaluate --scenario all --no-video`` runs them (nothing written).
+
+    With ``scheduler`` (a Dask scheduler's address) the suite runs as one task on that
+    cluster's workers (which need cpg_mj installed) and its results travel back."""
+    from cpg_mj.selection.config import EvalConfig
+    from cpg_mj.selection.evaluation import run_evaluation
+    from cpg_mj.studies.scenarios import SCENARIOS
+
+    cfg = EvalConfig(seeds=seeds).replace(robot=robot).replace(scenarios=list(SCENARIOS))
+    t = time.perf_counter()
+    if scheduler:
+        from cpg_mj.scale.sweep import SweepError, connect
+
+        client, _, _ = connect(scheduler, None, 1, say)
+        try:
+            res = client.submit(run_evaluation, cfg, progress=False, pure=False).result()
+        except Exception as e:  # noqa: BLE001 - a worker's failure is one line, not its traceback
+            from cpg_mj.util import io
+
+            raise SweepError(f"the suite failed on the cluster at {scheduler}: "
+                             f"{io.shorten(f'{type(e).__name__}: {e}', 300)}") from None
+        finally:
+            client.close()
+    else:
+        res = run_evaluation(cfg, progress=False)
+    total = time.perf_counter() - t
+    parts = {name: d["wall_s"] for name, d in res.scenarios["scenarios"].items()}
+    runs = sum(d["runs"] for d in res.scenarios["scenarios"].values())
+    out = {"suite_wall_s": total, "suite_runs": runs, "suite_parts_s": parts, "cpus": os.cpu_count(),
+           "suite_where": f"Dask scheduler {scheduler}" if scheduler else "this process"}
+    say(f"full suite ({robot}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
+        f"sweep on {os.cpu_count()} cores ({', '.join(f'{k} {v:.1f} s' for k, v in parts.items())}); target < 600 s")
+    return out

@@ -1,0 +1,1 @@
+"""Scores, the evaluation configuration and the evaluation of modes."""

@@ -1,0 +1,1 @@
+"""Simulation: CPG network -> leg mapping -> MuJoCo, batched, recorded."""

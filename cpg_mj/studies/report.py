@@ -1,0 +1,470 @@
+"""The run folder of an evaluation: scores, recordings, plots, videos, a page, a manifest.
+
+Layout (every file written atomically; ``manifest.json`` last, so a folder without it, or
+whose manifest says otherwise, did not complete)::
+
+    scores.json  scores.csv  index.html  manifest.json
+    recordings/<mode>_seed<k>.npz      the `cpg-mj simulate` format
+    plots/scores.png  plots/signals_<mode>.png  plots/gait_<mode>.png
+    videos/<mode>.mp4  contact_sheet.png
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import hashlib
+import html
+import io as _io
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cpg_mj.metrics.measures import footfall
+from cpg_mj.output import plots, render, videos
+from cpg_mj.output.provenance import config_dict, config_hash, git_commit, model_hashes, versions
+from cpg_mj.selection.scoring import TERMS
+from cpg_mj.studies import scenarios, speedrange
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
+from cpg_mj.util.io import json_safe
+
+__all__ = ["write_run", "read_run", "ranking_table", "default_run_dir", "config_dict", "config_hash",
+           "model_hashes", "versions", "git_commit"]
+
+MANIFEST = "manifest.json"
+CSV_COLUMNS = (
+    "rank", "name", "c", "upright", "fell_at", "score", "score_std", *TERMS, "forward_speed_mps",
+    "cost_of_transport", "work_j", "mean_power_w", "roll_rms_deg", "pitch_rms_deg", "min_torso_up",
+    "lateral_drift_m", "heading_change_deg", "froude", "phase_error_cycles", "gait_period_s",
+    "duty_factor", "positive_work_j", "electrical_energy_j", "cot_positive", "cot_electrical",
+    "footfall_error_cycles", "hind_duty_factor", "limb_phase", "gait_class",
+)
+
+
+def default_run_dir(cfg) -> Path:
+    """``results/<time>-<robot>``."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in cfg.sim.robot_name)
+    return Path("results") / f"{stamp}-{name}"
+
+
+TOOL = "cpg-mj"
+"""``manifest.json``'s ``tool``: how a run folder of this package is recognised."""
+SUBFOLDERS = ("recordings", "plots", "videos")
+
+
+def _our_manifest(folder: Path) -> dict | None:
+    """The folder's manifest if it is one this package wrote (any status), else None."""
+    man = folder / MANIFEST
+    if not man.is_file() or man.is_symlink():
+        return None
+    try:
+        m = io.read_json(man, f"{man}")
+    except CpgMjError:
+        return None
+    if not isinstance(m, dict):
+        return None
+    ours = m.get("tool") == TOOL or (isinstance(m.get("files"), dict) and "status" in m)
+    return m if ours else None
+
+
+def _listed(folder: Path, m: dict) -> list[Path]:
+    """The regular files a manifest of ours lists (written or planned), inside ``folder``."""
+    names = list(m.get("files") or {}) if isinstance(m.get("files"), dict) else []
+    names += [n for n in m.get("planned") or [] if isinstance(n, str)] if isinstance(m.get("planned"), list) else []
+    root = folder.resolve()
+    out = []
+    for n in dict.fromkeys(names):
+        if not isinstance(n, str) or not n or Path(n).is_absolute() or ".." in Path(n).parts:
+            continue
+        p = folder / n
+        if p.is_file() and not p.is_symlink() and p.resolve().parent.is_relative_to(root):
+            out.append(p)
+    return out
+
+
+def check_run_dir(out_dir) -> dict | None:
+    """Check before any work that ``out_dir`` may hold this run: it does not exist, is
+    empty, or is a previous run of this tool (whose ``manifest.json`` is returned).
+
+    Raises:
+        OutputError: a file, an unwritable folder, or a non-empty folder that is not a
+            previous run (a run folder holds exactly one run, never files of another).
+    """
+    p = io.check_dir_creatable(out_dir)
+    if not p.is_dir():
+        return None
+    if not any(f.is_file() or f.is_symlink() for f in p.rglob("*")):
+        return None  # empty, or only empty folders (what a run that failed at once leaves)
+    m = _our_manifest(p)
+    if m is None:
+        raise io.OutputError(f"folder {p} is not empty and holds no {MANIFEST} of a previous cpg-mj run; "
+                             f"a run folder holds exactly one run: choose a new or empty folder")
+    return m
+
+
+def replace_previous_run(folder: Path, manifest: dict | None) -> None:
+    """Remove exactly the files a previous run's manifest lists (and the manifest)."""
+    if manifest is None:
+        return
+    for f in _listed(folder, manifest):
+        f.unlink(missing_ok=True)
+    (folder / MANIFEST).unlink(missing_ok=True)
+    for sub in SUBFOLDERS:  # folders the old run made and that are now empty
+        try:
+            (folder / sub).rmdir()
+        except OSError:
+            pass
+
+
+def prepare_run_dir(out_dir, cfg, video: bool = True) -> Path:
+    """Create the run folder (default ``results/<time>-<robot>``).
+
+    A previous run there is replaced as a whole: the files its manifest lists are
+    removed first, so no stale recording or video survives; any other file stays and is
+    never listed in the new manifest. A non-empty folder that is not a previous run is
+    refused (:func:`check_run_dir`).
+    """
+    if out_dir is None:
+        out_dir = default_run_dir(cfg)
+    old = check_run_dir(out_dir)
+    out = io.ensure_dir(out_dir)
+    replace_previous_run(out, old)
+    for sub in ("recordings", "plots") + (("videos",) if video else ()):
+        io.ensure_dir(out / sub)
+    return out
+
+
+def planned_files(res, video: bool) -> list[str]:
+    """Every file :func:`write_run` may write, relative to the run folder (manifest last)."""
+    names = [f"recordings/{name}_seed{seed}.npz" for name, by in res.recordings.items() for seed in by]
+    for m in res.modes:
+        names += [f"plots/signals_{m.name}.png", f"plots/gait_{m.name}.png"]
+    names.append("plots/scores.png")
+    if video:
+        names += [f"videos/{m.name}.mp4" for m in res.modes] + ["contact_sheet.png"]
+    if getattr(res, "scenarios", None):
+        names += ["robustness.json", "robustness.md", "plots/scenario_heatmap.png"]
+    if getattr(res, "speed", None):
+        names += ["speed_range.json", "plots/cot_speed.png"]
+    return names + ["scores.json", "scores.csv", "index.html"]
+
+
+def ranking_table(rows: list[dict]) -> str:
+    """The ranking as a Markdown table (also printed by ``cpg-mj evaluate``)."""
+    head = ("| rank | mode | score (± spread) | " + " | ".join(TERMS)
+            + " | speed m/s | CoT | work J | roll/pitch RMS deg | phase err | upright |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for i, r in enumerate(rows, 1):
+        cot = r["cost_of_transport"]
+        cot_s = "inf" if not np.isfinite(cot) else f"{cot:.2f}"
+        up = "yes" if r["upright"] else (f"FAILED {r['fell_at']:.1f} s" if r.get("failed") else f"FELL {r['fell_at']:.1f} s")
+        lines.append(
+            f"| {i} | {r['name']} | {r['score']:.3f} ± {r['score_std']:.3f} | "
+            + " | ".join(f"{r[k]:.2f}" for k in TERMS)
+            + f" | {r['forward_speed_mps']:.3f} | {cot_s} | {r['work_j']:.0f} | "
+            f"{r['roll_rms_deg']:.1f}/{r['pitch_rms_deg']:.1f} | {r['phase_error_cycles']:.3f} | {up} |"
+        )
+    return "\n".join(lines)
+
+
+def _csv_text(rows: list[dict]) -> str:
+    buf = _io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for i, r in enumerate(rows, 1):
+        vals = []
+        for c in CSV_COLUMNS:
+            v = i if c == "rank" else r[c]
+            if c in ("c",):
+                v = " ".join(map(str, v))
+            elif c == "duty_factor":
+                v = " ".join(f"{x:.4f}" for x in v)
+            elif isinstance(v, float):
+                v = repr(v) if np.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else "nan")
+            elif v is None:
+                v = ""
+            vals.append(v)
+        w.writerow(vals)
+    return buf.getvalue()
+
+
+def write_run(results, out_dir=None, *, video: bool = True, progress: bool = True,
+              jobs: int | None = None) -> Path:
+    """Write the run folder of an evaluation, exactly as ``cpg-mj evaluate`` does.
+
+    Args:
+        results: what :func:`cpg_mj.evaluate` / :func:`cpg_mj.selection.evaluation.run_evaluation`
+            returned.
+        out_dir: the folder (default ``results/<time>-<robot>``), checked before anything
+            is written.
+        video: render a video per mode and the contact sheet (skipped with one line when
+            no GL backend works).
+        progress: print progress and, at the end, where the time went.
+        jobs: video worker processes (default: one per core, see :mod:`cpg_mj.output.videos`);
+            they render while the recordings and plots are written. ``jobs=1`` renders
+            here, after the plots. The files are the same whatever their number.
+
+    Returns:
+        The run folder. Every file is written atomically; ``manifest.json`` last.
+    """
+    cfg, res = results.config, results
+    out_dir = default_run_dir(cfg) if out_dir is None else Path(out_dir)
+    if str(out_dir) == "":
+        raise io.OutputError("the run folder name is empty")
+    io.check_dir_creatable(out_dir)
+    out = prepare_run_dir(out_dir, cfg, video)
+    say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
+    planned = planned_files(res, video)
+    # first: a manifest that says "writing" and what will be written, so that a killed
+    # run is recognised as ours and replaced as a whole by the next run into this folder
+    io.write_json(out / MANIFEST, {"tool": TOOL, "status": "writing", "planned": planned})
+    t_start = time.time()
+    run, video_note = _start_videos(out, cfg, res, say, jobs, video)
+    try:
+        _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress)
+    except BaseException:
+        if run is not None:
+            run.abort()
+        raise
+    return out
+
+
+def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress) -> None:
+    t0 = time.time()
+    for name, by_seed in res.recordings.items():
+        for seed, rec in by_seed.items():
+            io.save_recording(out / "recordings" / f"{name}_seed{seed}.npz", rec)
+    t_recordings = time.time() - t0
+    by = {m.name: m for m in res.modes}
+    sel = res.selection
+    t0 = time.time()
+    for m in res.modes:
+        rec = res.recordings[m.name][cfg.seed_list[0]]
+        plots.mode_signals_figure(rec, m.name, out / "plots" / f"signals_{m.name}.png")
+        t1 = float(rec["t"][-1])
+        plots.gait_diagram(footfall(rec, cfg.settle_s), m.name, out / "plots" / f"gait_{m.name}.png",
+                           max(cfg.settle_s, t1 - 4.0), t1, m.intended_lags)
+    plots.score_chart(res.rows, TERMS, out / "plots" / "scores.png", sel.mode, res.pareto, res.tie)
+    t_plots = time.time() - t0
+
+    t0 = time.time()
+    video_stats = None
+    if run is not None:
+        results = run.finish()
+        video_stats = run.stats
+        render.contact_sheet({r.name: r.sheet for r in results}, out / "contact_sheet.png")
+    t_video = time.time() - t0  # the wait for the videos after the plots
+
+    t0 = time.time()
+    none = res.selected is None
+    summary = {
+        "selected": None if none else sel.mode,
+        "why": ("no mode stayed upright in every seed, so none is selected; " + sel.why) if none else sel.why,
+        "tie": list(res.tie) if res.tie else ([sel.mode] if not none else []),
+        "decided": bool(res.decision.decided) if res.decision else None,
+        "decision": res.decision.to_dict() if res.decision else None,
+        "pareto": list(res.pareto),
+        "ranking": [[n, t] for n, t in sel.ranking],
+        "weights": cfg.weights.as_dict(),
+        "parameters": config_dict(cfg),
+        "versions": versions(),
+        "modes": res.rows,
+        "seeds": cfg.seed_list,
+        "video": video_note or ("rendered" if video else "disabled"),
+    }
+    extra_html = ""
+    if res.scenarios or res.speed:
+        if res.scenarios:
+            summary["scenarios"] = res.scenarios
+            io.write_json(out / "robustness.json", res.scenarios)
+            io.write_text(out / "robustness.md", scenarios.robustness_table(res.scenarios) + "\n\n"
+                          + scenarios.selection_lines(res.scenarios) + "\n")
+            scenarios.heatmap(res.scenarios, out / "plots" / "scenario_heatmap.png")
+        if res.speed:
+            summary["speed_range"] = res.speed
+            io.write_json(out / "speed_range.json", res.speed)
+            speedrange.plot(res.speed, out / "plots" / "cot_speed.png")
+        extra_html = scenarios.html_section(res.scenarios, res.speed) if res.scenarios else ""
+    extra_html += _footfall_html(res.rows)
+    io.write_json(out / "scores.json", summary)
+    io.write_text(out / "scores.csv", _csv_text(res.rows))
+    io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video, none).replace(
+        "<h2>Contact sheet</h2>", extra_html + "<h2>Contact sheet</h2>"))
+    timing = _timing(res.timing, t_recordings, t_plots, t_video, time.time() - t0, t_start, video_stats)
+    _write_manifest(out, cfg, timing, planned, video_stats)
+    if progress:
+        print(time_line(timing, video_stats), file=sys.stderr)
+
+
+def _start_videos(out: Path, cfg, res, say, jobs, video):
+    """Launch the video workers (or say in one line why there are no videos)."""
+    if not video:
+        return None, None
+    problem = render.gl_problem()
+    if problem:
+        # not progress but a missing output: said even with --quiet, on one line
+        print(f"cpg-mj: {problem}; continuing without videos", file=sys.stderr)
+        try:
+            (out / "videos").rmdir()  # no empty folder that looks like missing files
+        except OSError:
+            pass
+        return None, problem
+    seed = cfg.seed_list[0]
+    todo = [videos.VideoJob(cfg.sim.robot, m.name, np.asarray(res.recordings[m.name][seed]["t"]),
+                            np.asarray(res.recordings[m.name][seed]["qpos"]), str(out / "videos" / f"{m.name}.mp4"),
+                            settle_s=cfg.settle_s) for m in res.modes]
+    run = videos.VideoRun(todo, jobs, say)
+    if run.jobs > 1:
+        say(f"rendering {len(todo)} videos in {run.jobs} worker processes")
+    return run.start(), None
+
+
+def _timing(wall_s: dict, recordings, plots_s, video_wait, writing, t_start, video_stats) -> dict:
+    """``wall_seconds`` of the manifest: every phase, and the total of simulating and writing."""
+    video = video_stats["wall_s"] if video_stats else video_wait
+    total = sum(wall_s.values()) + (time.time() - t_start)
+    return dict(wall_s, plots=plots_s, video=video, video_wait=video_wait, recordings=recordings,
+                writing=recordings + writing, total=total)
+
+
+def time_line(timing: dict, video_stats: dict | None) -> str:
+    """The one-line breakdown ``evaluate`` prints at the end."""
+    parts = [f"physics {timing['simulate']:.1f} s", f"metrics {timing['metrics']:.1f} s",
+             f"plots {timing['plots']:.1f} s"]
+    if video_stats:
+        busy = video_stats["cores_busy"]
+        overlap = "; plots and recordings written meanwhile" if video_stats["jobs"] > 1 else ""
+        parts.append(f"video {timing['video']:.1f} s ({video_stats['videos']} videos, {video_stats['frames']} frames, "
+                     f"{video_stats['jobs']} job{'s' if video_stats['jobs'] > 1 else ''}, "
+                     f"{'?' if busy is None else f'{100 * busy:.0f}%'} of {video_stats['cores']} cores busy{overlap})")
+    else:
+        parts.append("video 0.0 s")
+    parts.append(f"writing {timing['writing']:.1f} s")
+    return f"time: {', '.join(parts)}; total {timing['total']:.1f} s"
+
+
+def _file_hashes(out: Path, names=None) -> dict:
+    """SHA-256 of the run's files: ``names`` (relative paths) that exist, else every file."""
+    h = {}
+    paths = sorted(out.rglob("*")) if names is None else [out / n for n in sorted(names)]
+    for p in paths:
+        if p.is_file() and p.name != MANIFEST and not p.name.startswith("."):
+            h[str(p.relative_to(out))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return h
+
+
+def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dict | None = None) -> None:
+    io.write_json(out / MANIFEST, json_safe({
+        "tool": TOOL,
+        "status": "complete",
+        "created": datetime.datetime.now().isoformat(timespec="seconds"),
+        "command": sys.argv,
+        "config": config_dict(cfg),
+        "config_hash": config_hash(cfg),
+        "seeds": cfg.seed_list,
+        "versions": versions(),
+        "git_commit": git_commit(),
+        "model_files": model_hashes(cfg.sim.robot),
+        "files": _file_hashes(out, planned),
+        "wall_seconds": timing,
+        "video_work": video_stats,
+    }))
+
+
+def read_run(path) -> dict:
+    """Read a run folder's ``scores.json``; refuse a folder that did not complete."""
+    p = Path(path)
+    man = p / MANIFEST
+    if not man.is_file():
+        raise CpgMjError(f"{p}: no {MANIFEST}: the run did not complete")
+    try:
+        m = io.read_json(man, f"{p}: {MANIFEST}")
+    except CpgMjError as e:
+        raise CpgMjError(f"{p}: unreadable {MANIFEST} ({io.shorten(e, 200)})") from None
+    if not isinstance(m, dict) or m.get("status") != "complete":
+        status = m.get("status") if isinstance(m, dict) else None
+        raise CpgMjError(f"{p}: run status is {io.excerpt(status)}, not complete: the run did not complete")
+    scores = p / "scores.json"
+    try:
+        data = scores.read_bytes()
+    except OSError as e:
+        raise CpgMjError(f"{p}: the manifest says complete but scores.json is unreadable ({e.strerror or e})") from None
+    files = m.get("files")
+    want = files.get("scores.json") if isinstance(files, dict) else None
+    if want is not None and hashlib.sha256(data).hexdigest() != want:
+        raise CpgMjError(f"{p}: scores.json does not match the manifest (changed since the run completed)")
+    if isinstance(files, dict):  # every recording, plot and video the manifest vouches for
+        missing = [n for n in files if isinstance(n, str) and not (p / n).is_file()]
+        if missing:
+            raise CpgMjError(f"{p}: {len(missing)} file(s) the manifest lists are missing, e.g. "
+                             f"{io.excerpt(missing[0])}: the run folder is incomplete")
+    try:
+        return io.read_json(scores, f"{p}: scores.json")
+    except CpgMjError as e:
+        raise CpgMjError(f"{p}: scores.json is not valid JSON ({io.shorten(e, 200)})") from None
+
+
+def _footfall_html(rows) -> str:
+    """The footfall classification table of index.html."""
+    e = html.escape
+    body = "".join(
+        f"<tr><td>{e(r['name'])}</td><td>{' '.join(f'{x:.2f}' for x in r['touchdown_lags'])}</td>"
+        f"<td>{r['footfall_error_cycles']:.3f}</td><td>{' '.join(f'{x:.1f}' for x in r['touchdowns_per_cycle'])}</td>"
+        f"<td>{' '.join(f'{x:.2f}' for x in r['duty_factor'])}</td>"
+        f"<td>{r['hind_duty_factor']:.2f}</td><td>{r['limb_phase']:.2f}</td><td>{e(str(r['gait_class']))}</td></tr>"
+        for r in rows)
+    return ("<h2>Footfalls (Hildebrand)</h2><table><tr><th>mode</th><th>touchdown lags behind LF (LF RF LH RH)</th>"
+            "<th>footfall error (cycles)</th><th>touchdowns per cycle</th><th>duty factor</th><th>hind duty</th><th>limb phase</th><th>class</th></tr>"
+            f"{body}</table>")
+
+
+def _html(res, cfg, sel, video_note, by, video, none=False) -> str:
+    e = html.escape
+    rows = []
+    for i, r in enumerate(res.rows, 1):
+        cot = r["cost_of_transport"]
+        cls = ' class="sel"' if r["name"] == sel.mode and not none else ""
+        rows.append(
+            f"<tr{cls}><td>{i}</td><td>{e(r['name'])}</td><td>{r['score']:.3f} ± {r['score_std']:.3f}</td>"
+            + "".join(f"<td>{r[k]:.2f}</td>" for k in TERMS)
+            + f"<td>{r['forward_speed_mps']:.3f}</td><td>{'inf' if not np.isfinite(cot) else f'{cot:.2f}'}</td>"
+            f"<td>{r['work_j']:.0f}</td><td>{r['roll_rms_deg']:.1f} / {r['pitch_rms_deg']:.1f}</td>"
+            f"<td>{r['phase_error_cycles']:.3f}</td><td>{'yes' if r['upright'] else ('FAILED' if r.get('failed') else 'FELL') + ' at %.1f s' % r['fell_at']}</td>"
+            f"<td>{'&#9733;' if r['name'] in res.pareto else ''}</td></tr>"
+        )
+    modes_html = []
+    for m in res.modes:
+        vid = (f'<video src="videos/{m.name}.mp4" controls muted loop width="480"></video>'
+               if video and not video_note else "")
+        modes_html.append(
+            f'<div class="mode"><h3>{e(m.name)} <small>{e(str(list(m.flat)))}</small></h3>{vid}'
+            f'<img src="plots/gait_{m.name}.png" width="640"><img src="plots/signals_{m.name}.png" width="640"></div>'
+        )
+    sheet = '<img src="contact_sheet.png" style="max-width:100%">' if video and not video_note else \
+        f"<p><b>No videos:</b> {e(video_note or 'disabled (--no-video)')}</p>"
+    terms = ", ".join(f"{k} {v:g}" for k, v in cfg.weights.as_dict().items())
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>cpg-mj evaluation: {e(cfg.sim.robot_name)}</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:1400px}} table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} tr.sel{{background:#ffe9a8}}
+.mode{{display:inline-block;vertical-align:top;margin:1em 1em 2em 0}} img,video{{display:block;margin:4px 0}}</style>
+</head><body>
+<h1>cpg-mj evaluation: {e(cfg.sim.robot_name)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
+<p><b>Selected: {e('none: no mode stayed upright in every seed' if none else
+    (sel.mode + ', tied with ' + ', '.join(m for m in res.tie if m != sel.mode) + ' (cannot be told apart at 95%)')
+    if len(res.tie) > 1 else sel.mode)}</b>. {e(sel.why)}</p>
+<p>Pareto front (forward speed up, cost of transport down, stability up): {e(', '.join(res.pareto) or '(none)')}.
+Weights: {e(terms)}.</p>
+<table><tr><th>rank</th><th>mode</th><th>score</th>{''.join(f'<th>{k}</th>' for k in TERMS)}
+<th>speed m/s</th><th>CoT</th><th>work J</th><th>roll/pitch RMS deg</th><th>phase err (cycles)</th><th>upright</th><th>Pareto</th></tr>
+{''.join(rows)}</table>
+<img src="plots/scores.png" width="900">
+<h2>Contact sheet</h2>{sheet}
+<h2>Modes</h2>{''.join(modes_html)}
+<p>Files: <a href="scores.json">scores.json</a>, <a href="scores.csv">scores.csv</a>, <a href="manifest.json">manifest.json</a>, recordings/*.npz.</p>
+</body></html>
+"""

@@ -1,0 +1,550 @@
+"""Every mode-to-mode transition measured in physics (issue 12, part 1).
+
+The paper switches the transition matrix of a running network (section 5, Fig. 6: bound
+-> mode 4 -> trot at steps 0, 1500, 2000) and shows that amplitude and period are held.
+This module asks the same of a robot, for every ordered pair of the evaluated modes:
+
+* **Runs.** Each run starts in mode ``a`` (the ramp-in and ``before_s`` seconds of
+  settling) and switches to mode ``b`` at a control step chosen so that the switch falls
+  at a wanted *gait phase*, then runs ``after_s`` seconds more. The gait phase is LF's
+  oscillator phase from the network, ``atan2(-dx_1 / B, x_1) / 2 pi``
+  (:func:`cpg_mj.robots.legs.oscillator_phase`): 0 with the LF foot furthest forward, 1/4 mid
+  stance, 1/2 furthest back, 3/4 mid swing. ``phases`` equally spaced phases x ``seeds``
+  seeds per pair; the switch step is the step of the first cycle after ``before_s`` whose
+  phase is nearest the wanted one (a control step is 1/50 cycle at 2 Hz). The diagonal
+  ``a -> a`` (a "switch" that changes nothing) is run as a control: it measures what the
+  metrics give without a transition. All runs of a switch style go through
+  :func:`cpg_mj.sim.simulation.simulate` in batches (one :class:`mujoco.batch.Batch` per batch, one
+  schedule per simulation).
+* **Switch styles.** ``instant``: the paper's switch of the target matrix.
+  ``blend``: the coefficients ``c`` move linearly from the old matrix to the new one over
+  ``blend_cycles`` gait cycles (:attr:`cpg_mj.sim.simulation.SimConfig.switch_blend_cycles`).
+* **Per run** (:func:`measure_run`): upright from the switch to the end (the
+  :class:`cpg_mj.metrics.measures.FallRule`; a fall before the switch is reported as such);
+  *relock time in physics*: from the switch until the hip-angle phases, measured cycle
+  by cycle from the recording (:func:`cpg_mj.network.phase.lag_series` on the hip angles less
+  their mean after the switch, LF as reference), stay within ``tol`` (0.05) cycles of
+  the new mode's intended lags up to the end of the run (:func:`cpg_mj.network.phase.relock_time`,
+  the measure of ``cpg-mj paper``'s Fig. 6 table); ``None`` (JSON ``null``, CSV empty,
+  "never" in the summary) when the run ends unlocked or fell; *relock time in the
+  network*: the same measure on the network outputs ``x_i`` of the same run (the
+  network is open loop, so these are the network alone); *peak tilt*: the largest
+  ``acos(torso_up)`` from the switch to the end (deg); *speed dip*: mean forward speed
+  over the ``window_cycles`` before the switch minus the lowest one-cycle moving
+  average after it, within ``window_cycles`` (m/s, along the heading at the switch);
+  *energy*: actuator work ``integral |tau qdot| dt`` over the ``window_cycles`` after the
+  switch (J), and its excess over the control run ``b -> b`` of the same seed and phase.
+* **Per pair** (:func:`summarize`): the above over seeds and phases; a pair is **safe**
+  when every run stays upright and relocks in physics within ``safe_cycles`` cycles.
+
+:func:`run_transitions` does the work and returns :class:`TransitionResults`;
+:func:`write_transitions` writes ``transitions.json`` / ``.csv``, ``runs.csv``, the 8 x 8
+heat maps and ``summary.txt``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from cpg_mj.metrics.measures import FallRule, detect_fall, quat_to_rpy
+from cpg_mj.network import phase
+from cpg_mj.network.cpg import CPGNetwork
+from cpg_mj.network.modes import TransitionMatrix
+from cpg_mj.network.schedule import Schedule
+from cpg_mj.output.plots import plt
+from cpg_mj.output.provenance import config_dict, git_commit, versions
+from cpg_mj.robots.legs import oscillator_phase
+from cpg_mj.selection.config import paper_modes
+from cpg_mj.sim.simulation import SimConfig, _plan, simulate
+from cpg_mj.util import io
+from cpg_mj.util.errors import ParameterError
+from cpg_mj.util.validation import number
+
+LOCK_TOL_CYCLES = 0.05
+"""A CPG or a leg is locked while its lag is within this many cycles of the intended one
+(the tolerance of ``cpg-mj paper``'s Fig. 6 table)."""
+
+STYLES = ("instant", "blend")
+MAX_RUNS = 20000
+"""Most simulations one transitions study may ask for (56 pairs x 3 seeds x 4 phases x 2
+styles is 1344 plus the controls)."""
+
+
+MAX_BATCH_SAMPLES = 2_000_000
+"""Most recorded samples (simulations x control steps) held at once, about 1 GB; a batch
+is made smaller for long runs (results do not depend on the batch size)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TransitionConfig:
+    """A transitions study.
+
+    Attributes:
+        sim: the physics settings (``seconds`` and ``switch_blend_cycles`` are set per
+            style from the fields below; the rest is used as given).
+        modes: the modes whose ordered pairs are switched (at least 2).
+        seeds: seeds 0 .. seeds - 1 per pair and phase, 1 to 100.
+        phases: number of switch phases, equally spaced over the gait cycle, 1 to 16.
+        blend_cycles: the smoothed style's blend, gait cycles, > 0 and <= 10.
+        before_s: seconds from the start to the earliest switch, >= ramp_s + 1 cycle.
+        after_s: seconds observed after the switch, >= 2 window_cycles.
+        window_cycles: cycles after the switch over which energy and the speed dip are
+            measured (and before it, the reference speed), >= 1.
+        safe_cycles: a pair is safe if every run relocks within this many cycles, > 0.
+        tol: lock tolerance, cycles, in (0, 0.5).
+        batch: simulations per :class:`mujoco.batch.Batch`, >= 1.
+        diagonal: also run each mode switched to itself (the control runs).
+    """
+
+    sim: SimConfig = SimConfig()
+    modes: tuple[TransitionMatrix, ...] = ()
+    seeds: int = 3
+    phases: int = 4
+    blend_cycles: float = 0.5
+    before_s: float = 4.0
+    after_s: float = 8.0
+    window_cycles: float = 4.0
+    safe_cycles: float = 5.0
+    tol: float = LOCK_TOL_CYCLES
+    batch: int = 192
+    diagonal: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.sim, SimConfig):
+            raise ParameterError(f"sim must be a SimConfig, got {type(self.sim).__name__}")
+        if not self.modes:
+
+            object.__setattr__(self, "modes", paper_modes())
+        modes = tuple(self.modes)
+        if not all(isinstance(m, TransitionMatrix) for m in modes):
+            raise ParameterError("modes must be TransitionMatrix objects")
+        if len(modes) < 2:
+            raise ParameterError(f"modes: a transition needs at least 2 modes, got {len(modes)}")
+        if len({m.c for m in modes}) != len(modes):
+            raise ParameterError("modes: a mode is given twice")
+        object.__setattr__(self, "modes", modes)
+        object.__setattr__(self, "seeds", number(self.seeds, "seeds", ge=1, le=100, integer=True))
+        object.__setattr__(self, "phases", number(self.phases, "phases", ge=1, le=16, integer=True))
+        object.__setattr__(self, "batch", number(self.batch, "batch", ge=1, le=4096, integer=True))
+        object.__setattr__(self, "blend_cycles", number(self.blend_cycles, "blend_cycles", gt=0, le=10))
+        object.__setattr__(self, "window_cycles", number(self.window_cycles, "window_cycles", ge=1, le=100))
+        object.__setattr__(self, "safe_cycles", number(self.safe_cycles, "safe_cycles", gt=0, le=1000))
+        object.__setattr__(self, "tol", number(self.tol, "tol", gt=0, lt=0.5))
+        cycle = 1.0 / self.sim.frequency_hz
+        lo = self.sim.ramp_s + cycle
+        object.__setattr__(self, "before_s", number(self.before_s, "before_s", ge=lo, le=600))
+        object.__setattr__(self, "after_s", number(self.after_s, "after_s",
+                                                   ge=2 * self.window_cycles * cycle, le=600))
+        if self.n_runs > MAX_RUNS:
+            raise ParameterError(f"this study needs {self.n_runs} simulations, at most {MAX_RUNS}: "
+                                 "fewer modes, seeds or phases")
+        self.style_config("blend")  # the SimConfig's own checks (network work, bounds)
+
+    @property
+    def pairs(self) -> list[tuple[TransitionMatrix, TransitionMatrix]]:
+        """Ordered pairs (from, to), the diagonal included when :attr:`diagonal`."""
+        return [(a, b) for a in self.modes for b in self.modes if self.diagonal or a.c != b.c]
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.pairs) * self.seeds * self.phases * len(STYLES)
+
+    @property
+    def phase_list(self) -> list[float]:
+        return [k / self.phases for k in range(self.phases)]
+
+    def style_config(self, style: str) -> SimConfig:
+        """The SimConfig of one switch style (run length: before_s + 1 cycle + after_s)."""
+        seconds = self.before_s + 1.0 / self.sim.frequency_hz + self.after_s
+        blend = 0.0 if style == "instant" else self.blend_cycles
+        return dataclasses.replace(self.sim, seconds=seconds, switch_blend_cycles=blend)
+
+
+# ------------------------------------------------------------------------------ switch steps
+def switch_steps(cfg: SimConfig, modes: Sequence[TransitionMatrix], seeds: Sequence[int],
+                 phases: Sequence[float], after_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Control steps at which a run of each (mode, seed) is at each wanted gait phase.
+
+    The network is open loop, so the state it will have at every control step of a run
+    is known before the run: it is integrated here from the run's own initial state (the
+    same :func:`cpg_mj.sim.simulation._plan` the simulation uses), and for each wanted phase the
+    step of the first cycle after ``after_s`` whose LF phase is nearest is chosen.
+
+    Returns:
+        ``(steps, achieved)``: arrays ``(len(modes), len(phases))`` of control steps and
+        of the gait phases (cycles) the network has at them.
+    """
+    plan = _plan(dataclasses.replace(cfg, switch_blend_cycles=0.0), [Schedule.constant(m) for m in modes],
+                 list(seeds))
+    net = CPGNetwork(plan.net_params, list(modes), x0=plan.x0, v0=plan.v0)
+    k0 = int(math.ceil(after_s * cfg.control_hz - 1e-9))
+    per = int(math.ceil(cfg.control_hz / cfg.frequency_hz))
+    ph = np.empty((len(modes), per))
+    for k in range(k0 + per):
+        if k >= k0:
+            ph[:, k - k0] = oscillator_phase(net.outputs[:, 0], net.velocities[:, 0], plan.net_params.B)
+        net.step(plan.cpg_substeps)
+    steps = np.empty((len(modes), len(phases)), dtype=np.int64)
+    got = np.empty((len(modes), len(phases)))
+    for j, p in enumerate(phases):
+        d = phase.circular_error(ph, p)
+        best = np.argmin(d, axis=1)
+        steps[:, j] = k0 + best
+        got[:, j] = ph[np.arange(len(modes)), best]
+    return steps, got
+
+
+# ------------------------------------------------------------------------------ measures
+def relock_cycles(signals: np.ndarray, t0: float, dt: float, switch_t: float, intended,
+                  period_s: float, tol: float = LOCK_TOL_CYCLES) -> float | None:
+    """Cycles from ``switch_t`` until every signal's lag stays within ``tol`` of ``intended``.
+
+    Args:
+        signals: (T, n) oscillating signals (hip angles or network outputs) around 0,
+            column 0 the reference (LF).
+        t0: time of sample 0 (s); samples are ``dt`` apart.
+        switch_t: the switch time (s).
+        intended: the new mode's intended lags behind column 0 (cycles).
+        period_s: the gait period (s), to express the result in cycles.
+        tol: lock tolerance (cycles).
+
+    Returns:
+        Cycles (float), or ``None`` when the lag never stays within ``tol`` up to the end.
+        Cycle-by-cycle lags come from :func:`cpg_mj.network.phase.lag_series` (one event per
+        upward zero crossing of column 0); events of the last cycle, where a leg may not
+        have crossed yet, are left out (they carry no information, not an unlock).
+    """
+    s = np.asarray(signals, dtype=float)
+    if not np.all(np.isfinite(s)):
+        return None
+    times, lags = phase.lag_series(s, dt)
+    times = times + t0
+    end = t0 + (s.shape[0] - 1) * dt - period_s
+    err = phase.circular_error(lags, np.asarray(intended, float)).max(axis=1) if times.size else times
+    t = phase.relock_time(times, err, switch_t, end, tol)
+    return None if not math.isfinite(t) else t / period_s
+
+
+def measure_run(rec, switch_step: int, to_mode: TransitionMatrix, cfg: SimConfig, window_cycles: float,
+                tol: float = LOCK_TOL_CYCLES, rule: FallRule = FallRule()) -> dict:
+    """What one transition run did (see the module docstring for every quantity).
+
+    Args:
+        rec: the run's recording (sample k is the state after k + 1 control steps).
+        switch_step: the control step of the switch (the new mode acts from it on).
+        to_mode: the mode switched to.
+        cfg: the run's SimConfig.
+        window_cycles: the energy and speed-dip window, cycles.
+    """
+    dt = cfg.control_dt
+    period = 1.0 / cfg.frequency_hz
+    ts = switch_step * dt
+    t = np.asarray(rec["t"])
+    fell_at, reason = detect_fall(rec, rec["standing_height"], rule)
+    after = t >= ts
+    upright = fell_at is None
+    out = {
+        "upright": upright,
+        "fell_before_switch": (fell_at is not None and fell_at < ts),
+        "fell_after_s": None if fell_at is None else float(fell_at - ts),
+        "fall_reason": reason,
+    }
+    # relock: hips from two cycles before the switch (so the first event after it has a
+    # period), mean removed over the part after the switch
+    k_lo = max(0, switch_step - int(round(2 * period / dt)))
+    hips = np.asarray(rec["hip_angle"])[k_lo:]
+    hips = hips - hips[switch_step - k_lo:].mean(axis=0)
+    net = np.asarray(rec["cpg_x"])[k_lo:]
+    intended = to_mode.intended_lags
+    out["relock_physics_cycles"] = (
+        relock_cycles(hips, t[k_lo], dt, ts, intended, period, tol) if upright else None)
+    # cpg_x[k] is the network output at the start of control step k, time k dt
+    out["relock_network_cycles"] = relock_cycles(net, k_lo * dt, dt, ts, intended, period, tol)
+    up = np.clip(np.asarray(rec["torso_up"])[after], -1.0, 1.0)
+    out["peak_tilt_deg"] = float(np.degrees(np.arccos(up.min()))) if up.size else math.nan
+    # speed along the heading at the switch; one-cycle moving average
+    w = int(round(window_cycles * period / dt))
+    c = int(round(period / dt))
+    ks = int(np.searchsorted(t, ts - 1e-9))
+    pos = np.asarray(rec["torso_pos"])
+    _, _, yaw = quat_to_rpy(np.asarray(rec["torso_quat"])[ks])
+    head = np.array([math.cos(float(yaw)), math.sin(float(yaw))])
+    fwd = pos[:, :2] @ head
+    lo, hi = max(0, ks - w), min(len(t) - 1, ks + w)
+    out["speed_before_mps"] = float((fwd[ks] - fwd[lo]) / ((ks - lo) * dt)) if ks > lo else math.nan
+    ma = (fwd[ks + c:hi + 1] - fwd[ks:hi + 1 - c]) / (c * dt)
+    out["speed_min_after_mps"] = float(ma.min()) if ma.size else math.nan
+    out["speed_dip_mps"] = out["speed_before_mps"] - out["speed_min_after_mps"]
+    p = np.asarray(rec["power"])
+    out["work_j"] = float(np.trapezoid(p[ks:hi + 1], t[ks:hi + 1]))
+    return out
+
+
+# ------------------------------------------------------------------------------ the study
+@dataclasses.dataclass
+class TransitionResults:
+    """What :func:`run_transitions` measured.
+
+    Attributes:
+        config: the study.
+        runs: one dict per run: ``style``, ``from``, ``to``, ``seed``, ``phase`` (wanted),
+            ``switch_phase`` (achieved), ``switch_step``, ``switch_t``, and the
+            quantities of :func:`measure_run` (plus ``excess_work_j``).
+        pairs: one dict per (style, from, to), from :func:`summarize`.
+        wall_s: wall time of the simulations and measures, s.
+    """
+
+    config: TransitionConfig
+    runs: list[dict]
+    pairs: list[dict]
+    wall_s: float
+
+    def pair(self, style: str, a: str, b: str) -> dict:
+        """The summary of one pair."""
+        for p in self.pairs:
+            if p["style"] == style and p["from"] == a and p["to"] == b:
+                return p
+        raise KeyError((style, a, b))
+
+
+def run_transitions(tc: TransitionConfig, progress=None, nthread: int = 0) -> TransitionResults:
+    """Simulate and measure every pair of ``tc`` in both switch styles (writes nothing).
+
+    Args:
+        tc: the study.
+        progress: optional ``progress(done_runs, total_runs)``.
+        nthread: batch threads (0: all cores).
+    """
+    t_start = time.time()
+    seeds = list(range(tc.seeds))
+    phases = tc.phase_list
+    base = tc.style_config("instant")
+    # switch steps per (from mode, seed, phase): they depend only on the run before the switch
+    mseeds = [(m, s) for m in tc.modes for s in seeds]
+    st, got = switch_steps(base, [m for m, _ in mseeds], [s for _, s in mseeds], phases, tc.before_s)
+    where = {(m.name, s): j for j, (m, s) in enumerate(mseeds)}
+    jobs = [(a, b, s, k) for a, b in tc.pairs for s in seeds for k in range(len(phases))]
+    runs: list[dict] = []
+    done, total = 0, len(jobs) * len(STYLES)
+    # recordings are kept per batch only: at most MAX_BATCH_SAMPLES samples (~0.5 kB each)
+    size = max(1, min(tc.batch, MAX_BATCH_SAMPLES // base.steps))
+    for style in STYLES:
+        cfg = tc.style_config(style)
+        for lo in range(0, len(jobs), size):
+            part = jobs[lo:lo + size]
+            scheds, sds, ks = [], [], []
+            for a, b, s, k in part:
+                kk = int(st[where[(a.name, s)], k])
+                scheds.append(Schedule(((0, a), (kk, b))) if kk > 0 else Schedule.constant(b))
+                sds.append(s)
+                ks.append(kk)
+            recs = simulate(cfg, scheds, sds, nthread=nthread)
+            for (a, b, s, k), kk, rec in zip(part, ks, recs):
+                row = {"style": style, "from": a.name, "to": b.name, "seed": s, "phase": phases[k],
+                       "switch_phase": float(got[where[(a.name, s)], k]), "switch_step": kk,
+                       "switch_t": kk * cfg.control_dt}
+                row.update(measure_run(rec, kk, b, cfg, tc.window_cycles, tc.tol))
+                runs.append(row)
+            del recs
+            done += len(part)
+            if progress is not None:
+                progress(done, total)
+    control = {(r["style"], r["to"], r["seed"], r["phase"]): r["work_j"] for r in runs if r["from"] == r["to"]}
+    for r in runs:
+        c = control.get((r["style"], r["to"], r["seed"], r["phase"]))
+        r["excess_work_j"] = None if c is None else r["work_j"] - c
+    return TransitionResults(tc, runs, summarize(runs, tc), time.time() - t_start)
+
+
+def _stat(values, fn):
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return float(fn(v)) if v else None
+
+
+def summarize(runs: list[dict], tc: TransitionConfig) -> list[dict]:
+    """One row per (style, from, to): counts over seeds and phases, and safety.
+
+    ``relock_physics_cycles_max`` is ``None`` when any run never relocked (``n_never``
+    says how many); ``safe`` = every run upright after the switch and relocked in physics
+    within ``safe_cycles``.
+    """
+    groups: dict[tuple, list[dict]] = {}
+    for r in runs:
+        groups.setdefault((r["style"], r["from"], r["to"]), []).append(r)
+    out = []
+    for (style, a, b), rs in groups.items():
+        phys = [r["relock_physics_cycles"] for r in rs]
+        netw = [r["relock_network_cycles"] for r in rs]
+        never = sum(x is None for x in phys)
+        never_net = sum(x is None for x in netw)
+        n_up = sum(r["upright"] for r in rs)
+        row = {
+            "style": style, "from": a, "to": b, "control": a == b, "runs": len(rs),
+            "n_upright": n_up, "n_fell": len(rs) - n_up,
+            "n_never": never,
+            "relock_physics_cycles_median": _stat(phys, np.median) if never == 0 else None,
+            "relock_physics_cycles_max": _stat(phys, max) if never == 0 else None,
+            "relock_physics_cycles_min": _stat(phys, min),
+            "n_never_network": never_net,
+            "relock_network_cycles_median": _stat(netw, np.median) if never_net == 0 else None,
+            "relock_network_cycles_max": _stat(netw, max) if never_net == 0 else None,
+            "peak_tilt_deg_max": _stat([r["peak_tilt_deg"] for r in rs], max),
+            "peak_tilt_deg_mean": _stat([r["peak_tilt_deg"] for r in rs], np.mean),
+            "speed_dip_mps_mean": _stat([r["speed_dip_mps"] for r in rs], np.mean),
+            "speed_dip_mps_max": _stat([r["speed_dip_mps"] for r in rs], max),
+            "work_j_mean": _stat([r["work_j"] for r in rs], np.mean),
+            "excess_work_j_mean": _stat([r["excess_work_j"] for r in rs], np.mean),
+        }
+        mx = row["relock_physics_cycles_max"]
+        row["safe"] = bool(n_up == len(rs) and never == 0 and mx is not None and mx <= tc.safe_cycles)
+        out.append(row)
+    return out
+
+
+# ------------------------------------------------------------------------------ output
+PAIR_COLUMNS = (
+    "style", "from", "to", "control", "safe", "runs", "n_upright", "n_fell", "n_never",
+    "relock_physics_cycles_median", "relock_physics_cycles_max", "relock_physics_cycles_min",
+    "n_never_network", "relock_network_cycles_median", "relock_network_cycles_max",
+    "peak_tilt_deg_max", "peak_tilt_deg_mean", "speed_dip_mps_mean", "speed_dip_mps_max",
+    "work_j_mean", "excess_work_j_mean",
+)
+RUN_COLUMNS = (
+    "style", "from", "to", "seed", "phase", "switch_phase", "switch_step", "switch_t", "upright",
+    "fell_before_switch", "fell_after_s", "relock_physics_cycles", "relock_network_cycles", "peak_tilt_deg",
+    "speed_before_mps", "speed_min_after_mps", "speed_dip_mps", "work_j", "excess_work_j", "fall_reason",
+)
+
+
+def summary_text(res: TransitionResults) -> str:
+    """The plain-language summary: which pairs are safe, per style."""
+    tc = res.config
+    n_mode = len(tc.modes)
+    lines = [
+        f"Transitions on {tc.sim.robot_name}: {n_mode * (n_mode - 1)} ordered pairs of {n_mode} modes x "
+        f"{tc.seeds} seeds x {tc.phases} switch phases, switched after {tc.before_s:g} s, observed "
+        f"{tc.after_s:g} s; instant switch and a linear blend of c over {tc.blend_cycles:g} cycles.",
+        f"safe = upright after the switch in every seed and phase AND hip phases relocked within "
+        f"{tc.tol:g} cycles of the new mode's lags, for good, within {tc.safe_cycles:g} cycles of the switch "
+        "in every seed and phase.",
+    ]
+    for style in STYLES:
+        rows = [p for p in res.pairs if p["style"] == style and not p["control"]]
+        safe = [p for p in rows if p["safe"]]
+        fell = [p for p in rows if p["n_fell"]]
+        never = [p for p in rows if p["n_never"] and not p["n_fell"]]
+        lines.append("")
+        lines.append(f"[{style}] {len(safe)} of {len(rows)} pairs safe; {len(fell)} pairs with a fall; "
+                     f"{len(never)} more with a run that never relocked.")
+        for a in tc.modes:
+            to = [p["to"] for p in safe if p["from"] == a.name]
+            lines.append(f"  {a.name:>7s} -> {', '.join(to) if to else '(none)'}")
+        if fell:
+            lines.append("  falls: " + ", ".join(f"{p['from']}->{p['to']} ({p['n_fell']}/{p['runs']})" for p in fell))
+        ctrl = [p for p in res.pairs if p["style"] == style and p["control"]]
+        if ctrl:
+            lines.append("  controls (a -> a): " + ", ".join(
+                f"{p['from']} {_fmt(p['relock_physics_cycles_max'])}" for p in ctrl))
+    lines.append("")
+    lines.append(f"{len(res.runs)} simulations, {res.wall_s:.0f} s wall time.")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(x) -> str:
+    return "never" if x is None else f"{x:.1f}"
+
+
+def heatmaps(res: TransitionResults, out: Path) -> list[Path]:
+    """Three 8 x 8 heat maps (from = row, to = column), both styles side by side."""
+
+    tc = res.config
+    names = [m.name for m in tc.modes]
+    n = len(names)
+    specs = (
+        ("heatmap_relock.png", "relock in physics, worst run (cycles; x = never or fell)",
+         lambda p: p["relock_physics_cycles_max"], "viridis_r", (0, max(2 * tc.safe_cycles, 1))),
+        ("heatmap_tilt.png", "peak tilt after the switch, worst run (deg)",
+         lambda p: p["peak_tilt_deg_max"], "magma_r", (0, 45)),
+        ("heatmap_falls.png", f"runs that fell (of {tc.seeds * tc.phases})",
+         lambda p: p["n_fell"], "Reds", (0, tc.seeds * tc.phases)),
+    )
+    paths = []
+    for fname, title, get, cmap, (vmin, vmax) in specs:
+        fig, axes = plt.subplots(1, 2, figsize=(13, 6), constrained_layout=True)
+        for ax, style in zip(axes, STYLES):
+            grid = np.full((n, n), np.nan)
+            never = np.zeros((n, n), dtype=bool)
+            safe = np.zeros((n, n), dtype=bool)
+            for p in res.pairs:
+                if p["style"] != style:
+                    continue
+                i, j = names.index(p["from"]), names.index(p["to"])
+                v = get(p)
+                if v is None:
+                    never[i, j] = True
+                else:
+                    grid[i, j] = v
+                safe[i, j] = p["safe"]
+            im = ax.imshow(grid, cmap=cmap, vmin=vmin, vmax=vmax)
+            for i in range(n):
+                for j in range(n):
+                    if never[i, j]:
+                        ax.text(j, i, "x", ha="center", va="center", color="red", fontsize=14, weight="bold")
+                    elif np.isfinite(grid[i, j]):
+                        val = grid[i, j]
+                        txt = f"{val:.0f}" if fname == "heatmap_falls.png" else f"{val:.1f}"
+                        frac = (val - vmin) / (vmax - vmin) if vmax > vmin else 0
+                        ax.text(j, i, txt, ha="center", va="center", fontsize=8,
+                                color="white" if frac > 0.6 else "black",
+                                weight="bold" if safe[i, j] and i != j else "normal")
+                    if i == j:
+                        ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="grey", lw=1, ls=":"))
+            ax.set_xticks(range(n), names, rotation=45, ha="right")
+            ax.set_yticks(range(n), names)
+            ax.set_xlabel("to")
+            ax.set_ylabel("from")
+            label = "instant switch" if style == "instant" else f"blend over {tc.blend_cycles:g} cycles"
+            nsafe = sum(p["safe"] for p in res.pairs if p["style"] == style and not p["control"])
+            ax.set_title(f"{label}: {nsafe} safe pairs (bold)")
+            fig.colorbar(im, ax=ax, shrink=0.8)
+        fig.suptitle(f"{tc.sim.robot_name}: {title}; diagonal = control runs (no switch)")
+        p = out / fname
+        with io.atomic_path(p, ".png") as tmp:
+            fig.savefig(tmp, dpi=90, format="png")
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def write_transitions(res: TransitionResults, out_dir) -> Path:
+    """Write the study's files into ``out_dir``; every file atomically.
+
+    Files: ``transitions.json`` (settings, versions, pairs, runs), ``transitions.csv``
+    (one row per pair and style), ``runs.csv`` (one row per run), ``heatmap_relock.png``,
+    ``heatmap_tilt.png``, ``heatmap_falls.png``, ``summary.txt``.
+    """
+
+    out = io.ensure_dir(out_dir)
+    tc = res.config
+    doc = {
+        "robot": tc.sim.robot_name,
+        "modes": [{"name": m.name, "c": list(m.flat)} for m in tc.modes],
+        "settings": {k: getattr(tc, k) for k in ("seeds", "phases", "blend_cycles", "before_s", "after_s",
+                                                 "window_cycles", "safe_cycles", "tol")},
+        "sim": config_dict(tc.style_config("instant")),
+        "safe_definition": summary_text(res).splitlines()[1],
+        "versions": versions(), "git_commit": git_commit(), "wall_s": res.wall_s,
+        "pairs": res.pairs, "runs": res.runs,
+    }
+    heatmaps(res, out)
+    io.write_text(out / "transitions.csv", io.csv_text(PAIR_COLUMNS, res.pairs))
+    io.write_text(out / "runs.csv", io.csv_text(RUN_COLUMNS, res.runs))
+    io.write_text(out / "summary.txt", summary_text(res))
+    io.write_json(out / "transitions.json", doc)
+    return out

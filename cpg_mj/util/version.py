@@ -1,0 +1,3 @@
+"""The package version, in one place (read by the build too)."""
+
+VERSION = "0.2.0"
