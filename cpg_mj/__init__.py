@@ -46,12 +46,15 @@ from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES, TransitionMatrix, par
 from cpg_mj.network.params import CPGParams  # noqa: E402
 from cpg_mj.network.schedule import Schedule, parse_schedule  # noqa: E402
 from cpg_mj.robots.legs import LegMapping  # noqa: E402
-from cpg_mj.robots.spec import ROBOTS, RobotSpec, get_robot  # noqa: E402
+from cpg_mj.robots.registry import REGISTRY, get_robot  # noqa: E402
+from cpg_mj.robots.spec import RobotSpec  # noqa: E402
 from cpg_mj.selection.config import KEYS, EvalConfig, apply, load_file, parse_set  # noqa: E402
-from cpg_mj.selection.evaluation import Results, run_evaluation  # noqa: E402
+from cpg_mj.selection.evaluation import Results  # noqa: E402
 from cpg_mj.selection.scoring import Weights  # noqa: E402
+from cpg_mj.sim.config import SimConfig  # noqa: E402
 from cpg_mj.sim.recording import Recording  # noqa: E402
-from cpg_mj.sim.simulation import SimConfig, Simulation  # noqa: E402
+from cpg_mj.sim.simulation import Simulation  # noqa: E402
+from cpg_mj.studies.evaluate import run_evaluation  # noqa: E402
 from cpg_mj.studies.paper import dead_zone_study, steady_state  # noqa: E402
 from cpg_mj.studies.paper import reproduce as reproduce_paper  # noqa: E402
 from cpg_mj.studies.report import read_run, write_run  # noqa: E402
@@ -65,6 +68,6 @@ __all__ = [
     "TransitionMatrix", "NAMED_MODES", "PAPER_MODES", "parse_mode", "Schedule", "parse_schedule",
     "Constraint", "Fixed", "SumZero", "SingleTarget", "DistinctTargets", "Linear", "AllOf",
     "PAPER_CONSTRAINTS", "enumerate_modes", "load_constraints",
-    "RobotSpec", "ROBOTS", "get_robot", "Recording", "Simulation", "Metrics", "compute_metrics",
+    "RobotSpec", "REGISTRY", "get_robot", "Recording", "Simulation", "Metrics", "compute_metrics",
     "CpgMjError", "ParameterError", "ModelError", "__version__",
 ]

@@ -19,11 +19,12 @@ from cpg_mj.network.schedule import Schedule, parse_schedule
 from cpg_mj.robots.legs import LegMapping
 from cpg_mj.selection import config as _config
 from cpg_mj.selection.config import EvalConfig
-from cpg_mj.selection.evaluation import Results, run_evaluation
+from cpg_mj.selection.evaluation import Results
 from cpg_mj.selection.scoring import Weights
+from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.recording import Recording
-from cpg_mj.sim.simulation import SimConfig
 from cpg_mj.sim.simulation import simulate as _simulate
+from cpg_mj.studies.evaluate import run_evaluation
 
 _WHOLE = (CPGParams, LegMapping, Weights)
 

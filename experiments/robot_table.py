@@ -6,7 +6,7 @@ weights, the robot's own mapping; no videos), ``--seconds`` and ``--seeds`` as g
 the numbers are those of ``cpg-mj evaluate --robot NAME --seconds 20 --seeds 3
 --no-video``. A cell is forward speed (m/s) / cost of transport / worst hip phase error
 over the seeds (cycles); the selected mode is bold. The last columns are
-:func:`cpg_mj.robots.describe.acceptance`.
+:func:`cpg_mj.robots.registry.acceptance`.
 
     python experiments/robot_table.py                          # every registered robot
     python experiments/robot_table.py go1 tests/data/aliengo.toml --seconds 20 --seeds 3
@@ -19,8 +19,7 @@ import time
 
 import cpg_mj
 from cpg_mj.network.modes import PAPER_MODES
-from cpg_mj.robots.describe import REGISTRY, acceptance
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import REGISTRY, acceptance, get_robot
 
 
 def main(argv=None) -> int:

@@ -3,7 +3,7 @@
 For each (hip_amplitude, knee_lift, duty_factor) of a grid (duty factor 0.7 unless
 ``--duty`` lists others), at 2 Hz, run all 8 modes of the paper through
 :func:`cpg_mj.evaluate` (the public API; the scores are ``cpg-mj
-evaluate``'s) and check issue 10's criteria with :func:`cpg_mj.robots.describe.acceptance`:
+evaluate``'s) and check issue 10's criteria with :func:`cpg_mj.robots.registry.acceptance`:
 every run upright with no MuJoCo warning, at least 6 of 8 modes advancing in every seed,
 every hip phase error <= 0.1 cycles. The chosen mapping is the one that meets them with
 the most modes moving forward, then the smallest worst phase error, then the best
@@ -23,8 +23,7 @@ import itertools
 import time
 
 import cpg_mj
-from cpg_mj.robots.describe import acceptance
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import acceptance, get_robot
 
 HIP_AMPLITUDES = (0.2, 0.25, 0.3)
 KNEE_LIFTS = (0.4, 0.55, 0.7, 0.85)

@@ -15,8 +15,8 @@ from cpg_mj.cli import main
 from cpg_mj.output.provenance import config_dict, config_hash
 from cpg_mj.selection import config
 from cpg_mj.selection.config import EvalConfig
+from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.recording import Recording
-from cpg_mj.sim.simulation import SimConfig
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError, ParameterError
 

@@ -280,7 +280,7 @@ def test_read_run_refuses_scores_that_are_not_the_manifests(tmp_path):
 
 def test_rerun_into_a_folder_invalidates_it_until_it_completes(tmp_path):
     from cpg_mj.selection.evaluation import EvalConfig
-    from cpg_mj.sim.simulation import SimConfig
+    from cpg_mj.sim.config import SimConfig
 
     run = fake_run(tmp_path / "r")
     report.prepare_run_dir(run, EvalConfig(sim=SimConfig(seconds=3.0), seeds=1), video=False)

@@ -13,13 +13,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from reference_robots import DMC_QUADRUPED, QUADRUPED
 
 from cpg_mj.cli import main as cli_main
-from cpg_mj.robots import describe
-from cpg_mj.robots.describe import REGISTRY, acceptance, load_description, robot_provenance
-from cpg_mj.robots.spec import DMC_QUADRUPED, QUADRUPED, RobotSpec, dmc_quadruped_spec, get_robot
-from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
-from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.robots import description, mjcf, registry
+from cpg_mj.robots.dmc import dmc_quadruped_spec
+from cpg_mj.robots.registry import REGISTRY, acceptance, get_robot, load_description, robot_provenance
+from cpg_mj.robots.spec import RobotSpec
+from cpg_mj.selection.evaluation import EvalConfig
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.studies.evaluate import run_evaluation
 from cpg_mj.util.errors import ModelError
 
 DATA = Path(__file__).parent / "data"
@@ -88,7 +91,7 @@ def test_toy_robot_is_derived_and_stands(tmp_path):
     d = r.provenance["derived"]
     assert {s["source"] for s in d["servos"]} == {"converted motor"}
     hip = next(s for s in d["servos"] if s["actuator"] == "hip_LF")
-    assert hip["torque_limit"] == 20 and hip["kp"] == pytest.approx(20 / describe.SERVO_ERROR_RAD)
+    assert hip["torque_limit"] == 20 and hip["kp"] == pytest.approx(20 / description.SERVO_ERROR_RAD)
     assert hip["damping_ratio"] == pytest.approx(0.7)
     model = r.load_model()
     data = mujoco.MjData(model)
@@ -147,7 +150,7 @@ def test_servo_table_gives_the_missing_torque_limit(tmp_path):
                extra="[servo]\ntorque_limit = { hip = 15.0 }\nkv = { hip = 0.5 }")
     r = load_description(path)
     hip = next(s for s in r.provenance["derived"]["servos"] if s["actuator"] == "cpgmj_hip_LF")
-    assert hip["source"] == "added servo" and hip["kp"] == pytest.approx(15 / describe.SERVO_ERROR_RAD) and hip["kv"] == 0.5
+    assert hip["source"] == "added servo" and hip["kp"] == pytest.approx(15 / description.SERVO_ERROR_RAD) and hip["kv"] == 0.5
 
 
 def test_python_spec_with_torque_motors_is_refused():
@@ -168,8 +171,8 @@ def test_python_spec_with_torque_motors_is_refused():
 def test_registry_names_paths_and_specs_give_the_same_robot():
     assert set(REGISTRY) == {"quadruped", "dmc-quadruped", "go1", "go2", "mini-cheetah", "spot"}
     go1 = get_robot("go1")
-    assert get_robot(describe.ROBOT_FILES / "go1.toml") is go1
-    assert get_robot(str(describe.ROBOT_FILES / "go1.toml")) is go1
+    assert get_robot(registry.ROBOT_FILES / "go1.toml") is go1
+    assert get_robot(str(registry.ROBOT_FILES / "go1.toml")) is go1
     assert get_robot(go1) is go1
 
 
@@ -251,8 +254,8 @@ def test_manifest_records_robot_provenance(tmp_path):
     (tmp_path / "run").mkdir()
     report._write_manifest(tmp_path / "run", cfg, {})
     man = json.loads((tmp_path / "run" / "manifest.json").read_text())
-    assert man["model_files"]["files"]["description"] == {"go1.toml": describe._sha(
-        (describe.ROBOT_FILES / "go1.toml").read_bytes())}
+    assert man["model_files"]["files"]["description"] == {"go1.toml": mjcf.sha256(
+        (registry.ROBOT_FILES / "go1.toml").read_bytes())}
     assert man["model_files"]["derived"]["servos"][0]["source"] == "converted motor"
 
 
@@ -268,9 +271,10 @@ def test_spec_travels_to_a_process_in_another_directory_without_the_files(tmp_pa
     elsewhere.mkdir()
     code = textwrap.dedent(f"""
         import pickle
-        from cpg_mj.robots.describe import register
+        from cpg_mj.robots.registry import register
         from cpg_mj.network.modes import parse_mode
-        from cpg_mj.sim.simulation import SimConfig, simulate
+        from cpg_mj.sim.config import SimConfig
+        from cpg_mj.sim.simulation import simulate
         spec = pickle.loads(open({str(blob)!r}, "rb").read())
         register(spec)
         rec = simulate(SimConfig(robot="toy-travel", seconds=1.0), [parse_mode("trot")], [0])[0]

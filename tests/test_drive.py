@@ -9,7 +9,8 @@ from cpg_mj import cli
 from cpg_mj.network import phase
 from cpg_mj.network.modes import parse_mode
 from cpg_mj.network.schedule import Schedule
-from cpg_mj.sim.simulation import SimConfig, Simulation, simulate
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import Simulation, simulate
 from cpg_mj.studies.drive import (
     Command,
     DriveError,

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from cpg_mj.metrics.footfalls import classify, debounce, footfall_measures
-from cpg_mj.metrics.measures import compute_metrics, work
+from cpg_mj.metrics.measures import compute_metrics
+from cpg_mj.metrics.physics import work
 from cpg_mj.network.modes import NAMED_MODES
 from cpg_mj.robots.motor import MotorModel, electrical_energy, positive_work
-from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.util.errors import ParameterError
 
 

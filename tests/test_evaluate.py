@@ -11,9 +11,11 @@ import pytest
 
 from cpg_mj.network.modes import PAPER_MODES
 from cpg_mj.output.render import FPS, frame_indices
-from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
-from cpg_mj.selection.scoring import TERMS, Weights, select
-from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.selection.evaluation import EvalConfig
+from cpg_mj.selection.scoring import Weights, select
+from cpg_mj.selection.terms import TERMS
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.studies.evaluate import run_evaluation
 from cpg_mj.studies.report import read_run
 
 SECONDS = 4.0

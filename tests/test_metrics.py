@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cpg_mj.metrics import measures as M
+from cpg_mj.metrics import physics as P
 from cpg_mj.network.modes import NAMED_MODES
 from cpg_mj.util.errors import ParameterError
 
@@ -112,8 +113,8 @@ def test_heading_change_wraps():
     rec["torso_quat"][:] = q_axis("z", 170.0)
     rec["torso_quat"][-1] = q_axis("z", -170.0)
     assert compute(rec).heading_change_deg == pytest.approx(20.0)
-    assert M.wrap_deg(180.0) == 180.0 and M.wrap_deg(-180.0) == 180.0
-    assert M.wrap_deg(190.0) == pytest.approx(-170.0)
+    assert P.wrap_deg(180.0) == 180.0 and P.wrap_deg(-180.0) == 180.0
+    assert P.wrap_deg(190.0) == pytest.approx(-170.0)
 
 
 # ---------------------------------------------------------------------------- energy
@@ -128,8 +129,8 @@ def test_constant_power_work_and_cot():
 
 def test_constant_50w_for_10s_is_500j():
     t = np.linspace(0.0, 10.0, 1001)
-    assert M.work(t, np.full_like(t, 50.0)) == pytest.approx(500.0)
-    assert M.cost_of_transport(500.0, 10.0, 2.0, 10.0) == pytest.approx(500.0 / (10 * 9.81 * 2))
+    assert P.work(t, np.full_like(t, 50.0)) == pytest.approx(500.0)
+    assert P.cost_of_transport(500.0, 10.0, 2.0, 10.0) == pytest.approx(500.0 / (10 * 9.81 * 2))
 
 
 def test_sine_power_work():
@@ -152,10 +153,10 @@ def test_not_advancing_cot_is_inf(speed):
 
 
 def test_cost_of_transport_thresholds():
-    assert M.cost_of_transport(10.0, 1.0, 0.01, 1.0) == math.inf  # d <= 1 cm
-    assert M.cost_of_transport(10.0, 1.0, 0.02, 100.0) == math.inf  # 2e-4 m/s
-    assert M.cost_of_transport(10.0, 1.0, 0.02, 1.0) == pytest.approx(10 / (9.81 * 0.02))
-    assert math.isnan(M.cost_of_transport(math.nan, 1.0, 1.0, 1.0))
+    assert P.cost_of_transport(10.0, 1.0, 0.01, 1.0) == math.inf  # d <= 1 cm
+    assert P.cost_of_transport(10.0, 1.0, 0.02, 100.0) == math.inf  # 2e-4 m/s
+    assert P.cost_of_transport(10.0, 1.0, 0.02, 1.0) == pytest.approx(10 / (9.81 * 0.02))
+    assert math.isnan(P.cost_of_transport(math.nan, 1.0, 1.0, 1.0))
 
 
 # ---------------------------------------------------------------------------- stability
@@ -235,7 +236,7 @@ def test_custom_fall_rule():
     rec = make_rec()
     rec["torso_up"][:] = 0.8
     assert compute(rec).upright
-    m = compute(rec, fall=M.FallRule(min_up=0.9))
+    m = compute(rec, fall=P.FallRule(min_up=0.9))
     assert not m.upright and m.fell_at == 0.0
 
 
@@ -260,10 +261,10 @@ def test_failure_before_window_gives_nan_metrics_not_an_error():
 
 def test_fall_rule_validation():
     with pytest.raises(ParameterError, match="min_up"):
-        M.FallRule(min_up=2.0)
+        P.FallRule(min_up=2.0)
     with pytest.raises(ParameterError, match="min_height_ratio"):
-        M.FallRule(min_height_ratio=-0.1)
-    rule = M.FallRule()
+        P.FallRule(min_height_ratio=-0.1)
+    rule = P.FallRule()
     assert list(rule.fallen([1.0, 0.69, np.nan, 1.0], [0.3, 0.3, 0.3, 0.1], 0.3)) == [
         False, True, True, True
     ]
@@ -364,14 +365,14 @@ def test_footfall_intervals():
     rec = make_rec()
     rec = {k: (v[:n] if isinstance(v, np.ndarray) else v) for k, v in rec.items()}
     rec["t"], rec["foot_contact"] = t, c
-    ff = M.footfall(rec, settle=0.5)
+    ff = P.footfall(rec, settle=0.5)
     assert list(ff) == ["LF", "RF", "LH", "RH"]
     expected = {"LF": [(0.5, 0.8), (1.2, 1.5)], "RF": [], "LH": [(0.5, 2.0)], "RH": [(1.9, 2.0)]}
     for leg, want in expected.items():
         assert len(ff[leg]) == len(want)
         assert np.allclose(np.reshape(ff[leg], (-1, 2)), np.reshape(want, (-1, 2)))
     # the intervals add up to the duty factor times the window (15 samples of 0.1 s)
-    duty = M.duty_factor(M.as_recording(rec).foot_contact[5:])
+    duty = P.duty_factor(M.as_recording(rec).foot_contact[5:])
     for j, leg in enumerate(ff):
         assert sum(b - a for a, b in ff[leg]) == pytest.approx(duty[j] * 15 * dt)
 

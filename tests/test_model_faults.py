@@ -13,8 +13,10 @@ import math
 
 import mujoco
 import pytest
+from reference_robots import QUADRUPED
 
-from cpg_mj.robots.spec import MAX_TIMESTEP_S, QUADRUPED, QUADRUPED_SCENE, get_robot
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.robots.spec import MAX_TIMESTEP_S, QUADRUPED_SCENE
 from cpg_mj.util.errors import ModelError
 
 ASSETS = QUADRUPED_SCENE.parent

@@ -450,7 +450,7 @@ def test_divergence_is_not_a_fall():
     (["evaluate", *SHORT, "--out", "{d}/" + "n" * 260], "name too long"),
 ])
 def test_rough_edges_refused_before_the_work(tmp_path, capsys, monkeypatch, argv, needle):
-    import cpg_mj.cli
+    import cpg_mj.cli.commands
     import cpg_mj.selection.evaluation
     import cpg_mj.sim.simulation
 
@@ -459,7 +459,7 @@ def test_rough_edges_refused_before_the_work(tmp_path, capsys, monkeypatch, argv
 
     monkeypatch.setattr(cpg_mj.sim.simulation, "simulate", no_work)
     monkeypatch.setattr(cpg_mj.selection.evaluation, "simulate", no_work)
-    monkeypatch.setattr(cpg_mj.cli, "sim_simulate", no_work)
+    monkeypatch.setattr(cpg_mj.cli.commands, "sim_simulate", no_work)
     rc, _, err = run(capsys, *[a.replace("{d}", str(tmp_path)) for a in argv])
     assert rc == 2 and needle in one_line_error(err)
     assert list(tmp_path.iterdir()) == []

@@ -24,8 +24,9 @@ import pytest
 
 from cpg_mj.network.modes import NAMED_MODES
 from cpg_mj.output import render
-from cpg_mj.robots.spec import get_robot
-from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.studies import report
 
 BROKEN = ["osmesa", "glx", "bogus"]
@@ -81,7 +82,7 @@ def test_the_guard_turns_any_backend_failure_into_an_import_error(tmp_path):
 def test_import_cpg_mj_and_physics_work(backend):
     code = (
         "import cpg_mj, mujoco\n"
-        "from cpg_mj.robots.spec import get_robot\n"
+        "from cpg_mj.robots.registry import get_robot\n"
         "r = get_robot('quadruped'); m = r.load_model(); d = mujoco.MjData(m); r.reset(m, d)\n"
         "mujoco.mj_step(m, d, 50)\n"
         "from cpg_mj.output import render\n"

@@ -10,10 +10,12 @@ import pytest
 from cpg_mj.metrics.measures import compute_metrics
 from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES
 from cpg_mj.network.schedule import parse_schedule
-from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
+from cpg_mj.selection.evaluation import EvalConfig
 from cpg_mj.selection.scoring import score
 from cpg_mj.sim import simulation as sim_mod
-from cpg_mj.sim.simulation import SimConfig, Simulation, simulate
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import Simulation, simulate
+from cpg_mj.studies.evaluate import run_evaluation
 
 
 def _equal_recordings(a, b):

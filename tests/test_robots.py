@@ -7,10 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from cpg_mj.robots.spec import LEGS, QUADRUPED_SCENE, ROBOTS, get_robot
+from cpg_mj.robots.registry import REGISTRY, ROBOT_FILES, get_robot
+from cpg_mj.robots.spec import LEGS, QUADRUPED_SCENE
 from cpg_mj.util.errors import ModelError
 
-NAMES = list(ROBOTS)
+NAMES = ["quadruped", "dmc-quadruped"]  # the robots whose models ship with cpg-mj or dm-control
 
 
 @pytest.fixture(scope="module", params=NAMES)
@@ -34,8 +35,9 @@ def warning_counts(data):
     return [data.warning[i].number for i in range(mujoco.mjtWarning.mjNWARNING)]
 
 
-def test_registry_has_exactly_the_two_robots():
-    assert set(ROBOTS) == {"quadruped", "dmc-quadruped"}
+def test_one_registry_of_description_files():
+    assert set(REGISTRY) == {"quadruped", "dmc-quadruped", "go1", "go2", "mini-cheetah", "spot"}
+    assert all((ROBOT_FILES / f).is_file() for f in REGISTRY.values())
     for name in NAMES:
         assert get_robot(name).name == name
 

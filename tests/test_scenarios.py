@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 
 from cpg_mj.network.modes import NAMED_MODES
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.selection import config
 from cpg_mj.selection.config import EvalConfig
-from cpg_mj.sim.simulation import SimConfig, Simulation, check_run
+from cpg_mj.sim.backends import check_run
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import Simulation
 from cpg_mj.studies import scenarios as sc
 from cpg_mj.util.errors import ParameterError
 
@@ -100,9 +103,9 @@ def test_scenario_runs_find_thresholds_in_one_batch():
 
 
 def test_unknown_scenario_is_refused():
-    assert sc.parse_scenarios(["all"]) == sc.SCENARIOS
+    assert config.parse_scenarios(["all"]) == config.SCENARIOS
     with pytest.raises(ParameterError, match="unknown scenario"):
-        sc.parse_scenarios(["icy"])
+        config.parse_scenarios(["icy"])
 
 
 def test_speed_range_gives_curves_minimum_cot_fastest_and_crossings(tmp_path):

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from cpg_mj.metrics.measures import Metrics
 from cpg_mj.selection import scoring as S
+from cpg_mj.selection import terms as T
 from cpg_mj.util.errors import ParameterError
 
 BASE = Metrics(
@@ -36,29 +37,29 @@ def fallen(m: Metrics, at: float = 3.0) -> Metrics:
 
 
 def test_term_values_by_hand():
-    assert S.energy_term(0.0) == 1.0
-    assert S.energy_term(S.COT_REF) == pytest.approx(0.5)
-    assert S.energy_term(3.0) == pytest.approx(1 / (1 + 3.0 / S.COT_REF))
-    assert S.energy_term(math.inf) == 0.0 and S.energy_term(math.nan) == 0.0
-    assert S.speed_term(S.SPEED_REF_MPS) == pytest.approx(0.5)
-    assert S.speed_term(4 * S.SPEED_REF_MPS) == pytest.approx(0.8)
-    assert S.speed_term(0.0) == 0.0 and S.speed_term(-0.3) == 0.0
-    assert S.speed_term(0.3, advancing=False) == 0.0
-    assert S.gait_term(0.0) == 1.0
-    assert S.gait_term(0.125) == pytest.approx(0.5)
-    assert S.gait_term(0.25) == 0.0 and S.gait_term(0.5) == 0.0 and S.gait_term(math.nan) == 0.0
+    assert T.energy_term(0.0) == 1.0
+    assert T.energy_term(T.COT_REF) == pytest.approx(0.5)
+    assert T.energy_term(3.0) == pytest.approx(1 / (1 + 3.0 / T.COT_REF))
+    assert T.energy_term(math.inf) == 0.0 and T.energy_term(math.nan) == 0.0
+    assert T.speed_term(T.SPEED_REF_MPS) == pytest.approx(0.5)
+    assert T.speed_term(4 * T.SPEED_REF_MPS) == pytest.approx(0.8)
+    assert T.speed_term(0.0) == 0.0 and T.speed_term(-0.3) == 0.0
+    assert T.speed_term(0.3, advancing=False) == 0.0
+    assert T.gait_term(0.0) == 1.0
+    assert T.gait_term(0.125) == pytest.approx(0.5)
+    assert T.gait_term(0.25) == 0.0 and T.gait_term(0.5) == 0.0 and T.gait_term(math.nan) == 0.0
 
 
 def test_stability_term_by_hand():
-    assert S.stability_term(0.0, 0.0, 1.0) == 1.0
-    assert S.stability_term(1.2, 1.6, 1.0) == 1.0  # tilt 2 deg: inside the free band
+    assert T.stability_term(0.0, 0.0, 1.0) == 1.0
+    assert T.stability_term(1.2, 1.6, 1.0) == 1.0  # tilt 2 deg: inside the free band
     # tilt hypot(12, 16) = 20 deg = free band + margin -> value at margin
-    assert S.stability_term(12.0, 16.0, 1.0) == pytest.approx(S.TILT_VALUE_AT_MARGIN)
-    assert S.stability_term(0.0, 0.0, 0.85) == pytest.approx(0.5)  # half way to 0.7
-    assert S.stability_term(0.0, 0.0, 0.7) == 0.0
-    assert S.stability_term(12.0, 16.0, 0.85) == pytest.approx(0.5 * S.TILT_VALUE_AT_MARGIN)
-    assert S.stability_term(math.nan, 0.0, 1.0) == 0.0
-    assert S.stability_term(5.0, 0.0, 1.0) > S.stability_term(8.0, 0.0, 1.0)
+    assert T.stability_term(12.0, 16.0, 1.0) == pytest.approx(T.TILT_VALUE_AT_MARGIN)
+    assert T.stability_term(0.0, 0.0, 0.85) == pytest.approx(0.5)  # half way to 0.7
+    assert T.stability_term(0.0, 0.0, 0.7) == 0.0
+    assert T.stability_term(12.0, 16.0, 0.85) == pytest.approx(0.5 * T.TILT_VALUE_AT_MARGIN)
+    assert T.stability_term(math.nan, 0.0, 1.0) == 0.0
+    assert T.stability_term(5.0, 0.0, 1.0) > T.stability_term(8.0, 0.0, 1.0)
 
 
 finite_or_not = st.floats(allow_nan=True, allow_infinity=True)
@@ -74,9 +75,9 @@ metrics_st = st.builds(
     phase_error_cycles=finite_or_not,
 )
 weights_st = (
-    st.tuples(*[st.floats(0.0, 100.0) for _ in S.TERMS])
+    st.tuples(*[st.floats(0.0, 100.0) for _ in T.TERMS])
     .filter(lambda ws: sum(ws) > 0)
-    .map(lambda ws: S.Weights(**dict(zip(S.TERMS, ws))))
+    .map(lambda ws: S.Weights(**dict(zip(T.TERMS, ws))))
 )
 
 
@@ -84,13 +85,13 @@ weights_st = (
 @given(metrics_st, weights_st)
 def test_terms_bounded_and_total_is_weighted_mean(m, w):
     s = S.score(m, w)
-    assert list(s.terms) == list(S.TERMS)
+    assert list(s.terms) == list(T.TERMS)
     for k, v in s.terms.items():
         assert 0.0 <= v <= 1.0, k
     assert 0.0 <= s.total <= 1.0 + 1e-12
     if m.upright:
-        expected = sum(getattr(w, k) * s.terms[k] for k in S.TERMS) / sum(
-            getattr(w, k) for k in S.TERMS
+        expected = sum(getattr(w, k) * s.terms[k] for k in T.TERMS) / sum(
+            getattr(w, k) for k in T.TERMS
         )
         assert s.total == pytest.approx(expected, abs=1e-12)
     else:
@@ -127,7 +128,7 @@ def test_weights_validation_names_the_field():
 
 
 def test_default_file_equals_dataclass_defaults():
-    assert S.load_weights(S.DEFAULT_WEIGHTS_PATH) == S.Weights()
+    assert S.load_weights(T.DEFAULT_WEIGHTS_PATH) == S.Weights()
 
 
 def test_partial_file_keeps_defaults(tmp_path):

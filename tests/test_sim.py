@@ -6,12 +6,13 @@ import sys
 import numpy as np
 import pytest
 
-from cpg_mj.metrics.measures import FallRule
+from cpg_mj.metrics.physics import FallRule
 from cpg_mj.network import phase
 from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES
 from cpg_mj.network.schedule import Schedule, parse_schedule
-from cpg_mj.robots.spec import get_robot
-from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.util.errors import ParameterError
 
 SEEDS = (0, 1, 2)
@@ -142,14 +143,14 @@ def test_divergence_is_recorded_not_hidden():
     cfg = SimConfig(seconds=1.0)
     from cpg_mj.sim import simulation as sim_mod
 
-    orig = sim_mod._plan
+    orig = sim_mod.plan_runs
 
     def sabotaged(*a, **k):
         p = orig(*a, **k)
         p.qvel0[1, 6:] = 1e12
         return p
 
-    sim_mod._plan = sabotaged
+    sim_mod.plan_runs = sabotaged
     try:
         for batched in (True, False):
             good, bad = simulate(cfg, [NAMED_MODES["walk"]] * 2, [0, 0], batched=batched)
@@ -161,7 +162,7 @@ def test_divergence_is_recorded_not_hidden():
             assert np.all(bad["power"][after] == 0.0)
             assert np.all(bad["torso_pos"][after] == bad["torso_pos"][after][0])
     finally:
-        sim_mod._plan = orig
+        sim_mod.plan_runs = orig
 
 
 def test_mass_and_contract_arrays():

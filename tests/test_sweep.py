@@ -27,8 +27,9 @@ from cpg_mj.scale.sweep import (
     run_sweep,
     summarize,
 )
-from cpg_mj.selection.evaluation import EvalConfig, run_evaluation
-from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.selection.evaluation import EvalConfig
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.studies.evaluate import run_evaluation
 
 NAMES = [m.name for m in PAPER_MODES]
 SECONDS = 3.5  # the shortest run evaluate accepts is settle (2 s) + 1 s

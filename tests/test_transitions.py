@@ -11,7 +11,8 @@ from cpg_mj.network.modes import PAPER_MODES, parse_mode
 from cpg_mj.network.params import CPGParams
 from cpg_mj.network.phase import circular_error
 from cpg_mj.network.schedule import Schedule, parse_schedule
-from cpg_mj.sim.simulation import SimConfig, Simulation, simulate
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import Simulation, simulate
 from cpg_mj.studies.paper import FIG6_SCHEDULE, FIG6_STEPS, relock_report
 from cpg_mj.studies.transitions import TransitionConfig, measure_run, relock_cycles, run_transitions
 from cpg_mj.util.errors import ModeError

@@ -11,7 +11,8 @@ import pytest
 
 from cpg_mj.network.modes import NAMED_MODES
 from cpg_mj.output import render, videos
-from cpg_mj.sim.simulation import SimConfig, simulate
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.studies import report
 from cpg_mj.util.errors import ParameterError
 
@@ -83,7 +84,7 @@ def test_cpu_use_is_measured_over_the_phase(both):
 
 def test_a_frame_depends_on_its_pose_only(recs):
     """MuJoCo places the floor near the previous update's camera; Camera.frame must not show it."""
-    from cpg_mj.robots.spec import get_robot
+    from cpg_mj.robots.registry import get_robot
 
     spec = get_robot("quadruped")
     q_far, q = recs[0]["qpos"][-1].copy(), recs[1]["qpos"][0]

@@ -281,7 +281,7 @@ class CPGNetwork:
         """Set fractional coefficients ``c`` (each in [-1, 1]) of networks ``ids``, live.
 
         Used to blend one transition matrix into another over part of a cycle (a smoothed
-        mode switch, :attr:`cpg_mj.sim.simulation.SimConfig.switch_blend_cycles`): eq. (5) is linear in
+        mode switch, :attr:`cpg_mj.sim.config.SimConfig.switch_blend_cycles`): eq. (5) is linear in
         ``c``, so ``X_i = c_i1 x_R + c_i2 tau x_R'`` stays defined for any real ``c``. Integer
         modes go through :meth:`set_modes`, whose results this method does not change.
 

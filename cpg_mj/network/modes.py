@@ -23,6 +23,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from cpg_mj.util.errors import ModeError
+from cpg_mj.util.validation import excerpt
 
 LEGS = ("LF", "RF", "LH", "RH")
 """Leg driven by CPG1..CPG4 (paper, section 2.3)."""
@@ -58,7 +59,7 @@ class TransitionMatrix:
             for v, o in zip(row, orig):
                 if v not in (-1, 0, 1) or v != o:
                     raise ModeError(
-                        f"transition matrix coefficients must be -1, 0 or 1, got {_show(o)}"
+                        f"transition matrix coefficients must be -1, 0 or 1, got {excerpt(o)}"
                     )
         object.__setattr__(self, "c", rows)
         if not self.name:
@@ -73,12 +74,12 @@ class TransitionMatrix:
                 anything but the integers -1, 0 and 1 (bools are refused).
         """
         if isinstance(flat, (str, bytes)):
-            raise ModeError(f"a flat transition matrix must be a list of integers, got {_show(flat)}")
+            raise ModeError(f"a flat transition matrix must be a list of integers, got {excerpt(flat)}")
         try:
             flat = list(flat)
         except TypeError:
             raise ModeError(
-                f"a flat transition matrix must be a list of integers, got {_show(flat)}"
+                f"a flat transition matrix must be a list of integers, got {excerpt(flat)}"
             ) from None
         if len(flat) == 0 or len(flat) % 2:
             raise ModeError(
@@ -87,7 +88,7 @@ class TransitionMatrix:
             )
         for v in flat:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise ModeError(f"transition matrix coefficients must be integers, got {_show(v)}")
+                raise ModeError(f"transition matrix coefficients must be integers, got {excerpt(v)}")
         return cls(tuple((flat[2 * i], flat[2 * i + 1]) for i in range(len(flat) // 2)), name)
 
     @property
@@ -122,15 +123,6 @@ class TransitionMatrix:
 
     def __str__(self) -> str:
         return f"{self.name} {list(self.flat)}"
-
-
-def _show(value, limit: int = 60) -> str:
-    """``repr(value)`` cut to ``limit`` characters, for one-line messages."""
-    try:
-        text = repr(value)
-    except Exception:  # noqa: BLE001 - a hostile __repr__ must not hide the real error
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def generated_name(c: Iterable[Sequence[int]]) -> str:
@@ -198,7 +190,7 @@ def parse_mode(text: str) -> TransitionMatrix:
         ModeError: unknown name or malformed literal.
     """
     if not isinstance(text, str):
-        raise ModeError(f"mode must be a name or a literal matrix, got {_show(text)}")
+        raise ModeError(f"mode must be a name or a literal matrix, got {excerpt(text)}")
     s = text.strip()
     if s in NAMED_MODES:
         return NAMED_MODES[s]
@@ -206,9 +198,9 @@ def parse_mode(text: str) -> TransitionMatrix:
         try:
             flat = ast.literal_eval(s)
         except (ValueError, SyntaxError, MemoryError, RecursionError, TypeError):
-            raise ModeError(f"malformed matrix literal {_show(s)}: expected e.g. [1,0,-1,0,0,1,0,-1]") from None
+            raise ModeError(f"malformed matrix literal {excerpt(s)}: expected e.g. [1,0,-1,0,0,1,0,-1]") from None
         if not isinstance(flat, (list, tuple)):
-            raise ModeError(f"malformed matrix literal {_show(s)}: expected a list of integers")
+            raise ModeError(f"malformed matrix literal {excerpt(s)}: expected a list of integers")
         m = TransitionMatrix.from_flat(flat)
         return TransitionMatrix(m.c, name_for(m.c))
     if len(s) > 1 and s[0] == "q" and all(ch in "0123" for ch in s[1:]):
@@ -216,4 +208,4 @@ def parse_mode(text: str) -> TransitionMatrix:
         rows = tuple(inv[int(ch)] for ch in s[1:])
         return TransitionMatrix(rows, name_for(rows))
     known = ", ".join(NAMED_MODES)
-    raise ModeError(f"unknown mode {_show(s)}: use one of {known}, qNNNN, or a literal [c11,c12,...]")
+    raise ModeError(f"unknown mode {excerpt(s)}: use one of {known}, qNNNN, or a literal [c11,c12,...]")

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from cpg_mj.network.modes import TransitionMatrix, _show, parse_mode
+from cpg_mj.network.modes import TransitionMatrix, parse_mode
 from cpg_mj.util.errors import ModeError, ScheduleError
+from cpg_mj.util.validation import excerpt
 
 MAX_STEP_DIGITS = 18
 """Longest step number accepted in a schedule string (< 10^18 steps, an int64)."""
@@ -73,14 +74,14 @@ def _split_top_level(text: str) -> list[str]:
         elif ch == "]":
             depth -= 1
             if depth < 0:
-                raise ScheduleError(f"unbalanced ']' in schedule {_show(text)}")
+                raise ScheduleError(f"unbalanced ']' in schedule {excerpt(text)}")
         if ch == "," and depth == 0:
             parts.append("".join(cur))
             cur = []
         else:
             cur.append(ch)
     if depth != 0:
-        raise ScheduleError(f"unbalanced '[' in schedule {_show(text)}")
+        raise ScheduleError(f"unbalanced '[' in schedule {excerpt(text)}")
     parts.append("".join(cur))
     return parts
 
@@ -98,16 +99,16 @@ def parse_schedule(text: str) -> Schedule:
     for part in _split_top_level(text.strip()):
         part = part.strip()
         if ":" not in part:
-            raise ScheduleError(f"schedule entry {_show(part)} is not STEP:MODE")
+            raise ScheduleError(f"schedule entry {excerpt(part)} is not STEP:MODE")
         step_txt, mode_txt = part.split(":", 1)
         step_txt = step_txt.strip()
         if not step_txt.isdigit() or not step_txt.isascii():
-            raise ScheduleError(f"schedule entry {_show(part)}: step must be an integer >= 0")
+            raise ScheduleError(f"schedule entry {excerpt(part)}: step must be an integer >= 0")
         if len(step_txt.lstrip("0")) > MAX_STEP_DIGITS:
-            raise ScheduleError(f"schedule entry {_show(part)}: step is too large (max {MAX_STEP_DIGITS} digits)")
+            raise ScheduleError(f"schedule entry {excerpt(part)}: step is too large (max {MAX_STEP_DIGITS} digits)")
         try:
             mode = parse_mode(mode_txt)
         except ModeError as e:
-            raise ScheduleError(f"schedule entry {_show(part)}: {e}") from None
+            raise ScheduleError(f"schedule entry {excerpt(part)}: {e}") from None
         entries.append((int(step_txt), mode))
     return Schedule(tuple(entries))

@@ -11,23 +11,17 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import json  # noqa: E402
-import textwrap  # noqa: E402
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
 
 from cpg_mj.network.modes import LEGS  # noqa: E402
-from cpg_mj.scale import sweep_table  # noqa: E402
-from cpg_mj.scale.grid import _fmt  # noqa: E402
 from cpg_mj.util import io
 
 LEG_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e")
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path) -> Path:
     with io.atomic_path(path, ".png") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
@@ -63,7 +57,7 @@ def signals_figure(rec: dict, params, path, schedule=None, title="", show_b=Fals
                         textcoords="offset points", fontsize=9, weight="bold")
     axes[-1, 0].set_xlabel(f"step (dt = {params.dt})")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def gait_phase_figure(modes, path) -> Path:
@@ -95,7 +89,7 @@ def gait_phase_figure(modes, path) -> Path:
         ax.set_title(m.name, fontsize=11)
     fig.suptitle("Intended lag of each leg behind LF (cycles); head up")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def mode_signals_figure(rec: dict, mode_name: str, path, seconds: float = 3.0) -> Path:
@@ -114,7 +108,7 @@ def mode_signals_figure(rec: dict, mode_name: str, path, seconds: float = 3.0) -
     for a in axes:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def gait_diagram(intervals: dict, mode_name: str, path, t0: float, t1: float, intended=None) -> Path:
@@ -133,7 +127,7 @@ def gait_diagram(intervals: dict, mode_name: str, path, t0: float, t1: float, in
     ax.set_title(title, fontsize=10)
     ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, pareto, tie=()) -> Path:
@@ -162,69 +156,4 @@ def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, p
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title("Mode scores")
     fig.tight_layout()
-    return _save(fig, path)
-
-
-def sweep_heatmap(grid, rows: list[dict], path) -> Path:
-    """A heat map of the winning mode over the first two swept parameters (PNG, atomic)."""
-    order = sweep_table._mode_order(rows)
-    win = sweep_table._winners(grid, rows)
-    score = {(r["point"], r["mode"]): r["score"] for r in rows}
-    cells = sweep_table._cells(grid, win, score, order)
-    keys = list(grid.swept)
-    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
-    xs = grid.swept[x]
-    ys = grid.swept[y] if y else [None]
-    palette = list(plt.get_cmap("tab10").colors)
-    colors = [palette[i % len(palette)] for i in range(len(order))]
-    if any(c["mode"] is None for c in cells.values()):  # cells whose points all failed: grey
-        order = order + [None]
-        colors = colors + [(0.8, 0.8, 0.8)]
-    idx = np.zeros((len(ys), len(xs)), dtype=int)
-    fig, ax = plt.subplots(figsize=(max(6.5, 1.5 * len(xs) + 2.5), max(3.5, 0.9 * len(ys) + 2.4)))
-    for j, yv in enumerate(ys):
-        for i, xv in enumerate(xs):
-            idx[j, i] = order.index(cells[(json.dumps(xv), json.dumps(yv))]["mode"])
-    ax.imshow(idx, cmap=ListedColormap(colors), vmin=-0.5, vmax=len(order) - 0.5, origin="lower", aspect="auto")
-    for j, yv in enumerate(ys):
-        for i, xv in enumerate(xs):
-            c = cells[(json.dumps(xv), json.dumps(yv))]
-            if c["mode"] is None:
-                ax.text(i, j, "failed", ha="center", va="center", fontsize=9, color="black")
-                continue
-            if c["n"] > 1:
-                sub = f"{c['count']}/{c['n']} points"
-            else:
-                sub = f"{c['score']:.3f}" + (f" (+{c['margin']:.3f})" if c.get("margin") is not None else "")
-            fell = not all(win[h]["upright"] for h in [p.hash for p in grid.points if p.values[x] == xv
-                                                       and (y is None or p.values[y] == yv)])
-            ax.text(i, j, f"{c['mode']}\n{sub}" + (" (fell)" if fell else ""), ha="center", va="center",
-                    fontsize=9, color="black")
-    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs])
-    ax.set_xlabel(x)
-    if y:
-        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
-        ax.set_ylabel(y)
-    else:
-        ax.set_yticks([])
-    others = keys[2:]
-    cfg = grid.points[0].config
-    title = f"winning mode over {x}" + (f" x {y}" if y else "")
-    sub = f"robot {cfg.sim.robot}; {len(grid.points)} points; cell text: winner and "
-    if others:
-        n_other = len(grid.points) // (len(xs) * len(ys))
-        title += (f"\nmajority over the other swept parameters ({n_other} points per cell): "
-                  f"{', '.join(others)}")
-        sub += "points it wins"
-    else:
-        sub += "its score (+ lead over the runner-up)"
-    width = max(70, int(fig.get_figwidth() * 14))
-    ax.set_title("\n".join(textwrap.fill(t, width) for t in (title + "\n" + sub).split("\n")), fontsize=10)
-    used = [m for m in order if any(c["mode"] == m for c in cells.values())]
-    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m or "failed") for m in used], loc="upper left",
-              bbox_to_anchor=(1.01, 1.0), fontsize=9, title="mode")
-    fig.tight_layout()
-    with io.atomic_path(path, ".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path)

@@ -16,8 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cpg_mj.robots.describe import robot_provenance
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import get_robot, robot_provenance
 from cpg_mj.util.io import json_safe
 from cpg_mj.util.version import VERSION as __version__
 
@@ -59,7 +58,7 @@ def config_hash(cfg) -> str:
 
 def model_hashes(robot) -> dict:
     """SHA-256 of the robot's description file and of every model file it loads, and the
-    derived spec (gains, signs, keyframe): :func:`cpg_mj.robots.describe.robot_provenance`.
+    derived spec (gains, signs, keyframe): :func:`cpg_mj.robots.registry.robot_provenance`.
 
     Args:
         robot: a registry name, a description path or a RobotSpec.

@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from cpg_mj.output import render
-from cpg_mj.robots.spec import RobotSpec, get_robot
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.util.errors import ParameterError
 
 SHEET_FRAMES = 6
@@ -49,7 +50,7 @@ class VideoJob:
     """One video to make: everything a worker process needs, all picklable.
 
     Attributes:
-        robot: what :func:`cpg_mj.robots.spec.get_robot` resolves (a name, a description path
+        robot: what :func:`cpg_mj.robots.registry.get_robot` resolves (a name, a description path
             or a picklable RobotSpec).
         name: the mode's name (the on-screen label and the sheet's row).
         t: recorded times, s (samples,).

@@ -16,16 +16,7 @@ Offsets are in radians: a positive hip offset swings the foot forward (world +x 
 start, the robot's forward axis), a positive knee offset lifts the foot. ``ctrl`` adds the
 neutral posture, applies the per-leg signs and clips to each actuator's ``ctrlrange``.
 
-Two robots are registered (:data:`ROBOTS`):
-
-* ``"quadruped"``: ours, ``assets/quadruped/scene.xml`` (see ``assets/README.md``).
-* ``"dmc-quadruped"``: the quadruped of dm_control's suite, read from the installed
-  dm-control package (``dm_control/suite/quadruped.xml``, edited as its walk task does:
-  floor, no walls, ball, terrain or rangefinders). Its yaw joints are the hips and its
-  ``lift`` tendon actuators the knees. It has no keyframe and no touch sensors, so
-  :func:`dmc_quadruped_spec` adds one ``<touch>`` per toe site (``touch_front_left``, ...)
-  and a ``home`` keyframe, found by letting the robot settle for 2 s from its default pose
-  with every actuator at 0 (the neutral posture) and recording the state.
+The registered robots are description files (:mod:`cpg_mj.robots.registry`).
 """
 
 from __future__ import annotations
@@ -36,8 +27,6 @@ import importlib
 import importlib.util
 import math
 import pickle
-import re
-import xml.parsers.expat
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -45,6 +34,14 @@ import mujoco
 import numpy as np
 
 from cpg_mj.robots.legs import LegMapping
+from cpg_mj.robots.mjcf import (
+    actuator_kind,
+    attribute_location,
+    element_location,
+    one_line,
+    range_location,
+    xml_problem,
+)
 from cpg_mj.robots.motor import MotorModel
 from cpg_mj.util.errors import ModelError
 
@@ -71,12 +68,6 @@ QUADRUPED_SCENE = ASSETS / "quadruped" / "scene.xml"
 """Our quadruped with floor, lights and sky."""
 
 # dm_control's leg names, in our leg order LF, RF, LH, RH.
-_DMC_LEGS = ("front_left", "front_right", "back_left", "back_right")
-# Time the dm_control quadruped is left to settle at neutral ctrl to make its keyframe (s).
-_DMC_SETTLE_TIME = 2.0
-# Half-size of the dm_control quadruped's floor (m).
-_DMC_FLOOR_SIZE = 40
-
 MAX_TIMESTEP_S = 0.05
 """Largest physics timestep (s) a robot model may have. MuJoCo compiles any timestep,
 even 0 or a negative one, without complaint; 0 never advances time and a negative one runs
@@ -154,7 +145,7 @@ class RobotSpec:
             with another ``xml_path`` loads that file.
         description: the description file the spec was derived from, or ``None``.
         origin: where the model comes from, for ``cpg-mj robots``.
-        provenance: file hashes and derived values (:func:`cpg_mj.robots.describe.robot_provenance`).
+        provenance: file hashes and derived values (:func:`cpg_mj.robots.registry.robot_provenance`).
         motor: the actuators' motor model for the electrical energy estimate
             (:class:`cpg_mj.robots.motor.MotorModel`), or ``None`` for
             :data:`cpg_mj.robots.motor.DEFAULT_MOTOR`.
@@ -228,14 +219,14 @@ class RobotSpec:
         except ValueError as e:
             if isinstance(e, ModelError):
                 raise
-            text = _one_line(str(e))
+            text = one_line(str(e))
             if self.builder is None:
                 # MuJoCo's message names neither an included file that fails to parse nor
                 # the file of the element it complains about: find them ourselves.
-                problem = _xml_problem(Path(self.xml_path))
+                problem = xml_problem(Path(self.xml_path))
                 if problem:
                     raise ModelError(f"robot {self.name!r}: {problem} (loading {self.source})") from e
-                text += _element_location(Path(self.xml_path), text)
+                text += element_location(Path(self.xml_path), text)
             raise ModelError(f"robot {self.name!r}: {self.source} does not compile: {text}") from e
         layout = self.bind(model)
         if self._layout is None:
@@ -277,7 +268,7 @@ class RobotSpec:
         for field, names_, a_ids in (("hip_actuators", self.hip_actuators, hip_ids),
                                      ("knee_actuators", self.knee_actuators, knee_ids)):
             for n, a in zip(names_, a_ids):
-                kind = _servo_kind(model, int(a))
+                kind = actuator_kind(model, int(a))
                 if kind == "motor":
                     raise ModelError(
                         f"{where}: actuator {n!r} ({field}) is a torque motor: its ctrl is a torque, "
@@ -351,7 +342,7 @@ class RobotSpec:
             why = ("must be > 0" if not (ts > 0) else
                    "must be finite" if not math.isfinite(ts) else
                    f"is far too large for a legged robot (max {MAX_TIMESTEP_S:g} s)")
-            at = _attribute_location(xml, "option", "timestep") if xml else ""
+            at = attribute_location(xml, "option", "timestep") if xml else ""
             raise ModelError(f"{where}: option timestep {ts:g} s {why}{at}")
         obj = mujoco.mjtObj
         checks = (
@@ -371,7 +362,7 @@ class RobotSpec:
                 name = mujoco.mj_id2name(model, objtype, i)
                 label = f"{kind} {name!r}" if name else f"{kind} {i} (unnamed)"
                 lo, hi = rng[i]
-                at = _range_location(xml, kind, attr) if xml else ""
+                at = range_location(xml, kind, attr) if xml else ""
                 raise ModelError(
                     f"{where}: {label} has an inverted {attr} [{lo:g}, {hi:g}] (lo > hi){at}"
                 )
@@ -457,134 +448,6 @@ def torso_up_from_quat(quat) -> np.ndarray:
     return 1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2)
 
 
-# --------------------------------------------------------------------------------------
-# Locating problems in MJCF files (MuJoCo's messages often name neither file nor line).
-
-
-def _one_line(text: str) -> str:
-    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
-
-
-class _XmlProblem(Exception):
-    """A file of a model cannot be read, does not parse, or includes a missing file."""
-
-
-def _scan_mjcf(path: Path, main_dir: Path | None = None, chain: tuple = ()) -> list:
-    """Every element of an MJCF file and the files it includes, in document order.
-
-    Returns ``(file, line, tag, attrs)`` tuples. Includes are resolved against the
-    including file's folder, then the main file's (as MuJoCo does).
-
-    Raises:
-        _XmlProblem: a file is missing or unreadable, is not well-formed XML, or the
-            includes loop; the message names the file and the line.
-    """
-    main_dir = path.parent if main_dir is None else main_dir
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise _XmlProblem(f"cannot read {path}: {e.strerror or e}") from None
-    parser = xml.parsers.expat.ParserCreate()
-    found = []
-
-    def start(tag, attrs):
-        found.append((path, parser.CurrentLineNumber, tag, attrs))
-
-    parser.StartElementHandler = start
-    try:
-        parser.Parse(data, True)
-    except xml.parsers.expat.ExpatError as e:
-        raise _XmlProblem(
-            f"{path} is not well-formed XML: {xml.parsers.expat.ErrorString(e.code)} "
-            f"at line {e.lineno}, column {e.offset + 1}"
-        ) from None
-    out = []
-    for el in found:
-        out.append(el)
-        _, line, tag, attrs = el
-        if tag != "include":
-            continue
-        name = attrs.get("file")
-        if not name:
-            raise _XmlProblem(f"{path} line {line}: <include> has no file attribute")
-        candidates = [path.parent / name, main_dir / name]
-        target = next((c for c in candidates if c.is_file()), None)
-        if target is None:
-            raise _XmlProblem(
-                f"{path} line {line}: included file {name!r} does not exist "
-                f"(looked for {candidates[0]})"
-            )
-        if target.resolve() in chain or target.resolve() == path.resolve():
-            raise _XmlProblem(f"{path} line {line}: {name!r} includes itself")
-        out.extend(_scan_mjcf(target, main_dir, chain + (path.resolve(),)))
-    return out
-
-
-def _xml_problem(path: Path) -> str | None:
-    """A one-line description of a parse error or missing include, or None."""
-    try:
-        _scan_mjcf(path)
-    except _XmlProblem as e:
-        return str(e)
-    return None
-
-
-def _safe_scan(path: Path | None) -> list:
-    if path is None:
-        return []
-    try:
-        return _scan_mjcf(path)
-    except _XmlProblem:
-        return []
-
-
-def _element_location(path: Path, message: str) -> str:
-    """`` (actuator 'knee_RH' is at robot.xml line 231)`` for MuJoCo's "Element name 'x'"."""
-    m = re.search(r"Element name '([^']+)'", message)
-    if not m:
-        return ""
-    name = m.group(1)
-    kind = re.search(r"\b(actuator|joint|body|geom|site|sensor|tendon|camera|light|equality)\b", message)
-    tags = ({"actuator": _ACTUATOR_TAGS, "tendon": {"spatial", "fixed"}}.get(kind.group(1), {kind.group(1)})
-            if kind else set())
-    elements = _safe_scan(path)
-    for file, line, tag, attrs in elements:
-        if attrs.get("name") == name and tag in tags:
-            return f" ({tag} {name!r} is at {file} line {line})"
-    for file, line, tag, attrs in elements:
-        if attrs.get("name") == name:
-            return f" ({tag} {name!r} is at {file} line {line})"
-    return ""
-
-
-def _attribute_location(path: Path, tag: str, attr: str) -> str:
-    """`` (set at FILE line N)`` for the last ``<tag attr=...>`` of the model, or ''."""
-    hits = [(f, ln) for f, ln, t, a in _safe_scan(path) if t == tag and attr in a]
-    return f" (set at {hits[-1][0]} line {hits[-1][1]})" if hits else ""
-
-
-_ACTUATOR_TAGS = {"general", "motor", "position", "velocity", "intvelocity", "damper",
-                  "cylinder", "muscle", "adhesion", "plugin", "dcmotor"}
-
-
-def _range_location(path: Path, kind: str, attr: str) -> str:
-    """`` (set at FILE line N)`` for the first inverted ``attr="lo hi"`` of this kind."""
-    tags = _ACTUATOR_TAGS if kind == "actuator" else {kind, "spatial", "fixed"} if kind == "tendon" else {kind}
-    for file, line, tag, attrs in _safe_scan(path):
-        if tag in tags and attr in attrs:
-            try:
-                lo, hi = (float(v) for v in attrs[attr].split())
-            except ValueError:
-                continue
-            if lo > hi:
-                return f" (set at {file} line {line})"
-    return ""
-
-
-# --------------------------------------------------------------------------------------
-# The two robots.
-
-
 def _callable_name(fn) -> str:
     """``module.name`` of a function, also through :func:`functools.partial`."""
     inner = getattr(fn, "func", fn)
@@ -608,167 +471,3 @@ def _built_model(builder) -> mujoco.MjModel:
     if key not in _BUILT:
         _BUILT[key] = builder().compile()
     return copy.deepcopy(_BUILT[key])
-
-
-def _servo_kind(model: mujoco.MjModel, a: int) -> str:
-    from cpg_mj.robots.describe import actuator_kind
-
-    return actuator_kind(model, a)
-
-
-def _leg_names(fmt: str) -> tuple[str, str, str, str]:
-    return tuple(fmt.format(leg) for leg in LEGS)
-
-
-QUADRUPED = RobotSpec(
-    name="quadruped",
-    hip_actuators=_leg_names("hip_{}"),
-    knee_actuators=_leg_names("knee_{}"),
-    hip_joints=_leg_names("hip_{}"),
-    knee_joints=_leg_names("knee_{}"),
-    # Go1 axes: +hip angle swings the foot backward; a more negative knee folds the leg.
-    hip_sign=(-1.0, -1.0, -1.0, -1.0),
-    knee_sign=(-1.0, -1.0, -1.0, -1.0),
-    hip_neutral=(0.9, 0.9, 0.9, 0.9),
-    knee_neutral=(-1.8, -1.8, -1.8, -1.8),
-    other_neutral=tuple((f"abduction_{leg}", 0.0) for leg in LEGS),
-    torso_body="torso",
-    foot_sensors=_leg_names("touch_{}"),
-    standing_height=0.2763,
-    hip_height=0.279,
-    home_key="home",
-    camera="track",
-    xml_path=QUADRUPED_SCENE,
-)
-"""Our Go1-sized quadruped (``assets/quadruped``)."""
-
-
-def dmc_suite_dir() -> Path:
-    """The ``suite`` folder of the installed dm-control package (found without importing it)."""
-    found = importlib.util.find_spec("dm_control")
-    if found is None or not found.submodule_search_locations:
-        raise ModelError("dm-control is not installed: the dmc-quadruped robot needs it")
-    return Path(list(found.submodule_search_locations)[0]) / "suite"
-
-
-def dmc_quadruped_spec(path: Path | None = None) -> mujoco.MjSpec:
-    """dm_control's suite quadruped as an :class:`mujoco.MjSpec`, ready for cpg-mj.
-
-    Read from ``dm_control/suite/quadruped.xml`` of the installed package and edited the
-    way ``dm_control.suite.quadruped.make_model`` does for its walk task: walls, ball,
-    target, terrain and rangefinders removed, floor half-size ``_DMC_FLOOR_SIZE`` m. Then
-    adds one ``<touch>`` sensor per toe site, ``touch_front_left`` etc., and a ``home``
-    keyframe: the state reached after settling for ``_DMC_SETTLE_TIME`` s from the default
-    pose (torso 0.57 m up, joints at 0) with every actuator at 0, its neutral posture. The
-    model keeps its own options (timestep 0.005 s, Euler integrator).
-
-    Raises:
-        ModelError: dm-control is missing, or its quadruped lacks an element edited here.
-    """
-    path = dmc_suite_dir() / "quadruped.xml" if path is None else Path(path)
-    if not path.is_file():
-        raise ModelError(f"dm-control's quadruped model {path} does not exist")
-    spec = mujoco.MjSpec.from_file(str(path))
-    try:
-        for name in ("wall_px", "wall_py", "wall_nx", "wall_ny", "terrain"):
-            spec.delete(_find(spec.geom, name, "geom", path))
-        spec.delete(_find(spec.body, "ball", "body", path))
-        spec.delete(_find(spec.site, "target", "site", path))
-        spec.delete(_find(spec.hfield, "terrain", "hfield", path))
-        for sensor in list(spec.sensors):
-            if sensor.type == mujoco.mjtSensor.mjSENS_RANGEFINDER:
-                spec.delete(sensor)
-        _find(spec.geom, "floor", "geom", path).size = [_DMC_FLOOR_SIZE, _DMC_FLOOR_SIZE, 0.5]
-        for leg in _DMC_LEGS:
-            _find(spec.site, f"toe_{leg}", "site", path)
-            spec.add_sensor(
-                name=f"touch_{leg}",
-                type=mujoco.mjtSensor.mjSENS_TOUCH,
-                objtype=mujoco.mjtObj.mjOBJ_SITE,
-                objname=f"toe_{leg}",
-            )
-        model = spec.compile()
-    except ValueError as e:
-        if isinstance(e, ModelError):
-            raise
-        text = "; ".join(line.strip() for line in str(e).splitlines() if line.strip())
-        raise ModelError(f"{path} does not compile: {text}") from e
-    data = mujoco.MjData(model)
-    for _ in range(int(round(_DMC_SETTLE_TIME / model.opt.timestep))):
-        mujoco.mj_step(model, data)
-    spec.add_key(
-        name="home",
-        qpos=data.qpos.tolist(),
-        act=data.act.tolist(),
-        ctrl=[0.0] * model.nu,
-    )
-    return spec
-
-
-def _find(getter, name: str, kind: str, path: Path):
-    element = getter(name)
-    if element is None:
-        raise ModelError(f"{path} has no {kind} {name!r}")
-    return element
-
-
-DMC_QUADRUPED = RobotSpec(
-    name="dmc-quadruped",
-    hip_actuators=tuple(f"yaw_{leg}" for leg in _DMC_LEGS),
-    knee_actuators=tuple(f"lift_{leg}" for leg in _DMC_LEGS),
-    hip_joints=tuple(f"yaw_{leg}" for leg in _DMC_LEGS),
-    # lift = (pitch - ankle) / 2: the pitch joint moves most when the lift changes.
-    knee_joints=tuple(f"pitch_{leg}" for leg in _DMC_LEGS),
-    # The legs point diagonally out; +yaw turns a leg counter-clockwise seen from above,
-    # which moves a right foot forward and a left foot backward.
-    hip_sign=(-1.0, 1.0, -1.0, 1.0),
-    # A larger lift-tendon length extends the leg (raises the torso).
-    knee_sign=(-1.0, -1.0, -1.0, -1.0),
-    hip_neutral=(0.0, 0.0, 0.0, 0.0),
-    knee_neutral=(0.0, 0.0, 0.0, 0.0),
-    other_neutral=tuple((f"extend_{leg}", 0.0) for leg in _DMC_LEGS),
-    torso_body="torso",
-    foot_sensors=tuple(f"touch_{leg}" for leg in _DMC_LEGS),
-    standing_height=0.454,
-    hip_height=0.454,
-    home_key="home",
-    camera="y",
-    builder=dmc_quadruped_spec,
-    # A 107 kg robot with long legs: the 0.25 rad / 0.4 rad of ours leaves its feet loaded
-    # and it shuffles in place (0.0 +- 0.03 m/s in every mode, hip phase errors up to 0.25
-    # cycles). A 0.5 rad swing and a 1.0 rad lift make walk reach +0.32 m/s and trot +0.23;
-    # 0.7 rad, 1.2 rad and a 0.6 duty factor move 7 of 8 modes forward (assets/robots/dmc-quadruped.toml,
-    # experiments/tune_mapping.py).
-    mapping=LegMapping(hip_amplitude=0.7, knee_lift=1.2, duty_factor=0.6),
-)
-"""dm_control's suite quadruped (about 107 kg), loaded from the installed package."""
-
-
-ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (QUADRUPED, DMC_QUADRUPED)}
-"""Registered robots by name."""
-
-
-def get_robot(name) -> RobotSpec:
-    """A robot from a registry name, a description file's path, or a :class:`RobotSpec`.
-
-    Registry names (:data:`cpg_mj.robots.describe.REGISTRY`) are description files in
-    ``assets/robots/``; a robot loaded from any description in this process is also
-    found by its ``name``. See :func:`cpg_mj.robots.describe.load_description`.
-
-    Raises:
-        ModelError: unknown name; the message lists the valid names.
-    """
-    from cpg_mj.robots import describe
-
-    if isinstance(name, RobotSpec):
-        return name
-    if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".toml")):
-        return describe.load_description(name)
-    if isinstance(name, str):
-        spec = describe.loaded(name)
-        if spec is not None:
-            return spec
-        if name in describe.REGISTRY:
-            return describe.load_description(describe.ROBOT_FILES / describe.REGISTRY[name])
-    valid = ", ".join(describe.REGISTRY)
-    raise ModelError(f"unknown robot {name!r}: use one of {valid}, or a description file (.toml)")

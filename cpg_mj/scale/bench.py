@@ -63,8 +63,8 @@ def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     import mujoco
     import mujoco.batch
 
-    from cpg_mj.robots.spec import get_robot
-    from cpg_mj.sim.simulation import SimConfig
+    from cpg_mj.robots.registry import get_robot
+    from cpg_mj.sim.config import SimConfig
 
     spec = get_robot(robot)
     model = spec.load_model()
@@ -85,8 +85,9 @@ def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
 def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     """A function timing one batched :func:`cpg_mj.sim.simulation.simulate` (physics steps/s)."""
     from cpg_mj.network.modes import PAPER_MODES
-    from cpg_mj.robots.spec import get_robot
-    from cpg_mj.sim.simulation import SimConfig, simulate
+    from cpg_mj.robots.registry import get_robot
+    from cpg_mj.sim.config import SimConfig
+    from cpg_mj.sim.simulation import simulate
 
     model = get_robot(robot).load_model()
     cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
@@ -156,8 +157,9 @@ def video_cost(robot: str, seconds: float) -> dict:
 
     from cpg_mj.network.modes import NAMED_MODES
     from cpg_mj.output import render
-    from cpg_mj.robots.spec import get_robot
-    from cpg_mj.sim.simulation import SimConfig, simulate
+    from cpg_mj.robots.registry import get_robot
+    from cpg_mj.sim.config import SimConfig
+    from cpg_mj.sim.simulation import simulate
     from cpg_mj.util import io
 
     problem = render.gl_problem()
@@ -368,9 +370,8 @@ def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, schedul
 
     With ``scheduler`` (a Dask scheduler's address) the suite runs as one task on that
     cluster's workers (which need cpg_mj installed) and its results travel back."""
-    from cpg_mj.selection.config import EvalConfig
-    from cpg_mj.selection.evaluation import run_evaluation
-    from cpg_mj.studies.scenarios import SCENARIOS
+    from cpg_mj.selection.config import SCENARIOS, EvalConfig
+    from cpg_mj.studies.evaluate import run_evaluation
 
     cfg = EvalConfig(seeds=seeds).replace(robot=robot).replace(scenarios=list(SCENARIOS))
     t = time.perf_counter()

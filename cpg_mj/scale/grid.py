@@ -23,7 +23,7 @@ import mujoco
 
 from cpg_mj.output.provenance import config_dict, model_hashes
 from cpg_mj.selection.config import KEYS, ConfigError, EvalConfig, Key, apply, check_value, flatten, unknown_key
-from cpg_mj.sim.simulation import check_run
+from cpg_mj.sim.backends import check_run
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.version import VERSION as __version__
@@ -59,11 +59,11 @@ class Grid:
     points: tuple[Point, ...]
 
 
-def _fmt(v) -> str:
+def format_value(v) -> str:
     if isinstance(v, float):
         return f"{v:g}"
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+        return "[" + ", ".join(format_value(x) for x in v) + "]"
     return str(v)
 
 
@@ -162,14 +162,14 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
             _check_value(params, key, v, f"{where}: [sweep]")
             tag = json.dumps(v)
             if tag in seen:
-                raise GridError(f"{where}: [sweep] {key} repeats the value {_fmt(v)}")
+                raise GridError(f"{where}: [sweep] {key} repeats the value {format_value(v)}")
             seen.add(tag)
     keys = list(swept)
     points, hashes, planned = [], {}, set()
     combos = list(itertools.product(*swept.values()))
     for i, combo in enumerate(combos):
         values = dict(zip(keys, combo))
-        ctx = ", ".join(f"{k} = {_fmt(v)}" for k, v in values.items())
+        ctx = ", ".join(f"{k} = {format_value(v)}" for k, v in values.items())
         try:
             cfg = resolve({**fixed, **values}, params)
             cfg.sim.network_params()  # the per-point check the simulation makes (RK4 steps)

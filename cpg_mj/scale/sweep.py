@@ -2,10 +2,10 @@
 
 This module runs the points on Dask; :mod:`cpg_mj.scale.grid` parses grid files and hashes
 points, :mod:`cpg_mj.scale.sweep_table` builds the table and summary, and the heat map is
-:func:`cpg_mj.output.plots.sweep_heatmap`.
+:func:`cpg_mj.scale.sweep_table.sweep_heatmap`.
 
 ``cpg-mj sweep --grid FILE.toml [--scheduler ADDRESS] [--out DIR] [--workers N]`` runs
-:func:`cpg_mj.evaluate.run_evaluation` (all 8 modes x seeds in one
+:func:`cpg_mj.studies.evaluate.run_evaluation` (all 8 modes x seeds in one
 :class:`mujoco.batch.Batch`, no video) at every point of a parameter grid on Dask
 distributed, and writes one table with ``evaluate``'s scores per point and mode.
 
@@ -30,7 +30,7 @@ slowest)::
 Parameter names, the same in both tables (found from the dataclasses, so a field added
 to one of them is sweepable at once):
 
-* the run and the robot's physics, :class:`cpg_mj.sim.simulation.SimConfig`: ``robot``,
+* the run and the robot's physics, :class:`cpg_mj.sim.config.SimConfig`: ``robot``,
   ``seconds``, ``frequency_hz``, ``control_hz``, ``ramp_s``, ``qpos_noise_rad``,
   ``phase_noise_rad``, ``state_noise``, ``settle_cycles``, ``friction``,
   ``added_mass_kg``;
@@ -48,7 +48,7 @@ to one of them is sweepable at once):
 Anything not given has its ``cpg-mj evaluate`` default. The whole grid is checked before
 any work: every point's :class:`~cpg_mj.evaluate.EvalConfig` is built (so the
 dataclasses' own validation applies), its network step is checked and each robot /
-control rate is checked once (:func:`cpg_mj.sim.simulation.check_run`); an
+control rate is checked once (:func:`cpg_mj.sim.backends.check_run`); an
 unknown parameter, a wrong type, a value out of range, a ``[sweep]`` entry that is not a
 list, a repeated value or malformed TOML is a :class:`GridError`: one line, nothing
 written.
@@ -120,27 +120,26 @@ import time
 import uuid
 from pathlib import Path
 
-from cpg_mj.output import plots
-from cpg_mj.output.plots import sweep_heatmap as heatmap
 from cpg_mj.output.provenance import versions
-from cpg_mj.robots.describe import register
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import get_robot, register
 from cpg_mj.scale.grid import (
     HASH_LEN,
     MAX_POINTS,
     Grid,
     GridError,
     Point,
-    _fmt,
     config_json,
     environment,
+    format_value,
     load_grid,
     parse_grid,
     point_hash,
     resolve,
 )
-from cpg_mj.scale.sweep_table import _LEAD, TABLE_CSV, TABLE_JSONL, build_table, summarize, write_table
-from cpg_mj.selection.evaluation import Progress, run_evaluation
+from cpg_mj.scale.sweep_table import LEAD_COLUMNS, TABLE_CSV, TABLE_JSONL, build_table, summarize, write_table
+from cpg_mj.scale.sweep_table import sweep_heatmap as heatmap
+from cpg_mj.selection.evaluation import Progress
+from cpg_mj.studies.evaluate import run_evaluation
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.io import json_safe
@@ -237,7 +236,7 @@ class _Lock:
 def _failure_text(grid: Grid, failures: list[dict]) -> str:
     lines = [f"{len(failures)} of {len(grid.points)} point(s) failed (no point file; a rerun retries them):"]
     for f in sorted(failures, key=lambda f: f["point"]):
-        ctx = ", ".join(f"{k} = {_fmt(v)}" for k, v in f["params"].items())
+        ctx = ", ".join(f"{k} = {format_value(v)}" for k, v in f["params"].items())
         lines.append(f"  point {f['point']} ({ctx}): {f['error']}")
     return "\n".join(lines)
 
@@ -426,9 +425,9 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
                 text += "\n" + _failure_text(grid, failures)
             files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
             files["summary.json"] = io.write_json(out / "summary.json", {**summary, "failed": failures})
-            files[HEATMAP] = plots.sweep_heatmap(sub, rows, out / HEATMAP)
+            files[HEATMAP] = heatmap(sub, rows, out / HEATMAP)
         else:
-            rows, columns, summary = [], list(grid.swept) + list(_LEAD), {"points": 0, "failed": failures}
+            rows, columns, summary = [], list(grid.swept) + list(LEAD_COLUMNS), {"points": 0, "failed": failures}
             text = _failure_text(grid, failures)
             files["summary.txt"] = io.write_text(out / "summary.txt", text + "\n")
             files["summary.json"] = io.write_json(out / "summary.json", summary)

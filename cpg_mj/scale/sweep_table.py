@@ -11,10 +11,17 @@ from __future__ import annotations
 import csv
 import io as _io
 import json
+import textwrap
 from pathlib import Path
 
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.patches import Patch
+
 from cpg_mj.network.modes import PAPER_MODES
-from cpg_mj.scale.grid import Grid, _fmt
+from cpg_mj.output.plots import save_figure
+from cpg_mj.scale.grid import Grid, format_value
 from cpg_mj.util import io
 from cpg_mj.util.io import csv_value as _csv_value
 from cpg_mj.util.io import decode_non_finite, json_safe
@@ -28,7 +35,7 @@ def _decode(v, key=""):
     return decode_non_finite(v)
 
 
-_LEAD = ("point", "mode", "rank", "winner")
+LEAD_COLUMNS = ("point", "mode", "rank", "winner")
 
 
 def build_table(grid: Grid, records: dict[str, dict]) -> tuple[list[dict], list[str]]:
@@ -50,7 +57,7 @@ def build_table(grid: Grid, records: dict[str, dict]) -> tuple[list[dict], list[
             rows.append(row)
             if columns is None:
                 columns = list(row)
-    return rows, columns or list(grid.swept) + list(_LEAD)
+    return rows, columns or list(grid.swept) + list(LEAD_COLUMNS)
 
 
 def write_table(out: Path, rows: list[dict], columns: list[str]) -> dict[str, Path]:
@@ -117,10 +124,10 @@ def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
         hs = [p for p in grid.points if win[p.hash]["mode"] == m]
         reg = {k: [v for v in grid.swept[k] if any(p.values[k] == v for p in hs)] for k in keys}
         regions[m] = reg
-        desc = "; ".join(f"{k} in {{{', '.join(_fmt(v) for v in vs)}}}" for k, vs in reg.items())
+        desc = "; ".join(f"{k} in {{{', '.join(format_value(v) for v in vs)}}}" for k, vs in reg.items())
         best = max(hs, key=lambda p: win[p.hash]["score"])
         lines.append(f"  {m:8s} {len(hs):3d} point(s): {desc}; best score {win[best.hash]['score']:.3f} at "
-                     + ", ".join(f"{k} = {_fmt(v)}" for k, v in best.values.items()))
+                     + ", ".join(f"{k} = {format_value(v)}" for k, v in best.values.items()))
     cells = _cells(grid, win, score, order)
     x, y = keys[0], (keys[1] if len(keys) > 1 else None)
     others = keys[2:]
@@ -129,14 +136,14 @@ def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
         title += f", majority over {', '.join(others)}"
     lines.append(title + ":")
     yvals = grid.swept[y] if y else [None]
-    width = max(8, *(len(_fmt(v)) + 1 for v in yvals if v is not None), *(len(m) + 6 for m in order))
-    lines.append(" " * 14 + "".join(f"{_fmt(v) if v is not None else '':>{width}s}" for v in yvals))
+    width = max(8, *(len(format_value(v)) + 1 for v in yvals if v is not None), *(len(m) + 6 for m in order))
+    lines.append(" " * 14 + "".join(f"{format_value(v) if v is not None else '':>{width}s}" for v in yvals))
     for xv in grid.swept[x]:
         cellt = []
         for yv in yvals:
             c = cells[(json.dumps(xv), json.dumps(yv))]
             cellt.append("(failed)" if c["mode"] is None else c["mode"] + (f" {c['count']}/{c['n']}" if c["n"] > 1 else ""))
-        lines.append(f"  {_fmt(xv):>12s}" + "".join(f"{t:>{width}s}" for t in cellt))
+        lines.append(f"  {format_value(xv):>12s}" + "".join(f"{t:>{width}s}" for t in cellt))
     by_param = {}
     if len(keys) > 1:
         lines.append("majority winner per parameter value:")
@@ -146,7 +153,7 @@ def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
                 hs = [p.hash for p in grid.points if p.values[k] == v]
                 best, c, _ = _majority(hs, win, score, order)
                 by_param.setdefault(k, []).append({"value": v, "mode": best, "count": c, "n": len(hs)})
-                parts.append(f"{_fmt(v)}: {best or '(failed)'} {c}/{len(hs)}")
+                parts.append(f"{format_value(v)}: {best or '(failed)'} {c}/{len(hs)}")
             lines.append(f"  {k}: " + ", ".join(parts))
     summary = {
         "points": n, "swept": keys, "counts": counts, "regions": regions,
@@ -181,3 +188,63 @@ def _cells(grid: Grid, win, score, order) -> dict:
     return cells
 
 
+def sweep_heatmap(grid, rows: list[dict], path) -> Path:
+    """A heat map of the winning mode over the first two swept parameters (PNG, atomic)."""
+    order = _mode_order(rows)
+    win = _winners(grid, rows)
+    score = {(r["point"], r["mode"]): r["score"] for r in rows}
+    cells = _cells(grid, win, score, order)
+    keys = list(grid.swept)
+    x, y = keys[0], (keys[1] if len(keys) > 1 else None)
+    xs = grid.swept[x]
+    ys = grid.swept[y] if y else [None]
+    palette = list(plt.get_cmap("tab10").colors)
+    colors = [palette[i % len(palette)] for i in range(len(order))]
+    if any(c["mode"] is None for c in cells.values()):  # cells whose points all failed: grey
+        order = order + [None]
+        colors = colors + [(0.8, 0.8, 0.8)]
+    idx = np.zeros((len(ys), len(xs)), dtype=int)
+    fig, ax = plt.subplots(figsize=(max(6.5, 1.5 * len(xs) + 2.5), max(3.5, 0.9 * len(ys) + 2.4)))
+    for j, yv in enumerate(ys):
+        for i, xv in enumerate(xs):
+            idx[j, i] = order.index(cells[(json.dumps(xv), json.dumps(yv))]["mode"])
+    ax.imshow(idx, cmap=ListedColormap(colors), vmin=-0.5, vmax=len(order) - 0.5, origin="lower", aspect="auto")
+    for j, yv in enumerate(ys):
+        for i, xv in enumerate(xs):
+            c = cells[(json.dumps(xv), json.dumps(yv))]
+            if c["mode"] is None:
+                ax.text(i, j, "failed", ha="center", va="center", fontsize=9, color="black")
+                continue
+            if c["n"] > 1:
+                sub = f"{c['count']}/{c['n']} points"
+            else:
+                sub = f"{c['score']:.3f}" + (f" (+{c['margin']:.3f})" if c.get("margin") is not None else "")
+            fell = not all(win[h]["upright"] for h in [p.hash for p in grid.points if p.values[x] == xv
+                                                       and (y is None or p.values[y] == yv)])
+            ax.text(i, j, f"{c['mode']}\n{sub}" + (" (fell)" if fell else ""), ha="center", va="center",
+                    fontsize=9, color="black")
+    ax.set_xticks(range(len(xs)), [format_value(v) for v in xs])
+    ax.set_xlabel(x)
+    if y:
+        ax.set_yticks(range(len(ys)), [format_value(v) for v in ys])
+        ax.set_ylabel(y)
+    else:
+        ax.set_yticks([])
+    others = keys[2:]
+    cfg = grid.points[0].config
+    title = f"winning mode over {x}" + (f" x {y}" if y else "")
+    sub = f"robot {cfg.sim.robot}; {len(grid.points)} points; cell text: winner and "
+    if others:
+        n_other = len(grid.points) // (len(xs) * len(ys))
+        title += (f"\nmajority over the other swept parameters ({n_other} points per cell): "
+                  f"{', '.join(others)}")
+        sub += "points it wins"
+    else:
+        sub += "its score (+ lead over the runner-up)"
+    width = max(70, int(fig.get_figwidth() * 14))
+    ax.set_title("\n".join(textwrap.fill(t, width) for t in (title + "\n" + sub).split("\n")), fontsize=10)
+    used = [m for m in order if any(c["mode"] == m for c in cells.values())]
+    ax.legend(handles=[Patch(color=colors[order.index(m)], label=m or "failed") for m in used], loc="upper left",
+              bbox_to_anchor=(1.01, 1.0), fontsize=9, title="mode")
+    fig.tight_layout()
+    return save_figure(fig, path)

@@ -44,14 +44,15 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from cpg_mj.metrics.measures import DEFAULT_SETTLE_S
+from cpg_mj.metrics.physics import DEFAULT_SETTLE_S
 from cpg_mj.network.constraints import PAPER_CONSTRAINTS, Constraint, enumerate_modes, load_constraints
 from cpg_mj.network.modes import TransitionMatrix, name_for, parse_mode
 from cpg_mj.network.params import CPGParams
 from cpg_mj.robots.legs import LegMapping
-from cpg_mj.robots.spec import RobotSpec, get_robot
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.selection.scoring import Weights
-from cpg_mj.sim.simulation import SimConfig
+from cpg_mj.sim.config import SimConfig
 from cpg_mj.util.errors import CpgMjError, ParameterError
 from cpg_mj.util.io import MAX_NESTING, read_toml
 from cpg_mj.util.validation import excerpt, number
@@ -165,8 +166,6 @@ class EvalConfig:
             if m.n != self.sim.cpg.n:
                 raise ParameterError(f"mode {m.name} has {m.n} CPGs; the quadruped needs {self.sim.cpg.n}")
         object.__setattr__(self, "modes", modes)
-        from cpg_mj.studies.scenarios import parse_scenarios
-
         sc = self.scenarios
         object.__setattr__(self, "scenarios", parse_scenarios(list(sc) if isinstance(sc, (list, tuple)) else sc))
         sw = []
@@ -187,6 +186,30 @@ class EvalConfig:
     def replace(self, **settings) -> "EvalConfig":
         """A copy with settings changed by dotted key (see :func:`apply`)."""
         return apply(self, settings)
+
+
+SCENARIOS = ("flat", "push", "friction", "slope", "rough", "payload")
+"""The scenario suite's scenarios (:mod:`cpg_mj.studies.scenarios`), in report order."""
+
+
+def parse_scenarios(names) -> tuple[str, ...]:
+    """Scenario names from a list (``"all"`` for every one), in :data:`SCENARIOS` order.
+
+    Raises:
+        ParameterError: an unknown name.
+    """
+    if isinstance(names, str):
+        names = [names]
+    out = set()
+    for n in names or ():
+        n = str(n).strip()
+        if n == "all":
+            out.update(SCENARIOS)
+        elif n in SCENARIOS:
+            out.add(n)
+        else:
+            raise ParameterError(f"unknown scenario {n!r}; the scenarios are {', '.join(SCENARIOS)} or all")
+    return tuple(s for s in SCENARIOS if s in out)
 
 
 # ------------------------------------------------------------------------------ keys

@@ -22,14 +22,15 @@ from cpg_mj.metrics.confidence import Decision, decide, row_intervals
 from cpg_mj.metrics.footfalls import circ_mean
 from cpg_mj.metrics.measures import Metrics, compute_metrics
 from cpg_mj.network.modes import TransitionMatrix
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import EvalConfig
-from cpg_mj.selection.scoring import TERMS, ModeSummary, Selection, Weights, aggregate, pareto_front, select
+from cpg_mj.selection.scoring import ModeSummary, Selection, Weights, aggregate, pareto_front, select
+from cpg_mj.selection.terms import TERMS
 from cpg_mj.sim.recording import Recording
 from cpg_mj.sim.simulation import simulate
 from cpg_mj.util.errors import ParameterError
 
-__all__ = ["EvalConfig", "Results", "run_evaluation", "mode_row"]
+__all__ = ["EvalConfig", "Results", "evaluate_modes", "mode_row"]
 
 
 @dataclasses.dataclass
@@ -52,7 +53,8 @@ class Results:
         timing: wall seconds per stage (``simulate``, ``metrics``).
         decision: the :class:`~cpg_mj.metrics.confidence.Decision`: whether ``selected`` beats
             every other mode beyond the 95% interval of the paired difference of totals.
-        scenarios: the scenario suite (:func:`cpg_mj.studies.scenarios.run_suite`), or None.
+        scenarios: the scenario suite (:func:`cpg_mj.studies.scenarios.run_suite`), or None
+            (filled by :func:`cpg_mj.studies.evaluate.run_evaluation`).
         speed: the CoT-speed curves (:func:`cpg_mj.studies.speedrange.speed_range`), or None.
         tie: the modes that cannot be told apart from the best-ranked one (itself first;
             just ``(selected,)`` when the selection is decided). ``selected`` stays the
@@ -215,14 +217,17 @@ def nothing_selectable(rows) -> bool:
     return not any(r["upright"] for r in rows)
 
 
-def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> Results:
-    """Simulate, measure and score every mode of ``cfg`` (no files written).
+def evaluate_modes(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> Results:
+    """Simulate, measure and score every mode of ``cfg`` on flat ground (no files written).
+
+    The scenario suite of ``cfg.scenarios`` is run on top of this by
+    :func:`cpg_mj.studies.evaluate.run_evaluation`.
 
     All modes x seeds run in one :class:`mujoco.batch.Batch` (``nthread`` threads, 0 for
     all cores; the numbers do not depend on it).
     """
     if not isinstance(cfg, EvalConfig):
-        raise ParameterError(f"run_evaluation needs an EvalConfig, got {type(cfg).__name__}")
+        raise ParameterError(f"the evaluation needs an EvalConfig, got {type(cfg).__name__}")
     modes = cfg.modes
     seeds = cfg.seed_list
     pairs = [(m, s) for m in modes for s in seeds]
@@ -258,17 +263,4 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
         timing={"simulate": t_sim, "metrics": time.time() - t0 - t_sim},
         decision=decision, tie=decision.tie,
     )
-    if cfg.scenarios:
-        from cpg_mj.studies.scenarios import SCENARIOS, run_suite
-
-        say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else None
-        w = {n: 1.0 for n in cfg.scenarios} | dict(cfg.scenario_weights)
-        res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, weights=w, say=say)
-        if set(cfg.scenarios) == set(SCENARIOS):  # "all" also sweeps the speed range
-            from cpg_mj.studies.speedrange import speed_range
-
-            t1 = time.time()
-            res.speed = speed_range(cfg.replace(scenarios=[]), nthread=nthread)
-            if say:
-                say(f"speed range: {time.time() - t1:.1f} s")
     return res

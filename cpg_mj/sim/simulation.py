@@ -23,561 +23,29 @@ Schedules in physics count control steps: ``"0:bound,1500:mode4,2000:trot"`` swi
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import os
 from typing import Sequence
 
 import mujoco
 import mujoco.batch
 import numpy as np
 
-from cpg_mj.network.cpg import CPGNetwork, NetworkState, limit_cycle_states
+from cpg_mj.network.cpg import CPGNetwork, NetworkState
 from cpg_mj.network.modes import TransitionMatrix
-from cpg_mj.network.params import CPGParams
 from cpg_mj.network.schedule import Schedule
-from cpg_mj.robots.legs import LegMapping, leg_targets
-from cpg_mj.robots.spec import RobotSpec, get_robot, torso_up_from_quat
+from cpg_mj.robots.legs import leg_targets
+from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramp
+from cpg_mj.sim.config import (
+    MAX_CPG_SUBSTEPS,
+    MAX_FREQUENCY_HZ,
+    MAX_NETWORK_STEPS,
+    WARNING_NAMES,
+    SimConfig,
+)
 from cpg_mj.sim.recording import Recording
 from cpg_mj.util import io
 from cpg_mj.util.errors import ParameterError
-from cpg_mj.util.validation import excerpt, number
-
-RECORD_FIELDS = (
-    "t", "torso_pos", "torso_quat", "torso_up", "hip_angle", "knee_angle", "foot_contact",
-    "foot_force", "power", "cpg_x", "ctrl", "mode_index", "qpos", "actuator_power", "actuator_force_sq",
-)
-"""Per-sample arrays of a recording (sample k is the state after k + 1 control steps)."""
-
-NWARNING = int(mujoco.mjtWarning.mjNWARNING)
-_WARNING_NAMES = [mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(NWARNING)]
-
-
-MAX_SECONDS = 3600.0
-"""Longest run (simulated s): a recording is ~1 MB per 20 s, all kept in memory."""
-
-MAX_FREQUENCY_HZ = 10.0
-"""Fastest gait: at least 10 control steps (100 Hz) per gait cycle."""
-
-MAX_CONTROL_HZ = 10000.0
-"""Fastest control rate (Hz): a control step of 0.1 ms, below any robot's timestep."""
-
-MAX_SETTLE_CYCLES = 1000.0
-"""Most network periods settled before a run: the locked state is reached in ~10."""
-
-MAX_FRICTION = 100.0
-"""Largest friction coefficient: real contacts are below ~2; 100 is already no sliding."""
-
-MAX_ADDED_MASS_KG = 1000.0
-"""Largest mass added to the torso (kg): ten times the heaviest robot we drive."""
-
-MAX_NETWORK_STEPS = 10**7
-"""Most RK4 network steps one simulation may need (settling plus the run): a 3600 s run at
-10 Hz needs 2.5e6. A tiny ``frequency_hz`` (``1e-300``) would ask for 1e303 steps and
-hang, so it is refused when the configuration is made."""
-
-MAX_SETTLE_STEPS = 2 * 10**5
-"""Most RK4 steps to settle onto the limit cycle (about 10 s of numpy at ~30 us a step;
-``frequency_hz = 0.01`` with 10 settle cycles needs 1e5)."""
-
-MAX_BLEND_CYCLES = 10.0
-"""Longest blend of a smoothed mode switch (gait cycles)."""
-
-SIM_BOUNDS = {
-    "seconds": {"gt": 0, "le": MAX_SECONDS},
-    "frequency_hz": {"gt": 0, "le": MAX_FREQUENCY_HZ},
-    "control_hz": {"gt": 0, "le": MAX_CONTROL_HZ},
-    "ramp_s": {"ge": 0, "le": MAX_SECONDS},
-    "qpos_noise_rad": {"ge": 0, "le": 1.0},
-    "phase_noise_rad": {"ge": 0, "le": 2 * math.pi},
-    "state_noise": {"ge": 0, "le": 1.0},
-    "settle_cycles": {"ge": 0, "le": MAX_SETTLE_CYCLES},
-    "added_mass_kg": {"ge": 0, "le": MAX_ADDED_MASS_KG},
-    "switch_blend_cycles": {"ge": 0, "le": MAX_BLEND_CYCLES},
-}
-"""Bounds of SimConfig's numeric fields (one set, whichever way a value enters)."""
-
-MAX_CPG_SUBSTEPS = 100
-"""Most RK4 network steps per control step (a smaller dt is refused, not run for hours)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class SimConfig:
-    """Everything that defines a physics run except the schedule and the seed.
-
-    Attributes:
-        robot: a registry name, a robot description file path or a
-            :class:`~cpg_mj.robots.spec.RobotSpec` (see :func:`cpg_mj.robots.spec.get_robot`).
-        seconds: simulated time (s). > 0.
-        frequency_hz: gait frequency: one network period per gait cycle (Hz). > 0.
-        control_hz: control rate (Hz); the model timestep must divide its period.
-        ramp_s: time over which the motion is ramped in from standing (s). >= 0.
-        mapping: the CPG-to-joint mapping; ``None`` uses the robot's default
-            (:attr:`cpg_mj.robots.spec.RobotSpec.mapping`), the same for every mode.
-        cpg: network parameters (the paper's by default; dt is an upper bound here).
-        qpos_noise_rad: std of the seeded perturbation of every hinge joint (rad).
-        phase_noise_rad: std of the seeded shift of the network's starting phase (rad).
-        state_noise: std of the seeded noise on every network state, relative to 2A.
-        settle_cycles: network periods integrated from the ideal state before the run,
-            so the run starts on the locked limit cycle.
-        friction: sliding friction coefficient given to every geom (``None``: the
-            model's own). MuJoCo uses the larger of a contact pair's coefficients, so
-            setting every geom is what makes the foot-floor contact use this value.
-        added_mass_kg: mass added to the torso (kg), its inertia scaled with it. >= 0.
-        switch_blend_cycles: how a schedule's mode switch is made. 0 (default): the
-            paper's instant switch of the transition matrix (Fig. 6). > 0: the
-            coefficients ``c`` are blended linearly from the old matrix to the new one
-            over this many gait cycles (rounded to whole control steps), a smoothed
-            switch (:meth:`cpg_mj.network.cpg.CPGNetwork.set_coeffs`).
-    """
-
-    robot: str | RobotSpec = "quadruped"
-    seconds: float = 20.0
-    frequency_hz: float = 2.0
-    control_hz: float = 100.0
-    ramp_s: float = 1.0
-    mapping: LegMapping | None = None
-    cpg: CPGParams = CPGParams()
-    qpos_noise_rad: float = 0.01
-    phase_noise_rad: float = 0.1
-    state_noise: float = 0.01
-    settle_cycles: float = 10.0
-    friction: float | None = None
-    added_mass_kg: float = 0.0
-    switch_blend_cycles: float = 0.0
-
-    def __post_init__(self):
-        for name, bounds in SIM_BOUNDS.items():
-            object.__setattr__(self, name, number(getattr(self, name), name, **bounds))
-        if self.friction is not None:
-            object.__setattr__(self, "friction", number(self.friction, "friction", gt=0, le=MAX_FRICTION))
-        if self.mapping is not None and not isinstance(self.mapping, LegMapping):
-            raise ParameterError(f"mapping must be a LegMapping or None, got {type(self.mapping).__name__}")
-        if not isinstance(self.cpg, CPGParams):
-            raise ParameterError(f"cpg must be a CPGParams, got {type(self.cpg).__name__}")
-        if isinstance(self.robot, os.PathLike):
-            object.__setattr__(self, "robot", os.fspath(self.robot))
-        if not isinstance(self.robot, (str, RobotSpec)):
-            raise ParameterError(
-                f"robot must be a registry name, a description file path or a RobotSpec, got {excerpt(self.robot)}"
-            )
-        if isinstance(self.robot, str) and self.robot.endswith(".toml"):
-            # a description file: loaded (and registered by its name in this process) once;
-            # the configuration holds the name, and the provenance the file's hashes
-            object.__setattr__(self, "robot", get_robot(self.robot).name)
-        if self.cpg.n != 4:
-            raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
-        self.network_params()  # refuses a network step too small for the control rate
-        settle, run = self.network_steps()
-        if settle + run > MAX_NETWORK_STEPS or settle > MAX_SETTLE_STEPS:
-            raise ParameterError(
-                f"this run needs {settle + run:.3g} RK4 network steps per simulation ({settle:.3g} to settle "
-                f"{self.settle_cycles:g} cycles at {self.frequency_hz:g} Hz, {run:.3g} to run); at most "
-                f"{MAX_NETWORK_STEPS:.0e} ({MAX_SETTLE_STEPS:.0e} to settle): raise frequency_hz or lower "
-                f"settle_cycles / seconds"
-            )
-
-    @property
-    def robot_name(self) -> str:
-        """The robot's name (a RobotSpec's ``name``, or the registry name / path given)."""
-        return self.robot.name if isinstance(self.robot, RobotSpec) else str(self.robot)
-
-    def network_steps(self) -> tuple[float, float]:
-        """RK4 steps one network takes ``(settling, run)``: the work the config implies.
-
-        Settling integrates ``settle_cycles`` periods at the control-mapped step, i.e.
-        ``settle_cycles * n / (control_dt * frequency_hz)`` steps with ``n`` RK4 steps per
-        control step; the run takes ``n`` per control step.
-        """
-        params, n = self.network_params()
-        settle = self.settle_cycles * self.cpg.period / params.dt
-        return float(settle), float(n * self.seconds * self.control_hz)
-
-    @property
-    def control_dt(self) -> float:
-        return 1.0 / self.control_hz
-
-    @property
-    def steps(self) -> int:
-        """Number of control steps (recorded samples)."""
-        return int(round(self.seconds * self.control_hz))
-
-    def network_params(self) -> tuple[CPGParams, int]:
-        """Network parameters with the step that maps one control step, and RK4 steps per control step."""
-        per_control = self.control_dt * self.frequency_hz * self.cpg.period
-        n = max(1, math.ceil(per_control / self.cpg.dt - 1e-9))
-        if n > MAX_CPG_SUBSTEPS:
-            raise ParameterError(
-                f"cpg dt = {self.cpg.dt:g} needs {n} RK4 steps per control step (at most "
-                f"{MAX_CPG_SUBSTEPS}); use dt >= {per_control / MAX_CPG_SUBSTEPS:.3g}"
-            )
-        return self.cpg.replace(dt=per_control / n), n
-
-
-@dataclasses.dataclass
-class _Plan:
-    """What one batch needs, derived once from the config, schedules and seeds."""
-
-    robot: RobotSpec
-    model: mujoco.MjModel
-    substeps: int
-    net_params: CPGParams
-    cpg_substeps: int
-    schedules: list[Schedule]
-    seeds: list[int]
-    qpos0: np.ndarray  # (nsim, nq)
-    qvel0: np.ndarray
-    ctrl0: np.ndarray
-    x0: np.ndarray  # (nsim, 5)
-    v0: np.ndarray
-    free_qpos: int
-    hinge_qpos: np.ndarray
-
-
-def apply_physics_overrides(model: mujoco.MjModel, robot: RobotSpec, config: SimConfig) -> None:
-    """Apply ``config.friction`` and ``config.added_mass_kg`` to a compiled model in place."""
-    if config.friction is not None:
-        model.geom_friction[:, 0] = config.friction
-    if config.added_mass_kg:
-        torso = robot.layout.torso_id
-        m0 = model.body_mass[torso]
-        model.body_mass[torso] = m0 + config.added_mass_kg
-        model.body_inertia[torso] *= (m0 + config.added_mass_kg) / m0
-
-
-def check_run(config: SimConfig) -> tuple[RobotSpec, mujoco.MjModel, int]:
-    """What only the robot's model can tell about a config, checked before any work.
-
-    Loads the robot, applies the physics overrides, and checks that the control period is
-    a whole number of model timesteps and the network step fits the control rate.
-
-    Returns:
-        ``(robot, model, substeps)``: physics steps per control step.
-
-    Raises:
-        ParameterError, ModelError: with a one-line reason.
-    """
-    robot = get_robot(config.robot)
-    model = robot.load_model()
-    apply_physics_overrides(model, robot, config)
-    ts = model.opt.timestep
-    if not (math.isfinite(ts) and ts > 0):
-        raise ParameterError(f"robot {robot.name!r}: model timestep must be > 0, got {ts}")
-    sub = config.control_dt / ts
-    substeps = int(round(sub))
-    if substeps < 1 or abs(sub - substeps) > 1e-6:
-        raise ParameterError(
-            f"control period {config.control_dt:g} s is not a whole number of model timesteps ({ts:g} s)"
-        )
-    config.network_params()
-    return robot, model, substeps
-
-
-def _plan(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]) -> _Plan:
-    robot, model, substeps = check_run(config)
-    for s in schedules:
-        if not isinstance(s, Schedule):
-            raise ParameterError("schedules must be Schedule objects")
-        if s.n != 4:
-            raise ParameterError(f"schedule modes have {s.n} CPGs, the quadruped needs 4")
-        last = s.switch_steps()[-1]
-        if last >= config.steps:
-            raise ParameterError(f"schedule switch at control step {last} is beyond the run ({config.steps} steps)")
-    for sd in seeds:
-        if isinstance(sd, bool) or not isinstance(sd, (int, np.integer)) or sd < 0:
-            raise ParameterError(f"seed must be an integer >= 0, got {sd!r}")
-
-    torso = robot.layout.torso_id
-    jnt = model.body_jntadr[torso]
-    if jnt < 0 or model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
-        raise ParameterError(f"robot {robot.name!r}: torso body needs a free joint")
-    free_qpos = int(model.jnt_qposadr[jnt])
-    hinge = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
-    hinge_qpos = model.jnt_qposadr[hinge]
-
-    data = mujoco.MjData(model)
-    robot.reset(model, data)
-    net_params, cpg_substeps = config.network_params()
-    nsim = len(schedules)
-    qpos0 = np.empty((nsim, model.nq))
-    qvel0 = np.empty((nsim, model.nv))
-    ctrl0 = np.empty((nsim, model.nu))
-    x0 = np.empty((nsim, 5))
-    v0 = np.empty((nsim, 5))
-    amp = 2 * net_params.A
-    firsts = list(dict.fromkeys(s.entries[0][1] for s in schedules))
-    settled_x, settled_v = limit_cycle_states(net_params, firsts, 0.0, config.settle_cycles)
-    settled = {m.c: (settled_x[j], settled_v[j]) for j, m in enumerate(firsts)}
-    for i, (s, sd) in enumerate(zip(schedules, seeds)):
-        rng = np.random.default_rng(int(sd))
-        q = data.qpos.copy()
-        q[hinge_qpos] += rng.normal(0.0, config.qpos_noise_rad, hinge_qpos.size)
-        qpos0[i], qvel0[i], ctrl0[i] = q, data.qvel, data.ctrl
-        xs, vs = settled[s.entries[0][1].c]
-        # rotate the whole network along its cycle by a seeded phase, then add state noise
-        th = rng.normal(0.0, config.phase_noise_rad)
-        c, sn = math.cos(th), math.sin(th)
-        xr = xs * c + (vs / net_params.B) * sn
-        vr = (-xs * sn + (vs / net_params.B) * c) * net_params.B
-        x0[i] = xr + rng.normal(0.0, config.state_noise * amp, 5)
-        v0[i] = vr + rng.normal(0.0, config.state_noise * amp * net_params.B, 5)
-    return _Plan(robot, model, substeps, net_params, cpg_substeps, list(schedules), list(seeds),
-                 qpos0, qvel0, ctrl0, x0, v0, free_qpos, hinge_qpos)
-
-
-def _ramp(t: float, ramp_s: float) -> float:
-    if ramp_s <= 0 or t >= ramp_s:
-        return 1.0
-    u = t / ramp_s
-    return u * u * (3.0 - 2.0 * u)
-
-
-class _Recorder:
-    """Preallocated per-sample arrays for nsim simulations."""
-
-    def __init__(self, plan: _Plan, steps: int):
-        n, T = len(plan.schedules), steps
-        self.a = {
-            "t": np.empty(T),
-            "torso_pos": np.empty((n, T, 3)),
-            "torso_quat": np.empty((n, T, 4)),
-            "torso_up": np.empty((n, T)),
-            "hip_angle": np.empty((n, T, 4)),
-            "knee_angle": np.empty((n, T, 4)),
-            "foot_contact": np.empty((n, T, 4), dtype=bool),
-            "foot_force": np.empty((n, T, 4)),
-            "power": np.empty((n, T)),
-            "cpg_x": np.empty((n, T, 4)),
-            "ctrl": np.empty((n, T, plan.model.nu)),
-            "mode_index": np.empty((n, T), dtype=np.int64),
-            "qpos": np.empty((n, T, plan.model.nq)),
-            "actuator_power": np.empty((n, T, plan.model.nu)),
-            "actuator_force_sq": np.empty((n, T, plan.model.nu)),
-        }
-        lay = plan.robot.layout
-        self.p = plan
-        self.robot = plan.robot
-        self.knee_q = lay.knee_qpos
-        self.foot_adr = lay.foot_adr
-        self.f = plan.free_qpos
-
-    def store(self, k0: int, ids: np.ndarray, n: int, qpos, sensordata, power, cpg_x, ctrl, mode_index,
-              act_power=None, act_force_sq=None):
-        """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...))."""
-        a, f = self.a, self.f
-        a["actuator_power"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_power[:, :n]
-        a["actuator_force_sq"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_force_sq[:, :n]
-        sl = (ids[:, None], np.arange(k0, k0 + n)[None, :])
-        a["torso_pos"][sl] = qpos[:, :n, f:f + 3]
-        quat = qpos[:, :n, f + 3:f + 7]
-        a["torso_quat"][sl] = quat
-        a["torso_up"][sl] = torso_up_from_quat(quat)
-        a["hip_angle"][sl] = self.robot.hip_angles_from_qpos(qpos[:, :n])
-        a["knee_angle"][sl] = qpos[:, :n, self.knee_q]
-        force = sensordata[:, :n, self.foot_adr]
-        a["foot_force"][sl] = force
-        a["foot_contact"][sl] = force > 0
-        a["power"][sl] = power[:, :n]
-        a["cpg_x"][sl] = cpg_x[:, :n]
-        a["ctrl"][sl] = ctrl[:, :n]
-        a["mode_index"][sl] = mode_index[:, :n]
-        a["qpos"][sl] = qpos[:, :n]
-
-    def hold(self, ids: np.ndarray, k0: int, k1: int):
-        """A failed simulation keeps its last good sample (power 0) for samples k0 .. k1 - 1."""
-        if ids.size == 0 or k1 <= k0:
-            return
-        for name, arr in self.a.items():
-            if name == "t":
-                continue
-            if k0 == 0:
-                arr[ids, k0:k1] = 0
-            else:
-                arr[ids, k0:k1] = arr[ids, k0 - 1][:, None]
-        self.a["power"][ids, k0:k1] = 0.0
-        self.a["actuator_power"][ids, k0:k1] = 0.0
-        self.a["actuator_force_sq"][ids, k0:k1] = 0.0
-
-
-_CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
-_TIME_SPEC = mujoco.mjtState.mjSTATE_TIME
-
-CHUNK_STEPS = 25
-"""Control steps per physics call. The network is open loop (it does not read the robot),
-so the controls of a chunk are computed ahead exactly and MuJoCo runs the chunk in one
-call; every control step is still checked and recorded."""
-
-
-def _power(force: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """Mean over substeps of sum over actuators |force x velocity|, (..., nsteps, sub, nu) -> (..., nsteps)."""
-    return np.abs(force * velocity).sum(axis=-1).mean(axis=-1)
-
-
-def _actuator_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per actuator, mean over substeps of the signed power ``force x velocity`` (W) and of
-    ``force^2`` (N^2 or (N m)^2): (..., nsteps, sub, nu) -> two (..., nsteps, nu)."""
-    return (force * velocity).mean(axis=-2), (force * force).mean(axis=-2)
-
-
-@dataclasses.dataclass
-class _Chunk:
-    """What the physics did over one chunk, per simulation and control step."""
-
-    qpos: np.ndarray
-    qvel: np.ndarray
-    sensordata: np.ndarray
-    time: np.ndarray
-    power: np.ndarray
-    act_power: np.ndarray  # (n, nsteps, nu) signed actuator power, mean over substeps
-    act_force_sq: np.ndarray  # (n, nsteps, nu) mean over substeps of force^2
-    warn: np.ndarray  # (n, NWARNING) counters at the end of the chunk
-    fail_substep: np.ndarray  # (n,) substep at which warnings rose, -1 if none
-
-    @classmethod
-    def empty(cls, n, nsteps, m):
-        return cls(np.empty((n, nsteps, m.nq)), np.empty((n, nsteps, m.nv)),
-                   np.empty((n, nsteps, m.nsensordata)), np.empty((n, nsteps)), np.empty((n, nsteps)),
-                   np.empty((n, nsteps, m.nu)), np.empty((n, nsteps, m.nu)),
-                   np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
-
-
-class _SingleBackend:
-    """A loop over one MjData per simulation (the reference path)."""
-
-    def __init__(self, plan: _Plan, models=None):
-        self.plan = plan
-        self.models = list(models) if models is not None else [plan.model] * len(plan.schedules)
-        self.datas = []
-        for i in range(len(plan.schedules)):
-            d = mujoco.MjData(self.models[i])
-            d.qpos[:] = plan.qpos0[i]
-            d.qvel[:] = plan.qvel0[i]
-            d.ctrl[:] = plan.ctrl0[i]
-            mujoco.mj_forward(self.models[i], d)
-            self.datas.append(d)
-        nu = plan.model.nu
-        self._f = np.empty((plan.substeps, nu))
-        self._v = np.empty((plan.substeps, nu))
-
-    def run(self, ids, ctrl):
-        """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu); see :class:`_Chunk`."""
-        m, sub = self.plan.model, self.plan.substeps
-        n, nsteps = len(ids), ctrl.shape[1]
-        c = _Chunk.empty(n, nsteps, m)
-        f = np.empty((nsteps * sub, m.nu))
-        v = np.empty((nsteps * sub, m.nu))
-        for j, i in enumerate(ids):
-            d = self.datas[i]
-            m = self.models[i]
-            failed = -1
-            for k in range(nsteps):
-                d.ctrl[:] = ctrl[j, k]
-                for s in range(sub):
-                    q = k * sub + s
-                    if failed < 0:
-                        mujoco.mj_step(m, d)
-                        if any(d.warning[w].number for w in range(NWARNING)):
-                            failed = q
-                            c.warn[j] = [d.warning[w].number for w in range(NWARNING)]
-                    f[q] = d.actuator_force
-                    v[q] = d.actuator_velocity
-                c.qpos[j, k] = d.qpos
-                c.qvel[j, k] = d.qvel
-                c.sensordata[j, k] = d.sensordata
-                c.time[j, k] = d.time
-            c.fail_substep[j] = failed
-            c.power[j] = _power(f.reshape(nsteps, sub, m.nu), v.reshape(nsteps, sub, m.nu))
-            c.act_power[j], c.act_force_sq[j] = _actuator_stats(f.reshape(nsteps, sub, m.nu),
-                                                                v.reshape(nsteps, sub, m.nu))
-        return c
-
-    def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
-        """Add ``dv`` to simulation ``i``'s velocity components ``dofs``."""
-        self.datas[i].qvel[dofs] += dv
-
-    def velocity(self, i: int) -> np.ndarray:
-        return self.datas[i].qvel.copy()
-
-    def get_state(self) -> np.ndarray:
-        m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
-        out = np.empty((len(self.datas), mujoco.mj_stateSize(m, sig)))
-        for i, d in enumerate(self.datas):
-            mujoco.mj_getState(m, d, out[i], sig)
-        return out
-
-    def set_state(self, state: np.ndarray) -> None:
-        m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
-        for i, d in enumerate(self.datas):
-            mujoco.mj_setState(m, d, np.ascontiguousarray(state[i]), sig)
-            mujoco.mj_forward(self.models[i], d)
-
-
-
-class _BatchBackend:
-    """All simulations in one :class:`mujoco.batch.Batch`."""
-
-    def __init__(self, plan: _Plan, nthread: int, models=None):
-        self.plan = plan
-        n = len(plan.schedules)
-        self.b = mujoco.batch.Batch(plan.model if models is None else models[0], n, nthread=nthread)
-        if models is not None:
-            self.b.set_models(list(models))
-        self.b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        self.qpos = self.b.bind("qpos")
-        self.qvel = self.b.bind("qvel")
-        self.ctrl = self.b.bind("ctrl")
-        self.time = self.b.bind("time")
-        self.qpos[:] = plan.qpos0
-        self.qvel[:] = plan.qvel0
-        self.ctrl[:] = plan.ctrl0
-        self.b.forward()
-        self.rec = (_TIME_SPEC, "qpos", "qvel", "sensordata", "actuator_force", "actuator_velocity")
-        self._out = {}
-
-    def run(self, ids, ctrl):
-        """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu) in one rollout."""
-        m, sub = self.plan.model, self.plan.substeps
-        n, nsteps = len(ids), ctrl.shape[1]
-        sel = None if n == self.b.nsim else ids
-        control = np.repeat(ctrl, sub, axis=1)
-        key = (n, nsteps)
-        out = self._out.get(key)
-        kw = {} if out is None else {"out": out}
-        out = self.b.rollout(nsteps * sub, control, control_spec=_CTRL_SPEC, record=self.rec, ids=sel, **kw)
-        self._out[key] = out
-        c = _Chunk.empty(n, nsteps, m)
-        last = slice(sub - 1, None, sub)
-        c.qpos[:] = out["qpos"][:, last]
-        c.qvel[:] = out["qvel"][:, last]
-        c.sensordata[:] = out["sensordata"][:, last]
-        t = out[_TIME_SPEC][..., 0]
-        c.time[:] = t[:, last]
-        c.power[:] = _power(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
-                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
-        c.act_power[:], c.act_force_sq[:] = _actuator_stats(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
-                                                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
-        c.warn[:] = self.b.warning[ids, :, 1]
-        # A simulation whose warnings rise stops stepping and repeats its last record: its
-        # failing substep is the one before its time stops advancing (or the chunk's last).
-        warned = c.warn.sum(axis=1) > 0
-        stall = np.diff(t, axis=1) <= 0
-        first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
-        c.fail_substep[:] = np.where(warned, first, -1)
-        return c
-
-    def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
-        """Add ``dv`` to simulation ``i``'s velocity components ``dofs`` (between rollouts)."""
-        self.qvel[i, dofs] += dv
-
-    def velocity(self, i: int) -> np.ndarray:
-        return np.array(self.qvel[i])
-
-    def get_state(self) -> np.ndarray:
-        return np.array(self.b.state)
-
-    def set_state(self, state: np.ndarray) -> None:
-        self.b.state[:] = state
-        self.b.forward()
+from cpg_mj.util.validation import number
 
 
 class Simulation:
@@ -600,7 +68,7 @@ class Simulation:
                 f"need one seed per schedule, got {len(schedules)} schedules and {len(seeds)} seeds"
             )
         self.config = config
-        self.plan = plan = _plan(config, schedules, seeds)
+        self.plan = plan = plan_runs(config, schedules, seeds)
         self.n, self.T = len(schedules), config.steps
         if models is not None:
             models = list(models)
@@ -611,7 +79,7 @@ class Simulation:
                                                           plan.model.nsensordata):
                     raise ParameterError("every per-simulation model needs the layout of the robot's model")
         self.models = models
-        self.backend = _BatchBackend(plan, nthread, models) if batched else _SingleBackend(plan, models)
+        self.backend = BatchBackend(plan, nthread, models) if batched else SingleBackend(plan, models)
         self._kicks = _check_kicks(kicks, self.n, self.T)
         jnt = plan.model.body_jntadr[plan.robot.layout.torso_id]
         a = int(plan.model.jnt_dofadr[jnt])
@@ -619,7 +87,7 @@ class Simulation:
         self.push_time = [[] for _ in range(self.n)]
         self.push_dv = [[] for _ in range(self.n)]
         self.net = CPGNetwork(plan.net_params, [s.entries[0][1] for s in schedules], x0=plan.x0, v0=plan.v0)
-        self.rec = _Recorder(plan, self.T)
+        self.rec = Recorder(plan, self.T)
         self.robot = plan.robot
         self.mapping = config.mapping if config.mapping is not None else plan.robot.mapping
         self._switches = [dict(s.entries) for s in schedules]
@@ -734,7 +202,7 @@ class Simulation:
                 self._blend(k)
             if self._freq is not None:
                 self._set_frequency(k)
-            hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, _ramp(k * dt, self.config.ramp_s))
+            hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, ramp(k * dt, self.config.ramp_s))
             c = self.robot.ctrl(hip, knee)
             # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
             # so does the ctrlrange clip in robot.ctrl): refuse both, before clipping.
@@ -792,7 +260,7 @@ class Simulation:
                 elif b == j_ctrl[jj]:
                     why = "non-finite control"
                 elif b == j_warn[jj]:
-                    names = [_WARNING_NAMES[w] for w in np.flatnonzero(c.warn[jj])]
+                    names = [WARNING_NAMES[w] for w in np.flatnonzero(c.warn[jj])]
                     why = f"MuJoCo warning {', '.join(names)} (state diverged and was reset)"
                 elif b == j_phys[jj]:
                     why = "non-finite physics state" if not finite[jj, b] else "simulation time did not advance"

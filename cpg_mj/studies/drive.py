@@ -5,7 +5,7 @@ leaves the selection "based on some evaluation criteria, e.g. energy consumption
 selection follows a commanded speed:
 
 * **Speed table** (:func:`speed_table`): every mode evaluated at a few gait frequencies
-  (:func:`cpg_mj.selection.evaluation.run_evaluation` at each frequency, so its numbers are
+  (:func:`cpg_mj.selection.evaluation.evaluate_modes` at each frequency, so its numbers are
   ``cpg-mj evaluate --frequency F``'s): forward speed, cost of transport, whether every
   seed stayed upright, and the evaluation's *criterion at a given speed*: its weighted
   total score without the speed term (at a commanded speed every mode that reaches it
@@ -46,17 +46,19 @@ from typing import Sequence
 
 import numpy as np
 
-from cpg_mj.metrics.measures import detect_fall
+from cpg_mj.metrics.physics import detect_fall
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.output import render
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
-from cpg_mj.robots.spec import get_robot
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import EvalConfig, parse_number
-from cpg_mj.selection.evaluation import run_evaluation
-from cpg_mj.selection.scoring import TERMS, Weights
-from cpg_mj.sim.simulation import MAX_FREQUENCY_HZ, SimConfig, simulate
+from cpg_mj.selection.evaluation import evaluate_modes
+from cpg_mj.selection.scoring import Weights
+from cpg_mj.selection.terms import TERMS
+from cpg_mj.sim.config import MAX_FREQUENCY_HZ, SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError, ParameterError
 from cpg_mj.util.validation import number
@@ -243,7 +245,7 @@ def speed_table(sim: SimConfig, modes: Sequence[TransitionMatrix], frequencies=D
     for j, f in enumerate(freqs):
         cfg = EvalConfig(sim=dataclasses.replace(sim, frequency_hz=f, seconds=seconds, switch_blend_cycles=0.0),
                          seeds=seeds, weights=weights, modes=tuple(modes))
-        res = run_evaluation(cfg, progress=False, nthread=nthread)
+        res = evaluate_modes(cfg, progress=False, nthread=nthread)
         for row in res.table:
             i = names.index(row["name"])
             speed[i, j], cot[i, j] = row["forward_speed_mps"], row["cost_of_transport"]

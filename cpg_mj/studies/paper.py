@@ -19,7 +19,7 @@ from cpg_mj.network.modes import PAPER_MODES, TransitionMatrix
 from cpg_mj.network.params import DEAD_ZONES, CPGParams
 from cpg_mj.network.schedule import Schedule, parse_schedule
 from cpg_mj.output import plots
-from cpg_mj.studies.report import TOOL, _file_hashes, check_run_dir, replace_previous_run
+from cpg_mj.studies.report import TOOL, check_run_dir, file_hashes, replace_previous_run
 from cpg_mj.util import io
 
 FIG6_SCHEDULE = "0:bound,1500:mode4,2000:trot"
@@ -199,6 +199,6 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
     }
     io.write_json(out / "summary.json", summary)
     io.write_json(out / "manifest.json", {"tool": TOOL, "command": "paper", "status": "complete",
-                                          "files": _file_hashes(out, PAPER_FILES)})
+                                          "files": file_hashes(out, PAPER_FILES)})
     progress(f"wrote {out}/: table3_modes.json, table3_gaits.png, fig4_walk.png, fig6_switching.png, summary.json")
     return summary

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cpg_mj.metrics.measures import footfall
+from cpg_mj.metrics.physics import footfall
 from cpg_mj.output import plots, render, videos
 from cpg_mj.output.provenance import config_dict, config_hash, git_commit, model_hashes, versions
-from cpg_mj.selection.scoring import TERMS
+from cpg_mj.selection.terms import TERMS
 from cpg_mj.studies import scenarios, speedrange
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
@@ -347,7 +347,7 @@ def time_line(timing: dict, video_stats: dict | None) -> str:
     return f"time: {', '.join(parts)}; total {timing['total']:.1f} s"
 
 
-def _file_hashes(out: Path, names=None) -> dict:
+def file_hashes(out: Path, names=None) -> dict:
     """SHA-256 of the run's files: ``names`` (relative paths) that exist, else every file."""
     h = {}
     paths = sorted(out.rglob("*")) if names is None else [out / n for n in sorted(names)]
@@ -369,7 +369,7 @@ def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dic
         "versions": versions(),
         "git_commit": git_commit(),
         "model_files": model_hashes(cfg.sim.robot),
-        "files": _file_hashes(out, planned),
+        "files": file_hashes(out, planned),
         "wall_seconds": timing,
         "video_work": video_stats,
     }))

@@ -57,16 +57,16 @@ import time
 import mujoco
 import numpy as np
 
-from cpg_mj.metrics.measures import compute_metrics, detect_fall
-from cpg_mj.output.plots import _save, plt
-from cpg_mj.robots.describe import derived_spec
-from cpg_mj.robots.spec import RobotSpec, get_robot
-from cpg_mj.selection.config import EvalConfig
-from cpg_mj.sim.simulation import SimConfig, apply_physics_overrides, check_run, simulate
+from cpg_mj.metrics.measures import compute_metrics
+from cpg_mj.metrics.physics import detect_fall
+from cpg_mj.output.plots import plt, save_figure
+from cpg_mj.robots.registry import derived_spec, get_robot
+from cpg_mj.robots.spec import RobotSpec
+from cpg_mj.selection.config import EvalConfig, parse_scenarios
+from cpg_mj.sim.backends import apply_physics_overrides, check_run
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.util.errors import ParameterError
-
-SCENARIOS = ("flat", "push", "friction", "slope", "rough", "payload")
-"""Scenario names, in report order (``all`` means every one)."""
 
 SETTLE_S = 2.0
 """Time before any kick, and the metrics' window start in the scenarios, s."""
@@ -92,26 +92,6 @@ HFIELD_HALF_M = (5.0, 2.0)
 HFIELD_FLAT_HALF_M = (0.4, 0.3)
 
 G = 9.81
-
-
-def parse_scenarios(names) -> tuple[str, ...]:
-    """Scenario names from a list (``"all"`` for every one), in :data:`SCENARIOS` order.
-
-    Raises:
-        ParameterError: an unknown name.
-    """
-    if isinstance(names, str):
-        names = [names]
-    out = set()
-    for n in names or ():
-        n = str(n).strip()
-        if n == "all":
-            out.update(SCENARIOS)
-        elif n in SCENARIOS:
-            out.add(n)
-        else:
-            raise ParameterError(f"unknown scenario {n!r}; the scenarios are {', '.join(SCENARIOS)} or all")
-    return tuple(s for s in SCENARIOS if s in out)
 
 
 # ------------------------------------------------------------------------------ models
@@ -549,7 +529,7 @@ def heatmap(suite: dict, path) -> None:
     fig.colorbar(im, ax=ax, label="score")
     ax.set_title("scores by scenario and mode\n(flat: total; others: threshold / hardest level)", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def html_section(suite: dict, speed: dict | None) -> str:

@@ -25,10 +25,10 @@ import math
 
 import numpy as np
 
-from cpg_mj.metrics.measures import G
-from cpg_mj.output.plots import _save, plt
+from cpg_mj.metrics.physics import G
+from cpg_mj.output.plots import plt, save_figure
 from cpg_mj.selection.config import EvalConfig
-from cpg_mj.selection.evaluation import run_evaluation
+from cpg_mj.selection.evaluation import evaluate_modes
 
 FREQUENCIES_HZ = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0)
 """Gait frequencies swept, Hz."""
@@ -73,7 +73,7 @@ def speed_range(cfg: EvalConfig, frequencies=FREQUENCIES_HZ, seconds: float = SE
     hip = None
     for f in frequencies:
         c = cfg.replace(frequency_hz=float(f), seconds=float(seconds))
-        res = run_evaluation(c, progress=False, nthread=nthread)
+        res = evaluate_modes(c, progress=False, nthread=nthread)
         for row in res.table:
             if hip is None:
                 hip = float(next(iter(next(iter(res.recordings.values())).values())).hip_height)
@@ -162,7 +162,7 @@ def plot(data: dict, path) -> None:
     fig.suptitle(f"CoT against speed, gait frequency {data['frequencies_hz'][0]:g}-{data['frequencies_hz'][-1]:g} Hz "
                  "(points in frequency order; dotted: walk-trot crossings)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 __all__ = ["speed_range", "walk_trot_crossing", "plot", "FREQUENCIES_HZ"]

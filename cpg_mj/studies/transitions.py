@@ -18,7 +18,7 @@ This module asks the same of a robot, for every ordered pair of the evaluated mo
   schedule per simulation).
 * **Switch styles.** ``instant``: the paper's switch of the target matrix.
   ``blend``: the coefficients ``c`` move linearly from the old matrix to the new one over
-  ``blend_cycles`` gait cycles (:attr:`cpg_mj.sim.simulation.SimConfig.switch_blend_cycles`).
+  ``blend_cycles`` gait cycles (:attr:`cpg_mj.sim.config.SimConfig.switch_blend_cycles`).
 * **Per run** (:func:`measure_run`): upright from the switch to the end (the
   :class:`cpg_mj.metrics.measures.FallRule`; a fall before the switch is reported as such);
   *relock time in physics*: from the switch until the hip-angle phases, measured cycle
@@ -52,7 +52,7 @@ from typing import Sequence
 
 import numpy as np
 
-from cpg_mj.metrics.measures import FallRule, detect_fall, quat_to_rpy
+from cpg_mj.metrics.physics import FallRule, detect_fall, quat_to_rpy
 from cpg_mj.network import phase
 from cpg_mj.network.cpg import CPGNetwork
 from cpg_mj.network.modes import TransitionMatrix
@@ -61,7 +61,9 @@ from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
 from cpg_mj.robots.legs import oscillator_phase
 from cpg_mj.selection.config import paper_modes
-from cpg_mj.sim.simulation import SimConfig, _plan, simulate
+from cpg_mj.sim.backends import plan_runs
+from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim.simulation import simulate
 from cpg_mj.util import io
 from cpg_mj.util.errors import ParameterError
 from cpg_mj.util.validation import number
@@ -173,14 +175,14 @@ def switch_steps(cfg: SimConfig, modes: Sequence[TransitionMatrix], seeds: Seque
 
     The network is open loop, so the state it will have at every control step of a run
     is known before the run: it is integrated here from the run's own initial state (the
-    same :func:`cpg_mj.sim.simulation._plan` the simulation uses), and for each wanted phase the
+    same :func:`cpg_mj.sim.backends.plan_runs` the simulation uses), and for each wanted phase the
     step of the first cycle after ``after_s`` whose LF phase is nearest is chosen.
 
     Returns:
         ``(steps, achieved)``: arrays ``(len(modes), len(phases))`` of control steps and
         of the gait phases (cycles) the network has at them.
     """
-    plan = _plan(dataclasses.replace(cfg, switch_blend_cycles=0.0), [Schedule.constant(m) for m in modes],
+    plan = plan_runs(dataclasses.replace(cfg, switch_blend_cycles=0.0), [Schedule.constant(m) for m in modes],
                  list(seeds))
     net = CPGNetwork(plan.net_params, list(modes), x0=plan.x0, v0=plan.v0)
     k0 = int(math.ceil(after_s * cfg.control_hz - 1e-9))
@@ -450,13 +452,13 @@ def summary_text(res: TransitionResults) -> str:
         ctrl = [p for p in res.pairs if p["style"] == style and p["control"]]
         if ctrl:
             lines.append("  controls (a -> a): " + ", ".join(
-                f"{p['from']} {_fmt(p['relock_physics_cycles_max'])}" for p in ctrl))
+                f"{p['from']} {format_value(p['relock_physics_cycles_max'])}" for p in ctrl))
     lines.append("")
     lines.append(f"{len(res.runs)} simulations, {res.wall_s:.0f} s wall time.")
     return "\n".join(lines) + "\n"
 
 
-def _fmt(x) -> str:
+def format_value(x) -> str:
     return "never" if x is None else f"{x:.1f}"
 
 

@@ -1,7 +1,7 @@
 """One way to check a number, for every place a value enters.
 
 Every dataclass of the configuration (:class:`~cpg_mj.network.params.CPGParams`,
-:class:`~cpg_mj.sim.simulation.SimConfig`, :class:`~cpg_mj.robots.legs.LegMapping`,
+:class:`~cpg_mj.sim.config.SimConfig`, :class:`~cpg_mj.robots.legs.LegMapping`,
 :class:`~cpg_mj.selection.scoring.Weights`, :class:`~cpg_mj.selection.config.EvalConfig`) validates its
 fields with :func:`number` in ``__post_init__``, so a value set from Python, a CLI flag,
 ``--set``, a configuration file or a sweep grid meets the same bounds and the same
@@ -34,7 +34,7 @@ def excerpt(value, limit: int = EXCERPT_CHARS) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _fmt(v: float) -> str:
+def format_value(v: float) -> str:
     return f"{v:g}"
 
 
@@ -73,13 +73,13 @@ def number(
         if not math.isfinite(v):
             raise ParameterError(f"{name} must be finite, got {excerpt(value)}")
     if gt is not None and not v > gt:
-        raise ParameterError(f"{name} must be > {_fmt(gt)}, got {_fmt(v)}")
+        raise ParameterError(f"{name} must be > {format_value(gt)}, got {format_value(v)}")
     if ge is not None and not v >= ge:
-        raise ParameterError(f"{name} must be >= {_fmt(ge)}, got {_fmt(v)}")
+        raise ParameterError(f"{name} must be >= {format_value(ge)}, got {format_value(v)}")
     if lt is not None and not v < lt:
-        raise ParameterError(f"{name} must be < {_fmt(lt)}, got {_fmt(v)}")
+        raise ParameterError(f"{name} must be < {format_value(lt)}, got {format_value(v)}")
     if le is not None and not v <= le:
-        raise ParameterError(f"{name} must be <= {_fmt(le)}, got {_fmt(v)}")
+        raise ParameterError(f"{name} must be <= {format_value(le)}, got {format_value(v)}")
     return v
 
 

@@ -1,0 +1,339 @@
+"""The commands of ``cpg-mj``: each parses nothing, takes the parsed arguments, calls the
+package, prints, and returns an exit code."""
+
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import sys
+from pathlib import Path
+
+from cpg_mj.cli.options import (
+    MAX_BENCH_SIZE,
+    cpg_params_from_args,
+    settings_from_args,
+)
+from cpg_mj.metrics.physics import DEFAULT_SETTLE_S, detect_fall
+from cpg_mj.network.constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
+from cpg_mj.network.cpg import run_network
+from cpg_mj.network.modes import parse_mode
+from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.robots.registry import REGISTRY, describe_robot, get_robot
+from cpg_mj.scale import bench, sweep
+from cpg_mj.selection import config
+from cpg_mj.selection.config import EvalConfig, parse_number
+from cpg_mj.selection.evaluation import SATURATION_WARNING, Progress, is_simulation_failure, nothing_selectable
+from cpg_mj.selection.scoring import load_scenario_weights, load_weights
+from cpg_mj.sim.config import MAX_FREQUENCY_HZ
+from cpg_mj.sim.simulation import simulate as sim_simulate
+from cpg_mj.studies import drive as dr
+from cpg_mj.studies import report
+from cpg_mj.studies import transitions as tr
+from cpg_mj.studies.evaluate import run_evaluation
+from cpg_mj.studies.paper import reproduce
+from cpg_mj.studies.scenarios import robustness_table, selection_lines
+from cpg_mj.studies.speedrange import speed_table
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
+
+
+def cmd_modes(args) -> int:
+    if args.constraints:
+        n, cons = load_constraints(args.constraints)
+    else:
+        n, cons = 4, PAPER_CONSTRAINTS
+    modes = enumerate_modes(n, cons)
+    if args.json:
+        print(json.dumps([
+            {"name": m.name, "c": list(m.flat), "targets": list(m.targets),
+             "intended_lags": [None if x != x else x for x in m.intended_lags.tolist()]}
+            for m in modes
+        ]))
+    else:
+        print(f"{len(modes)} of 3^{2 * n} transition matrices satisfy {len(cons)} constraints:")
+        for m in modes:
+            lags = " ".join("  -" if x != x else f"{x:.2f}" for x in m.intended_lags)
+            print(f"  {m.name:8s} {str(list(m.flat)):32s} lags {lags}")
+    return 0
+
+
+def cmd_signals(args) -> int:
+    out = io.check_writable(args.out)
+    params = cpg_params_from_args(args)
+    sched = parse_schedule(args.schedule)
+    if sched.n != params.n:
+        raise CpgMjError(f"schedule modes have {sched.n} CPGs but the initial state has {params.n}")
+    for s in sched.switch_steps():
+        if s >= args.steps:
+            raise CpgMjError(f"schedule switch at step {s} is beyond --steps {args.steps}")
+    rec = run_network(params, sched, args.steps)
+    keep = {k: rec[k] for k in ("t", "x", "b", "x_r", "dx_r", "v", "X", "time", "mode_index", "tau")}
+    io.save_npz(out, **keep)
+    print(f"wrote {out}: {args.steps} steps, n = {params.n}, schedule {sched}")
+    return 0
+
+
+def cmd_paper(args) -> int:
+    reproduce(args.out, cpg_params_from_args(args))
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    out = io.check_writable(args.out)
+    sim = config.apply_sim(None, settings_from_args(args))
+    sched = Schedule.constant(parse_mode(args.mode)) if args.mode else parse_schedule(args.schedule)
+    rec = sim_simulate(sim, [sched], [args.seed], batched=not args.single)[0]
+    io.save_recording(out, rec)
+    fell_at, reason = detect_fall(rec, rec.standing_height)
+    dx = rec["torso_pos"][-1, 0] - rec["torso_pos"][0, 0]
+    state = "upright throughout" if fell_at is None else \
+        f"{'FAILED' if is_simulation_failure(reason) else 'FELL'} at {fell_at:.2f} s: {reason}"
+    print(f"{rec.robot} {sched} seed {args.seed}: {sim.seconds:g} s, {state}; "
+          f"forward {dx:+.3f} m ({dx / sim.seconds:+.3f} m/s). Wrote {out}")
+    return 0 if fell_at is None else 1
+
+
+def eval_config_from_args(args) -> EvalConfig:
+    """The EvalConfig of ``cpg-mj evaluate``'s flags (weights file included)."""
+    settings = settings_from_args(args)
+    if args.weights:
+        if any(k.startswith("weights.") for k in settings):
+            raise config.ConfigError("give the weights either by --weights FILE or by weights.* settings")
+        settings["weights"] = load_weights(args.weights)
+
+        sw = load_scenario_weights(args.weights)
+        if sw:
+            settings["scenario_weights"] = [list(x) for x in sw]
+    if getattr(args, "scenario", None):
+        settings["scenarios"] = list(args.scenario)
+    return config.apply(None, settings)
+
+
+def cmd_evaluate(args) -> int:
+    cfg = eval_config_from_args(args)
+    out = report.default_run_dir(cfg) if args.out is None else args.out
+    io.check_dir_creatable(out)
+    report.check_run_dir(out)  # a non-empty folder that is not a previous run: refused now
+    res = run_evaluation(cfg, progress=not args.quiet)
+    folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
+    print(report.ranking_table(res.table))
+    sel = res.selection
+    chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
+    print(f"\nselected: {chosen}\n{sel.why}\npareto front (speed, CoT, stability): "
+          f"{', '.join(res.pareto) or '(none)'}")
+    if res.scenarios:
+
+        print("\nrobustness (threshold [last held, first failed)):")
+        print(robustness_table(res.scenarios))
+        print(selection_lines(res.scenarios))
+    if res.speed:
+
+        print("\n" + speed_table(res.speed))
+    print(f"run folder: {folder}")
+    pinned = [f"{r['name']} {r['hip_saturation']:.0%}" for r in res.table if r["hip_saturation"] > SATURATION_WARNING]
+    if pinned:
+        print(f"cpg-mj: warning: hip targets pinned at their actuator limit for more than "
+              f"{SATURATION_WARNING:.0%} of the run: {', '.join(pinned)} (lower --hip-amplitude)", file=sys.stderr)
+    if nothing_selectable(res.table):
+        print("cpg-mj: no mode stayed upright in every seed: nothing selected", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_bench(args) -> int:
+    try:
+        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes is not None \
+            else (1, 8, 32, 128)
+    except ValueError:
+        sizes = ()
+    if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
+        raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
+    names = [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else []
+    unknown = [c for c in names if c not in bench.COMMANDS]
+    if unknown or (not names and args.commands != "none"):
+        raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
+                         f"got {args.commands!r}")
+    get_robot(args.robot)  # an unknown robot is refused before any measurement
+    if args.scheduler and not args.suite:
+        raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
+    if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
+        raise CpgMjError(f"--evaluate-seconds must be >= {DEFAULT_SETTLE_S + 1.0:g} (the settle time + 1 s), "
+                         f"got {args.evaluate_seconds:g}")
+    say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
+    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
+                    commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
+    if getattr(args, "suite", False):
+        res.update(bench.suite_wall_time(args.robot, say=say, scheduler=args.scheduler))
+    if args.json:
+        print(json.dumps(res, indent=2))
+    return 0
+
+
+def cmd_robots(args) -> int:
+    """``cpg-mj robots``: the known robots, their mass, standing height, gains, origin."""
+    names = args.robot or list(REGISTRY)
+    rows = [describe_robot(get_robot(n)) for n in names]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+
+    def span(v, fmt):
+        if v is None:
+            return "-"
+        lo, hi = v
+        return fmt.format(lo) if abs(hi - lo) < 0.05 * max(abs(hi), 1e-9) else f"{fmt.format(lo)}-{fmt.format(hi)}"
+
+    print("| robot | mass kg | standing height m | hip servo Hz / zeta | knee servo Hz / zeta | servos | model from |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['name']} | {r['mass_kg']:.1f} | {r['standing_height_m']:.3f} | "
+              f"{span(r['hip_hz'], '{:.1f}')} / {span(r['hip_zeta'], '{:.2f}')} | "
+              f"{span(r['knee_hz'], '{:.1f}')} / {span(r['knee_zeta'], '{:.2f}')} | "
+              f"{', '.join(r['servos'])} | {r['origin']} |")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    """``cpg-mj sweep``: validate the grid (before any work), run it, print the summary."""
+    if args.scheduler and args.workers:
+        raise sweep.SweepError("--workers sizes the local cluster; with --scheduler the scheduler's workers are used")
+    base = settings_from_args(args)
+    grid = sweep.load_grid(args.grid, base=base)
+    out = sweep.default_out(args.grid) if args.out is None else args.out
+    if out.exists() and not out.is_dir():
+        raise sweep.SweepError(f"--out {out} is a file, expected a folder")
+    sweep.check_out(out)
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise sweep.SweepError('cpg-mj sweep needs Dask distributed: pip install "cpg-mj[sweep]"') from None
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    res = sweep.run_sweep(grid, out, scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+    print(res.summary_text)
+    print(f"{res.computed} point(s) computed, {res.skipped} reused, {res.wall_s:.1f} s; wrote {res.out}/"
+          + ", ".join(sorted(str(Path(f).relative_to(res.out)) for f in res.files.values())))
+    if res.failed:
+        first = min(res.failed, key=lambda f: f["point"])
+        print(f"cpg-mj: {len(res.failed)} of {len(res.grid.points)} sweep point(s) failed (status "
+              f"{'failed' if len(res.failed) == len(res.grid.points) else 'partial'} in sweep.json); "
+              f"first: point {first['point']}: {first['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_transitions(args) -> int:
+    """``cpg-mj transitions``: every ordered pair of modes switched in physics."""
+
+    settings = settings_from_args(args)
+    if "switch_blend_cycles" in settings or "seconds" in settings:
+        key = "switch_blend_cycles" if "switch_blend_cycles" in settings else "seconds"
+        raise config.ConfigError(f"transitions sets {key} itself: use --blend, --before and --after")
+    sim = config.apply_sim(None, settings)
+    modes = config.resolve_modes([m for m in args.modes.split(",")] if args.modes else None, "--modes")
+    tc = tr.TransitionConfig(
+        sim=sim, modes=modes, seeds=args.n_seeds, phases=args.phases, blend_cycles=args.blend,
+        before_s=args.before, after_s=args.after, safe_cycles=args.safe_cycles,
+    )
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
+    out = Path("results") / f"transitions-{name}" if args.out is None else args.out
+    if str(out) in ("", "."):
+        raise io.OutputError("--out must name a folder, got an empty name")
+    if out.exists() and not out.is_dir():
+        raise io.OutputError(f"--out {out} is a file, expected a folder")
+    io.check_dir_creatable(out)
+
+    bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
+    res = tr.run_transitions(tc, progress=bar)
+    bar.close()
+    tr.write_transitions(res, out)
+    print(tr.summary_text(res), end="")
+    print(f"wrote {out}/: transitions.json, transitions.csv, runs.csv, heatmap_relock.png, "
+          "heatmap_tilt.png, heatmap_falls.png, summary.txt")
+    return 0
+
+
+def cmd_drive(args) -> int:
+    """``cpg-mj drive``: follow a commanded speed with the criterion-driven selector and baselines."""
+
+    file_cmd = None
+    if args.config:  # the configuration file may also hold the command (command = "0:0.1,...")
+        data = io.read_toml(args.config, "config file", config.ConfigError)
+        file_cmd = data.pop("command", None)
+        if file_cmd is not None and not isinstance(file_cmd, str):
+            raise dr.DriveError(f"config file {args.config}: command must be a string like {dr.DEFAULT_COMMAND!r}")
+        base = config.flatten(data, f"config file {args.config}")
+        for k, v in base.items():
+            config.check_value(k, v, f"config file {args.config}:")
+        args.config = None
+        settings = settings_from_args(args)
+        settings = {**base, **settings}
+    else:
+        settings = settings_from_args(args)
+    cmd = dr.parse_command(args.command if args.command is not None else (file_cmd or dr.DEFAULT_COMMAND))
+    thresholds = tuple(float(parse_number(x, "--thresholds")) for x in args.thresholds.split(","))
+    if len(thresholds) != 2:
+        raise dr.DriveError(f"--thresholds needs two speeds V1,V2, got {args.thresholds!r}")
+    dr.check_settings(args.dwell, args.hysteresis, args.max_rate, thresholds)
+    if "seconds" not in settings:
+        settings["seconds"] = max(cmd.times[-1] + 15.0, 10.0)
+    sim = config.apply_sim(None, settings)
+    if cmd.times[-1] >= sim.seconds:
+        raise dr.DriveError(f"the command's last entry ({cmd.times[-1]:g} s) is not before the end of the run "
+                            f"({sim.seconds:g} s)")
+    modes = config.resolve_modes(args.modes.split(",") if args.modes else None, "--modes")
+    dr.check_size((len(modes) + 2) * args.n_seeds, sim.steps)
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
+    trans = args.transitions
+    if trans is None:
+        trans = Path("results") / f"transitions-{name}" / "transitions.json"
+        if not trans.exists():
+            raise dr.DriveError(f"no transitions measured: run `cpg-mj transitions` first (looked for {trans}) "
+                                "or pass --transitions FILE")
+    safe = dr.load_safe_pairs(trans, args.style)
+    if args.style == "blend":  # switch the way the safe pairs were measured
+        blend = io.read_json(trans, "transitions file", dr.DriveError).get("settings", {}).get("blend_cycles")
+        if not isinstance(blend, (int, float)) or not blend > 0:
+            raise dr.DriveError(f"transitions file {trans} holds no blend_cycles setting")
+        sim = dataclasses.replace(sim, switch_blend_cycles=float(blend))
+    out = report.default_run_dir(EvalConfig(sim=sim)).with_name(
+        "drive-" + report.default_run_dir(EvalConfig(sim=sim)).name) if args.out is None else args.out
+    if str(out) in ("", "."):
+        raise io.OutputError("--out must name a folder, got an empty name")
+    if out.exists() and not out.is_dir():
+        raise io.OutputError(f"--out {out} is a file, expected a folder")
+    io.check_dir_creatable(out)
+    if args.speed_table:
+        st = args.speed_table / "speed_table.json" if args.speed_table.is_dir() else args.speed_table
+        table = dr.SpeedTable.from_dict(io.read_json(st, "speed table", dr.DriveError), str(st))
+    else:
+        freqs = tuple(float(parse_number(x, "--frequencies")) for x in args.frequencies.split(","))
+        for f in freqs:
+            if not 0 < f <= MAX_FREQUENCY_HZ:
+                raise dr.DriveError(f"--frequencies must be in (0, {MAX_FREQUENCY_HZ:g}] Hz, got {f:g}")
+        if len(set(freqs)) < 2:
+            raise dr.DriveError("--frequencies needs at least two different frequencies")
+        if not args.quiet:
+            print(f"measuring the speed table: {len(modes)} modes x {len(freqs)} frequencies", file=sys.stderr)
+        table = dr.speed_table(sim, modes, freqs)
+    dr.check_reachable(cmd, table)
+    res = dr.run_drive(sim, cmd, table, modes, safe, seeds=list(range(args.n_seeds)),
+                       thresholds=thresholds, dwell_s=args.dwell, hysteresis=args.hysteresis,
+                       max_rate_hz_s=args.max_rate)
+    run_settings = {"transitions": str(trans), "style": args.style, "dwell_s": args.dwell,
+                    "hysteresis": args.hysteresis, "max_rate_hz_s": args.max_rate, "thresholds": list(thresholds),
+                    "seeds": args.n_seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe)}
+    folder = dr.write_drive(res, cmd, table, sim, out, run_settings, video=not args.no_video,
+                            say=lambda m: print(m, file=sys.stderr))
+    agg = dr.aggregate_metrics(res["metrics"])
+    print(dr.controllers_text(agg))
+    sw = [(k * sim.control_dt, res["plans"][0].modes[k]) for k in range(1, sim.steps)
+          if res["plans"][0].modes[k] != res["plans"][0].modes[k - 1]]
+    print(f"selector: starts in {res['plans'][0].modes[0]}, switches " +
+          (", ".join(f"to {m} at {t:.2f} s" for t, m in sw) or "never"))
+    print(f"run folder: {folder}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser

@@ -1,0 +1,215 @@
+"""The robot registry: every robot is a description file; a name is resolved here, once,
+to a :class:`~cpg_mj.robots.spec.RobotSpec`, which is what the rest of the package receives.
+
+Registered names are the description files in ``assets/robots/`` (:data:`REGISTRY`); a
+robot loaded from any other description in this process is also found by its ``name``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from cpg_mj.robots.derive import derive, model_servos, model_sha256
+from cpg_mj.robots.description import description_error, parse_description
+from cpg_mj.robots.mjcf import file_label, model_files, sha256
+from cpg_mj.robots.spec import ASSETS, RobotSpec
+from cpg_mj.util.errors import ModelError
+
+ROBOT_FILES = ASSETS / "robots"
+
+_SPECS: dict[str, mujoco.MjSpec] = {}
+"""The derived MjSpec of each description loaded in this process, by robot name."""
+
+
+def derived_spec(robot) -> mujoco.MjSpec | None:
+    """A copy of the edited MjSpec behind a described robot (servos, sensors, keyframe),
+    for models built on it (the rough-ground scenario); None if not derived here."""
+    spec = _SPECS.get(getattr(robot, "name", robot))
+    return None if spec is None else spec.copy()
+"""The description files of the registered robots."""
+
+REGISTRY = {
+    "quadruped": "quadruped.toml",
+    "dmc-quadruped": "dmc-quadruped.toml",
+    "go1": "go1.toml",
+    "go2": "go2.toml",
+    "mini-cheetah": "mini-cheetah.toml",
+    "spot": "spot.toml",
+}
+"""Registry name -> description file in :data:`ROBOT_FILES`."""
+
+_LOADED: dict[str, Any] = {}       # (resolved path, sha256) -> RobotSpec
+_BY_NAME: dict[str, Any] = {}      # robot name -> RobotSpec loaded in this process
+
+
+# ------------------------------------------------------------------------ the derivation
+def load_description(path) -> RobotSpec:  # noqa: F821 - forward reference
+    """The :class:`~cpg_mj.robots.spec.RobotSpec` described by a description file.
+
+    Derived once per process and file content (cached by path and SHA-256).
+
+    Raises:
+        ModelError: one line naming the file and the element: a missing or malformed
+            file, an unknown key, a missing element (listing the valid names), a joint
+            that is not a hinge, an actuator that is neither a torque motor nor a
+            position servo, a servo to add with no torque limit, a foot not below its
+            knee, a neutral pose that does not stand.
+    """
+    p = Path(path)
+    where = f"robot description {p}"
+    try:
+        raw = p.read_bytes()
+    except OSError as e:
+        raise description_error(where, f"cannot read it ({e.strerror or e})") from None
+    key = (str(p.resolve()), sha256(raw))
+    if key in _LOADED:
+        return _LOADED[key]
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise description_error(where, "not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as e:
+        raise description_error(where, f"invalid TOML: {' '.join(str(e).split())}") from None
+    d = parse_description(data, where)
+    robot, spec = derive(d, p, raw, where)
+    old = _BY_NAME.get(robot.name)
+    if old is not None and old.description is not None and Path(old.description).resolve() != p.resolve():
+        raise description_error(where, f"robot name {robot.name!r} is already used by {old.description}; "
+                          "give this description another name")
+    _LOADED[key] = robot
+    _BY_NAME[robot.name] = robot
+    _SPECS[robot.name] = spec
+    return robot
+
+
+def register(robot) -> None:
+    """Make a spec (e.g. one received by a Dask worker) known to ``get_robot`` by name.
+
+    The spec a task carries replaces any older one of that name: a long-lived worker
+    never runs a task on a stale copy of an edited description."""
+    _BY_NAME[robot.name] = robot
+
+
+def loaded(name: str):
+    """A robot loaded from a description in this process, by name, or None."""
+    return _BY_NAME.get(name)
+
+
+# ------------------------------------------------------------------------- provenance
+def robot_provenance(robot) -> dict:
+    """What a run on this robot depends on: file hashes and the derived spec.
+
+    Returns:
+        ``{"files": {"description": {path: sha256}, "model": {path: sha256, ...}},
+        "derived": {signs, gains, keyframe, heights, compiled model sha256}}`` for a
+        described robot; for a Python :class:`RobotSpec`: the hashes of its MJCF file and
+        the files it loads, or, for a builder, the builder's name and its compiled
+        model's hash, plus the spec's own fields.
+    """
+    if robot.provenance is not None:
+        return {k: json.loads(json.dumps(robot.provenance[k])) for k in ("files", "derived")}
+    model = robot.load_model()
+    files = {}
+    if robot.builder is None and robot.xml_path is not None:
+        p = Path(robot.xml_path)
+        try:
+            spec = mujoco.MjSpec.from_file(str(p))
+            files = {file_label(f, p): sha256(f.read_bytes()) for f in model_files(spec, p)}
+        except ValueError:
+            files = {p.name: sha256(p.read_bytes())}
+    fields = {f.name: getattr(robot, f.name) for f in dataclasses.fields(robot)
+              if f.name not in ("builder", "compiled", "provenance", "_layout", "mapping")}
+    derived = json.loads(json.dumps(fields, default=str))
+    derived["builder"] = robot.source if robot.builder is not None else None
+    derived["compiled_model_sha256"] = model_sha256(model)
+    return {"files": {"model": files}, "derived": derived}
+
+
+def describe_robot(robot) -> dict:
+    """A summary row for ``cpg-mj robots``: mass, heights, gains, origin."""
+    model = robot.load_model()
+    prov = robot_provenance(robot)
+    servos = prov["derived"].get("servos")
+    if servos is None:
+        servos = model_servos(robot, model)
+    def rng(role, key):
+        v = [s[key] for s in servos if s["role"] == role and s[key] == s[key]]
+        return (min(v), max(v)) if v else None
+    return {
+        "name": robot.name, "mass_kg": float(np.sum(model.body_mass)),
+        "standing_height_m": robot.standing_height, "hip_height_m": robot.hip_height,
+        "hip_hz": rng("hip", "natural_hz"), "knee_hz": rng("knee", "natural_hz"),
+        "hip_zeta": rng("hip", "damping_ratio"), "knee_zeta": rng("knee", "damping_ratio"),
+        "servos": sorted({s["source"] for s in servos}),
+        "origin": robot.origin or robot.source,
+        "description": str(robot.description) if robot.description else None,
+    }
+
+
+# ------------------------------------------------------------------------ acceptance
+MAX_PHASE_ERROR = 0.1
+"""Issue 10's bound on every mode's hip phase error (cycles)."""
+MIN_FORWARD_MODES = 6
+"""Issue 10: at least this many of the 8 modes move forward."""
+
+
+def acceptance(result) -> dict:
+    """Issue 10's "done" criteria on an :class:`~cpg_mj.evaluate.EvalResult`.
+
+    A run is upright when it did not fall (min torso_up >= 0.7, torso height >= half the
+    standing height: :func:`cpg_mj.metrics.measures.detect_fall`) and no MuJoCo warning or other
+    failure stopped it. A mode moves forward when it is advancing
+    (:attr:`cpg_mj.metrics.measures.Metrics.advancing`) in every seed.
+
+    Returns:
+        ``{"all_upright", "failures", "forward_modes", "n_forward", "max_phase_error",
+        "phase_ok", "ok"}``.
+    """
+    failures, forward, worst = [], [], 0.0
+    modes = [m.name for m in result.modes]
+    for name in modes:
+        adv = True
+        for seed, met in result.metrics[name].items():
+            rec = result.recordings[name][seed]
+            if not met.upright or rec["failure"]:
+                failures.append(f"{name} seed {seed}: {met.fall_reason or rec['failure']}")
+            adv = adv and bool(met.advancing)
+            worst = max(worst, float(met.phase_error_cycles))
+        if adv:
+            forward.append(name)
+    out = {"all_upright": not failures, "failures": failures, "forward_modes": forward,
+           "n_forward": len(forward), "max_phase_error": worst,
+           "phase_ok": worst <= MAX_PHASE_ERROR}
+    out["ok"] = out["all_upright"] and out["phase_ok"] and len(forward) >= MIN_FORWARD_MODES
+    return out
+
+
+def get_robot(name) -> RobotSpec:
+    """A robot from a registry name, a description file's path, or a :class:`RobotSpec`.
+
+    Registry names (:data:`cpg_mj.robots.REGISTRY`) are description files in
+    ``assets/robots/``; a robot loaded from any description in this process is also
+    found by its ``name``. See :func:`cpg_mj.robots.load_description`.
+
+    Raises:
+        ModelError: unknown name; the message lists the valid names.
+    """
+    if isinstance(name, RobotSpec):
+        return name
+    if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".toml")):
+        return load_description(name)
+    if isinstance(name, str):
+        spec = loaded(name)
+        if spec is not None:
+            return spec
+        if name in REGISTRY:
+            return load_description(ROBOT_FILES / REGISTRY[name])
+    valid = ", ".join(REGISTRY)
+    raise ModelError(f"unknown robot {name!r}: use one of {valid}, or a description file (.toml)")

@@ -1,0 +1,389 @@
+"""The inner loop of a simulation: per-step recording, and the two backends that advance
+MuJoCo (a plain :class:`mujoco.MjData`, or a :class:`mujoco.batch.Batch`); both give
+identical arrays for the same inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from cpg_mj.network.cpg import limit_cycle_states
+from cpg_mj.network.params import CPGParams
+from cpg_mj.network.schedule import Schedule
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.robots.spec import RobotSpec, torso_up_from_quat
+from cpg_mj.sim.config import NWARNING, SimConfig
+from cpg_mj.util.errors import ParameterError
+
+
+@dataclasses.dataclass
+class RunPlan:
+    """What one batch needs, derived once from the config, schedules and seeds."""
+
+    robot: RobotSpec
+    model: mujoco.MjModel
+    substeps: int
+    net_params: CPGParams
+    cpg_substeps: int
+    schedules: list[Schedule]
+    seeds: list[int]
+    qpos0: np.ndarray  # (nsim, nq)
+    qvel0: np.ndarray
+    ctrl0: np.ndarray
+    x0: np.ndarray  # (nsim, 5)
+    v0: np.ndarray
+    free_qpos: int
+    hinge_qpos: np.ndarray
+
+
+def apply_physics_overrides(model: mujoco.MjModel, robot: RobotSpec, config: SimConfig) -> None:
+    """Apply ``config.friction`` and ``config.added_mass_kg`` to a compiled model in place."""
+    if config.friction is not None:
+        model.geom_friction[:, 0] = config.friction
+    if config.added_mass_kg:
+        torso = robot.layout.torso_id
+        m0 = model.body_mass[torso]
+        model.body_mass[torso] = m0 + config.added_mass_kg
+        model.body_inertia[torso] *= (m0 + config.added_mass_kg) / m0
+
+
+def check_run(config: SimConfig) -> tuple[RobotSpec, mujoco.MjModel, int]:
+    """What only the robot's model can tell about a config, checked before any work.
+
+    Loads the robot, applies the physics overrides, and checks that the control period is
+    a whole number of model timesteps and the network step fits the control rate.
+
+    Returns:
+        ``(robot, model, substeps)``: physics steps per control step.
+
+    Raises:
+        ParameterError, ModelError: with a one-line reason.
+    """
+    robot = get_robot(config.robot)
+    model = robot.load_model()
+    apply_physics_overrides(model, robot, config)
+    ts = model.opt.timestep
+    if not (math.isfinite(ts) and ts > 0):
+        raise ParameterError(f"robot {robot.name!r}: model timestep must be > 0, got {ts}")
+    sub = config.control_dt / ts
+    substeps = int(round(sub))
+    if substeps < 1 or abs(sub - substeps) > 1e-6:
+        raise ParameterError(
+            f"control period {config.control_dt:g} s is not a whole number of model timesteps ({ts:g} s)"
+        )
+    config.network_params()
+    return robot, model, substeps
+
+
+def plan_runs(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[int]) -> RunPlan:
+    robot, model, substeps = check_run(config)
+    for s in schedules:
+        if not isinstance(s, Schedule):
+            raise ParameterError("schedules must be Schedule objects")
+        if s.n != 4:
+            raise ParameterError(f"schedule modes have {s.n} CPGs, the quadruped needs 4")
+        last = s.switch_steps()[-1]
+        if last >= config.steps:
+            raise ParameterError(f"schedule switch at control step {last} is beyond the run ({config.steps} steps)")
+    for sd in seeds:
+        if isinstance(sd, bool) or not isinstance(sd, (int, np.integer)) or sd < 0:
+            raise ParameterError(f"seed must be an integer >= 0, got {sd!r}")
+
+    torso = robot.layout.torso_id
+    jnt = model.body_jntadr[torso]
+    if jnt < 0 or model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ParameterError(f"robot {robot.name!r}: torso body needs a free joint")
+    free_qpos = int(model.jnt_qposadr[jnt])
+    hinge = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+    hinge_qpos = model.jnt_qposadr[hinge]
+
+    data = mujoco.MjData(model)
+    robot.reset(model, data)
+    net_params, cpg_substeps = config.network_params()
+    nsim = len(schedules)
+    qpos0 = np.empty((nsim, model.nq))
+    qvel0 = np.empty((nsim, model.nv))
+    ctrl0 = np.empty((nsim, model.nu))
+    x0 = np.empty((nsim, 5))
+    v0 = np.empty((nsim, 5))
+    amp = 2 * net_params.A
+    firsts = list(dict.fromkeys(s.entries[0][1] for s in schedules))
+    settled_x, settled_v = limit_cycle_states(net_params, firsts, 0.0, config.settle_cycles)
+    settled = {m.c: (settled_x[j], settled_v[j]) for j, m in enumerate(firsts)}
+    for i, (s, sd) in enumerate(zip(schedules, seeds)):
+        rng = np.random.default_rng(int(sd))
+        q = data.qpos.copy()
+        q[hinge_qpos] += rng.normal(0.0, config.qpos_noise_rad, hinge_qpos.size)
+        qpos0[i], qvel0[i], ctrl0[i] = q, data.qvel, data.ctrl
+        xs, vs = settled[s.entries[0][1].c]
+        # rotate the whole network along its cycle by a seeded phase, then add state noise
+        th = rng.normal(0.0, config.phase_noise_rad)
+        c, sn = math.cos(th), math.sin(th)
+        xr = xs * c + (vs / net_params.B) * sn
+        vr = (-xs * sn + (vs / net_params.B) * c) * net_params.B
+        x0[i] = xr + rng.normal(0.0, config.state_noise * amp, 5)
+        v0[i] = vr + rng.normal(0.0, config.state_noise * amp * net_params.B, 5)
+    return RunPlan(robot, model, substeps, net_params, cpg_substeps, list(schedules), list(seeds),
+                 qpos0, qvel0, ctrl0, x0, v0, free_qpos, hinge_qpos)
+
+
+def ramp(t: float, ramp_s: float) -> float:
+    if ramp_s <= 0 or t >= ramp_s:
+        return 1.0
+    u = t / ramp_s
+    return u * u * (3.0 - 2.0 * u)
+
+
+class Recorder:
+    """Preallocated per-sample arrays for nsim simulations."""
+
+    def __init__(self, plan: RunPlan, steps: int):
+        n, T = len(plan.schedules), steps
+        self.a = {
+            "t": np.empty(T),
+            "torso_pos": np.empty((n, T, 3)),
+            "torso_quat": np.empty((n, T, 4)),
+            "torso_up": np.empty((n, T)),
+            "hip_angle": np.empty((n, T, 4)),
+            "knee_angle": np.empty((n, T, 4)),
+            "foot_contact": np.empty((n, T, 4), dtype=bool),
+            "foot_force": np.empty((n, T, 4)),
+            "power": np.empty((n, T)),
+            "cpg_x": np.empty((n, T, 4)),
+            "ctrl": np.empty((n, T, plan.model.nu)),
+            "mode_index": np.empty((n, T), dtype=np.int64),
+            "qpos": np.empty((n, T, plan.model.nq)),
+            "actuator_power": np.empty((n, T, plan.model.nu)),
+            "actuator_force_sq": np.empty((n, T, plan.model.nu)),
+        }
+        lay = plan.robot.layout
+        self.p = plan
+        self.robot = plan.robot
+        self.knee_q = lay.knee_qpos
+        self.foot_adr = lay.foot_adr
+        self.f = plan.free_qpos
+
+    def store(self, k0: int, ids: np.ndarray, n: int, qpos, sensordata, power, cpg_x, ctrl, mode_index,
+              act_power=None, act_force_sq=None):
+        """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...))."""
+        a, f = self.a, self.f
+        a["actuator_power"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_power[:, :n]
+        a["actuator_force_sq"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_force_sq[:, :n]
+        sl = (ids[:, None], np.arange(k0, k0 + n)[None, :])
+        a["torso_pos"][sl] = qpos[:, :n, f:f + 3]
+        quat = qpos[:, :n, f + 3:f + 7]
+        a["torso_quat"][sl] = quat
+        a["torso_up"][sl] = torso_up_from_quat(quat)
+        a["hip_angle"][sl] = self.robot.hip_angles_from_qpos(qpos[:, :n])
+        a["knee_angle"][sl] = qpos[:, :n, self.knee_q]
+        force = sensordata[:, :n, self.foot_adr]
+        a["foot_force"][sl] = force
+        a["foot_contact"][sl] = force > 0
+        a["power"][sl] = power[:, :n]
+        a["cpg_x"][sl] = cpg_x[:, :n]
+        a["ctrl"][sl] = ctrl[:, :n]
+        a["mode_index"][sl] = mode_index[:, :n]
+        a["qpos"][sl] = qpos[:, :n]
+
+    def hold(self, ids: np.ndarray, k0: int, k1: int):
+        """A failed simulation keeps its last good sample (power 0) for samples k0 .. k1 - 1."""
+        if ids.size == 0 or k1 <= k0:
+            return
+        for name, arr in self.a.items():
+            if name == "t":
+                continue
+            if k0 == 0:
+                arr[ids, k0:k1] = 0
+            else:
+                arr[ids, k0:k1] = arr[ids, k0 - 1][:, None]
+        self.a["power"][ids, k0:k1] = 0.0
+        self.a["actuator_power"][ids, k0:k1] = 0.0
+        self.a["actuator_force_sq"][ids, k0:k1] = 0.0
+
+
+CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
+TIME_SPEC = mujoco.mjtState.mjSTATE_TIME
+
+CHUNK_STEPS = 25
+"""Control steps per physics call. The network is open loop (it does not read the robot),
+so the controls of a chunk are computed ahead exactly and MuJoCo runs the chunk in one
+call; every control step is still checked and recorded."""
+
+
+def joint_power(force: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """Mean over substeps of sum over actuators |force x velocity|, (..., nsteps, sub, nu) -> (..., nsteps)."""
+    return np.abs(force * velocity).sum(axis=-1).mean(axis=-1)
+
+
+def actuator_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per actuator, mean over substeps of the signed power ``force x velocity`` (W) and of
+    ``force^2`` (N^2 or (N m)^2): (..., nsteps, sub, nu) -> two (..., nsteps, nu)."""
+    return (force * velocity).mean(axis=-2), (force * force).mean(axis=-2)
+
+
+@dataclasses.dataclass
+class Chunk:
+    """What the physics did over one chunk, per simulation and control step."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sensordata: np.ndarray
+    time: np.ndarray
+    power: np.ndarray
+    act_power: np.ndarray  # (n, nsteps, nu) signed actuator power, mean over substeps
+    act_force_sq: np.ndarray  # (n, nsteps, nu) mean over substeps of force^2
+    warn: np.ndarray  # (n, NWARNING) counters at the end of the chunk
+    fail_substep: np.ndarray  # (n,) substep at which warnings rose, -1 if none
+
+    @classmethod
+    def empty(cls, n, nsteps, m):
+        return cls(np.empty((n, nsteps, m.nq)), np.empty((n, nsteps, m.nv)),
+                   np.empty((n, nsteps, m.nsensordata)), np.empty((n, nsteps)), np.empty((n, nsteps)),
+                   np.empty((n, nsteps, m.nu)), np.empty((n, nsteps, m.nu)),
+                   np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
+
+
+class SingleBackend:
+    """A loop over one MjData per simulation (the reference path)."""
+
+    def __init__(self, plan: RunPlan, models=None):
+        self.plan = plan
+        self.models = list(models) if models is not None else [plan.model] * len(plan.schedules)
+        self.datas = []
+        for i in range(len(plan.schedules)):
+            d = mujoco.MjData(self.models[i])
+            d.qpos[:] = plan.qpos0[i]
+            d.qvel[:] = plan.qvel0[i]
+            d.ctrl[:] = plan.ctrl0[i]
+            mujoco.mj_forward(self.models[i], d)
+            self.datas.append(d)
+        nu = plan.model.nu
+        self._f = np.empty((plan.substeps, nu))
+        self._v = np.empty((plan.substeps, nu))
+
+    def run(self, ids, ctrl):
+        """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu); see :class:`Chunk`."""
+        m, sub = self.plan.model, self.plan.substeps
+        n, nsteps = len(ids), ctrl.shape[1]
+        c = Chunk.empty(n, nsteps, m)
+        f = np.empty((nsteps * sub, m.nu))
+        v = np.empty((nsteps * sub, m.nu))
+        for j, i in enumerate(ids):
+            d = self.datas[i]
+            m = self.models[i]
+            failed = -1
+            for k in range(nsteps):
+                d.ctrl[:] = ctrl[j, k]
+                for s in range(sub):
+                    q = k * sub + s
+                    if failed < 0:
+                        mujoco.mj_step(m, d)
+                        if any(d.warning[w].number for w in range(NWARNING)):
+                            failed = q
+                            c.warn[j] = [d.warning[w].number for w in range(NWARNING)]
+                    f[q] = d.actuator_force
+                    v[q] = d.actuator_velocity
+                c.qpos[j, k] = d.qpos
+                c.qvel[j, k] = d.qvel
+                c.sensordata[j, k] = d.sensordata
+                c.time[j, k] = d.time
+            c.fail_substep[j] = failed
+            c.power[j] = joint_power(f.reshape(nsteps, sub, m.nu), v.reshape(nsteps, sub, m.nu))
+            c.act_power[j], c.act_force_sq[j] = actuator_stats(f.reshape(nsteps, sub, m.nu),
+                                                                v.reshape(nsteps, sub, m.nu))
+        return c
+
+    def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
+        """Add ``dv`` to simulation ``i``'s velocity components ``dofs``."""
+        self.datas[i].qvel[dofs] += dv
+
+    def velocity(self, i: int) -> np.ndarray:
+        return self.datas[i].qvel.copy()
+
+    def get_state(self) -> np.ndarray:
+        m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
+        out = np.empty((len(self.datas), mujoco.mj_stateSize(m, sig)))
+        for i, d in enumerate(self.datas):
+            mujoco.mj_getState(m, d, out[i], sig)
+        return out
+
+    def set_state(self, state: np.ndarray) -> None:
+        m, sig = self.plan.model, mujoco.mjtState.mjSTATE_INTEGRATION
+        for i, d in enumerate(self.datas):
+            mujoco.mj_setState(m, d, np.ascontiguousarray(state[i]), sig)
+            mujoco.mj_forward(self.models[i], d)
+
+
+
+class BatchBackend:
+    """All simulations in one :class:`mujoco.batch.Batch`."""
+
+    def __init__(self, plan: RunPlan, nthread: int, models=None):
+        self.plan = plan
+        n = len(plan.schedules)
+        self.b = mujoco.batch.Batch(plan.model if models is None else models[0], n, nthread=nthread)
+        if models is not None:
+            self.b.set_models(list(models))
+        self.b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self.qpos = self.b.bind("qpos")
+        self.qvel = self.b.bind("qvel")
+        self.ctrl = self.b.bind("ctrl")
+        self.time = self.b.bind("time")
+        self.qpos[:] = plan.qpos0
+        self.qvel[:] = plan.qvel0
+        self.ctrl[:] = plan.ctrl0
+        self.b.forward()
+        self.rec = (TIME_SPEC, "qpos", "qvel", "sensordata", "actuator_force", "actuator_velocity")
+        self._out = {}
+
+    def run(self, ids, ctrl):
+        """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu) in one rollout."""
+        m, sub = self.plan.model, self.plan.substeps
+        n, nsteps = len(ids), ctrl.shape[1]
+        sel = None if n == self.b.nsim else ids
+        control = np.repeat(ctrl, sub, axis=1)
+        key = (n, nsteps)
+        out = self._out.get(key)
+        kw = {} if out is None else {"out": out}
+        out = self.b.rollout(nsteps * sub, control, control_spec=CTRL_SPEC, record=self.rec, ids=sel, **kw)
+        self._out[key] = out
+        c = Chunk.empty(n, nsteps, m)
+        last = slice(sub - 1, None, sub)
+        c.qpos[:] = out["qpos"][:, last]
+        c.qvel[:] = out["qvel"][:, last]
+        c.sensordata[:] = out["sensordata"][:, last]
+        t = out[TIME_SPEC][..., 0]
+        c.time[:] = t[:, last]
+        c.power[:] = joint_power(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
+                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
+        c.act_power[:], c.act_force_sq[:] = actuator_stats(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
+                                                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
+        c.warn[:] = self.b.warning[ids, :, 1]
+        # A simulation whose warnings rise stops stepping and repeats its last record: its
+        # failing substep is the one before its time stops advancing (or the chunk's last).
+        warned = c.warn.sum(axis=1) > 0
+        stall = np.diff(t, axis=1) <= 0
+        first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
+        c.fail_substep[:] = np.where(warned, first, -1)
+        return c
+
+    def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
+        """Add ``dv`` to simulation ``i``'s velocity components ``dofs`` (between rollouts)."""
+        self.qvel[i, dofs] += dv
+
+    def velocity(self, i: int) -> np.ndarray:
+        return np.array(self.qvel[i])
+
+    def get_state(self) -> np.ndarray:
+        return np.array(self.b.state)
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.b.state[:] = state
+        self.b.forward()
+
+
