@@ -36,6 +36,7 @@ from cpg_mj.cli.options import (
     Parser,
     add_config_flags,
     add_cpg_flags,
+    add_field_flags,
     add_mapping_flags,
     at_most,
     finite_float,
@@ -44,8 +45,10 @@ from cpg_mj.cli.options import (
     out_path,
     positive_int,
 )
-from cpg_mj.selection.config import MAX_SEEDS
-from cpg_mj.sim.config import MAX_FREQUENCY_HZ, MAX_SECONDS
+from cpg_mj.selection.config import EvalConfig
+from cpg_mj.sim.config import MAX_SECONDS, SimConfig
+from cpg_mj.studies.drive_config import DRIVE_KEYS, DriveConfig
+from cpg_mj.studies.transitions_config import TRANSITIONS_KEYS, TransitionsConfig
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.version import VERSION as __version__
@@ -56,12 +59,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"cpg-mj {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
     sub.required = True
+    for add in (_modes, _signals, _simulate, _evaluate, _bench, _sweep, _robots, _transitions, _drive, _paper):
+        add(sub)
+    return p
 
+
+def _run_flags(p, seeds: bool = False) -> None:
+    """``--seconds`` and ``--frequency`` (SimConfig's fields), ``--seeds`` (EvalConfig's)."""
+    g = p.add_argument_group("the run (shorthands for --set seconds=..., frequency_hz=..., seeds=...)")
+    add_field_flags(g, SimConfig, "", ["seconds", "frequency_hz"])
+    if seeds:
+        add_field_flags(g, EvalConfig, "", ["seeds"])
+
+
+def _sim_flags(p) -> None:
+    add_config_flags(p)
+    add_mapping_flags(p)
+    add_cpg_flags(p)
+
+
+def _modes(sub) -> None:
     m = sub.add_parser("modes", help="list the modes that satisfy the designer constraints")
     m.add_argument("--json", action="store_true", help="print JSON")
     m.add_argument("--constraints", type=Path, help="constraints file (TOML); default: the paper's")
     m.set_defaults(func=cmd_modes)
 
+
+def _signals(sub) -> None:
     s = sub.add_parser("signals", help="integrate the bare network through a schedule")
     s.add_argument("--schedule", required=True, help='e.g. "0:bound,1500:mode4,2000:trot"')
     s.add_argument("--steps", type=at_most(positive_int("--steps"), "--steps", MAX_SIGNAL_STEPS), required=True)
@@ -69,30 +93,25 @@ def build_parser() -> argparse.ArgumentParser:
     add_cpg_flags(s)
     s.set_defaults(func=cmd_signals)
 
-    seconds = at_most(finite_float("--seconds"), "--seconds", MAX_SECONDS)
-    frequency = at_most(finite_float("--frequency"), "--frequency", MAX_FREQUENCY_HZ)
 
+def _simulate(sub) -> None:
     sim = sub.add_parser("simulate", help="drive a MuJoCo quadruped with the network; record a run")
-    sim.add_argument("--robot", default=None, help="registry name (cpg-mj robots) or description file .toml (quadruped)")
+    sim.add_argument("--robot", default=None, help=ROBOT_HELP)
     which = sim.add_mutually_exclusive_group(required=True)
     which.add_argument("--mode", help="mode name (cpg-mj modes) or literal matrix")
     which.add_argument("--schedule", help='switches in control steps, e.g. "0:bound,1500:mode4,2000:trot"')
-    sim.add_argument("--seconds", type=seconds, default=None, help="simulated time, s (20)")
+    _run_flags(sim)
     sim.add_argument("--seed", type=at_most(nonneg_int("--seed"), "--seed", MAX_SEED), default=0)
-    sim.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
     sim.add_argument("--single", action="store_true", help="use a plain MjData instead of mujoco.batch")
     sim.add_argument("--out", type=out_path, required=True, help="output .npz")
-    add_config_flags(sim)
-    add_mapping_flags(sim)
-    add_cpg_flags(sim)
+    _sim_flags(sim)
     sim.set_defaults(func=cmd_simulate)
 
+
+def _evaluate(sub) -> None:
     ev = sub.add_parser("evaluate", help="main job: run, score and rank the modes; write a run folder")
-    ev.add_argument("--robot", default=None, help="registry name (cpg-mj robots) or description file .toml (quadruped)")
-    ev.add_argument("--seconds", type=seconds, default=None, help="simulated time per run, s (20)")
-    ev.add_argument("--seeds", type=at_most(positive_int("--seeds"), "--seeds", MAX_SEEDS), default=None,
-                    help="seeds per mode (3)")
-    ev.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
+    ev.add_argument("--robot", default=None, help=ROBOT_HELP)
+    _run_flags(ev, seeds=True)
     ev.add_argument("--constraints", type=Path, default=None,
                     help="designer constraints file (TOML): evaluate the modes it admits (default: the paper's 8)")
     ev.add_argument("--weights", type=Path, default=None, help="TOML file of score weights")
@@ -104,11 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     ev.add_argument("--jobs", type=at_most(positive_int("--jobs"), "--jobs", MAX_JOBS), default=None,
                     help="video worker processes (default: one per core)")
-    add_config_flags(ev)
-    add_mapping_flags(ev)
-    add_cpg_flags(ev)
+    _sim_flags(ev)
     ev.set_defaults(func=cmd_evaluate)
 
+
+def _bench(sub) -> None:
     bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
     bp.add_argument("--robot", default="quadruped")
     bp.add_argument("--scheduler", default=None,
@@ -132,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
                     default=0, help="pairs of evaluate --jobs 1 against the default jobs, side by side (0: off)")
     bp.set_defaults(func=cmd_bench)
 
+
+def _sweep(sub) -> None:
     sw = sub.add_parser("sweep", help="evaluate the modes over a parameter grid (Dask); which mode wins where")
     sw.add_argument("--grid", type=Path, required=True, help="grid file (TOML: [fixed] and [sweep] tables)")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (default: a local cluster)")
@@ -142,68 +163,46 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_flags(sw)
     sw.set_defaults(func=cmd_sweep)
 
+
+def _robots(sub) -> None:
     rb = sub.add_parser("robots", help="list the known robots: mass, standing height, derived gains, origin")
     rb.add_argument("robot", nargs="*", help="registry names or description files (default: the registry)")
     rb.add_argument("--json", action="store_true", help="print JSON")
     rb.set_defaults(func=cmd_robots)
 
+
+def _transitions(sub) -> None:
     tp = sub.add_parser("transitions", help="switch every ordered pair of modes in physics; relock, tilt, speed, energy")
-    tp.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
-    tp.add_argument("--modes", default=None, help="comma-separated modes (default: the paper's 8)")
-    tp.add_argument("--seeds", dest="n_seeds", type=at_most(positive_int("--seeds"), "--seeds", MAX_SEEDS),
-                    default=3, help="seeds per pair and phase (3)")
-    tp.add_argument("--phases", type=at_most(positive_int("--phases"), "--phases", 16), default=4,
-                    help="switch phases per pair, equally spaced over the gait cycle (4)")
-    tp.add_argument("--blend", type=at_most(finite_float("--blend"), "--blend", 10), default=0.5,
-                    help="the smoothed style: blend c linearly over this many cycles (0.5)")
-    tp.add_argument("--before", type=at_most(finite_float("--before"), "--before", 600), default=4.0,
-                    help="seconds before the switch (4)")
-    tp.add_argument("--after", type=at_most(finite_float("--after"), "--after", 600), default=8.0,
-                    help="seconds observed after the switch (8)")
-    tp.add_argument("--safe-cycles", type=at_most(finite_float("--safe-cycles"), "--safe-cycles", 1000),
-                    default=5.0, help="a safe pair relocks within this many cycles in every run (5)")
-    tp.add_argument("--frequency", type=frequency, default=None, help="gait frequency, Hz (2)")
+    tp.add_argument("--robot", default=None, help=ROBOT_HELP)
+    g = tp.add_argument_group("the study (shorthands for --set transitions.NAME=VALUE)")
+    add_field_flags(g, TransitionsConfig, "transitions.")
+    add_field_flags(tp, SimConfig, "", ["frequency_hz"])
     tp.add_argument("--out", type=out_path, default=None, help="output folder (default results/transitions-<robot>)")
     tp.add_argument("--quiet", action="store_true", help="no progress output")
-    add_config_flags(tp)
-    add_mapping_flags(tp)
-    add_cpg_flags(tp)
-    tp.set_defaults(func=cmd_transitions)
+    _sim_flags(tp)
+    tp.set_defaults(func=cmd_transitions, config_keys=TRANSITIONS_KEYS)
 
+
+def _drive(sub) -> None:
     dp = sub.add_parser("drive", help="follow a commanded speed: criterion-driven mode selection vs baselines")
-    dp.add_argument("--command", default=None, help='speed schedule, s:m/s (default "0:0.1,15:0.3,30:0.5")')
-    dp.add_argument("--robot", default=None, help="registry name or description file (quadruped)")
-    dp.add_argument("--modes", default=None, help="comma-separated modes (default: the paper's 8)")
-    dp.add_argument("--seconds", type=seconds, default=None, help="run length, s (last command time + 15)")
-    dp.add_argument("--seeds", dest="n_seeds", type=at_most(positive_int("--seeds"), "--seeds", MAX_SEEDS),
-                    default=1, help="seeds per controller (1)")
-    dp.add_argument("--transitions", type=Path, default=None,
-                    help="transitions.json of `cpg-mj transitions` (default results/transitions-<robot>/)")
-    dp.add_argument("--style", choices=("instant", "blend"), default="instant",
-                    help="which switch style's safe pairs to use (instant: the switch the drive makes)")
-    dp.add_argument("--speed-table", type=Path, default=None,
-                    help="speed_table.json, or the folder of an earlier drive run holding one")
-    dp.add_argument("--frequencies", default="1.0,1.5,2.0,2.5,3.0,3.5", help="speed table frequencies, Hz")
-    dp.add_argument("--dwell", type=at_most(finite_float("--dwell", positive=False), "--dwell", 3600),
-                    default=3.0, help="minimum time between switches, s (3)")
-    dp.add_argument("--hysteresis", type=finite_float("--hysteresis", positive=False), default=0.01,
-                    help="criterion margin a new mode must win by (0.01)")
-    dp.add_argument("--max-rate", type=finite_float("--max-rate"), default=1.0,
-                    help="fastest gait-frequency change, Hz/s (1)")
-    dp.add_argument("--thresholds", default="0.2,0.45", help="threshold switcher: walk < V1 <= trot < V2 <= gallop")
+    dp.add_argument("--robot", default=None, help=ROBOT_HELP)
+    g = dp.add_argument_group("the drive (shorthands for --set drive.NAME=VALUE)")
+    add_field_flags(g, DriveConfig, "drive.")
     dp.add_argument("--no-video", action="store_true", help="skip the video")
     dp.add_argument("--out", type=out_path, default=None, help="run folder (default results/drive-<time>-<robot>)")
     dp.add_argument("--quiet", action="store_true", help="no progress output")
-    add_config_flags(dp)
-    add_mapping_flags(dp)
-    add_cpg_flags(dp)
-    dp.set_defaults(func=cmd_drive)
+    _sim_flags(dp)
+    dp.set_defaults(func=cmd_drive, config_keys=DRIVE_KEYS)
 
+
+def _paper(sub) -> None:
     r = sub.add_parser("paper", help="reproduce the paper's tables and figures into a folder")
     r.add_argument("--out", type=out_path, default=Path("results/paper"))
     add_cpg_flags(r)
     r.set_defaults(func=cmd_paper)
-    return p
+
+
+ROBOT_HELP = "registry name (cpg-mj robots) or description file .toml (default: quadruped)"
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,6 @@ package, prints, and returns an exit code."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import sys
@@ -23,10 +22,9 @@ from cpg_mj.network.schedule import Schedule, parse_schedule
 from cpg_mj.robots.registry import REGISTRY, describe_robot, get_robot
 from cpg_mj.scale import bench, sweep
 from cpg_mj.selection import config
-from cpg_mj.selection.config import EvalConfig, parse_number
+from cpg_mj.selection.config import EvalConfig
 from cpg_mj.selection.evaluation import SATURATION_WARNING, Progress, is_simulation_failure, nothing_selectable
 from cpg_mj.selection.scoring import load_scenario_weights, load_weights
-from cpg_mj.sim.config import MAX_FREQUENCY_HZ
 from cpg_mj.sim.simulation import simulate as sim_simulate
 from cpg_mj.studies import drive as dr
 from cpg_mj.studies import report
@@ -223,27 +221,20 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def cmd_transitions(args) -> int:
-    """``cpg-mj transitions``: every ordered pair of modes switched in physics."""
-
-    settings = settings_from_args(args)
-    if "switch_blend_cycles" in settings or "seconds" in settings:
-        key = "switch_blend_cycles" if "switch_blend_cycles" in settings else "seconds"
-        raise config.ConfigError(f"transitions sets {key} itself: use --blend, --before and --after")
-    sim = config.apply_sim(None, settings)
-    modes = config.resolve_modes([m for m in args.modes.split(",")] if args.modes else None, "--modes")
-    tc = tr.TransitionConfig(
-        sim=sim, modes=modes, seeds=args.n_seeds, phases=args.phases, blend_cycles=args.blend,
-        before_s=args.before, after_s=args.after, safe_cycles=args.safe_cycles,
-    )
-    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
-    out = Path("results") / f"transitions-{name}" if args.out is None else args.out
+def _out_folder(out: Path) -> Path:
     if str(out) in ("", "."):
         raise io.OutputError("--out must name a folder, got an empty name")
     if out.exists() and not out.is_dir():
         raise io.OutputError(f"--out {out} is a file, expected a folder")
     io.check_dir_creatable(out)
+    return out
 
+
+def cmd_transitions(args) -> int:
+    """``cpg-mj transitions``: every ordered pair of modes switched in physics."""
+    tc = tr.transitions_config(settings_from_args(args))
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
+    out = _out_folder(Path("results") / f"transitions-{name}" if args.out is None else args.out)
     bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
     res = tr.run_transitions(tc, progress=bar)
     bar.close()
@@ -256,82 +247,18 @@ def cmd_transitions(args) -> int:
 
 def cmd_drive(args) -> int:
     """``cpg-mj drive``: follow a commanded speed with the criterion-driven selector and baselines."""
-
-    file_cmd = None
-    if args.config:  # the configuration file may also hold the command (command = "0:0.1,...")
-        data = io.read_toml(args.config, "config file", config.ConfigError)
-        file_cmd = data.pop("command", None)
-        if file_cmd is not None and not isinstance(file_cmd, str):
-            raise dr.DriveError(f"config file {args.config}: command must be a string like {dr.DEFAULT_COMMAND!r}")
-        base = config.flatten(data, f"config file {args.config}")
-        for k, v in base.items():
-            config.check_value(k, v, f"config file {args.config}:")
-        args.config = None
-        settings = settings_from_args(args)
-        settings = {**base, **settings}
-    else:
-        settings = settings_from_args(args)
-    cmd = dr.parse_command(args.command if args.command is not None else (file_cmd or dr.DEFAULT_COMMAND))
-    thresholds = tuple(float(parse_number(x, "--thresholds")) for x in args.thresholds.split(","))
-    if len(thresholds) != 2:
-        raise dr.DriveError(f"--thresholds needs two speeds V1,V2, got {args.thresholds!r}")
-    dr.check_settings(args.dwell, args.hysteresis, args.max_rate, thresholds)
-    if "seconds" not in settings:
-        settings["seconds"] = max(cmd.times[-1] + 15.0, 10.0)
-    sim = config.apply_sim(None, settings)
-    if cmd.times[-1] >= sim.seconds:
-        raise dr.DriveError(f"the command's last entry ({cmd.times[-1]:g} s) is not before the end of the run "
-                            f"({sim.seconds:g} s)")
-    modes = config.resolve_modes(args.modes.split(",") if args.modes else None, "--modes")
-    dr.check_size((len(modes) + 2) * args.n_seeds, sim.steps)
-    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
-    trans = args.transitions
-    if trans is None:
-        trans = Path("results") / f"transitions-{name}" / "transitions.json"
-        if not trans.exists():
-            raise dr.DriveError(f"no transitions measured: run `cpg-mj transitions` first (looked for {trans}) "
-                                "or pass --transitions FILE")
-    safe = dr.load_safe_pairs(trans, args.style)
-    if args.style == "blend":  # switch the way the safe pairs were measured
-        blend = io.read_json(trans, "transitions file", dr.DriveError).get("settings", {}).get("blend_cycles")
-        if not isinstance(blend, (int, float)) or not blend > 0:
-            raise dr.DriveError(f"transitions file {trans} holds no blend_cycles setting")
-        sim = dataclasses.replace(sim, switch_blend_cycles=float(blend))
-    out = report.default_run_dir(EvalConfig(sim=sim)).with_name(
-        "drive-" + report.default_run_dir(EvalConfig(sim=sim)).name) if args.out is None else args.out
-    if str(out) in ("", "."):
-        raise io.OutputError("--out must name a folder, got an empty name")
-    if out.exists() and not out.is_dir():
-        raise io.OutputError(f"--out {out} is a file, expected a folder")
-    io.check_dir_creatable(out)
-    if args.speed_table:
-        st = args.speed_table / "speed_table.json" if args.speed_table.is_dir() else args.speed_table
-        table = dr.SpeedTable.from_dict(io.read_json(st, "speed table", dr.DriveError), str(st))
-    else:
-        freqs = tuple(float(parse_number(x, "--frequencies")) for x in args.frequencies.split(","))
-        for f in freqs:
-            if not 0 < f <= MAX_FREQUENCY_HZ:
-                raise dr.DriveError(f"--frequencies must be in (0, {MAX_FREQUENCY_HZ:g}] Hz, got {f:g}")
-        if len(set(freqs)) < 2:
-            raise dr.DriveError("--frequencies needs at least two different frequencies")
-        if not args.quiet:
-            print(f"measuring the speed table: {len(modes)} modes x {len(freqs)} frequencies", file=sys.stderr)
-        table = dr.speed_table(sim, modes, freqs)
-    dr.check_reachable(cmd, table)
-    res = dr.run_drive(sim, cmd, table, modes, safe, seeds=list(range(args.n_seeds)),
-                       thresholds=thresholds, dwell_s=args.dwell, hysteresis=args.hysteresis,
-                       max_rate_hz_s=args.max_rate)
-    run_settings = {"transitions": str(trans), "style": args.style, "dwell_s": args.dwell,
-                    "hysteresis": args.hysteresis, "max_rate_hz_s": args.max_rate, "thresholds": list(thresholds),
-                    "seeds": args.n_seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe)}
-    folder = dr.write_drive(res, cmd, table, sim, out, run_settings, video=not args.no_video,
+    dc = dr.drive_config(settings_from_args(args))
+    if dc.transitions is None and not dc.transitions_path.exists():
+        dr.safe_pairs(dc)  # refused now, before any folder is made
+    default = report.default_run_dir(EvalConfig(sim=dc.sim))
+    out = _out_folder(default.with_name("drive-" + default.name) if args.out is None else args.out)
+    say = None if args.quiet else (lambda m: print(m, file=sys.stderr))
+    res = dr.drive(dc, say=say)
+    sim = res["sim"]
+    folder = dr.write_drive(res, dc.cmd, res["table"], sim, out, res["settings"], video=not args.no_video,
                             say=lambda m: print(m, file=sys.stderr))
-    agg = dr.aggregate_metrics(res["metrics"])
-    print(dr.controllers_text(agg))
-    sw = [(k * sim.control_dt, res["plans"][0].modes[k]) for k in range(1, sim.steps)
-          if res["plans"][0].modes[k] != res["plans"][0].modes[k - 1]]
-    print(f"selector: starts in {res['plans'][0].modes[0]}, switches " +
-          (", ".join(f"to {m} at {t:.2f} s" for t, m in sw) or "never"))
+    print(dr.controllers_text(dr.aggregate_metrics(res["metrics"])))
+    print(dr.selector_text(res, sim))
     print(f"run folder: {folder}")
     return 0
 

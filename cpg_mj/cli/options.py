@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 from pathlib import Path
 
-from cpg_mj.network.params import DEAD_ZONES, CPGParams
+from cpg_mj.network.params import CPG_BOUNDS, CPGParams
+from cpg_mj.robots.legs import MAPPING_BOUNDS, LegMapping
 from cpg_mj.selection import config
-from cpg_mj.selection.config import parse_number
+from cpg_mj.selection.config import EVAL_BOUNDS, EvalConfig, parse_number
+from cpg_mj.sim.config import SIM_BOUNDS, SimConfig
+from cpg_mj.studies.drive_config import DRIVE_BOUNDS, DriveConfig
+from cpg_mj.studies.transitions_config import TRANSITIONS_BOUNDS, TransitionsConfig
 from cpg_mj.util.errors import CpgMjError
+from cpg_mj.util.validation import number
 
 EXIT_USAGE = 2
 
@@ -91,29 +97,113 @@ def at_most(parse, name, hi):
     return check
 
 
+# ----------------------------------------------------------------------------- generated flags
+FIELD_BOUNDS = {SimConfig: SIM_BOUNDS, EvalConfig: EVAL_BOUNDS, CPGParams: CPG_BOUNDS, LegMapping: MAPPING_BOUNDS,
+                TransitionsConfig: TRANSITIONS_BOUNDS, DriveConfig: DRIVE_BOUNDS}
+"""The bounds table of each configuration dataclass: the one its ``__post_init__`` uses."""
+
+_INT = re.compile(r"^\s*[+-]?\d+\s*$")
+
+
+def field_of(cls, name: str) -> dataclasses.Field:
+    return next(f for f in dataclasses.fields(cls) if f.name == name)
+
+
+def default_text(f: dataclasses.Field) -> str:
+    """How a field's default reads in ``--help``."""
+    if "default_text" in f.metadata:
+        return f.metadata["default_text"]
+    d = f.default
+    if isinstance(d, tuple):
+        return ",".join(format(x, "g") if isinstance(x, float) else str(x) for x in d) if d else "none"
+    return format(d, "g") if isinstance(d, float) else str(d)
+
+
+def field_parser(cls, f: dataclasses.Field, label: str, whole: bool = False, kind_error: str | None = None):
+    """The argparse type of a field's flag: the field's kind and its bounds
+    (:data:`FIELD_BOUNDS`), refused in one line naming ``label`` and the bound.
+
+    ``whole``: check by making ``cls`` with the value (its own message, e.g. an interval).
+    """
+    bounds = FIELD_BOUNDS[cls].get(f.name, {})
+    d = f.default
+    if isinstance(d, bool) or isinstance(d, str) or (d is None and "float" not in str(f.type)):
+        return None
+    first = d[0] if isinstance(d, tuple) and d else d
+    if isinstance(d, tuple) and not isinstance(first, (int, float)):
+        return lambda text: tuple(x.strip() for x in text.split(","))
+    integer = bounds.get("integer", False) or (isinstance(first, int) and not isinstance(first, bool))
+
+    def one(text):
+        try:
+            if integer:
+                if not _INT.match(text):
+                    raise CpgMjError(f"{label} must be an integer, got {text!r}")
+                v = int(text)
+            else:
+                v = parse_number(text, label)
+        except CpgMjError as e:
+            raise argparse.ArgumentTypeError(kind_error.format(field=f.name, text=text) if kind_error
+                                             else str(e)) from None
+        try:
+            if whole:
+                dataclasses.replace(cls(), **{f.name: v})
+                return v
+            return number(v, label, **bounds)
+        except CpgMjError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    if isinstance(d, tuple):
+        return lambda text: tuple(one(x) for x in text.split(","))
+    return one
+
+
+def add_field_flags(g, cls, prefix: str = "", fields=None, label: str = "flag", whole: bool = False,
+                    helps: dict | None = None, kind_error: str | None = None, default_note: str | None = None):
+    """Add a flag per field of ``cls``: name (``metadata["flag"]``, else the field's name
+    with dashes), help and default from the field, bounds from :data:`FIELD_BOUNDS`.
+
+    The flag's dest is the setting's dotted key (``prefix + field``); its argparse default
+    is None (not given), the field's default is in the help and on the action
+    (``action.field_default``).
+
+    Args:
+        fields: the fields to add (default: every field with a ``flag`` in its metadata).
+        label: ``"flag"``: errors name the flag (``--phases``); ``"key"``: the dotted key.
+        helps: help text overrides by field name.
+        default_note: the default said in the help instead of the field's (``"the robot's own"``).
+    """
+    names = fields if fields is not None else [f.name for f in dataclasses.fields(cls) if "flag" in f.metadata]
+    out = []
+    for name in names:
+        f = field_of(cls, name)
+        flag = "--" + f.metadata.get("flag", name.replace("_", "-"))
+        key = prefix + name
+        text = (helps or {}).get(name, f.metadata["help"])
+        note = default_note if default_note is not None else default_text(f)
+        kw = {"choices": f.metadata["choices"]} if "choices" in f.metadata else {}
+        typ = field_parser(cls, f, flag if label == "flag" else key, whole, kind_error)
+        if typ is not None:
+            kw["type"] = typ
+        a = g.add_argument(flag, dest=key, default=None, metavar="X" if not kw.get("choices") else None,
+                           help=f"{text} (default: {note})", **kw)
+        a.field_class, a.field_name, a.field_default, a.field_key = cls, name, f.default, key
+        out.append(a)
+    return out
+
+
 # ----------------------------------------------------------------------------- shared flags
-CPG_FLAGS = (("A", "A", "amplitude parameter, output 2A (0.5)"), ("B", "B", "natural frequency (1)"),
-              ("eps", "eps", "nonlinearity coefficient (0.2)"), ("k", "k", "phase-control gain (1)"),
-              ("dt", "dt", "RK4 step, network time (0.1)"),
-              ("dead_zone_width", "dead-zone-width", "dead-zone threshold (0.3)"),
-              ("tau", "tau", "fix tau instead of measuring it (eq. 6)"))
-MAPPING_FLAGS = (("hip_amplitude", "hip swing amplitude, rad"), ("knee_lift", "knee lift at mid-swing, rad"),
-                  ("duty_factor", "fraction of the cycle a foot is down"))
-
-
 def add_cpg_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("CPG parameters (paper defaults; shorthands for --set cpg.NAME=VALUE)")
-    for field, flag, text in CPG_FLAGS:
-        g.add_argument(f"--{flag}", dest=f"cpg_{field}", default=None, metavar="X", help=text)
-    g.add_argument("--dead-zone", dest="cpg_dead_zone", choices=DEAD_ZONES, default=None,
-                   help="b_i dead-zone reading (upper)")
+    add_field_flags(g, CPGParams, "cpg.", ["A", "B", "eps", "k", "dt", "dead_zone_width", "tau", "dead_zone"],
+                    label="key", whole=True)
 
 
 def add_mapping_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("leg mapping (default: the robot's own; shorthands for --set mapping.NAME=VALUE)")
-    for field, text in MAPPING_FLAGS:
-        g.add_argument(f"--{field.replace('_', '-')}", dest=f"mapping_{field}", default=None, metavar="X",
-                       help=text)
+    add_field_flags(g, LegMapping, "mapping.", [f.name for f in dataclasses.fields(LegMapping)], label="key",
+                    whole=True, kind_error="leg mapping flags must be numbers, got {{{field!r}: {text!r}}}",
+                    default_note="the robot's own")
 
 
 def add_config_flags(p: argparse.ArgumentParser) -> None:
@@ -124,37 +214,29 @@ def add_config_flags(p: argparse.ArgumentParser) -> None:
                    help="one setting, e.g. --set cpg.A=0.6 --set mapping.knee_lift=0.5 (repeatable)")
 
 
-def flag_settings(args) -> dict:
-    """The settings the shorthand flags give (only flags the user set)."""
+def flag_settings(args, keys=None) -> dict:
+    """The settings the shorthand flags give (only flags the user set): every flag whose
+    dest is a dotted key of ``keys`` (default: the command's, else :data:`config.KEYS`)."""
+    keys = keys if keys is not None else getattr(args, "config_keys", config.KEYS)
     out = {}
     for name, value in vars(args).items():
-        if value is None:
+        if name == "command":  # the subcommand's name, not drive's top-level ``command`` setting
             continue
-        if name.startswith("cpg_"):
-            field = name[4:]
-            out[f"cpg.{field}"] = value if field == "dead_zone" else parse_number(value, field)
-        elif name.startswith("mapping_"):
-            field = name[8:]
-            try:
-                out[f"mapping.{field}"] = parse_number(value, field)
-            except CpgMjError:
-                raise CpgMjError(f"leg mapping flags must be numbers, got {{{field!r}: {value!r}}}") from None
-    for attr, key in (("robot", "robot"), ("seconds", "seconds"), ("frequency", "frequency_hz"),
-                      ("seeds", "seeds"), ("constraints", "constraints")):
-        v = getattr(args, attr, None)
-        if v is not None:
-            out[key] = str(v) if isinstance(v, Path) else v
+        if value is not None and name in keys:
+            out[name] = str(value) if isinstance(value, Path) else value
     return out
 
 
 def settings_from_args(args) -> dict:
-    """Settings of a command: its ``--config`` file, then ``--set``, then shorthand flags.
+    """Settings of a command: its ``--config`` file, then ``--set``, then shorthand flags
+    (the keys of the command's configuration: ``args.config_keys``, else :data:`config.KEYS`).
 
     A key given both by ``--set`` and by a shorthand flag is an error (which one was meant?).
     """
-    settings = config.load_file(args.config) if getattr(args, "config", None) else {}
-    sets = config.parse_set(getattr(args, "settings", []))
-    flags = flag_settings(args)
+    keys = getattr(args, "config_keys", config.KEYS)
+    settings = config.load_file(args.config, keys) if getattr(args, "config", None) else {}
+    sets = config.parse_set(getattr(args, "settings", []), keys)
+    flags = flag_settings(args, keys)
     both = sorted(set(sets) & set(flags))
     if both:
         raise config.ConfigError(f"{both[0]} is given both by --set and by its own flag")
@@ -164,7 +246,7 @@ def settings_from_args(args) -> dict:
 
 
 def cpg_params_from_args(args) -> CPGParams:
-    changes = {k[4:]: v for k, v in flag_settings(args).items() if k.startswith("cpg.")}
+    changes = {k[4:]: v for k, v in flag_settings(args, config.KEYS).items() if k.startswith("cpg.")}
     return dataclasses.replace(CPGParams(), **changes)
 
 

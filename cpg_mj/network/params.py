@@ -33,15 +33,16 @@ MAX_CPGS = 8
 _PREFIX = "cpg."
 """Dotted name of the network's parameters in the configuration (``cpg.A``)."""
 
-_BOUNDS = {
+CPG_BOUNDS = {
     "A": {"gt": 0},
     "B": {"gt": 0},
     "eps": {"ge": 0},
     "k": {"ge": 0},
     "dt": {"gt": 0},
     "dead_zone_width": {"ge": 0},
+    "tau": {"gt": 0},
 }
-"""Bounds of the network's parameters. There is no upper bound: a huge value is a
+"""Bounds of the network's numeric parameters (``tau`` may also be None). There is no upper bound: a huge value is a
 legitimate experiment whose network diverges, and that is reported as a failure with its
 step (the simulation's network-work bound refuses only what would take too long)."""
 
@@ -76,23 +77,25 @@ class CPGParams:
             it would stay at rest for ever.
     """
 
-    A: float = 0.5
-    B: float = 1.0
-    eps: float = 0.2
-    k: float = 1.0
-    dt: float = 0.1
-    dead_zone: str = DEFAULT_DEAD_ZONE
-    dead_zone_width: float = 0.3
-    tau: Optional[float] = None
+    A: float = dataclasses.field(default=0.5, metadata={"help": "amplitude parameter, output 2A"})
+    B: float = dataclasses.field(default=1.0, metadata={"help": "natural frequency"})
+    eps: float = dataclasses.field(default=0.2, metadata={"help": "nonlinearity coefficient"})
+    k: float = dataclasses.field(default=1.0, metadata={"help": "phase-control gain"})
+    dt: float = dataclasses.field(default=0.1, metadata={"help": "RK4 step, network time"})
+    dead_zone: str = dataclasses.field(default=DEFAULT_DEAD_ZONE, metadata={"help": "b_i dead-zone reading",
+                                                                           "choices": DEAD_ZONES})
+    dead_zone_width: float = dataclasses.field(default=0.3, metadata={"help": "dead-zone threshold"})
+    tau: Optional[float] = dataclasses.field(default=None, metadata={
+        "help": "fix tau instead of measuring it (eq. 6)", "default_text": "measured"})
     rg_init: tuple[float, float] = PAPER_RG_INIT
     cpg_init: tuple[tuple[float, float], ...] = PAPER_CPG_INIT
 
     def __post_init__(self):
-        for name, bounds in _BOUNDS.items():
+        for name, bounds in CPG_BOUNDS.items():
+            if name == "tau" and self.tau is None:
+                continue
             object.__setattr__(self, name, number(getattr(self, name), _PREFIX + name, **bounds))
         choice(self.dead_zone, _PREFIX + "dead_zone", DEAD_ZONES)
-        if self.tau is not None:
-            object.__setattr__(self, "tau", number(self.tau, _PREFIX + "tau", gt=0))
         rg = self._pair("rg_init", self.rg_init)
         if rg == (0.0, 0.0):
             raise ParameterError(

@@ -21,9 +21,17 @@ import math
 import numpy as np
 
 from cpg_mj.util.errors import ParameterError
+from cpg_mj.util.validation import number
 
 SWING_CENTRE = 0.75
 """Phase (cycles, ``theta / 2 pi``) of the maximum forward hip velocity: mid-swing."""
+
+MAPPING_BOUNDS = {
+    "hip_amplitude": {"ge": 0.0, "le": math.pi / 2},
+    "knee_lift": {"ge": 0.0, "le": math.pi / 2},
+    "duty_factor": {"gt": 0.0, "lt": 1.0},
+}
+"""Bounds of the leg mapping's fields (hip and knee in rad, duty factor a fraction)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,14 +48,13 @@ class LegMapping:
         duty_factor: fraction of each cycle the foot is down, 0 < d < 1.
     """
 
-    hip_amplitude: float = 0.25
-    knee_lift: float = 0.4
-    duty_factor: float = 0.7
+    hip_amplitude: float = dataclasses.field(default=0.25, metadata={"help": "hip swing amplitude, rad"})
+    knee_lift: float = dataclasses.field(default=0.4, metadata={"help": "knee lift at mid-swing, rad"})
+    duty_factor: float = dataclasses.field(default=0.7, metadata={"help": "fraction of the cycle a foot is down"})
 
     def __post_init__(self):
-        _check(self, "hip_amplitude", 0.0, math.pi / 2, lo_open=False)
-        _check(self, "knee_lift", 0.0, math.pi / 2, lo_open=False)
-        _check(self, "duty_factor", 0.0, 1.0, lo_open=True, hi_open=True)
+        for name in MAPPING_BOUNDS:
+            _check(self, name)
 
     @property
     def swing_fraction(self) -> float:
@@ -55,19 +62,17 @@ class LegMapping:
         return 1.0 - self.duty_factor
 
 
-def _check(obj, field: str, lo: float, hi: float, lo_open: bool, hi_open: bool = False):
-    value = getattr(obj, field)
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"mapping.{field} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"mapping.{field} must be finite, got {value!r}")
-    below = value <= lo if lo_open else value < lo
-    above = value >= hi if hi_open else value > hi
-    if below or above:
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ParameterError(f"mapping.{field} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
+def _check(obj, field: str):
+    """``number`` with :data:`MAPPING_BOUNDS`, the bound said as an interval."""
+    name = f"mapping.{field}"
+    value = number(getattr(obj, field), name)
+    bounds = MAPPING_BOUNDS[field]
+    try:
+        number(value, name, **bounds)
+    except ParameterError:
+        lo, hi = bounds.get("ge", bounds.get("gt")), bounds.get("le", bounds.get("lt"))
+        lb, rb = ("[" if "ge" in bounds else "("), ("]" if "le" in bounds else ")")
+        raise ParameterError(f"{name} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}") from None
     object.__setattr__(obj, field, value)
 
 

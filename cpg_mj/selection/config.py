@@ -61,6 +61,10 @@ MAX_SEEDS = 100
 """Most seeds per mode: each is a full simulation of every mode."""
 
 
+EVAL_BOUNDS = {"seeds": {"ge": 1, "le": MAX_SEEDS, "integer": True}}
+"""Bounds of EvalConfig's own numeric fields (``settle_s`` is bounded by the run's seconds)."""
+
+
 class ConfigError(CpgMjError, ValueError):
     """A setting names an unknown key or has a value of the wrong kind."""
 
@@ -141,7 +145,7 @@ class EvalConfig:
     """
 
     sim: SimConfig = SimConfig()
-    seeds: int = 3
+    seeds: int = dataclasses.field(default=3, metadata={"help": "seeds per mode", "flag": "seeds"})
     weights: Weights = Weights()
     settle_s: float = DEFAULT_SETTLE_S
     modes: tuple[TransitionMatrix, ...] = ()
@@ -155,7 +159,8 @@ class EvalConfig:
             raise ParameterError(f"weights must be a Weights, got {type(self.weights).__name__}")
         if self.sim.mapping is None:  # record the mapping actually used
             object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=get_robot(self.sim.robot).mapping))
-        object.__setattr__(self, "seeds", number(self.seeds, "seeds", ge=1, le=MAX_SEEDS, integer=True))
+        for name, bounds in EVAL_BOUNDS.items():
+            object.__setattr__(self, name, number(getattr(self, name), name, **bounds))
         object.__setattr__(self, "settle_s", number(self.settle_s, "settle_s", ge=0, le=self.sim.seconds))
         if self.sim.seconds - self.settle_s < 1.0:
             raise ParameterError(
@@ -224,24 +229,29 @@ class Key:
     sequence: bool
 
 
-def _keys() -> dict[str, Key]:
-    def kind(f):
-        d = f.default
+def keys_of(cls, owner: str, prefix: str = "", skip=()) -> dict[str, Key]:
+    """The settings of a configuration dataclass's fields: ``prefix + field`` -> :class:`Key`
+    (a field whose default is a number, or None with a float type, takes numbers only)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        d = f.default if f.default is not dataclasses.MISSING else None
         typ = str(f.type)
-        numeric = (isinstance(d, (int, float)) and not isinstance(d, bool)) or (d is None and "float" in typ)
-        return numeric, isinstance(d, tuple)
+        numeric = (isinstance(d, (int, float)) and not isinstance(d, bool)) or (d is None and "float" in typ
+                                                                               and "tuple" not in typ)
+        out[prefix + f.name] = Key(prefix + f.name, owner, f.name, numeric, isinstance(d, tuple))
+    return out
 
+
+def _keys() -> dict[str, Key]:
     out = {}
     for owner, cls, prefix, skip in (("sim", SimConfig, "", {"mapping", "cpg"}),
                                      ("eval", EvalConfig, "", {"sim", "weights", "modes"}),
                                      ("cpg", CPGParams, "cpg.", set()),
                                      ("mapping", LegMapping, "mapping.", set()),
                                      ("weights", Weights, "weights.", set())):
-        for f in dataclasses.fields(cls):
-            if f.name in skip:
-                continue
-            numeric, seq = kind(f)
-            out[prefix + f.name] = Key(prefix + f.name, owner, f.name, numeric, seq)
+        out.update(keys_of(cls, owner, prefix, skip))
     out["modes"] = Key("modes", "eval", "modes", False, True)
     out["constraints"] = Key("constraints", "eval", "constraints", False, False)
     return out
@@ -250,13 +260,16 @@ def _keys() -> dict[str, Key]:
 KEYS: dict[str, Key] = _keys()
 """Every setting by its dotted key (found from the dataclasses: a new field is a key)."""
 
+SIM_KEYS: dict[str, Key] = {k: p for k, p in KEYS.items() if p.owner in ("sim", "cpg", "mapping")}
+"""The settings of one simulation (:func:`apply_sim`): the run, ``cpg.*`` and ``mapping.*``."""
 
-def unknown_key(key: str, where: str = "") -> ConfigError:
+
+def unknown_key(key: str, where: str = "", keys: Mapping[str, Key] = KEYS) -> ConfigError:
     """The error for an unknown key, with a "did you mean" and the list of known keys."""
-    near = difflib.get_close_matches(key, list(KEYS), n=1, cutoff=0.6)
+    near = difflib.get_close_matches(key, list(keys), n=1, cutoff=0.6)
     hint = f" (did you mean {near[0]!r}?)" if near else ""
     groups: dict[str, list[str]] = {}
-    for k in KEYS:
+    for k in keys:
         head, _, tail = k.rpartition(".")
         groups.setdefault(head, []).append(tail)
     known = "; ".join(", ".join(v) if not h else f"{h}.{{{', '.join(v)}}}" for h, v in groups.items())
@@ -270,20 +283,20 @@ def _scalar_ok(v, depth: int = 0) -> bool:
     return isinstance(v, (list, tuple)) and depth < 3 and all(_scalar_ok(x, depth + 1) for x in v)
 
 
-def check_value(key: str, v, where: str = "") -> None:
+def check_value(key: str, v, where: str = "", keys: Mapping[str, Key] = KEYS) -> None:
     """Kind checks the dataclasses cannot make (a string where a number belongs).
 
     Raises:
         ConfigError: unknown key, or a value of the wrong kind.
     """
     pre = f"{where} " if where else ""
-    if key not in KEYS:
-        raise unknown_key(key, where)
+    if key not in keys:
+        raise unknown_key(key, where, keys)
     if isinstance(v, (CPGParams, LegMapping, Weights)):
         return
     if key == "robot" and isinstance(v, (RobotSpec, os.PathLike)):
         return
-    p = KEYS[key]
+    p = keys[key]
     if not _scalar_ok(v):
         raise ConfigError(f"{pre}{key} has an unsupported value {excerpt(v)} (use numbers, strings or lists)")
     if p.numeric and isinstance(v, str):
@@ -388,6 +401,25 @@ def apply(base: EvalConfig | None, settings: Mapping[str, Any], where: str = "")
     return dataclasses.replace(base, sim=sim, weights=weights, modes=modes, **ev)
 
 
+def apply_study(base, settings: Mapping[str, Any], keys: Mapping[str, Key], owner: str, where: str = ""):
+    """A new study configuration: ``base`` (a frozen dataclass with a ``sim`` field) with
+    ``settings`` applied: keys of ``owner`` (``transitions.seeds``, ...) set its own
+    fields, the others go to its :class:`SimConfig` (:func:`apply_sim`).
+
+    Raises:
+        ConfigError, ParameterError: one line naming the key.
+    """
+    own, rest = {}, {}
+    for key, v in settings.items():
+        check_value(key, v, where, keys)
+        if keys[key].owner == owner:
+            own[keys[key].field] = _tuples(v)
+        else:
+            rest[key] = v
+    sim = apply_sim(base.sim, rest, where) if rest else base.sim
+    return dataclasses.replace(base, sim=sim, **own)
+
+
 # ------------------------------------------------------------------------------ sources
 _NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 _INT = re.compile(r"^[+-]?\d+$")
@@ -433,25 +465,26 @@ def parse_value(text: str, key: str):
     return t
 
 
-def parse_set(items) -> dict[str, Any]:
-    """``["cpg.A=0.6", "mapping.knee_lift=0.5"]`` -> ``{"cpg.A": 0.6, ...}`` (keys checked)."""
+def parse_set(items, keys: Mapping[str, Key] = KEYS) -> dict[str, Any]:
+    """``["cpg.A=0.6", "mapping.knee_lift=0.5"]`` -> ``{"cpg.A": 0.6, ...}`` (keys checked
+    against ``keys``: :data:`KEYS`, or a study's keys)."""
     out: dict[str, Any] = {}
     for item in items or ():
         key, sep, text = str(item).partition("=")
         key = key.strip()
         if not sep or not key:
             raise ConfigError(f"--set needs KEY=VALUE, got {excerpt(item)}")
-        if key not in KEYS:
-            raise unknown_key(key, "--set")
+        if key not in keys:
+            raise unknown_key(key, "--set", keys)
         if key in out:
             raise ConfigError(f"--set {key} is given twice")
         out[key] = parse_value(text, key)
     return out
 
 
-def load_file(path: str | os.PathLike) -> dict[str, Any]:
-    """Settings from a configuration file (TOML; the keys of :data:`KEYS`, dotted or as
-    tables). A ``constraints`` path is relative to the file's folder.
+def load_file(path: str | os.PathLike, keys: Mapping[str, Key] = KEYS) -> dict[str, Any]:
+    """Settings from a configuration file (TOML; the keys of ``keys`` (:data:`KEYS`, or a
+    study's), dotted or as tables). A ``constraints`` path is relative to the file's folder.
 
     Raises:
         ConfigError: unreadable file, invalid TOML, an unknown key or a wrong kind.
@@ -461,7 +494,7 @@ def load_file(path: str | os.PathLike) -> dict[str, Any]:
     data = read_toml(p, f"config file {p}", ConfigError)
     settings = flatten(data, where.rstrip(":"))
     for k, v in settings.items():
-        check_value(k, v, where)
+        check_value(k, v, where, keys)
     c = settings.get("constraints")
     if isinstance(c, str) and c and not Path(c).is_absolute():
         settings["constraints"] = str(p.parent / c)

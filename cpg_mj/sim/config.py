@@ -106,8 +106,8 @@ class SimConfig:
     """
 
     robot: str | RobotSpec = "quadruped"
-    seconds: float = 20.0
-    frequency_hz: float = 2.0
+    seconds: float = dataclasses.field(default=20.0, metadata={"help": "simulated time, s", "flag": "seconds"})
+    frequency_hz: float = dataclasses.field(default=2.0, metadata={"help": "gait frequency, Hz", "flag": "frequency"})
     control_hz: float = 100.0
     ramp_s: float = 1.0
     mapping: LegMapping | None = None

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from pathlib import Path
 from typing import Sequence
 
@@ -53,89 +52,27 @@ from cpg_mj.output import render
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
 from cpg_mj.robots.registry import get_robot
-from cpg_mj.selection.config import EvalConfig, parse_number
+from cpg_mj.selection.config import EvalConfig
 from cpg_mj.selection.evaluation import evaluate_modes
 from cpg_mj.selection.scoring import Weights
 from cpg_mj.selection.terms import TERMS
 from cpg_mj.sim.config import MAX_FREQUENCY_HZ, SimConfig
 from cpg_mj.sim.simulation import simulate
+from cpg_mj.studies.drive_config import (  # noqa: F401 - the drive's configuration, re-exported
+    DEFAULT_COMMAND,
+    DEFAULT_FREQUENCIES,
+    DRIVE_BOUNDS,
+    DRIVE_KEYS,
+    MAX_SAMPLES,
+    MAX_SPEED_MPS,
+    Command,
+    DriveConfig,
+    DriveError,
+    check_size,
+    drive_config,
+    parse_command,
+)
 from cpg_mj.util import io
-from cpg_mj.util.errors import CpgMjError, ParameterError
-from cpg_mj.util.validation import number
-
-DEFAULT_COMMAND = "0:0.1,15:0.3,30:0.5"
-DEFAULT_FREQUENCIES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5)
-MAX_COMMAND_ENTRIES = 1000
-MAX_SPEED_MPS = 100.0
-MAX_SAMPLES = 5_000_000
-"""Most recorded samples (runs x control steps) of one drive: all recordings are kept."""
-
-
-class DriveError(CpgMjError, ValueError):
-    """A bad speed command, speed table or drive setting."""
-
-
-# ------------------------------------------------------------------------------ command
-@dataclasses.dataclass(frozen=True)
-class Command:
-    """A piecewise-constant speed command: ``speeds[j]`` m/s from ``times[j]`` s on."""
-
-    times: tuple[float, ...]
-    speeds: tuple[float, ...]
-
-    def __post_init__(self):
-        if not self.times or len(self.times) != len(self.speeds):
-            raise DriveError("a command needs at least one TIME:SPEED entry")
-        if len(self.times) > MAX_COMMAND_ENTRIES:
-            raise DriveError(f"a command has at most {MAX_COMMAND_ENTRIES} entries, got {len(self.times)}")
-        for t, v in zip(self.times, self.speeds):
-            if not (math.isfinite(t) and math.isfinite(v)):
-                raise DriveError(f"command entry {t:g}:{v:g}: times and speeds must be finite")
-            if v < 0:
-                raise DriveError(f"command entry {t:g}:{v:g}: speed must be >= 0 m/s")
-            if v > MAX_SPEED_MPS:
-                raise DriveError(f"command entry {t:g}:{v:g}: speed must be <= {MAX_SPEED_MPS:g} m/s")
-        if self.times[0] != 0:
-            raise DriveError(f"a command must start at time 0, got {self.times[0]:g}")
-        for a, b in zip(self.times, self.times[1:]):
-            if not b > a:
-                raise DriveError(f"command times must increase, got {b:g} after {a:g}")
-
-    def at(self, t) -> np.ndarray:
-        """The commanded speed at times ``t`` (s)."""
-        idx = np.searchsorted(np.asarray(self.times), np.asarray(t, dtype=float), side="right") - 1
-        return np.asarray(self.speeds)[np.maximum(idx, 0)]
-
-    def __str__(self) -> str:
-        return ",".join(f"{t:g}:{v:g}" for t, v in zip(self.times, self.speeds))
-
-
-_ENTRY = re.compile(r"^\s*([^:]+):([^:]+)\s*$")
-
-
-def parse_command(text: str) -> Command:
-    """Parse ``"0:0.1,15:0.3,30:0.5"`` (seconds:m/s, times increasing from 0).
-
-    Raises:
-        DriveError: malformed entries, times not increasing from 0, speeds negative or
-            not finite.
-    """
-
-    if not isinstance(text, str) or not text.strip():
-        raise DriveError(f"empty command: expected e.g. {DEFAULT_COMMAND}")
-    if len(text) > 100_000:
-        raise DriveError("command text is too long")
-    times, speeds = [], []
-    for part in text.split(","):
-        m = _ENTRY.match(part)
-        if not m:
-            raise DriveError(f"command entry {part.strip()[:40]!r} is not TIME:SPEED")
-        try:
-            times.append(float(parse_number(m.group(1), "command time")))
-            speeds.append(float(parse_number(m.group(2), "command speed")))
-        except CpgMjError as e:
-            raise DriveError(f"command entry {part.strip()[:40]!r}: {e}") from None
-    return Command(tuple(times), tuple(speeds))
 
 
 # ------------------------------------------------------------------------------ speed table
@@ -413,13 +350,6 @@ def check_reachable(cmd: Command, table: SpeedTable) -> None:
             )
 
 
-def check_size(runs: int, steps: int) -> None:
-    """Refuse a drive whose recordings would not fit in memory (before any work)."""
-    if runs * steps > MAX_SAMPLES:
-        raise DriveError(f"{runs} runs x {steps} control steps is more than {MAX_SAMPLES:.0e} recorded samples "
-                         "(about 0.5 kB each): fewer seeds, modes or seconds")
-
-
 def run_drive(sim: SimConfig, cmd: Command, table: SpeedTable, modes: Sequence[TransitionMatrix],
               safe: set | None, seeds: Sequence[int] = (0,), thresholds=(0.2, 0.45), dwell_s: float = 3.0,
               hysteresis: float = 0.01, max_rate_hz_s: float = 1.0, nthread: int = 0) -> dict:
@@ -580,11 +510,59 @@ def controllers_text(agg: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def check_settings(dwell_s, hysteresis, max_rate_hz_s, thresholds) -> None:
+# ------------------------------------------------------------------------------ the study
+def safe_pairs(dc: DriveConfig) -> tuple[set, SimConfig]:
+    """The safe pairs of the drive's transitions file, and the SimConfig that switches the
+    way they were measured (``style = "blend"``: the file's ``blend_cycles``)."""
+    trans = dc.transitions_path
+    if dc.transitions is None and not trans.exists():
+        raise DriveError(f"no transitions measured: run `cpg-mj transitions` first (looked for {trans}) "
+                         "or pass --transitions FILE")
+    safe = load_safe_pairs(trans, dc.style)
+    sim = dc.sim
+    if dc.style == "blend":
+        blend = io.read_json(trans, "transitions file", DriveError).get("settings", {}).get("blend_cycles")
+        if not isinstance(blend, (int, float)) or not blend > 0:
+            raise DriveError(f"transitions file {trans} holds no blend_cycles setting")
+        sim = dataclasses.replace(sim, switch_blend_cycles=float(blend))
+    return safe, sim
 
-    number(dwell_s, "dwell_s", ge=0, le=3600)
-    number(hysteresis, "hysteresis", ge=0, le=1)
-    number(max_rate_hz_s, "max_rate_hz_s", gt=0, le=100)
-    v1, v2 = (number(v, "thresholds", ge=0, le=MAX_SPEED_MPS) for v in thresholds)
-    if not v1 < v2:
-        raise ParameterError(f"thresholds must be v1 < v2, got {v1:g}, {v2:g}")
+
+def drive_speed_table(dc: DriveConfig, sim: SimConfig, say=None, nthread: int = 0) -> SpeedTable:
+    """The drive's speed table: read from :attr:`DriveConfig.speed_table`, else measured."""
+    if dc.speed_table is not None:
+        st = Path(dc.speed_table)
+        st = st / "speed_table.json" if st.is_dir() else st
+        return SpeedTable.from_dict(io.read_json(st, "speed table", DriveError), str(st))
+    if say is not None:
+        say(f"measuring the speed table: {len(dc.modes)} modes x {len(dc.frequencies)} frequencies")
+    return speed_table(sim, dc.modes, dc.frequencies, nthread=nthread)
+
+
+def drive(dc: DriveConfig, say=None, nthread: int = 0) -> dict:
+    """The whole drive study of ``dc`` (writes nothing): safe pairs, speed table, then
+    :func:`run_drive`.
+
+    Returns:
+        :func:`run_drive`'s dict, plus ``table`` (the SpeedTable), ``sim`` (the SimConfig
+        run), ``safe`` (the safe pairs) and ``settings`` (what ``drive.json`` records).
+    """
+    safe, sim = safe_pairs(dc)
+    table = drive_speed_table(dc, sim, say, nthread)
+    cmd = dc.cmd
+    check_reachable(cmd, table)
+    res = run_drive(sim, cmd, table, dc.modes, safe, seeds=list(range(dc.seeds)), thresholds=dc.thresholds,
+                    dwell_s=dc.dwell_s, hysteresis=dc.hysteresis, max_rate_hz_s=dc.max_rate_hz_s, nthread=nthread)
+    settings = {"transitions": str(dc.transitions_path), "style": dc.style, "dwell_s": dc.dwell_s,
+                "hysteresis": dc.hysteresis, "max_rate_hz_s": dc.max_rate_hz_s, "thresholds": list(dc.thresholds),
+                "seeds": dc.seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe)}
+    res.update(table=table, sim=sim, safe=safe, settings=settings)
+    return res
+
+
+def selector_text(res: dict, sim: SimConfig) -> str:
+    """One line: the selector's first mode and its switches."""
+    plan = res["plans"][0]
+    sw = [(k * sim.control_dt, plan.modes[k]) for k in range(1, sim.steps) if plan.modes[k] != plan.modes[k - 1]]
+    return (f"selector: starts in {plan.modes[0]}, switches " +
+            (", ".join(f"to {m} at {t:.2f} s" for t, m in sw) or "never"))

@@ -60,112 +60,24 @@ from cpg_mj.network.schedule import Schedule
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
 from cpg_mj.robots.legs import oscillator_phase
-from cpg_mj.selection.config import paper_modes
 from cpg_mj.sim.backends import plan_runs
 from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.simulation import simulate
+from cpg_mj.studies.transitions_config import (  # noqa: F401 - the study's configuration, re-exported
+    LOCK_TOL_CYCLES,
+    MAX_RUNS,
+    STYLES,
+    TRANSITIONS_BOUNDS,
+    TRANSITIONS_KEYS,
+    TransitionConfig,
+    TransitionsConfig,
+    transitions_config,
+)
 from cpg_mj.util import io
-from cpg_mj.util.errors import ParameterError
-from cpg_mj.util.validation import number
-
-LOCK_TOL_CYCLES = 0.05
-"""A CPG or a leg is locked while its lag is within this many cycles of the intended one
-(the tolerance of ``cpg-mj paper``'s Fig. 6 table)."""
-
-STYLES = ("instant", "blend")
-MAX_RUNS = 20000
-"""Most simulations one transitions study may ask for (56 pairs x 3 seeds x 4 phases x 2
-styles is 1344 plus the controls)."""
-
 
 MAX_BATCH_SAMPLES = 2_000_000
 """Most recorded samples (simulations x control steps) held at once, about 1 GB; a batch
 is made smaller for long runs (results do not depend on the batch size)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class TransitionConfig:
-    """A transitions study.
-
-    Attributes:
-        sim: the physics settings (``seconds`` and ``switch_blend_cycles`` are set per
-            style from the fields below; the rest is used as given).
-        modes: the modes whose ordered pairs are switched (at least 2).
-        seeds: seeds 0 .. seeds - 1 per pair and phase, 1 to 100.
-        phases: number of switch phases, equally spaced over the gait cycle, 1 to 16.
-        blend_cycles: the smoothed style's blend, gait cycles, > 0 and <= 10.
-        before_s: seconds from the start to the earliest switch, >= ramp_s + 1 cycle.
-        after_s: seconds observed after the switch, >= 2 window_cycles.
-        window_cycles: cycles after the switch over which energy and the speed dip are
-            measured (and before it, the reference speed), >= 1.
-        safe_cycles: a pair is safe if every run relocks within this many cycles, > 0.
-        tol: lock tolerance, cycles, in (0, 0.5).
-        batch: simulations per :class:`mujoco.batch.Batch`, >= 1.
-        diagonal: also run each mode switched to itself (the control runs).
-    """
-
-    sim: SimConfig = SimConfig()
-    modes: tuple[TransitionMatrix, ...] = ()
-    seeds: int = 3
-    phases: int = 4
-    blend_cycles: float = 0.5
-    before_s: float = 4.0
-    after_s: float = 8.0
-    window_cycles: float = 4.0
-    safe_cycles: float = 5.0
-    tol: float = LOCK_TOL_CYCLES
-    batch: int = 192
-    diagonal: bool = True
-
-    def __post_init__(self):
-        if not isinstance(self.sim, SimConfig):
-            raise ParameterError(f"sim must be a SimConfig, got {type(self.sim).__name__}")
-        if not self.modes:
-
-            object.__setattr__(self, "modes", paper_modes())
-        modes = tuple(self.modes)
-        if not all(isinstance(m, TransitionMatrix) for m in modes):
-            raise ParameterError("modes must be TransitionMatrix objects")
-        if len(modes) < 2:
-            raise ParameterError(f"modes: a transition needs at least 2 modes, got {len(modes)}")
-        if len({m.c for m in modes}) != len(modes):
-            raise ParameterError("modes: a mode is given twice")
-        object.__setattr__(self, "modes", modes)
-        object.__setattr__(self, "seeds", number(self.seeds, "seeds", ge=1, le=100, integer=True))
-        object.__setattr__(self, "phases", number(self.phases, "phases", ge=1, le=16, integer=True))
-        object.__setattr__(self, "batch", number(self.batch, "batch", ge=1, le=4096, integer=True))
-        object.__setattr__(self, "blend_cycles", number(self.blend_cycles, "blend_cycles", gt=0, le=10))
-        object.__setattr__(self, "window_cycles", number(self.window_cycles, "window_cycles", ge=1, le=100))
-        object.__setattr__(self, "safe_cycles", number(self.safe_cycles, "safe_cycles", gt=0, le=1000))
-        object.__setattr__(self, "tol", number(self.tol, "tol", gt=0, lt=0.5))
-        cycle = 1.0 / self.sim.frequency_hz
-        lo = self.sim.ramp_s + cycle
-        object.__setattr__(self, "before_s", number(self.before_s, "before_s", ge=lo, le=600))
-        object.__setattr__(self, "after_s", number(self.after_s, "after_s",
-                                                   ge=2 * self.window_cycles * cycle, le=600))
-        if self.n_runs > MAX_RUNS:
-            raise ParameterError(f"this study needs {self.n_runs} simulations, at most {MAX_RUNS}: "
-                                 "fewer modes, seeds or phases")
-        self.style_config("blend")  # the SimConfig's own checks (network work, bounds)
-
-    @property
-    def pairs(self) -> list[tuple[TransitionMatrix, TransitionMatrix]]:
-        """Ordered pairs (from, to), the diagonal included when :attr:`diagonal`."""
-        return [(a, b) for a in self.modes for b in self.modes if self.diagonal or a.c != b.c]
-
-    @property
-    def n_runs(self) -> int:
-        return len(self.pairs) * self.seeds * self.phases * len(STYLES)
-
-    @property
-    def phase_list(self) -> list[float]:
-        return [k / self.phases for k in range(self.phases)]
-
-    def style_config(self, style: str) -> SimConfig:
-        """The SimConfig of one switch style (run length: before_s + 1 cycle + after_s)."""
-        seconds = self.before_s + 1.0 / self.sim.frequency_hz + self.after_s
-        blend = 0.0 if style == "instant" else self.blend_cycles
-        return dataclasses.replace(self.sim, seconds=seconds, switch_blend_cycles=blend)
 
 
 # ------------------------------------------------------------------------------ switch steps
@@ -302,7 +214,7 @@ class TransitionResults:
         wall_s: wall time of the simulations and measures, s.
     """
 
-    config: TransitionConfig
+    config: TransitionsConfig
     runs: list[dict]
     pairs: list[dict]
     wall_s: float
@@ -315,7 +227,7 @@ class TransitionResults:
         raise KeyError((style, a, b))
 
 
-def run_transitions(tc: TransitionConfig, progress=None, nthread: int = 0) -> TransitionResults:
+def run_transitions(tc: TransitionsConfig, progress=None, nthread: int = 0) -> TransitionResults:
     """Simulate and measure every pair of ``tc`` in both switch styles (writes nothing).
 
     Args:
@@ -369,7 +281,7 @@ def _stat(values, fn):
     return float(fn(v)) if v else None
 
 
-def summarize(runs: list[dict], tc: TransitionConfig) -> list[dict]:
+def summarize(runs: list[dict], tc: TransitionsConfig) -> list[dict]:
     """One row per (style, from, to): counts over seeds and phases, and safety.
 
     ``relock_physics_cycles_max`` is ``None`` when any run never relocked (``n_never``
