@@ -54,16 +54,22 @@ from cpg_mj.selection.scoring import Weights  # noqa: E402
 from cpg_mj.sim.config import SimConfig  # noqa: E402
 from cpg_mj.sim.recording import Recording  # noqa: E402
 from cpg_mj.sim.simulation import Simulation  # noqa: E402
+from cpg_mj.studies.drive import drive  # noqa: E402
+from cpg_mj.studies.drive_config import DriveConfig, drive_config  # noqa: E402
 from cpg_mj.studies.evaluate import run_evaluation  # noqa: E402
 from cpg_mj.studies.paper import dead_zone_study, steady_state  # noqa: E402
 from cpg_mj.studies.paper import reproduce as reproduce_paper  # noqa: E402
 from cpg_mj.studies.report import read_run, write_run  # noqa: E402
+from cpg_mj.studies.transitions import run_transitions, write_transitions  # noqa: E402
+from cpg_mj.studies.transitions_config import TransitionsConfig, transitions_config  # noqa: E402
 from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError  # noqa: E402
 from cpg_mj.util.version import VERSION as __version__  # noqa: E402
 
 __all__ = [
     "evaluate", "simulate", "make_config", "write_run", "read_run", "run_evaluation", "Results",
     "EvalConfig", "SimConfig", "KEYS", "apply", "load_file", "parse_set",
+    "TransitionsConfig", "transitions_config", "run_transitions", "write_transitions",
+    "DriveConfig", "drive_config", "drive",
     "CPGParams", "CPGNetwork", "run_network", "reproduce_paper", "dead_zone_study", "steady_state", "LegMapping", "Weights",
     "TransitionMatrix", "NAMED_MODES", "PAPER_MODES", "parse_mode", "Schedule", "parse_schedule",
     "Constraint", "Fixed", "SumZero", "SingleTarget", "DistinctTargets", "Linear", "AllOf",

@@ -50,6 +50,8 @@ def make_config(robot=None, *, modes=None, seeds=None, config: EvalConfig | None
     if seeds is not None:
         settings["seeds"] = seeds
     settings.update(_settings(overrides))
+    if modes is not None and "constraints" in settings:
+        raise _config.ConfigError("give modes or constraints, not both")
     cfg = _config.apply(config, settings)
     if modes is not None:
         cfg = dataclasses.replace(cfg, modes=_config.resolve_modes(modes))

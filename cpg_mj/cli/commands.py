@@ -9,6 +9,7 @@ import logging
 import sys
 from pathlib import Path
 
+from cpg_mj.api import make_config
 from cpg_mj.cli.options import (
     MAX_BENCH_SIZE,
     cpg_params_from_args,
@@ -106,7 +107,7 @@ def eval_config_from_args(args) -> EvalConfig:
             settings["scenario_weights"] = [list(x) for x in sw]
     if getattr(args, "scenario", None):
         settings["scenarios"] = list(args.scenario)
-    return config.apply(None, settings)
+    return make_config(**settings)  # the API's path: the CLI and Python cannot drift apart
 
 
 def cmd_evaluate(args) -> int:

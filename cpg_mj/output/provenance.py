@@ -16,7 +16,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.robots.registry import get_robot, robot_provenance
+from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.util.io import json_safe
 from cpg_mj.util.version import VERSION as __version__
 
@@ -37,18 +39,34 @@ def git_commit() -> str | None:
     return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
+def robot_identity(robot) -> str:
+    """The robot's entry in a configuration's dictionary (and so its hash): its name (a
+    RobotSpec's ``name``, or the registry name / path given). The one place a robot is
+    turned into plain data for :func:`config_dict`."""
+    return robot.name if isinstance(robot, RobotSpec) else str(robot)
+
+
+def plain(obj):
+    """A configuration value as plain JSON data: a dataclass as ``{field: value}`` over
+    every field (nested), a mode as its name and flat matrix, a robot by
+    :func:`robot_identity`, tuples as lists."""
+    if isinstance(obj, TransitionMatrix):
+        return {"name": obj.name, "c": list(obj.flat)}
+    if isinstance(obj, RobotSpec):
+        return robot_identity(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: robot_identity(getattr(obj, f.name)) if f.name == "robot" else plain(getattr(obj, f.name))
+                for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [plain(x) for x in obj]
+    return obj
+
+
 def config_dict(cfg) -> dict:
-    """The configuration as plain JSON data (an EvalConfig: every field, nested; the robot
-    by name, modes as name and flat matrix)."""
-    sim = dataclasses.asdict(dataclasses.replace(cfg.sim, robot="")) if hasattr(cfg, "sim") else {}
-    if hasattr(cfg, "sim"):
-        sim["robot"] = cfg.sim.robot_name
-        d = {"sim": sim, "seeds": cfg.seeds, "weights": cfg.weights.as_dict(), "settle_s": cfg.settle_s,
-             "modes": [{"name": m.name, "c": list(m.flat)} for m in cfg.modes]}
-    else:  # a SimConfig alone
-        d = dataclasses.asdict(dataclasses.replace(cfg, robot=""))
-        d["robot"] = cfg.robot_name
-    return json_safe(d)
+    """The configuration as plain JSON data: every field of the dataclass (an EvalConfig,
+    a SimConfig, a study's configuration), nested, by :func:`plain`; the robot by
+    :func:`robot_identity`, modes as name and flat matrix."""
+    return json_safe(plain(cfg))
 
 
 def config_hash(cfg) -> str:

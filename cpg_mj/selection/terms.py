@@ -1,6 +1,6 @@
-"""The score terms, each bounded in [0, 1] and written as a dm_control
-``rewards.tolerance`` where it has bounds and a margin (formulas in
-:mod:`cpg_mj.selection.scoring`)."""
+"""The score terms, each bounded in [0, 1] and each written as a dm_control
+``rewards.tolerance`` (stability: gaussian; energy and speed: reciprocal; gait: linear),
+equal to the closed formulas in their docstrings (formulas in :mod:`cpg_mj.selection.scoring`)."""
 
 from __future__ import annotations
 
@@ -101,24 +101,32 @@ def energy_term(cot: float) -> float:
     """Energy in [0, 1] from the cost of transport: ``1 / (1 + max(COT, 0) / COT_REF)``.
 
     1 at COT 0, 0.5 at COT_REF, -> 0 as COT grows; ``inf`` (not advancing) or NaN -> 0.
+    Written as ``rewards.tolerance(COT, bounds=(-inf, 0), margin=COT_REF,
+    sigmoid="reciprocal", value_at_margin=0.5)``: the reciprocal sigmoid is
+    ``1 / (d (1 / value_at_margin - 1) + 1)`` with ``d = COT / margin``, the formula above.
     """
     if not _finite(cot):
         return 0.0
-    return float(1.0 / (1.0 + max(cot, 0.0) / COT_REF))
+    return float(_dmc_rewards.tolerance(float(cot), bounds=(-math.inf, 0.0), margin=COT_REF, sigmoid="reciprocal",
+                                        value_at_margin=0.5))
 
 
 def speed_term(forward_speed_mps: float, advancing: bool = True) -> float:
     """Speed in [0, 1]: ``v / (v + SPEED_REF_MPS)`` for ``v > 0``, saturating towards 1.
 
     0 if the run is not advancing, ``v <= 0`` (standing or walking backwards) or NaN;
-    0.5 at SPEED_REF_MPS, 0.8 at 4 x SPEED_REF_MPS.
+    0.5 at SPEED_REF_MPS, 0.8 at 4 x SPEED_REF_MPS. Written as a tolerance of the *pace*
+    ``1 / v`` (s/m), which is the same function: ``rewards.tolerance(1 / v, bounds=(-inf,
+    0), margin=1 / SPEED_REF_MPS, sigmoid="reciprocal", value_at_margin=0.5)`` is
+    ``1 / (1 + SPEED_REF_MPS / v) = v / (v + SPEED_REF_MPS)`` (equal to within rounding,
+    a few 1e-16; a pace of 0, ``v = inf``, is inside the bounds: 1).
     """
     v = forward_speed_mps
     if not advancing or math.isnan(v) or v <= 0:
         return 0.0
-    if math.isinf(v):
-        return 1.0
-    return float(v / (v + SPEED_REF_MPS))
+    pace = 1.0 / v
+    return float(_dmc_rewards.tolerance(pace, bounds=(-math.inf, 0.0), margin=1.0 / SPEED_REF_MPS,
+                                        sigmoid="reciprocal", value_at_margin=0.5))
 
 
 def gait_term(phase_error_cycles: float) -> float:
@@ -126,11 +134,15 @@ def gait_term(phase_error_cycles: float) -> float:
 
     ``err`` is the largest circular error (cycles) of a leg's achieved lag behind LF;
     1 at zero error, 0 at >= 0.25 cycles. NaN (a leg that does not oscillate) -> 0.
+    Written as ``rewards.tolerance(err, bounds=(-inf, 0), margin=GAIT_ERROR_ZERO_CYCLES,
+    sigmoid="linear", value_at_margin=0)``: the linear sigmoid is ``1 - d`` for ``d < 1``
+    (``d = err / margin``), else 0, the formula above.
     """
     e = phase_error_cycles
     if math.isnan(e):
         return 0.0
-    return float(min(max(1.0 - e / GAIT_ERROR_ZERO_CYCLES, 0.0), 1.0))
+    return float(_dmc_rewards.tolerance(float(e), bounds=(-math.inf, 0.0), margin=GAIT_ERROR_ZERO_CYCLES,
+                                        sigmoid="linear", value_at_margin=0.0))
 
 
 def terms(m: Metrics) -> dict[str, float]:

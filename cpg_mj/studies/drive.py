@@ -555,7 +555,7 @@ def drive(dc: DriveConfig, say=None, nthread: int = 0) -> dict:
                     dwell_s=dc.dwell_s, hysteresis=dc.hysteresis, max_rate_hz_s=dc.max_rate_hz_s, nthread=nthread)
     settings = {"transitions": str(dc.transitions_path), "style": dc.style, "dwell_s": dc.dwell_s,
                 "hysteresis": dc.hysteresis, "max_rate_hz_s": dc.max_rate_hz_s, "thresholds": list(dc.thresholds),
-                "seeds": dc.seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe)}
+                "seeds": dc.seeds, "safe_pairs": sorted(f"{a}->{b}" for a, b in safe), "config": config_dict(dc)}
     res.update(table=table, sim=sim, safe=safe, settings=settings)
     return res
 

@@ -452,6 +452,7 @@ def write_transitions(res: TransitionResults, out_dir) -> Path:
         "settings": {k: getattr(tc, k) for k in ("seeds", "phases", "blend_cycles", "before_s", "after_s",
                                                  "window_cycles", "safe_cycles", "tol")},
         "sim": config_dict(tc.style_config("instant")),
+        "config": config_dict(tc),
         "safe_definition": summary_text(res).splitlines()[1],
         "versions": versions(), "git_commit": git_commit(), "wall_s": res.wall_s,
         "pairs": res.pairs, "runs": res.runs,
