@@ -170,3 +170,41 @@ def test_tests_and_experiments_use_no_private_name_of_the_package():
 def test_no_module_is_too_long():
     long = {n: len(p.read_text().splitlines()) for n, p in modules().items()}
     assert {n: k for n, k in long.items() if k > MAX_MODULE_LINES} == {}
+
+
+MAX_FUNCTION_LINES = 80
+LONG_FUNCTIONS_ALLOWED = {
+    "cpg_mj.robots.derive.derive": "split by the reliability work",
+    "cpg_mj.robots.spec.RobotSpec.bind": "one pass over the model binding every joint, actuator and sensor "
+                                         "name; robots/ is split separately",
+}
+"""Functions allowed above MAX_FUNCTION_LINES, each with its reason (keep this short)."""
+
+
+def long_functions() -> dict[str, int]:
+    """Qualified name -> length in lines, of every function above MAX_FUNCTION_LINES."""
+    out = {}
+    for name, path in modules().items():
+        def walk(node, prefix):
+            for n in ast.iter_child_nodes(node):
+                if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    if n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES:
+                        out[f"{prefix}.{n.name}"] = n.end_lineno - n.lineno + 1
+                    walk(n, f"{prefix}.{n.name}")
+                elif isinstance(n, ast.ClassDef):
+                    walk(n, f"{prefix}.{n.name}")
+        walk(ast.parse(path.read_text()), name)
+    return out
+
+
+def test_no_function_is_too_long_without_a_reason():
+    found = long_functions()
+    assert set(found) - set(LONG_FUNCTIONS_ALLOWED) == set(), found
+    assert len(LONG_FUNCTIONS_ALLOWED) <= 3 and all(r.strip() for r in LONG_FUNCTIONS_ALLOWED.values())
+
+
+def test_the_long_function_checker_sees_nested_and_method_functions(tmp_path, monkeypatch):
+    body = "\n".join(f"        x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
+    (tmp_path / "m.py").write_text(f"class C:\n    def f(self):\n{body}\n")
+    monkeypatch.setitem(globals(), "modules", lambda: {"m": tmp_path / "m.py"})
+    assert long_functions() == {"m.C.f": MAX_FUNCTION_LINES + 1}

@@ -236,6 +236,24 @@ def compute_metrics(
     settle = check_settle(settle)
     if not isinstance(fall, FallRule):
         raise ParameterError(f"fall must be a FallRule, got {type(fall).__name__}")
+    intended = _intended(intended_lags)
+    fell_at, reason = detect_fall(r, standing_height, fall)
+    w = window(r.t, settle)
+    n = int(np.count_nonzero(w))
+    if n < 2:
+        if fell_at is None:
+            raise ParameterError(
+                f"settle={settle:g} s leaves {n} sample(s) in the window; "
+                f"the run ends at t={r.t[-1]:g} s"
+            )
+        return _fallen_without_window(fell_at, reason, settle)
+    body = _body_measures(r, w, hip_height, DEFAULT_MOTOR if motor is None else motor)
+    return Metrics(upright=fell_at is None, fell_at=fell_at, fall_reason=reason, settle_s=settle,
+                   **body, **_gait_measures(r, w, intended))
+
+
+def _intended(intended_lags) -> np.ndarray:
+    """The intended lags as an array of shape (4,) (a TransitionMatrix's are taken)."""
     if hasattr(intended_lags, "intended_lags"):
         intended_lags = intended_lags.intended_lags
     try:
@@ -248,18 +266,11 @@ def compute_metrics(
         raise ParameterError(
             f"intended_lags must have shape ({len(LEGS)},), got {intended.shape}"
         )
+    return intended
 
-    fell_at, reason = detect_fall(r, standing_height, fall)
-    w = window(r.t, settle)
-    n = int(np.count_nonzero(w))
-    if n < 2:
-        if fell_at is None:
-            raise ParameterError(
-                f"settle={settle:g} s leaves {n} sample(s) in the window; "
-                f"the run ends at t={r.t[-1]:g} s"
-            )
-        return _fallen_without_window(fell_at, reason, settle)
 
+def _body_measures(r, w, hip_height: float, motor: MotorModel) -> dict:
+    """The torso's, the energy's and the speed's metrics over the window ``w``."""
     t = r.t[w]
     duration = float(t[-1] - t[0])
     heading = float(quat_to_rpy(r.torso_quat[0])[2])
@@ -272,18 +283,11 @@ def compute_metrics(
     # yaw change is read from the end points: only defined if the path between is finite
     quat_ok = bool(np.all(np.isfinite(r.torso_quat[w])))
     end_yaw = float(quat_to_rpy(r.torso_quat[w][-1])[2]) if quat_ok else math.nan
-    gp = gait_phase(r.hip_angle[w], r.dt, intended)
-    duty = duty_factor(contact_float(r.foot_contact[w]))
     ap = None if r.actuator_power is None else r.actuator_power[w]
     af = None if r.actuator_force_sq is None else r.actuator_force_sq[w]
     e_pos = positive_work(t, ap)
-    e_el = electrical_energy(t, ap, af, DEFAULT_MOTOR if motor is None else motor)
-    period = 1.0 / r.frequency_hz if math.isfinite(r.frequency_hz) and r.frequency_hz > 0 else gp.period_s
-    ff = footfall_measures(t, r.foot_contact[w], period, intended, r.dt)
-    return Metrics(
-        upright=fell_at is None,
-        fell_at=fell_at,
-        fall_reason=reason,
+    e_el = electrical_energy(t, ap, af, motor)
+    return dict(
         min_torso_up=min_up,
         mean_torso_up=mean_up,
         roll_rms_deg=roll_rms,
@@ -299,6 +303,22 @@ def compute_metrics(
         heading_change_deg=heading_change_deg(heading, end_yaw),
         froude=froude(v, hip_height),
         advancing=is_advancing(fwd, duration),
+        duration_s=duration,
+        positive_work_j=e_pos,
+        electrical_energy_j=e_el,
+        cot_positive=cost_of_transport(e_pos, r.mass, fwd, duration),
+        cot_electrical=cost_of_transport(e_el, r.mass, fwd, duration),
+    )
+
+
+def _gait_measures(r, w, intended: np.ndarray) -> dict:
+    """The legs' metrics over the window ``w``: phase lags, duty factors, footfalls."""
+    t = r.t[w]
+    gp = gait_phase(r.hip_angle[w], r.dt, intended)
+    duty = duty_factor(contact_float(r.foot_contact[w]))
+    period = 1.0 / r.frequency_hz if math.isfinite(r.frequency_hz) and r.frequency_hz > 0 else gp.period_s
+    ff = footfall_measures(t, r.foot_contact[w], period, intended, r.dt)
+    return dict(
         phase_lags=gp.lags,
         phase_errors=gp.errors,
         phase_error_cycles=gp.max_error,
@@ -306,12 +326,6 @@ def compute_metrics(
         gait_cycles=gp.cycles,
         duty_factor=duty,
         duty_factor_mean=float(np.mean(duty)),
-        settle_s=settle,
-        duration_s=duration,
-        positive_work_j=e_pos,
-        electrical_energy_j=e_el,
-        cot_positive=cost_of_transport(e_pos, r.mass, fwd, duration),
-        cot_electrical=cost_of_transport(e_el, r.mass, fwd, duration),
         touchdown_lags=ff.touchdown_lags,
         touchdown_lag_errors=ff.touchdown_lag_errors,
         touchdowns_per_cycle=ff.touchdowns_per_cycle,

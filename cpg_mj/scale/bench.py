@@ -283,6 +283,32 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
            "load_before": list(os.getloadavg()), "sizes": {}}
     say(f"load average {out['load_before'][0]:.2f} (1 min) on {os.cpu_count()} cores; "
         f"limit and pipeline alternate, {rounds} rounds each")
+    _measure_sizes(out, robot, sizes, control_steps, rounds, say)
+    _best_batch(out)
+    faults = {k: v["fault"] for k, v in out["sizes"].items() if v.get("fault")}
+    if faults:
+        out["faults"] = faults
+    out["cpg_us_per_network_step"] = {"1": cpg_cost_us(1), "128": cpg_cost_us(128)}
+    say(f"CPG alone: {out['cpg_us_per_network_step']['1']:.1f} us per network step at batch 1, "
+        f"{out['cpg_us_per_network_step']['128']:.2f} us at batch 128")
+    _measure_video(out, robot, video_seconds, say)
+    _measure_commands(out, robot, commands, evaluate_seconds, say)
+    if compare_pairs:
+        _measure_jobs(out, robot, evaluate_seconds, compare_pairs, say)
+    out["load_after"] = list(os.getloadavg())
+    if out["pipeline_over_limit"] is None:
+        say(f"best batch >= 32: no valid measurement ({out['pipeline_over_limit_fault']}); "
+            f"load average {out['load_after'][0]:.2f}")
+    else:
+        sp = out["pipeline_over_limit_spread"]
+        say(f"best batch >= 32: {out['best_batch']} sims, pipeline / limit = {out['pipeline_over_limit']:.2f} "
+            f"({sp['min']:.2f}-{sp['max']:.2f} over {rounds} rounds; target >= 0.7); video target <= 0.5 s per s; "
+            f"load average {out['load_after'][0]:.2f}")
+    return out
+
+
+def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say) -> None:
+    """The physics limit and the pipeline at each batch size, into ``out["sizes"]``."""
     for n in sizes:
         m = limit_and_pipeline(robot, n, control_steps, rounds)
         out["sizes"][str(n)] = m
@@ -295,6 +321,10 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
             say(line + f"MEASUREMENT FAULT: {m['fault']}")
         else:
             say(line + f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f})")
+
+
+def _best_batch(out: dict) -> None:
+    """The best pipeline / limit ratio among batches >= 32 (else among all), into ``out``."""
     eligible = {int(k): v for k, v in out["sizes"].items() if int(k) >= 32} or \
         {int(k): v for k, v in out["sizes"].items()}
     valid = {k: v for k, v in eligible.items() if v["ratio"] is not None}
@@ -309,12 +339,10 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         out["best_batch"] = out["pipeline_over_limit"] = None
         out["limit_steps_per_s"] = out["pipeline_steps_per_s"] = None
         out["pipeline_over_limit_fault"] = "; ".join(f"{k} sims: {v['fault']}" for k, v in eligible.items())
-    faults = {k: v["fault"] for k, v in out["sizes"].items() if v.get("fault")}
-    if faults:
-        out["faults"] = faults
-    out["cpg_us_per_network_step"] = {"1": cpg_cost_us(1), "128": cpg_cost_us(128)}
-    say(f"CPG alone: {out['cpg_us_per_network_step']['1']:.1f} us per network step at batch 1, "
-        f"{out['cpg_us_per_network_step']['128']:.2f} us at batch 128")
+
+
+def _measure_video(out: dict, robot, video_seconds: float, say) -> None:
+    """The cost of a video (a failure is reported in ``out``, not raised)."""
     try:
         v = video_cost(robot, video_seconds)
         out["video_wall_s_per_s"] = v["wall_s_per_s"]
@@ -325,6 +353,10 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         out["video_wall_s_per_s"] = None
         out["video_error"] = " ".join(str(e).split())
         say(f"video: not measured ({out['video_error']})")
+
+
+def _measure_commands(out: dict, robot, commands, evaluate_seconds: float, say) -> None:
+    """Wall time of each command as a user waits for it (failures reported, not raised)."""
     out["commands"] = {}
     for name in commands:
         try:
@@ -336,31 +368,23 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         except Exception as e:  # noqa: BLE001 - reported, not fatal
             out["commands"][name] = {"error": " ".join(str(e).split())}
             say(f"{name}: not measured ({out['commands'][name]['error']})")
-    if compare_pairs:
-        say(f"evaluate ({evaluate_seconds:g} s, 3 seeds, videos): --jobs 1 against the default, side by side")
-        try:
-            c = compare_jobs(robot, evaluate_seconds, compare_pairs, say)
-            out["compare_jobs"] = c
-            busy = c["video_cores_busy"]
-            busy_s = "?" if busy is None else f"{100 * busy['median']:.0f}%"
-            say(f"default / --jobs 1 wall time: {c['ratio']:.2f} (pairs {c['ratio_spread']['min']:.2f}-"
-                f"{c['ratio_spread']['max']:.2f}; target <= 0.8); cores busy making videos "
-                f"{busy_s} (target >= 85%); "
-                f"same videos: {'yes' if c['same_videos'] else 'NO'}")
-        except Exception as e:  # noqa: BLE001 - reported, not fatal
-            out["compare_jobs"] = {"error": " ".join(str(e).split())}
-            say(f"compare jobs: not measured ({out['compare_jobs']['error']})")
-    out["load_after"] = list(os.getloadavg())
-    if out["pipeline_over_limit"] is None:
-        say(f"best batch >= 32: no valid measurement ({out['pipeline_over_limit_fault']}); "
-            f"load average {out['load_after'][0]:.2f}")
-    else:
-        sp = out["pipeline_over_limit_spread"]
-        say(f"best batch >= 32: {out['best_batch']} sims, pipeline / limit = {out['pipeline_over_limit']:.2f} "
-            f"({sp['min']:.2f}-{sp['max']:.2f} over {rounds} rounds; target >= 0.7); video target <= 0.5 s per s; "
-            f"load average {out['load_after'][0]:.2f}")
-    return out
 
+
+def _measure_jobs(out: dict, robot, evaluate_seconds: float, compare_pairs: int, say) -> None:
+    """``evaluate --jobs 1`` against the default jobs, side by side (failures reported)."""
+    say(f"evaluate ({evaluate_seconds:g} s, 3 seeds, videos): --jobs 1 against the default, side by side")
+    try:
+        c = compare_jobs(robot, evaluate_seconds, compare_pairs, say)
+        out["compare_jobs"] = c
+        busy = c["video_cores_busy"]
+        busy_s = "?" if busy is None else f"{100 * busy['median']:.0f}%"
+        say(f"default / --jobs 1 wall time: {c['ratio']:.2f} (pairs {c['ratio_spread']['min']:.2f}-"
+            f"{c['ratio_spread']['max']:.2f}; target <= 0.8); cores busy making videos "
+            f"{busy_s} (target >= 85%); "
+            f"same videos: {'yes' if c['same_videos'] else 'NO'}")
+    except Exception as e:  # noqa: BLE001 - reported, not fatal
+        out["compare_jobs"] = {"error": " ".join(str(e).split())}
+        say(f"compare jobs: not measured ({out['compare_jobs']['error']})")
 
 
 def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, scheduler: str | None = None) -> dict:

@@ -20,6 +20,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from cpg_mj.network.modes import TransitionMatrix
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection import config
 from cpg_mj.selection.config import MAX_SEEDS, parse_number, resolve_modes
 from cpg_mj.sim.config import MAX_FREQUENCY_HZ, SIM_BOUNDS, SimConfig
@@ -173,6 +174,8 @@ class DriveConfig:
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
             raise ParameterError(f"sim must be a SimConfig, got {type(self.sim).__name__}")
+        if self.sim.mapping is None:  # record the mapping actually used
+            object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=get_robot(self.sim.robot).mapping))
         cmd = parse_command(self.command)
         object.__setattr__(self, "command", str(cmd))
         for name in ("seeds", "dwell_s", "hysteresis", "max_rate_hz_s"):

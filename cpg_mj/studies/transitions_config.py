@@ -14,6 +14,7 @@ import dataclasses
 from typing import Any, Mapping
 
 from cpg_mj.network.modes import TransitionMatrix
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection import config
 from cpg_mj.selection.config import MAX_SEEDS, resolve_modes
 from cpg_mj.sim.config import MAX_BLEND_CYCLES, SimConfig
@@ -93,6 +94,8 @@ class TransitionsConfig:
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
             raise ParameterError(f"sim must be a SimConfig, got {type(self.sim).__name__}")
+        if self.sim.mapping is None:  # record the mapping actually used
+            object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=get_robot(self.sim.robot).mapping))
         modes = resolve_modes(self.modes if self.modes else None, "transitions.modes")
         if len(modes) < 2:
             raise ParameterError(f"modes: a transition needs at least 2 modes, got {len(modes)}")
