@@ -1,9 +1,13 @@
 """Command line: ``cpg-mj <command>`` (also ``python -m cpg_mj``).
 
-A thin layer over the library: each command turns its flags into settings of the one
-configuration (:mod:`cpg_mj.selection.config`; ``--config FILE.toml`` and ``--set KEY=VALUE`` on
-simulate, evaluate and sweep, the other flags as shorthands for common keys), calls the
-same functions a Python user calls, and prints. Every user error prints one line,
+A thin layer over the library: each command turns its flags into settings of its
+configuration dataclass (:mod:`cpg_mj.selection.config` for simulate, evaluate and sweep;
+:class:`~cpg_mj.studies.transitions_config.TransitionsConfig` and
+:class:`~cpg_mj.studies.drive_config.DriveConfig` for transitions and drive: ``--config
+FILE.toml`` and ``--set KEY=VALUE`` on all five), calls the same functions a Python user
+calls (evaluate builds its configuration with :func:`cpg_mj.api.make_config`), and prints.
+The shorthand flags are generated from the dataclass fields (name, default, help and
+bounds: :func:`cpg_mj.cli.options.add_field_flags`). Every user error prints one line,
 ``cpg-mj: error: ...``, and exits with status 2; no result file is left half-written
 (see :mod:`cpg_mj.util.io`).
 """

@@ -25,7 +25,10 @@ Every way of changing a configuration goes through :func:`apply` with a flat map
   ``friction``, ``added_mass_kg``, ``switch_blend_cycles``;
 * the evaluation: ``seeds``, ``settle_s``, ``modes`` (a list of mode names or flat
   matrices), ``constraints`` (a constraints file: its modes are evaluated);
-* ``cpg.<field>``, ``mapping.<field>``, ``weights.<term>``.
+* ``cpg.<field>``, ``mapping.<field>``, ``weights.<term>``;
+* of the studies (:func:`apply_study`): ``transitions.<field>`` and ``drive.<field>``, the
+  fields of :class:`~cpg_mj.studies.transitions_config.TransitionsConfig` and
+  :class:`~cpg_mj.studies.drive_config.DriveConfig`, beside the run's keys.
 
 The sources are the command line's ``--set key=value`` (:func:`parse_set`) and
 ``--config FILE.toml`` (:func:`load_file`: the same keys, as dotted keys or tables), the
@@ -266,7 +269,7 @@ SIM_KEYS: dict[str, Key] = {k: p for k, p in KEYS.items() if p.owner in ("sim", 
 
 def unknown_key(key: str, where: str = "", keys: Mapping[str, Key] = KEYS) -> ConfigError:
     """The error for an unknown key, with a "did you mean" and the list of known keys."""
-    near = difflib.get_close_matches(key, list(keys), n=1, cutoff=0.6)
+    near = [k for k in keys if k.endswith("." + key)] or difflib.get_close_matches(key, list(keys), n=1, cutoff=0.6)
     hint = f" (did you mean {near[0]!r}?)" if near else ""
     groups: dict[str, list[str]] = {}
     for k in keys:
