@@ -149,3 +149,24 @@ def test_checkpoint_mid_blend_and_frequency_change_resumes_bit_for_bit():
     resumed = Simulation(cfg, scheds, [0, 1], frequencies=freqs).restore(ck).run().recordings()
     for a, b in zip(full, resumed):
         assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.cpg_x, b.cpg_x)
+
+
+def test_python_drive_config_gives_the_cli_run(tmp_path):
+    import cpg_mj
+
+    table = tmp_path / "speed.json"
+    table.write_text(json.dumps(_table().to_dict()))
+    trans = tmp_path / "transitions.json"
+    trans.write_text(json.dumps({"pairs": [{"style": "instant", "from": "gallop", "to": "trot", "safe": True,
+                                            "control": False}]}))
+    dc = cpg_mj.DriveConfig(command="0:0.1,3:0.45", seconds=6.0, speed_table=str(table), transitions=str(trans),
+                            modes=("walk", "trot", "gallop"), dwell_s=1.0)
+    res = cpg_mj.drive(dc)
+    assert res["safe"] == {("gallop", "trot")} and res["sim"].seconds == 6.0
+    assert res["settings"]["config"]["dwell_s"] == 1.0
+    assert cli.main(["drive", "--command", "0:0.1,3:0.45", "--seconds", "6", "--speed-table", str(table),
+                     "--transitions", str(trans), "--modes", "walk,trot,gallop", "--no-video", "--dwell", "1",
+                     "--quiet", "--out", str(tmp_path / "run")]) == 0
+    doc = json.loads((tmp_path / "run" / "drive.json").read_text())
+    assert doc["settings"]["config"] == res["settings"]["config"]
+    assert [r["work_j"] for r in doc["runs"]] == [r["work_j"] for r in res["metrics"]]  # bit for bit

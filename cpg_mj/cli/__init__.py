@@ -70,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _run_flags(p, seeds: bool = False) -> None:
     """``--seconds`` and ``--frequency`` (SimConfig's fields), ``--seeds`` (EvalConfig's)."""
-    g = p.add_argument_group("the run (shorthands for --set seconds=..., frequency_hz=..., seeds=...)")
+    g = p.add_argument_group("the run (shorthands for --set seconds=..., frequency_hz=..."
+                             + (", seeds=...)" if seeds else ")"))
     add_field_flags(g, SimConfig, "", ["seconds", "frequency_hz"])
     if seeds:
         add_field_flags(g, EvalConfig, "", ["seeds"])
