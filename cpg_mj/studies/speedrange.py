@@ -156,8 +156,10 @@ def plot(data: dict, path) -> None:
     axes[1].set_xlabel("Froude number v^2 / (g l)")
     axes[1].set_xscale("log")
     for ax in axes:
-        ax.set_ylabel(f"cost of transport ({'absolute work' if key == 'cot' else key})")
-        ax.grid(alpha=0.3)
+        # a log axis: a mode that barely moves reaches CoT 50 and would flatten every other curve
+        ax.set_yscale("log")
+        ax.set_ylabel(f"cost of transport ({'absolute work' if key == 'cot' else key}, log)")
+        ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8, ncol=2)
     fig.suptitle(f"CoT against speed, gait frequency {data['frequencies_hz'][0]:g}-{data['frequencies_hz'][-1]:g} Hz "
                  "(points in frequency order; dotted: walk-trot crossings)")

@@ -514,8 +514,11 @@ def heatmaps(res: TransitionResults, out: Path) -> list[Path]:
             label = "instant switch" if style == "instant" else f"blend over {tc.blend_cycles:g} cycles"
             nsafe = sum(p["safe"] for p in res.pairs if p["style"] == style and not p["control"])
             ax.set_title(f"{label}: {nsafe} safe pairs (bold)")
-            fig.colorbar(im, ax=ax, shrink=0.8)
+            fig.colorbar(im, ax=ax, shrink=0.8, label=title.split(",")[0])
         fig.suptitle(f"{tc.sim.robot_name}: {title}; diagonal = control runs (no switch)")
+        fig.text(0.5, 0.005, "legend: cell colour and number = the value (colour bar); red x = never relocked or fell; "
+                 "bold number = a safe pair; dotted square = control run (from = to)", ha="center", va="bottom",
+                 fontsize=9)
         p = out / fname
         with io.atomic_path(p, ".png") as tmp:
             fig.savefig(tmp, dpi=90, format="png")
