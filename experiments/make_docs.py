@@ -1,0 +1,896 @@
+"""Write the generated parts of README.md and docs/*.md from the stored runs in docs/results/.
+
+A page marks each generated block with a pair of comments::
+
+    <!-- generated:NAME -->
+    ... written by this script, never by hand ...
+    <!-- end:NAME -->
+
+NAME is one of :data:`BLOCKS`. A result table is built from the stored run folder it
+names (``docs/results/<run>/``: the run's ``manifest.json`` and its JSON result files) and
+is followed by one line giving the command, the run's parameters, its commit, package
+versions, date and machine. A block whose run is not stored says how to make and store it.
+
+    python experiments/make_docs.py                       # rewrite every generated block
+    python experiments/make_docs.py --check               # exit 1 naming each stale page, else 0
+    python experiments/make_docs.py --store RUN_DIR NAME  # copy a fresh run into docs/results/NAME
+    python experiments/make_docs.py --store DIR bench --command "cpg-mj bench --json"
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+ROOT = Path(__file__).resolve().parents[1]
+if (ROOT / "cpg_mj").is_dir() and str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # document the package of this checkout, not another install
+
+from cpg_mj.util import io  # noqa: E402
+
+RESULTS = Path("docs") / "results"
+"""Stored runs, relative to the repository root."""
+PAGES = ("README.md", "docs/*.md")
+"""The pages that may hold generated blocks."""
+STORE_LIMIT_BYTES = 2_000_000
+"""A stored run larger than this is refused (the docs hold numbers, not recordings)."""
+
+_BLOCK = re.compile(r"(<!-- generated:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- end:(?P=name) -->)", re.S)
+_OPEN = re.compile(r"<!-- generated:([\w.-]+) -->")
+
+
+class DocsError(Exception):
+    """A page or a stored run that the generator cannot use."""
+
+
+# ----------------------------------------------------------------------------- stored runs
+@dataclass
+class Run:
+    """A stored run folder: its manifest and its JSON files, read on demand."""
+
+    name: str
+    path: Path
+
+    @property
+    def manifest(self) -> dict:
+        return self.json("manifest.json")
+
+    def json(self, file: str):
+        p = self.path / file
+        try:
+            return io.decode_non_finite(json.loads(p.read_text()))
+        except (OSError, ValueError) as e:
+            raise DocsError(f"{p}: unreadable ({e})") from None
+
+    def has(self, file: str) -> bool:
+        return (self.path / file).is_file()
+
+
+def command_text(cmd) -> str:
+    """The run's command as a user types it: ``cpg-mj ...``, without ``--out``."""
+    if isinstance(cmd, str):
+        words = cmd.split()
+    else:
+        words = [str(w) for w in cmd]
+    if words and (words[0].endswith("__main__.py") or Path(words[0]).name == "cpg-mj"):
+        words = ["cpg-mj"] + words[1:]
+    out, skip = [], False
+    for w in words:
+        if skip:
+            skip = False
+            continue
+        if w == "--out":
+            skip = True
+            continue
+        if w.startswith("--out="):
+            continue
+        out.append(w)
+    return " ".join(out)
+
+
+def _machine_text(m) -> str:
+    if not isinstance(m, dict):
+        return "machine not recorded"
+    return f"{m.get('cpu') or 'unknown CPU'}, {m.get('cores', '?')} cores, {m.get('system', '')}".rstrip(", ")
+
+
+def _versions_text(v) -> str:
+    if not isinstance(v, dict):
+        return "versions not recorded"
+    names = (("cpg_mj", "cpg_mj"), ("mujoco", "MuJoCo"), ("numpy", "numpy"), ("python", "Python"))
+    return ", ".join(f"{label} {v[k]}" for k, label in names if k in v)
+
+
+def provenance(run: Run, params: str = "") -> str:
+    """The line under a table: command, parameters, commit, versions, date, machine."""
+    m = run.manifest
+    commit = m.get("git_commit")
+    date = str(m.get("created") or "date not recorded")[:10]
+    what = f"`{command_text(m.get('command', '?'))}`" + (f" ({params})" if params else "")
+    return (f"Run {what}: commit {f'`{commit[:10]}`' if commit else 'not recorded'}, "
+            f"{_versions_text(m.get('versions'))}; {date}; {_machine_text(m.get('machine'))}. "
+            f"Stored in `{RESULTS.as_posix()}/{run.name}/`.")
+
+
+def eval_params(run: Run) -> str:
+    """An evaluate run's settings, from its manifest."""
+    c = run.manifest.get("config") or {}
+    sim = c.get("sim") or {}
+    parts = [str(sim.get("robot", "?")), f"{sim.get('seconds', 0):g} s", f"{c.get('seeds', '?')} seeds",
+             f"{sim.get('frequency_hz', 0):g} Hz", f"{len(c.get('modes', []))} modes"]
+    w = c.get("weights")
+    if isinstance(w, dict):
+        parts.append("weights " + ", ".join(f"{k} {v:g}" for k, v in w.items()))
+    return ", ".join(parts)
+
+
+# ----------------------------------------------------------------------------- formatting
+def fmt(v, spec: str = ".3f") -> str:
+    """A number for a table: ``inf``, ``-`` for missing or NaN."""
+    if v is None or isinstance(v, str):
+        return "-" if v in (None, "") else str(v)
+    if isinstance(v, float) and math.isnan(v):
+        return "-"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return format(v, spec)
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def lags(v, spec=".2f") -> str:
+    return " ".join(fmt(x, spec) for x in v) if v else "-"
+
+
+def phases(v) -> str:
+    """Lags in cycles, on the circle: 0.997 is shown as 0.00, not 1.00."""
+    out = []
+    for x in v or []:
+        if not isinstance(x, (int, float)) or math.isnan(x):
+            out.append("-")
+            continue
+        y = round(x % 1.0, 2)
+        out.append(f"{0.0 if y >= 1.0 else y:.2f}")
+    return " ".join(out) or "-"
+
+
+def _selection_cell(name: str, scores: dict) -> str:
+    tie = scores.get("tie") or []
+    if name == scores.get("selected"):
+        return "**selected**" if scores.get("decided") else "**selected** (tie)"
+    return "tie" if name in tie else ""
+
+
+def _tie_sentence(scores: dict) -> str:
+    sel = scores.get("selected")
+    if sel is None:
+        return "Nothing selected: no mode stayed upright in every seed."
+    if scores.get("decided"):
+        return f"Selected: **{sel}**, ahead of every other mode beyond the 95% interval of the paired difference."
+    diffs = {d["b"]: d for d in (scores.get("decision") or {}).get("differences", [])}
+    others = [m for m in scores.get("tie") or [] if m != sel]
+    parts = []
+    for m in others:
+        d = diffs.get(m)
+        if d:
+            need = d.get("seeds_needed")
+            parts.append(f"{m} ({d['mean']:+.3f} ± {d['half_width']:.3f}"
+                         + (f"; about {need:.0f} seeds would separate them" if isinstance(need, float)
+                            and math.isfinite(need) else "") + ")")
+        else:
+            parts.append(m)
+    return (f"Selected: **{sel}**, but it is a **tie**: the 95% interval of its paired difference of totals to "
+            f"{', '.join(parts)} includes 0 (`\"decided\": false` in `scores.json`).")
+
+
+# ----------------------------------------------------------------------------- evaluate tables
+def headline(run: Run) -> str:
+    s = run.json("scores.json")
+    rows = []
+    for i, r in enumerate(s["modes"], 1):
+        ci = (r.get("ci95") or {}).get("score")
+        rows.append([str(i), r["name"], fmt(r["score"]) + (f" ± {ci:.3f}" if isinstance(ci, float) else ""),
+                     fmt(r["forward_speed_mps"]), fmt(r["cost_of_transport"], ".2f"),
+                     f"{r.get('n_upright', '?')}/{len(s.get('seeds', []))}", _selection_cell(r["name"], s)])
+    return (table(["rank", "mode", "score ± 95%", "speed m/s", "CoT", "upright seeds", "selection"], rows)
+            + "\n\n" + _tie_sentence(s) + "\n\n" + provenance(run, eval_params(run)))
+
+
+def evaluate_scores(run: Run) -> str:
+    s = run.json("scores.json")
+    rows = []
+    for i, r in enumerate(s["modes"], 1):
+        rows.append([str(i), r["name"], f"{fmt(r['score'])} ± {fmt(r.get('score_std'))}",
+                     *(fmt(r[k], ".2f") for k in ("stability", "energy", "speed", "gait")),
+                     fmt(r["forward_speed_mps"]), fmt(r["cost_of_transport"], ".2f"), fmt(r["work_j"], ".0f"),
+                     f"{fmt(r['roll_rms_deg'], '.1f')}/{fmt(r['pitch_rms_deg'], '.1f')}",
+                     fmt(r["phase_error_cycles"]), "yes" if r["upright"] else "no", _selection_cell(r["name"], s)])
+    head = ["rank", "mode", "score ± spread", "stability", "energy", "speed", "gait", "speed m/s", "CoT",
+            "work J", "roll/pitch RMS deg", "phase err", "upright", "selection"]
+    pareto = ", ".join(s.get("pareto") or []) or "(none)"
+    return (table(head, rows) + f"\n\n{_tie_sentence(s)} Pareto front (speed, CoT, stability): {pareto}.\n\n"
+            + provenance(run, eval_params(run)))
+
+
+def evaluate_decision(run: Run) -> str:
+    s = run.json("scores.json")
+    d = s.get("decision") or {}
+    rows = [[x["a"], x["b"], f"{x['mean']:+.3f} ± {x['half_width']:.3f}", "yes" if x["separated"] else "**no: tie**",
+             fmt(x.get("seeds_needed"), ".0f")] for x in d.get("differences", [])]
+    return (table(["best", "other", "difference of totals ± 95%", "separated", "seeds that would separate"], rows)
+            + "\n\n" + provenance(run, eval_params(run)))
+
+
+def _pm(row: dict, key: str, spec: str) -> str:
+    """A row's mean with its 95% half-width when it has one."""
+    ci = row.get("ci95") or {}
+    return fmt(row[key], spec) + (f" ± {fmt(ci[key], spec)}" if key in ci else "")
+
+
+def evaluate_energy(run: Run) -> str:
+    s = run.json("scores.json")
+    rows = []
+    for r in s["modes"]:
+        rows.append([r["name"], _pm(r, "score", ".3f"), _pm(r, "forward_speed_mps", ".3f"),
+                     _pm(r, "cost_of_transport", ".2f"), _pm(r, "cot_positive", ".2f"), _pm(r, "cot_electrical", ".1f"),
+                     " / ".join(fmt(r[k], ".0f") for k in ("work_j", "positive_work_j", "electrical_energy_j"))])
+    return (table(["mode", "score ± 95%", "speed m/s ± 95%", "CoT abs", "CoT positive", "CoT electrical",
+                   "work J abs / pos / el"], rows) + "\n\n" + provenance(run, eval_params(run)))
+
+
+def _intended_lags(row) -> list:
+    from cpg_mj.network.modes import parse_mode
+
+    return list(parse_mode(str(row["c"]).replace(" ", "")).intended_lags)
+
+
+def evaluate_footfalls(run: Run) -> str:
+    s = run.json("scores.json")
+    rows = []
+    for r in s["modes"]:
+        ci = (r.get("ci95") or {}).get("footfall_error_cycles")
+        rows.append([r["name"], phases(_intended_lags(r)[1:]), phases((r.get("touchdown_lags") or [])[1:]),
+                     fmt(r["footfall_error_cycles"]) + (f" ± {fmt(ci)}" if ci is not None else ""),
+                     fmt(r["phase_error_cycles"]), lags(r.get("touchdowns_per_cycle"), ".1f"),
+                     lags(r.get("duty_factor")), fmt(r.get("limb_phase"), ".2f"), str(r.get("gait_class", "-"))])
+    head = ["mode", "intended lags RF LH RH", "touchdown lags RF LH RH", "footfall error ± 95%", "hip phase error",
+            "touchdowns per cycle", "duty LF RF LH RH", "limb phase", "class"]
+    return table(head, rows) + "\n\n" + provenance(run, eval_params(run))
+
+
+def evaluate_gait(run: Run) -> str:
+    s = run.json("scores.json")
+    rows = [[r["name"], fmt(r["phase_error_cycles"]), fmt(r.get("gait_period_s")), lags(r.get("duty_factor")),
+             fmt(r["forward_speed_mps"]), fmt(r.get("lateral_drift_m"), "+.2f"), fmt(r.get("min_torso_up")),
+             fmt(r.get("hip_saturation"), ".0%")] for r in s["modes"]]
+    head = ["mode", "hip phase error (cycles)", "gait period s", "duty factor LF RF LH RH", "speed m/s",
+            "lateral drift m", "min torso_up", "hip saturation"]
+    return table(head, rows) + "\n\n" + provenance(run, eval_params(run))
+
+
+# ----------------------------------------------------------------------------- scenarios
+ROBUSTNESS_COLUMNS = (("push", "fore_aft", "push fore-aft m/s"), ("push", "lateral", "push lateral m/s"),
+                      ("friction", "lowest", "lowest friction"), ("slope", "uphill", "slope up deg"),
+                      ("slope", "downhill", "slope down deg"), ("rough", "largest", "rough m"),
+                      ("payload", "largest", "payload x mass"))
+
+
+def _threshold(t: dict) -> str:
+    v, n = t.get("value"), t.get("next")
+    none = v is None or (isinstance(v, float) and math.isnan(v))
+    text = "none" if none else f"{v:g}"
+    if n is None:
+        return text + " (all held)"
+    return text + f" [{'-' if none else f'{v:g}'}, {n:g})"
+
+
+def robustness(run: Run) -> str:
+    suite = run.json("robustness.json")
+    sc = suite["scenarios"]
+    modes = list(next(iter(sc.values()))["scores"])
+    cols = []
+    for s, k, label in ROBUSTNESS_COLUMNS:
+        if s in sc and all(k in sc[s]["thresholds"][m] for m in modes):
+            cols.append((s, k, label))
+    rows = [[m] + [_threshold(sc[s]["thresholds"][m][k]) for s, k, _ in cols] for m in modes]
+    sel = []
+    for name, d in list(sc.items()) + [("overall", suite["overall"])]:
+        x = d["selection"]
+        sel.append([name, str(x["selected"]), "no" if x["decided"] else "**tie**: " + ", ".join(x["tie"])])
+    return (table(["mode"] + [c[2] for c in cols], rows)
+            + "\n\nThreshold, then [last level that held, first that did not).\n\n"
+            + table(["criterion", "selected", "tie?"], sel) + "\n\n" + provenance(run, eval_params(run)))
+
+
+def speed_range(run: Run) -> str:
+    d = run.json("speed_range.json")
+    rows = []
+    for name in d["curves"]:
+        mc, fz = d["min_cot"].get(name), d["fastest"].get(name)
+        if not mc:
+            rows.append([name, "-", "-", "-"])
+            continue
+        rows.append([name, fmt(mc["cot"], ".2f"), f"{fmt(mc['speed_mps'])} ({fmt(mc['froude'])})",
+                     f"{fmt(fz['speed_mps'])} ({fmt(fz['froude'])})"])
+    wt = (d.get("walk_trot") or {}).get("crossings") or []
+    cross = "; ".join(f"{c['speed_mps']:.3f} m/s, Froude {c['froude']:.3f} ({c['cheaper_below']} cheaper below, "
+                      f"{c['cheaper_above']} above)" for c in wt) or "none in the range"
+    return (table(["mode", "min CoT", "at m/s (Froude)", "fastest m/s (Froude)"], rows)
+            + f"\n\nWalk-trot crossing: {cross}; {len(d.get('crossings', []))} crossings of all curves in "
+            f"`speed_range.json`.\n\n" + provenance(run, eval_params(run)))
+
+
+# ----------------------------------------------------------------------------- robots
+def robot_modes(runs: list[Run]) -> str:
+    names = None
+    rows, lines = [], []
+    for run in runs:
+        s = run.json("scores.json")
+        by = {r["name"]: r for r in s["modes"]}
+        if names is None:
+            names = [m["name"] for m in run.manifest["config"]["modes"]]
+        cells = []
+        for m in names:
+            r = by.get(m)
+            cell = "-" if r is None else f"{fmt(r['forward_speed_mps'], '+.3f')} / {fmt(r['cost_of_transport'], '.1f')}"
+            cells.append(f"**{cell}**" if m == s.get("selected") else cell)
+        sel = str(s.get("selected"))
+        if s.get("selected") is not None and not s.get("decided"):
+            sel += " (tie: " + ", ".join(s.get("tie") or []) + ")"
+        up = sum(1 for r in s["modes"] if r["upright"])
+        rows.append([run.manifest["config"]["sim"]["robot"]] + cells + [f"{up}/{len(s['modes'])}", sel])
+        lines.append(provenance(run, eval_params(run)))
+    return (table(["robot"] + (names or []) + ["modes upright", "selected"], rows)
+            + "\n\nEach cell: forward speed m/s / cost of transport (means over the seeds); **bold**: the selected "
+            "mode.\n\n" + "\n".join(f"- {x}" for x in lines))
+
+
+def robots_derived(run: Run) -> str:
+    def span(v, spec):
+        if not v:
+            return "-"
+        lo, hi = v
+        return fmt(lo, spec) if abs(hi - lo) < 0.05 * max(abs(hi), 1e-9) else f"{fmt(lo, spec)}-{fmt(hi, spec)}"
+
+    rows = [[r["name"], fmt(r["mass_kg"], ".1f"), fmt(r["standing_height_m"]),
+             f"{span(r['hip_hz'], '.1f')} / {span(r['hip_zeta'], '.2f')}",
+             f"{span(r['knee_hz'], '.1f')} / {span(r['knee_zeta'], '.2f')}", ", ".join(r["servos"]), r["origin"]]
+            for r in run.json("robots.json")]
+    return (table(["robot", "mass kg", "standing height m", "hip servo Hz / zeta", "knee servo Hz / zeta", "servos",
+                   "model from"], rows) + "\n\n" + provenance(run, "every registered robot"))
+
+
+# ----------------------------------------------------------------------------- the network
+def paper_params(run: Run) -> str:
+    p = run.json("summary.json")["params"]
+    return (f"A {p['A']:g}, B {p['B']:g}, eps {p['eps']:g}, k {p['k']:g}, dt {p['dt']:g}, "
+            f"dead zone {p['dead_zone']} {p['dead_zone_width']:g}")
+
+
+def paper_table3(run: Run) -> str:
+    rows = [[m["name"], "`" + str(m["c"]).replace(" ", "") + "`", ", ".join(m["targets"]), lags(m["lags"])]
+            for m in run.json("table3_modes.json")]
+    return (table(["mode", "c (c11 c12 ... c42)", "targets X_1..X_4", "intended lags LF RF LH RH (cycles)"], rows)
+            + "\n\n" + provenance(run, paper_params(run)))
+
+
+def paper_steady_state(run: Run) -> str:
+    s = run.json("summary.json")
+
+    def rng(v):
+        return f"{min(v):.4f}-{max(v):.4f}"
+
+    rows = [[r["mode"], fmt(r["max_error_cycles"]), rng(r["amplitude_ratio"]), rng(r["period_ratio"]),
+             "yes" if r["locked"] else "**no**"] for r in s["steady_state"]]
+    return (table(["mode", "max phase error (cycles)", "amplitude / 2A", "period / (2 pi / B)", "locked"], rows)
+            + f"\n\ntau measured on the rhythm generator's limit cycle: {s['tau']:.4f}.\n\n"
+            + provenance(run, paper_params(run)))
+
+
+def paper_relock(run: Run) -> str:
+    s = run.json("summary.json")
+    rows = [[r["mode"] + (" (start)" if r["from_step"] == 0 else ""), f"{r['from_step']}-{r['to_step']}",
+             fmt(r["window_cycles"], ".1f"),
+             "never" if r["relock_cycles"] is None or not math.isfinite(r["relock_cycles"])
+             else f"{r['relock_cycles']:.2f} cycles", fmt(r["final_error_cycles"])] for r in s["fig6_relock"]]
+    return (table(["window", "steps", "cycles in window", "relocked after", "final error (cycles)"], rows)
+            + "\n\n" + provenance(run, paper_params(run)))
+
+
+def dead_zone_readings(run: Run) -> str:
+    d = run.json("dead_zone.json")
+    n = d["random_starts"]
+    rows = [[f"`{k}`", f"{r['modes_locked']}/8", fmt(r["max_error_cycles"]), f"{100 * r['max_amplitude_dev']:.1f}%",
+             f"{100 * r['random_locked_fraction']:.0f}%", fmt(r["random_worst_error_cycles"]),
+             fmt(r["dead_band_cycles"])] for k, r in d["readings"].items()]
+    head = ["reading", "modes locked (paper start)", "max error (cycles)", "max amplitude deviation",
+            f"locked from {n} random starts per mode", "worst error, random starts", "uncorrected band (cycles)"]
+    return table(head, rows) + "\n\n" + provenance(
+        run, f"paper's parameters, {d['steps']} steps, errors over the last {d['window']}, {n} random starts")
+
+
+def dead_zone_grid(run: Run) -> str:
+    g = run.json("dead_zone.json")["grid"]
+    cell = {(p["A"], p["k"]): p for p in g["points"]}
+    rows = [[f"{A:g}"] + [(lambda p: (f"**{p['modes_locked']}/8 ({p['max_error_cycles']:.3f})**" if (A, k) == (0.5, 1.0)
+                                      else f"{p['modes_locked']}/8 ({p['max_error_cycles']:.3f})"))(cell[A, k])
+                          for k in g["k"]] for A in g["A"]]
+    return (table(["A \\ k"] + [f"{k:g}" for k in g["k"]], rows)
+            + "\n\nModes locked, worst error in cycles; paper start, `upper` dead zone of width 0.3; **bold**: the "
+            "paper's values.\n\n" + provenance(run, f"{g['steps']} steps, errors over the last {g['window']}"))
+
+
+# ----------------------------------------------------------------------------- sweeps, transitions, drive, bench
+def sweep_table(run: Run) -> str:
+    s = run.json("summary.json")
+    hm = s.get("heatmap") or {}
+    x, y = hm.get("x"), hm.get("y")
+    cells = hm.get("cells") or []
+    if not (x and y):
+        rows = [[w["mode"], fmt(w["score"]), ", ".join(f"{k} = {w[k]:g}" for k in s["swept"])] for w in s["winners"]]
+        body = table(["winner", "score", "point"], rows)
+    else:
+        xs = sorted({c[x] for c in cells})
+        ys = sorted({c[y] for c in cells})
+        at = {(c[x], c[y]): c for c in cells}
+        rows = [[f"{x} = {a:g}"] + [(f"{at[a, b]['mode']} {fmt(at[a, b]['score'])} (+{fmt(at[a, b]['margin'])})"
+                                     if (a, b) in at else "-") for b in ys] for a in xs]
+        body = table([f"{x} \\ {y}"] + [f"{b:g}" for b in ys], rows)
+        if hm.get("aggregated_over"):
+            body += "\n\nEach cell is the majority over " + ", ".join(hm["aggregated_over"]) + "."
+    sw = run.json("sweep.json")
+    fixed = ", ".join(f"{k} = {v}" for k, v in (sw.get("fixed") or {}).items())
+    return (body + "\n\nWinner, its score and its lead over the runner-up.\n\n"
+            + provenance(run, f"{s['points']} points; fixed: {fixed or 'defaults'}"))
+
+
+def transitions_table(run: Run) -> str:
+    t = run.json("transitions.json")
+    modes = [m["name"] for m in t["modes"]]
+    safe = {st: {a: [] for a in modes} for st in ("instant", "blend")}
+    falls = {"instant": 0, "blend": 0}
+    for p in t["pairs"]:
+        if p.get("control"):
+            continue
+        falls[p["style"]] += p["n_fell"]
+        if p["safe"]:
+            safe[p["style"]][p["from"]].append(p["to"])
+    n_pairs = len(modes) * (len(modes) - 1)
+    rows = [[a, ", ".join(safe["instant"][a]) or "(none)", ", ".join(safe["blend"][a]) or "(none)"] for a in modes]
+    s = t["settings"]
+    counts = "; ".join(f"{st}: {sum(len(v) for v in safe[st].values())} of {n_pairs} pairs safe, "
+                       f"{falls[st]} runs fell" for st in ("instant", "blend"))
+    return (table(["from", "safe to (instant)", f"safe to (blend over {s['blend_cycles']:g} cycles)"], rows)
+            + f"\n\n{counts}. {t.get('safe_definition', '')}\n\n"
+            + provenance(run, f"{t['robot']}, {s['seeds']} seeds x {s['phases']} switch phases, "
+                              f"{s['before_s']:g} s before and {s['after_s']:g} s after the switch"))
+
+
+def drive_table(run: Run) -> str:
+    d = run.json("drive.json")
+    rows = [[c["controller"] + (f" ({', then '.join(c['modes_used'])})" if c["controller"] == "selector" else ""),
+             str(c["falls"]), fmt(c["switches"], "g"), fmt(c["energy_per_m_j"], ".1f"), fmt(c["tracking_rms_mps"]),
+             fmt(c["mean_speed_mps"]), fmt(c["unreached_s"], "g")] for c in d["controllers"]]
+    sw = ", ".join(f"{x['from']} -> {x['to']} at {x['t']:g} s" for x in d.get("selector_switches", [])) or "none"
+    st = d.get("settings", {})
+    return (table(["controller", "falls", "switches", "energy per metre J/m", "tracking RMS m/s", "mean speed m/s",
+                   "command out of its range s"], rows)
+            + f"\n\nSelector switches (seed 0): {sw}.\n\n"
+            + provenance(run, f"command `{d.get('command')}`, {st.get('seeds', '?')} seeds, "
+                              f"{st.get('style', '?')} switches"))
+
+
+def _median(size: dict, key: str, spec: str) -> str:
+    """A bench median with its min-max over the rounds."""
+    q = size.get("spread", {}).get(key, {})
+    return f"{fmt(size.get(key), spec)} ({fmt(q.get('min'), spec)}-{fmt(q.get('max'), spec)})" if q \
+        else fmt(size.get(key), spec)
+
+
+def bench_table(run: Run) -> str:
+    b = run.json("bench.json")
+    rows = []
+    for n, s in b["sizes"].items():
+        ratio = _median(s, "ratio", ".2f") if s.get("ratio") is not None \
+            else f"fault: {s.get('fault', 'no valid ratio')}"
+        rows.append([n, _median(s, "limit_steps_per_s", ",.0f"), _median(s, "pipeline_steps_per_s", ",.0f"), ratio])
+    v = b.get("video_per_frame") or {}
+    load = b.get("load_before"), b.get("load_after")
+    extra = (f"pipeline / limit (best at >= 32 simulations): {fmt(b.get('pipeline_over_limit'), '.2f')}; "
+             f"video {fmt(v.get('wall_s_per_s'), '.2f')} s of wall time per second of 640x480 video "
+             f"(render {fmt(v.get('render_ms_per_frame'), '.1f')} ms, encode {fmt(v.get('encode_ms_per_frame'), '.1f')} "
+             f"ms per frame); load average before {lags(load[0], '.1f')}, after {lags(load[1], '.1f')}.")
+    return (table(["simulations", "physics limit steps/s", "pipeline steps/s", "pipeline / limit"], rows)
+            + f"\n\nMedians over {b.get('rounds', '?')} alternating rounds (min-max). {extra}\n\n"
+            + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
+
+
+# ----------------------------------------------------------------------------- package blocks
+def cli_reference() -> str:
+    """Every subcommand of ``cpg_mj.cli.build_parser()`` with its flags, as Markdown."""
+    import argparse
+
+    from cpg_mj.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    out = [table(["command", "what it does"], [[f"[`{n}`](#cpg-mj-{n})", helps.get(n, "")] for n in sub.choices])]
+    for name, p in sub.choices.items():
+        what = helps.get(name) or ""
+        out.append(f"### cpg-mj {name}\n\n{what[:1].upper() + what[1:]}.")
+        exclusive = [g for g in p._mutually_exclusive_groups if g.required]
+        for group in p._action_groups:
+            rows = []
+            for a in group._group_actions:
+                if isinstance(a, argparse._HelpAction):
+                    continue
+                flags = ", ".join(f"`{s}`" for s in a.option_strings) or f"`{a.dest}`"
+                if a.nargs == 0:
+                    arg = ""
+                elif a.choices:
+                    arg = "`" + "\\|".join(str(c) for c in a.choices) + "`"
+                else:
+                    arg = f"`{a.metavar or a.dest.upper()}`" + (" ..." if a.nargs in ("*", "+") else "")
+                notes = []
+                text = (a.help or "").replace("|", "\\|")
+                if a.required and a.nargs not in ("*", "?"):
+                    notes.append("required")
+                if any(a in g._group_actions for g in exclusive):
+                    notes.append("one of " + " / ".join(f"`{x.option_strings[0]}`" for g in exclusive
+                                                          if a in g._group_actions for x in g._group_actions))
+                if isinstance(a, argparse._AppendAction) and "repeatable" not in text:
+                    notes.append("repeatable")
+                if a.default not in (None, False, [], argparse.SUPPRESS) and a.nargs != 0:
+                    shown = {str(a.default)} | ({f"{a.default:g}"} if isinstance(a.default, float) else set())
+                    if not any(x in text for x in shown):
+                        notes.append(f"default `{a.default}`")
+                rows.append([flags, arg, text + (f" ({'; '.join(notes)})" if notes else "")])
+            if rows:
+                title = group.title if group.title not in ("options", "optional arguments") else ""
+                out.append((f"{title[0].upper() + title[1:]}:\n\n" if title else "")
+                           + table(["flag", "value", "meaning"], rows))
+    return "\n\n".join(out)
+
+
+def config_keys() -> str:
+    """Every setting of the configuration by its dotted key, with its default."""
+    from cpg_mj.selection.config import KEYS, EvalConfig
+
+    cfg = EvalConfig()
+    owners = {"sim": cfg.sim, "eval": cfg, "cpg": cfg.sim.cpg, "weights": cfg.weights}
+    what = {"sim": "the run and the robot's physics (`SimConfig`)", "eval": "the evaluation (`EvalConfig`)",
+            "cpg": "the network (`CPGParams`)", "mapping": "the leg mapping (`LegMapping`)",
+            "weights": "score weights (`Weights`)"}
+    special = {"robot": "`quadruped`", "modes": "the paper's 8", "constraints": "none (the paper's)",
+               "scenarios": "none (flat ground only)", "scenario_weights": "1 each"}
+    rows = []
+    for key, k in KEYS.items():
+        if key in special:
+            default = special[key]
+        elif k.owner == "mapping":
+            default = "the robot's `[mapping]`"
+        else:
+            v = getattr(owners[k.owner], k.field)
+            v = list(v) if isinstance(v, tuple) else v
+            default = "none" if v is None else f"`{json.dumps(v) if isinstance(v, list) else v}`"
+        rows.append([f"`{key}`", default, what[k.owner]])
+    return table(["key", "default", "part"], rows)
+
+
+BOUNDS = (
+    ("`seconds`, `--seconds`", "cpg_mj.sim.simulation", "MAX_SECONDS", "at most {} s of simulated time"),
+    ("`frequency_hz`, `--frequency`", "cpg_mj.sim.simulation", "MAX_FREQUENCY_HZ", "at most {} Hz"),
+    ("`control_hz`", "cpg_mj.sim.simulation", "MAX_CONTROL_HZ", "at most {} Hz"),
+    ("`seeds`, `--seeds`", "cpg_mj.selection.config", "MAX_SEEDS", "at most {} seeds per mode"),
+    ("`settle_cycles`", "cpg_mj.sim.simulation", "MAX_SETTLE_CYCLES", "at most {} gait cycles"),
+    ("`friction`", "cpg_mj.sim.simulation", "MAX_FRICTION", "at most {}"),
+    ("`added_mass_kg`", "cpg_mj.sim.simulation", "MAX_ADDED_MASS_KG", "at most {} kg"),
+    ("`switch_blend_cycles`", "cpg_mj.sim.simulation", "MAX_BLEND_CYCLES", "at most {} gait cycles"),
+    ("network work of one simulation", "cpg_mj.sim.simulation", "MAX_NETWORK_STEPS",
+     "at most {} RK4 steps, settling plus the run"),
+    ("settling the network", "cpg_mj.sim.simulation", "MAX_SETTLE_STEPS", "at most {} RK4 steps"),
+    ("`cpg.dt` against the control step", "cpg_mj.sim.simulation", "MAX_CPG_SUBSTEPS",
+     "at most {} RK4 steps per control step"),
+    ("`signals --steps`", "cpg_mj.cli", "MAX_SIGNAL_STEPS", "at most {} steps"),
+    ("a sweep grid", "cpg_mj.scale.grid", "MAX_POINTS", "at most {} points"),
+    ("designer constraints", "cpg_mj.network.constraints", "MAX_N", "at most n = {} CPGs"),
+    ("modes a constraints file admits", "cpg_mj.network.constraints", "MAX_FOUND", "at most {} matrices"),
+    ("any TOML input file", "cpg_mj.util.io", "MAX_INPUT_BYTES", "at most {} bytes"),
+    ("nesting of any input file", "cpg_mj.util.io", "MAX_DEPTH", "at most {} levels"),
+    ("values in any input file", "cpg_mj.util.io", "MAX_ITEMS", "at most {}"),
+)
+"""The bounds the docs state, each read from the constant that enforces it."""
+
+
+def config_bounds() -> str:
+    import importlib
+
+    rows = []
+    for what, module, name, text in BOUNDS:
+        v = getattr(importlib.import_module(module), name)
+        shown = f"{v:,}" if isinstance(v, int) else f"{v:g}"
+        rows.append([what, text.format(shown), f"`{module}.{name}`"])
+    return table(["value", "bound", "enforced by"], rows)
+
+
+def scenario_levels() -> str:
+    """The levels each scenario tries, read from the scenario module."""
+    from cpg_mj.studies import scenarios as sc
+    from cpg_mj.studies import speedrange as sr
+
+    def vals(v, unit=""):
+        return ", ".join(f"{x:g}" for x in v) + unit
+
+    rows = [["push", f"{vals(sc.PUSH_COARSE, ' m/s')}, then {sc.PUSH_FINE_STEP:g} m/s steps in the bracket",
+             f"{sc.PUSH_MIN_UPRIGHT} of {sc.PUSH_REPLICAS} replicas upright {sc.PUSH_AFTER_S:g} s after the kick"],
+            ["friction", vals(sc.FRICTION_LEVELS), "every seed upright and advancing"],
+            ["slope", vals(sc.SLOPE_LEVELS_DEG, " deg") + ", up and down",
+             "up: every seed upright and advancing; down: every seed upright"],
+            ["rough", vals(sc.ROUGH_LEVELS_M, " m") + " (heights in [-a, a])", "every seed upright"],
+            ["payload", vals(sc.PAYLOAD_LEVELS) + " x the robot's mass", "every seed upright and advancing"],
+            ["speed range", vals(sr.FREQUENCIES_HZ, " Hz") + f", {sr.SECONDS:g} s runs", "upright in every seed"]]
+    return (table(["scenario", "levels", "a level holds when"], rows)
+            + f"\n\nFriction, slope, rough and payload runs last {sc.SCENARIO_SECONDS:g} s; kicks come after "
+            f"{sc.SETTLE_S:g} s plus a random fraction of a gait cycle.")
+
+
+def score_terms() -> str:
+    """The score terms with the constants of the scoring module and the default weights."""
+    from cpg_mj.selection import scoring as sc
+
+    w = sc.Weights()
+    formulas = {
+        "stability": f"Gaussian tolerance on the RMS tilt sqrt(roll^2 + pitch^2): 1 up to {sc.TILT_FREE_DEG:g} deg, "
+                     f"{sc.TILT_VALUE_AT_MARGIN:g} at {sc.TILT_FREE_DEG + sc.TILT_MARGIN_DEG:g} deg; times "
+                     f"clip((min torso_up - {sc.UP_FLOOR:g}) / {1 - sc.UP_FLOOR:g})",
+        "energy": f"1 / (1 + CoT / {sc.COT_REF:g}); 0 when not advancing (CoT infinite)",
+        "speed": f"v / (v + {sc.SPEED_REF_MPS:g} m/s); 0 when not advancing",
+        "gait": f"1 - hip phase error / {sc.GAIT_ERROR_ZERO_CYCLES:g} cycles, clipped to [0, 1]",
+    }
+    rows = [[f"`{t}`", formulas.get(t, "-"), f"{getattr(w, t):g}"] for t in sc.TERMS]
+    return table(["term", "in [0, 1]", "default weight"], rows)
+
+
+# ----------------------------------------------------------------------------- the blocks
+@dataclass(frozen=True)
+class Block:
+    """A generated block: the stored runs it reads, how to make each, and its renderer."""
+
+    render: Callable
+    runs: tuple[str, ...] = ()
+    commands: tuple[str, ...] = ()
+    needs: tuple[str, ...] = ()  # result files a stored run must hold (besides manifest.json)
+    many: bool = False  # render takes the list of the runs that are stored
+
+
+EVALUATE = "cpg-mj evaluate --no-video --out DIR"
+SCENARIOS = "cpg-mj evaluate --scenario all --no-video --out DIR"
+PAPER = "cpg-mj paper --out DIR"
+ROBOT_RUNS = ("robot-quadruped", "robot-go1", "robot-mini-cheetah")
+
+BLOCKS: dict[str, Block] = {
+    "headline": Block(headline, ("evaluate",), (EVALUATE,), ("scores.json",)),
+    "evaluate-scores": Block(evaluate_scores, ("evaluate",), (EVALUATE,), ("scores.json",)),
+    "evaluate-decision": Block(evaluate_decision, ("evaluate",), (EVALUATE,), ("scores.json",)),
+    "evaluate-energy": Block(evaluate_energy, ("evaluate",), (EVALUATE,), ("scores.json",)),
+    "evaluate-footfalls": Block(evaluate_footfalls, ("evaluate",), (EVALUATE,), ("scores.json",)),
+    "evaluate-gait": Block(evaluate_gait, ("evaluate",), (EVALUATE,), ("scores.json",)),
+    "scenarios-robustness": Block(robustness, ("scenarios",), (SCENARIOS,), ("robustness.json",)),
+    "scenarios-speed-range": Block(speed_range, ("scenarios",), (SCENARIOS,), ("speed_range.json",)),
+    "paper-table3": Block(paper_table3, ("paper",), (PAPER,), ("table3_modes.json",)),
+    "paper-steady-state": Block(paper_steady_state, ("paper",), (PAPER,), ("summary.json",)),
+    "paper-relock": Block(paper_relock, ("paper",), (PAPER,), ("summary.json",)),
+    "dead-zone-readings": Block(dead_zone_readings, ("dead-zone",), ("python experiments/dead_zone.py --out DIR",),
+                                ("dead_zone.json",)),
+    "dead-zone-grid": Block(dead_zone_grid, ("dead-zone",), ("python experiments/dead_zone.py --out DIR",),
+                                ("dead_zone.json",)),
+    "robots-derived": Block(robots_derived, ("robots",), ("cpg-mj robots --json > DIR/robots.json",),
+                            ("robots.json",)),
+    "robots-modes": Block(robot_modes, ROBOT_RUNS, tuple(
+        f"cpg-mj evaluate --robot {r.removeprefix('robot-')} --seconds 10 --seeds 2 --no-video --out DIR"
+        for r in ROBOT_RUNS),
+        ("scores.json",), many=True),
+    "sweep-example": Block(sweep_table, ("sweep-example",),
+                           ("cpg-mj sweep --grid experiments/sweep_example.toml --out DIR",), ("summary.json", "sweep.json")),
+    "transitions": Block(transitions_table, ("transitions",), ("cpg-mj transitions --out DIR",), ("transitions.json",)),
+    "drive": Block(drive_table, ("drive",), ("cpg-mj transitions --out T && cpg-mj drive --seeds 3 --transitions T/transitions.json --out DIR",),
+                   ("drive.json",)),
+    "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
+    "cli-reference": Block(cli_reference),
+    "config-keys": Block(config_keys),
+    "config-bounds": Block(config_bounds),
+    "scenario-levels": Block(scenario_levels),
+    "score-terms": Block(score_terms),
+}
+"""Every generated block by the NAME of its markers."""
+
+
+def placeholder(run: str, command: str) -> str:
+    return (f"No stored run yet: run `{command}` and store it with "
+            f"`python experiments/make_docs.py --store DIR {run}`.")
+
+
+def render_block(name: str, root: Path) -> str:
+    if name not in BLOCKS:
+        raise DocsError(f"unknown generated block {name!r} (known: {', '.join(BLOCKS)})")
+    b = BLOCKS[name]
+    if not b.runs:
+        return b.render()
+    stored = [Run(r, root / RESULTS / r) for r in b.runs]
+    def complete(r: Run) -> bool:
+        return all(r.has(f) for f in ("manifest.json",) + b.needs)
+
+    present = [r for r in stored if complete(r)]
+    missing = [placeholder(r.name, c) for r, c in zip(stored, b.commands) if not complete(r)]
+    if not present:
+        return "\n\n".join(missing)
+    try:
+        text = b.render(present) if b.many else b.render(present[0])
+    except (KeyError, TypeError, IndexError, ValueError) as e:
+        raise DocsError(f"block {name}: the stored run does not hold what it needs ({type(e).__name__}: {e})") from None
+    return text + ("\n\n" + "\n\n".join(missing) if missing else "")
+
+
+def regenerate(text: str, root: Path, where: str) -> str:
+    """The page with every generated block rewritten."""
+    names = _OPEN.findall(text)
+    found = [m.group("name") for m in _BLOCK.finditer(text)]
+    if names != found:
+        lost = [n for n in names if n not in found] or names
+        raise DocsError(f"{where}: <!-- generated:{lost[0]} --> has no matching <!-- end:{lost[0]} -->")
+    return _BLOCK.sub(lambda m: m.group(1) + render_block(m.group("name"), root).rstrip("\n") + "\n" + m.group(4),
+                      text)
+
+
+def pages(root: Path) -> list[Path]:
+    out = []
+    for pattern in PAGES:
+        out += sorted(root.glob(pattern))
+    return out
+
+
+def build(root: Path) -> dict[Path, tuple[str, str]]:
+    """Every page that holds a generated block: its text now, and regenerated."""
+    out = {}
+    for p in pages(root):
+        old = p.read_text()
+        if "<!-- generated:" in old:
+            out[p] = (old, regenerate(old, root, str(p.relative_to(root))))
+    return out
+
+
+# ----------------------------------------------------------------------------- storing a run
+def machine() -> dict:
+    """CPU model, core count and operating system of this machine."""
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu or platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "system": f"{platform.system()} {platform.machine()}"}
+
+
+def _repo_commit(root: Path) -> str | None:
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.strip() or None if r.returncode == 0 else None
+
+
+def store(run_dir: Path, name: str, root: Path, command: str | None = None, extra: tuple[str, ...] = ()) -> Path:
+    """Copy a run folder's JSON files (and ``extra`` files) into docs/results/NAME.
+
+    The stored ``manifest.json`` is the run's own, completed with what it lacks (date,
+    versions, commit, machine, command); ``added_when_stored`` names the fields added.
+    """
+    if not re.fullmatch(r"[a-z0-9][a-z0-9_.-]*", name):
+        raise DocsError(f"store name must be lower-case letters, digits, - _ . ; got {name!r}")
+    if not run_dir.is_dir():
+        raise DocsError(f"{run_dir} is not a folder")
+    files = sorted(p for p in run_dir.glob("*.json") if p.name != "manifest.json")
+    files += [run_dir / e for e in extra]
+    for f in files:
+        if not f.is_file():
+            raise DocsError(f"{f} does not exist")
+    size = sum(f.stat().st_size for f in files)
+    if size > STORE_LIMIT_BYTES:
+        raise DocsError(f"{run_dir}: {size} bytes of results, more than {STORE_LIMIT_BYTES}: store fewer files")
+    man_path = run_dir / "manifest.json"
+    man = json.loads(man_path.read_text()) if man_path.is_file() else {}
+    added = []
+    docs_with_versions = [json.loads(f.read_text()) for f in files if f.suffix == ".json"]
+    docs_with_versions = [d for d in docs_with_versions if isinstance(d, dict)]
+
+    def fill(key, value):
+        if man.get(key) in (None, "", [], {}):
+            man[key] = value
+            added.append(key)
+
+    from cpg_mj.output.provenance import versions
+
+    stamp = man_path if man_path.is_file() else max(files, key=lambda f: f.stat().st_mtime)
+    fill("created", datetime.datetime.fromtimestamp(stamp.stat().st_mtime).isoformat(timespec="seconds"))
+    fill("versions", next((d["versions"] for d in docs_with_versions if isinstance(d.get("versions"), dict)),
+                          versions()))
+    fill("git_commit", next((d["git_commit"] for d in docs_with_versions if d.get("git_commit")), _repo_commit(root)))
+    if command is not None:
+        man["command"] = command
+    elif not man.get("command"):
+        fill("command", next((d["command"] for d in docs_with_versions if d.get("command")), None))
+    if not man.get("command") or man.get("command") == "paper":
+        guess = {"paper": "cpg-mj paper"}.get(man.get("command"))
+        if guess is None:
+            raise DocsError(f"{run_dir}: the run records no command: give it with --command \"...\"")
+        man["command"] = guess
+        added.append("command")
+    fill("machine", machine())
+    man["added_when_stored"] = added
+    man["stored_files"] = [f.relative_to(run_dir).as_posix() for f in files]
+    dest = root / RESULTS / name
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    for f in files:
+        target = dest / f.relative_to(run_dir)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(f, target)
+    io.write_json(dest / "manifest.json", man)
+    return dest
+
+
+# ----------------------------------------------------------------------------- main
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--check", action="store_true", help="write nothing; exit 1 naming each page that is stale")
+    p.add_argument("--store", nargs=2, metavar=("RUN_DIR", "NAME"),
+                   help="copy a run folder's JSON results into docs/results/NAME, then regenerate")
+    p.add_argument("--command", default=None, help="with --store: the command that made the run, if it records none")
+    p.add_argument("--with", dest="extra", action="append", default=[], metavar="FILE",
+                   help="with --store: also keep this file of the run (a plot the docs embed); repeatable")
+    p.add_argument("--root", type=Path, default=ROOT, help="repository root (default: this checkout)")
+    a = p.parse_args(argv)
+    root = a.root.resolve()
+    try:
+        if a.store:
+            dest = store(Path(a.store[0]), a.store[1], root, a.command, tuple(a.extra))
+            print(f"stored {a.store[0]} as {dest.relative_to(root)}")
+        result = build(root)
+    except DocsError as e:
+        print(f"make_docs: error: {e}", file=sys.stderr)
+        return 2
+    stale = [p for p, (old, new) in result.items() if old != new]
+    if a.check:
+        if stale:
+            print("stale: " + ", ".join(str(p.relative_to(root)) for p in stale)
+                  + " (run python experiments/make_docs.py)")
+            return 1
+        return 0
+    for path in stale:
+        io.write_text(path, result[path][1])
+        print(f"wrote {path.relative_to(root)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
