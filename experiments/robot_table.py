@@ -1,5 +1,5 @@
-"""The README's robot x mode table: all 8 modes on every registered robot, and issue 10's
-criteria checked per run.
+"""A robot x mode table: all 8 modes on every registered robot, and the acceptance
+criteria (:func:`cpg_mj.robots.describe.acceptance`) checked per run.
 
 For each robot, ``run_evaluation`` with ``cpg-mj evaluate``'s defaults (2 Hz, default
 weights, the robot's own mapping; no videos), ``--seconds`` and ``--seeds`` as given, so

@@ -3,7 +3,7 @@
 For each (hip_amplitude, knee_lift, duty_factor) of a grid (duty factor 0.7 unless
 ``--duty`` lists others), at 2 Hz, run all 8 modes of the paper through
 :func:`cpg_mj.evaluate` (the public API; the scores are ``cpg-mj
-evaluate``'s) and check issue 10's criteria with :func:`cpg_mj.robots.describe.acceptance`:
+evaluate``'s) and check the acceptance criteria of :func:`cpg_mj.robots.describe.acceptance`:
 every run upright with no MuJoCo warning, at least 6 of 8 modes advancing in every seed,
 every hip phase error <= 0.1 cycles. The chosen mapping is the one that meets them with
 the most modes moving forward, then the smallest worst phase error, then the best
@@ -32,7 +32,7 @@ DUTY_FACTORS = (0.7,)
 
 
 def trial(robot, hip: float, knee: float, duty: float, seconds: float, seeds: int) -> dict:
-    """Issue 10's criteria and the selected mode for one mapping (all 8 modes, one batch)."""
+    """The acceptance criteria and the selected mode for one mapping (all 8 modes, one batch)."""
     mapping = dataclasses.replace(robot.mapping, hip_amplitude=hip, knee_lift=knee, duty_factor=duty)
     res = cpg_mj.evaluate(robot, seeds=seeds, seconds=seconds, mapping=mapping)
     return {"hip": hip, "knee": knee, "duty": duty, **acceptance(res),

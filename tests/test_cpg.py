@@ -46,7 +46,7 @@ def test_mode_period_is_2pi_over_B(locks, mode):
 
 
 def test_no_dead_zone_does_not_lock():
-    # The dead-zone study of the README: without it the paper's parameters do not lock.
+    # The dead-zone study of docs/network-and-dead-zone.md: without it the paper's parameters do not lock.
     res = steady_state(PAPER.replace(dead_zone="none"))
     assert sum(r.locked for r in res) == 0
 

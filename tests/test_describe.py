@@ -1,4 +1,4 @@
-"""Robot description files (issue 10): every registered robot through one path, derived
+"""Robot description files: every registered robot through one path, derived
 servos, signs, feet and keyframe, refusals as one line, provenance, travel to workers."""
 
 import functools

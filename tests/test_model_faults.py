@@ -2,7 +2,7 @@
 
 Each test copies ``assets/quadruped/{scene,robot}.xml`` into ``tmp_path``, breaks the copy
 in one way, and loads it through ``dataclasses.replace(get_robot("quadruped"),
-xml_path=<copy>)``. MuJoCo itself is quiet about several of these (NOTES.md): a timestep of
+xml_path=<copy>)``. MuJoCo itself is quiet about several of these: a timestep of
 0 or below compiles, and an inverted range compiles with the limit silently dropped; the
 ``test_mujoco_*`` tests pin that behaviour down, so they fail (and tell us the guard may be
 redundant) if MuJoCo ever starts refusing them itself.

@@ -1,4 +1,4 @@
-"""Reliability, round two (issue 13): each way the tool still broke, as a test.
+"""Reliability: each way the tool once broke, as a test.
 
 Every test here failed on the code before the fix. Commands run in-process through
 ``cpg_mj.cli.main`` where they can (fast, capsys), in a subprocess where the test is about

@@ -1,4 +1,4 @@
-"""Mode-to-mode transitions in physics (cpg_mj.studies.transitions, issue 12 part 1)."""
+"""Mode-to-mode transitions in physics (cpg_mj.studies.transitions)."""
 
 import json
 
