@@ -13,7 +13,7 @@ versions, date and machine. A block whose run is not stored says how to make and
 
     python experiments/make_docs.py                       # rewrite every generated block
     python experiments/make_docs.py --check               # exit 1 naming each stale page, else 0
-    python experiments/make_docs.py --store RUN_DIR NAME  # copy a fresh run into docs/results/NAME
+    python experiments/make_docs.py --store DIR NAME      # copy a fresh run folder into docs/results/NAME
     python experiments/make_docs.py --store DIR bench --command "cpg-mj bench --json"
 """
 
@@ -127,8 +127,8 @@ def eval_params(run: Run) -> str:
     """An evaluate run's settings, from its manifest."""
     c = run.manifest.get("config") or {}
     sim = c.get("sim") or {}
-    parts = [str(sim.get("robot", "?")), f"{sim.get('seconds', 0):g} s", f"{c.get('seeds', '?')} seeds",
-             f"{sim.get('frequency_hz', 0):g} Hz", f"{len(c.get('modes', []))} modes"]
+    parts = [str(sim.get("robot", "?")), f"{sim.get('seconds', 0):g} s", count(c.get("seeds", "?"), "seed"),
+             f"{sim.get('frequency_hz', 0):g} Hz", count(len(c.get("modes", [])), "mode")]
     w = c.get("weights")
     if isinstance(w, dict):
         parts.append("weights " + ", ".join(f"{k} {v:g}" for k, v in w.items()))
@@ -136,6 +136,11 @@ def eval_params(run: Run) -> str:
 
 
 # ----------------------------------------------------------------------------- formatting
+def count(n, word: str) -> str:
+    """``1 seed``, ``3 seeds``."""
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
 def fmt(v, spec: str = ".3f") -> str:
     """A number for a table: ``inf``, ``-`` for missing or NaN."""
     if v is None or isinstance(v, str):
@@ -356,8 +361,8 @@ def robot_modes(runs: list[Run]) -> str:
         rows.append([run.manifest["config"]["sim"]["robot"]] + cells + [f"{up}/{len(s['modes'])}", sel])
         lines.append(provenance(run, eval_params(run)))
     return (table(["robot"] + (names or []) + ["modes upright", "selected"], rows)
-            + "\n\nEach cell: forward speed m/s / cost of transport (means over the seeds); **bold**: the selected "
-            "mode.\n\n" + "\n".join(f"- {x}" for x in lines))
+            + "\n\nEach cell: forward speed m/s / cost of transport (means over the seeds; a CoT of `inf`: the mode "
+            "did not advance in at least one seed); **bold**: the selected mode.\n\n" + "\n".join(f"- {x}" for x in lines))
 
 
 def robots_derived(run: Run) -> str:
@@ -477,7 +482,7 @@ def transitions_table(run: Run) -> str:
                        f"{falls[st]} runs fell" for st in ("instant", "blend"))
     return (table(["from", "safe to (instant)", f"safe to (blend over {s['blend_cycles']:g} cycles)"], rows)
             + f"\n\n{counts}. {t.get('safe_definition', '')}\n\n"
-            + provenance(run, f"{t['robot']}, {s['seeds']} seeds x {s['phases']} switch phases, "
+            + provenance(run, f"{t['robot']}, {count(s['seeds'], 'seed')} x {count(s['phases'], 'switch phase')}, "
                               f"{s['before_s']:g} s before and {s['after_s']:g} s after the switch"))
 
 
@@ -491,7 +496,7 @@ def drive_table(run: Run) -> str:
     return (table(["controller", "falls", "switches", "energy per metre J/m", "tracking RMS m/s", "mean speed m/s",
                    "command out of its range s"], rows)
             + f"\n\nSelector switches (seed 0): {sw}.\n\n"
-            + provenance(run, f"command `{d.get('command')}`, {st.get('seeds', '?')} seeds, "
+            + provenance(run, f"command `{d.get('command')}`, {count(st.get('seeds', '?'), 'seed')}, "
                               f"{st.get('style', '?')} switches"))
 
 
@@ -709,7 +714,8 @@ BLOCKS: dict[str, Block] = {
     "sweep-example": Block(sweep_table, ("sweep-example",),
                            ("cpg-mj sweep --grid experiments/sweep_example.toml --out DIR",), ("summary.json", "sweep.json")),
     "transitions": Block(transitions_table, ("transitions",), ("cpg-mj transitions --out DIR",), ("transitions.json",)),
-    "drive": Block(drive_table, ("drive",), ("cpg-mj transitions --out T && cpg-mj drive --seeds 3 --transitions T/transitions.json --out DIR",),
+    "drive": Block(drive_table, ("drive",),
+                   ("cpg-mj transitions --out T && cpg-mj drive --seeds 3 --transitions T/transitions.json --out DIR",),
                    ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "cli-reference": Block(cli_reference),
@@ -863,7 +869,7 @@ def store(run_dir: Path, name: str, root: Path, command: str | None = None, extr
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 naming each page that is stale")
-    p.add_argument("--store", nargs=2, metavar=("RUN_DIR", "NAME"),
+    p.add_argument("--store", nargs=2, metavar=("DIR", "NAME"),
                    help="copy a run folder's JSON results into docs/results/NAME, then regenerate")
     p.add_argument("--command", default=None, help="with --store: the command that made the run, if it records none")
     p.add_argument("--with", dest="extra", action="append", default=[], metavar="FILE",
