@@ -804,6 +804,17 @@ def _repo_commit(root: Path) -> str | None:
     return r.stdout.strip() or None if r.returncode == 0 else None
 
 
+KNOWN_COMMANDS = {"paper": "cpg-mj paper"}
+"""Commands a run records by name only, as the user typed them."""
+
+
+def _load(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise DocsError(f"{path}: unreadable ({e})") from None
+
+
 def store(run_dir: Path, name: str, root: Path, command: str | None = None, extra: tuple[str, ...] = ()) -> Path:
     """Copy a run folder's JSON files (and ``extra`` files) into docs/results/NAME.
 
@@ -815,6 +826,8 @@ def store(run_dir: Path, name: str, root: Path, command: str | None = None, extr
     if not run_dir.is_dir():
         raise DocsError(f"{run_dir} is not a folder")
     files = sorted(p for p in run_dir.glob("*.json") if p.name != "manifest.json")
+    if not files:
+        raise DocsError(f"{run_dir} holds no JSON result file")
     files += [run_dir / e for e in extra]
     for f in files:
         if not f.is_file():
@@ -823,33 +836,35 @@ def store(run_dir: Path, name: str, root: Path, command: str | None = None, extr
     if size > STORE_LIMIT_BYTES:
         raise DocsError(f"{run_dir}: {size} bytes of results, more than {STORE_LIMIT_BYTES}: store fewer files")
     man_path = run_dir / "manifest.json"
-    man = json.loads(man_path.read_text()) if man_path.is_file() else {}
+    man = _load(man_path) if man_path.is_file() else {}
+    if not isinstance(man, dict) or man.get("status", "complete") != "complete":
+        raise DocsError(f"{man_path}: the run did not complete (status {man.get('status') if isinstance(man, dict) else '?'})")
+    docs = [d for d in (_load(f) for f in files if f.suffix == ".json") if isinstance(d, dict)]
     added = []
-    docs_with_versions = [json.loads(f.read_text()) for f in files if f.suffix == ".json"]
-    docs_with_versions = [d for d in docs_with_versions if isinstance(d, dict)]
 
     def fill(key, value):
-        if man.get(key) in (None, "", [], {}):
+        if man.get(key) in (None, "", [], {}) and value not in (None, "", [], {}):
             man[key] = value
             added.append(key)
 
+    def first(key, kind):
+        return next((d[key] for d in docs if isinstance(d.get(key), kind) and d[key]), None)
+
     from cpg_mj.output.provenance import versions
 
-    stamp = man_path if man_path.is_file() else max(files, key=lambda f: f.stat().st_mtime)
+    stamp = man_path if man_path.is_file() else files[0]
     fill("created", datetime.datetime.fromtimestamp(stamp.stat().st_mtime).isoformat(timespec="seconds"))
-    fill("versions", next((d["versions"] for d in docs_with_versions if isinstance(d.get("versions"), dict)),
-                          versions()))
-    fill("git_commit", next((d["git_commit"] for d in docs_with_versions if d.get("git_commit")), _repo_commit(root)))
+    fill("versions", first("versions", dict) or versions())
+    fill("git_commit", first("git_commit", str) or _repo_commit(root))
     if command is not None:
         man["command"] = command
-    elif not man.get("command"):
-        fill("command", next((d["command"] for d in docs_with_versions if d.get("command")), None))
-    if not man.get("command") or man.get("command") == "paper":
-        guess = {"paper": "cpg-mj paper"}.get(man.get("command"))
-        if guess is None:
-            raise DocsError(f"{run_dir}: the run records no command: give it with --command \"...\"")
-        man["command"] = guess
+    elif isinstance(man.get("command"), str) and man["command"] in KNOWN_COMMANDS:  # `cpg-mj paper` records only its name
+        man["command"] = KNOWN_COMMANDS[man["command"]]
         added.append("command")
+    else:
+        fill("command", first("command", (list, str)))
+    if not man.get("command"):
+        raise DocsError(f"{run_dir}: the run records no command: give it with --command \"...\"")
     fill("machine", machine())
     man["added_when_stored"] = added
     man["stored_files"] = [f.relative_to(run_dir).as_posix() for f in files]
