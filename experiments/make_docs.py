@@ -599,20 +599,20 @@ def config_keys() -> str:
 
 
 BOUNDS = (
-    ("`seconds`, `--seconds`", "cpg_mj.sim.simulation", "MAX_SECONDS", "at most {} s of simulated time"),
-    ("`frequency_hz`, `--frequency`", "cpg_mj.sim.simulation", "MAX_FREQUENCY_HZ", "at most {} Hz"),
-    ("`control_hz`", "cpg_mj.sim.simulation", "MAX_CONTROL_HZ", "at most {} Hz"),
+    ("`seconds`, `--seconds`", "cpg_mj.sim.config", "MAX_SECONDS", "at most {} s of simulated time"),
+    ("`frequency_hz`, `--frequency`", "cpg_mj.sim.config", "MAX_FREQUENCY_HZ", "at most {} Hz"),
+    ("`control_hz`", "cpg_mj.sim.config", "MAX_CONTROL_HZ", "at most {} Hz"),
     ("`seeds`, `--seeds`", "cpg_mj.selection.config", "MAX_SEEDS", "at most {} seeds per mode"),
-    ("`settle_cycles`", "cpg_mj.sim.simulation", "MAX_SETTLE_CYCLES", "at most {} gait cycles"),
-    ("`friction`", "cpg_mj.sim.simulation", "MAX_FRICTION", "at most {}"),
-    ("`added_mass_kg`", "cpg_mj.sim.simulation", "MAX_ADDED_MASS_KG", "at most {} kg"),
-    ("`switch_blend_cycles`", "cpg_mj.sim.simulation", "MAX_BLEND_CYCLES", "at most {} gait cycles"),
-    ("network work of one simulation", "cpg_mj.sim.simulation", "MAX_NETWORK_STEPS",
+    ("`settle_cycles`", "cpg_mj.sim.config", "MAX_SETTLE_CYCLES", "at most {} gait cycles"),
+    ("`friction`", "cpg_mj.sim.config", "MAX_FRICTION", "at most {}"),
+    ("`added_mass_kg`", "cpg_mj.sim.config", "MAX_ADDED_MASS_KG", "at most {} kg"),
+    ("`switch_blend_cycles`", "cpg_mj.sim.config", "MAX_BLEND_CYCLES", "at most {} gait cycles"),
+    ("network work of one simulation", "cpg_mj.sim.config", "MAX_NETWORK_STEPS",
      "at most {} RK4 steps, settling plus the run"),
-    ("settling the network", "cpg_mj.sim.simulation", "MAX_SETTLE_STEPS", "at most {} RK4 steps"),
-    ("`cpg.dt` against the control step", "cpg_mj.sim.simulation", "MAX_CPG_SUBSTEPS",
+    ("settling the network", "cpg_mj.sim.config", "MAX_SETTLE_STEPS", "at most {} RK4 steps"),
+    ("`cpg.dt` against the control step", "cpg_mj.sim.config", "MAX_CPG_SUBSTEPS",
      "at most {} RK4 steps per control step"),
-    ("`signals --steps`", "cpg_mj.cli", "MAX_SIGNAL_STEPS", "at most {} steps"),
+    ("`signals --steps`", "cpg_mj.cli.options", "MAX_SIGNAL_STEPS", "at most {} steps"),
     ("a sweep grid", "cpg_mj.scale.grid", "MAX_POINTS", "at most {} points"),
     ("designer constraints", "cpg_mj.network.constraints", "MAX_N", "at most n = {} CPGs"),
     ("modes a constraints file admits", "cpg_mj.network.constraints", "MAX_FOUND", "at most {} matrices"),
@@ -655,11 +655,30 @@ def scenario_levels() -> str:
             f"{sc.SETTLE_S:g} s plus a random fraction of a gait cycle.")
 
 
+def robot_schema() -> str:
+    """The description-file schema: the literal block of ``cpg_mj.robots.description``'s docstring."""
+    import textwrap
+
+    from cpg_mj.robots import description
+
+    doc = description.__doc__ or ""
+    if "The schema::" not in doc:
+        raise AttributeError("cpg_mj.robots.description's docstring has no 'The schema::' block")
+    lines = doc.split("The schema::", 1)[1].splitlines()[1:]
+    block = []
+    for line in lines:
+        if line.strip() and not line.startswith(" "):
+            break
+        block.append(line)
+    return "```toml\n" + textwrap.dedent("\n".join(block)).strip("\n") + "\n```"
+
+
 def score_terms() -> str:
     """The score terms with the constants of the scoring module and the default weights."""
-    from cpg_mj.selection import scoring as sc
+    from cpg_mj.selection import terms as sc
+    from cpg_mj.selection.scoring import Weights
 
-    w = sc.Weights()
+    w = Weights()
     formulas = {
         "stability": f"Gaussian tolerance on the RMS tilt sqrt(roll^2 + pitch^2): 1 up to {sc.TILT_FREE_DEG:g} deg, "
                      f"{sc.TILT_VALUE_AT_MARGIN:g} at {sc.TILT_FREE_DEG + sc.TILT_MARGIN_DEG:g} deg; times "
@@ -723,6 +742,7 @@ BLOCKS: dict[str, Block] = {
     "config-bounds": Block(config_bounds),
     "scenario-levels": Block(scenario_levels),
     "score-terms": Block(score_terms),
+    "robot-schema": Block(robot_schema),
 }
 """Every generated block by the NAME of its markers."""
 
@@ -737,7 +757,10 @@ def render_block(name: str, root: Path) -> str:
         raise DocsError(f"unknown generated block {name!r} (known: {', '.join(BLOCKS)})")
     b = BLOCKS[name]
     if not b.runs:
-        return b.render()
+        try:
+            return b.render()
+        except (ImportError, AttributeError) as e:
+            raise DocsError(f"block {name}: the package no longer has what it documents ({e})") from None
     stored = [Run(r, root / RESULTS / r) for r in b.runs]
     def complete(r: Run) -> bool:
         return all(r.has(f) for f in ("manifest.json",) + b.needs)

@@ -143,6 +143,32 @@ def test_every_test_named_in_the_docs_exists():
     assert missing == []
 
 
+def _resolves(ref: str) -> bool:
+    """``cpg_mj.a.b.c``: the longest importable module prefix, then attributes."""
+    parts = ref.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for name in parts[i:]:
+                obj = getattr(obj, name)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def test_every_name_of_the_package_in_the_docs_exists():
+    docs = PAGES + [ROOT / "assets" / "README.md", *sorted((ROOT / "assets" / "robots").glob("*.md"))]
+    refs = {r for p in docs for r in re.findall(r"cpg_mj(?:\.[A-Za-z_]\w*)+", p.read_text())}
+    assert refs, "the docs name no part of the package"
+    assert sorted(r for r in refs if not _resolves(r)) == []
+    files = {f for p in docs for f in re.findall(r"cpg_mj/[\w/]+\.\w+", p.read_text())}
+    assert sorted(f for f in files if not (ROOT / f).is_file()) == []
+
+
 def test_relative_links_resolve():
     bad = []
     for page in PAGES + sorted((ROOT / "assets").rglob("*.md")):
