@@ -526,6 +526,19 @@ def bench_table(run: Run) -> str:
 
 
 # ----------------------------------------------------------------------------- package blocks
+def convergence_table(run: Run) -> str:
+    d = run.json("convergence.json")
+    rows = [[r["variant"], fmt(r["timestep_s"] * 1e3, ".2f"), str(r["iterations"]), str(r["condim"]),
+             fmt(r["cot"], ".3f"), f"{r['cot_change_pct']:+.1f}%", fmt(r["speed_mps"], ".3f"),
+             f"{r['speed_change_pct']:+.1f}%", fmt(r["slip_ratio"], ".3f"), r["upright"]] for r in d["rows"]]
+    text = table(["variant", "timestep (ms)", "solver iterations", "condim", "CoT", "CoT change", "speed m/s",
+                  "speed change", "slip ratio", "upright"], rows)
+    verdict = "converged" if d["timestep_converged"] else "NOT converged"
+    text += (f"\n\nTimestep {verdict}: halving it changes CoT by {d['rows'][1]['cot_change_pct']:+.1f}% "
+             "(the bound is 5%).")
+    return text + "\n\n" + provenance(run, f"{d['robot']}, {d['mode']}, {d['seconds']:g} s x {d['seeds']} seeds")
+
+
 def cli_reference() -> str:
     """Every subcommand of ``cpg_mj.cli.build_parser()`` with its flags, as Markdown."""
     import argparse
@@ -737,6 +750,8 @@ BLOCKS: dict[str, Block] = {
                    ("cpg-mj transitions --out T && cpg-mj drive --seeds 3 --transitions T/transitions.json --out DIR",),
                    ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
+    "convergence": Block(convergence_table, ("convergence",),
+                         ("python experiments/convergence.py --json DIR/convergence.json",), ("convergence.json",)),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),
     "config-bounds": Block(config_bounds),
