@@ -76,7 +76,7 @@ def test_friction_slope_and_payload_levels_are_what_the_model_has():
 
 def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
     robot = get_robot("quadruped")
-    base = sc.rough_base_model(robot)
+    base = sc.rough_base_model(robot, 0.05)
     a = sc.level_model(base, robot, "rough", 0.05, seed=3)
     b = sc.level_model(base, robot, "rough", 0.05, seed=3)
     c = sc.level_model(base, robot, "rough", 0.05, seed=4)
@@ -85,12 +85,60 @@ def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
     hid = mujoco.mj_name2id(a, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
     assert a.hfield_size[hid, 2] == pytest.approx(0.10)  # heights in [-a, a], a = 5 cm
     assert a.hfield_data.min() < 0.1 and a.hfield_data.max() > 0.9
-    # the robot stands on the field (not on the plane, moved 1 m down) and the field is rough
-    cfg = SimConfig(seconds=3.0)
-    rec = Simulation(cfg, [NAMED_MODES["trot"]], [0], models=[a]).run().recordings()[0]
-    flat = Simulation(cfg, [NAMED_MODES["trot"]], [0]).run().recordings()[0]
-    assert rec.torso_pos[-1, 2] > 0.15
-    assert not np.array_equal(rec.torso_pos, flat.torso_pos)
+    with pytest.raises(ParameterError, match="rough_base_model"):  # a level needs its own compiled ground
+        sc.level_model(base, robot, "rough", 0.02, seed=3)
+
+
+def _probe(model, x, y):
+    """Where the ground is at (x, y), and which geom is there: a ray straight down from 2 m
+    up (the robot stands near the origin; probe away from it or below its feet)."""
+    data = mujoco.MjData(model)
+    geomid = np.zeros(1, dtype=np.int32)
+    mujoco.mj_forward(model, data)
+    d = mujoco.mj_ray(model, data, np.array([x, y, 2.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+    return 2.0 - d, int(geomid[0])
+
+
+def test_rough_ground_is_where_the_model_says():
+    """The field spans [-a, a] about the floor's height, the plane no longer floors its pits,
+    and the robot starts on the flat patch with its feet on its surface (within 2 mm)."""
+    robot = get_robot("quadruped")
+    a = 0.03
+    m = sc.level_model(sc.rough_base_model(robot, a), robot, "rough", a, seed=1)
+    gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cpg_rough")
+    data = mujoco.MjData(m)
+    mujoco.mj_forward(m, data)
+    assert data.geom_xpos[gid][2] == pytest.approx(-a)  # the compiled place, not an ignored edit
+    planes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    assert planes and all(data.geom_xpos[g][2] == pytest.approx(-1.0) for g in planes)
+    heights = [_probe(m, x, y) for x in np.linspace(1.0, 4.5, 15) for y in np.linspace(-1.5, 1.5, 7)]
+    assert all(g == gid for _, g in heights)  # every ray lands on the field, none on the plane
+    zs = np.array([h for h, _ in heights])
+    assert zs.min() < -0.6 * a and zs.max() > 0.6 * a and zs.min() >= -a - 1e-6 and zs.max() <= a + 1e-6
+    assert _probe(m, 0.35, 0.25)[0] == pytest.approx(0.0, abs=1e-6)  # the flat patch at the floor's height
+    # the standing robot's lowest foot point on the patch's surface at t = 0
+    robot.reset(m, data)
+    mujoco.mj_forward(m, data)
+    feet = [m.site_bodyid[m.sensor_objid[m.sensor(n).id]] for n in robot.foot_sensors]
+    lowest = []
+    for b in feet:
+        geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_contype[g]]
+        lowest.append(min(data.geom_xpos[g][2] - m.geom_size[g, 0] for g in geoms))
+    assert min(lowest) == pytest.approx(0.0, abs=0.002)
+
+
+def test_trot_walks_over_one_centimetre_of_rough_ground():
+    """On the old ground (the field floored by the plane, the feet embedded) trot moved
+    0.000 m/s from 3 cm on; a real 1 cm roughness slows it a little, it does not stop it."""
+    robot = get_robot("quadruped")
+    a = 0.01
+    m = sc.level_model(sc.rough_base_model(robot, a), robot, "rough", a, seed=0)
+    cfg = SimConfig(seconds=8.0)
+    rec = Simulation(cfg, [NAMED_MODES["trot"]], [0], models=[m]).run().recordings()[0]
+    w = rec.t >= 2.0
+    speed = (rec.torso_pos[w][-1, 0] - rec.torso_pos[w][0, 0]) / (rec.t[w][-1] - rec.t[w][0])
+    assert speed >= 0.2
+    assert rec.torso_pos[-1, 2] > 0.15 and rec.torso_pos[-1, 0] > 1.0  # upright, and off the flat patch
 
 
 def test_scenario_runs_find_thresholds_in_one_batch():

@@ -34,8 +34,8 @@ batch's ``qvel`` between rollout chunks), then reads off a *threshold* per mode:
     A seeded random heightfield (:func:`heightfield`: uniform heights on a 5 cm grid over
     10 m x 4 m, a flat 0.8 m x 0.6 m patch under the start) of amplitude ``a`` each
     level of :data:`ROUGH_LEVELS_M`: heights uniform in ``[-a, a]`` about the floor's
-    height (peak to peak ``2a``, up to 10 cm); the plane floor
-    is moved 1 m down. Holds when every seed stays upright; threshold the largest.
+    height (peak to peak ``2a``, up to 10 cm), compiled in place; the plane floor is
+    compiled 1 m down, under the field. Holds when every seed stays upright; threshold the largest.
 ``payload``
     Mass added to the torso, as a fraction of the robot's mass (:data:`PAYLOAD_LEVELS`,
     inertia scaled with it). Holds when every seed stays upright and advances.
@@ -122,14 +122,26 @@ def _spec(robot: RobotSpec) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_file(str(robot.xml_path))
 
 
-def rough_base_model(robot: RobotSpec) -> mujoco.MjModel:
-    """The robot's model with a heightfield geom ``cpg_rough`` in the world (flat data)."""
+def rough_base_model(robot: RobotSpec, amplitude: float) -> mujoco.MjModel:
+    """The robot's model on rough ground of ``amplitude`` a (m): a heightfield geom
+    ``cpg_rough`` whose heights span ``[-a, a]`` about the floor's height (flat data, 0.5,
+    until a seed's heights are written by :func:`level_model`), and every plane floor of
+    the model 1 m down, under the field, so that it floors no pit.
+
+    The field's position and the floor's are compiled in: MuJoCo ignores a later edit of a
+    static world geom's ``geom_pos`` in a compiled model (its ``geom_xpos`` keeps the
+    compiled place), so they cannot be moved afterwards.
+    """
+    amp = max(float(amplitude), 1e-4)
     spec = _spec(robot)
     nrow, ncol = _hfield_shape()
-    spec.add_hfield(name="cpg_rough", size=[HFIELD_HALF_M[0], HFIELD_HALF_M[1], 0.01, 0.1], nrow=nrow, ncol=ncol,
+    for g in spec.worldbody.geoms:
+        if g.type == mujoco.mjtGeom.mjGEOM_PLANE:
+            g.pos = [g.pos[0], g.pos[1], -1.0]
+    spec.add_hfield(name="cpg_rough", size=[HFIELD_HALF_M[0], HFIELD_HALF_M[1], 2 * amp, 0.1], nrow=nrow, ncol=ncol,
                     userdata=[0.5] * (nrow * ncol))
     spec.worldbody.add_geom(name="cpg_rough", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="cpg_rough",
-                            rgba=[0.45, 0.4, 0.35, 1])
+                            pos=[0.0, 0.0, -amp], rgba=[0.45, 0.4, 0.35, 1])
     model = spec.compile()
     robot.bind(model)
     return model
@@ -149,18 +161,13 @@ def level_model(base: mujoco.MjModel, robot: RobotSpec, kind: str, level: float,
         add = level * float(np.sum(base.body_mass))
         m.body_mass[torso] = m0 + add
         m.body_inertia[torso] *= (m0 + add) / m0
-    elif kind == "rough":  # level: amplitude a, m: heights uniform in [-a, a] about the floor
+    elif kind == "rough":  # level: amplitude a, m; the field's place is compiled in (rough_base_model)
         hid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
-        gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cpg_rough")
+        if hid < 0 or abs(float(m.hfield_size[hid, 2]) - 2 * max(float(level), 1e-4)) > 1e-12:
+            raise ParameterError(f"rough level {level:g} m needs the model of rough_base_model(robot, {level:g})")
         nrow, ncol = int(m.hfield_nrow[hid]), int(m.hfield_ncol[hid])
         adr = int(m.hfield_adr[hid])
         m.hfield_data[adr:adr + nrow * ncol] = heightfield(seed, nrow, ncol).ravel()
-        amp = max(float(level), 1e-4)
-        m.hfield_size[hid, 2] = 2 * amp
-        m.geom_pos[gid, 2] = -amp
-        for g in range(m.ngeom):  # the plane floor goes 1 m down, under the field
-            if m.geom_bodyid[g] == 0 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
-                m.geom_pos[g, 2] = -1.0
     else:
         raise ParameterError(f"unknown scenario kind {kind!r}")
     return m
@@ -248,10 +255,12 @@ def run_levels(cfg: EvalConfig, kind: str, levels, need_advance, nthread: int = 
     robot = get_robot(cfg.sim.robot)
     sim = _scenario_sim(cfg, SCENARIO_SECONDS, kind)
     if kind == "rough":
-        base = rough_base_model(robot)
-        apply_physics_overrides(base, robot, sim)
+        bases = {lv: rough_base_model(robot, lv) for lv in levels}
+        for b in bases.values():
+            apply_physics_overrides(b, robot, sim)
     else:
         base = check_run(sim)[1]
+        bases = {lv: base for lv in levels}
     modes, seeds = list(cfg.modes), cfg.seed_list
     cache = {}
     models, cases = [], []
@@ -260,7 +269,7 @@ def run_levels(cfg: EvalConfig, kind: str, levels, need_advance, nthread: int = 
             for s in seeds:
                 key = (lv, s if kind == "rough" else 0)
                 if key not in cache:
-                    cache[key] = level_model(base, robot, kind, lv, seed=s)
+                    cache[key] = level_model(bases[lv], robot, kind, lv, seed=s)
                 models.append(cache[key])
                 cases.append((lv, m.name, s))
     # one batch: order (level, mode, seed); run through simulate with the modes repeated per level
