@@ -289,19 +289,16 @@ def evaluate_gait(run: Run) -> str:
 
 
 # ----------------------------------------------------------------------------- scenarios
-ROBUSTNESS_COLUMNS = (("push", "fore_aft", "push fore-aft m/s"), ("push", "lateral", "push lateral m/s"),
-                      ("friction", "lowest", "lowest friction"), ("slope", "uphill", "slope up deg"),
-                      ("slope", "downhill", "slope down deg"), ("rough", "largest", "rough m"),
-                      ("payload", "largest", "payload x mass"))
+def _robustness_columns():
+    from cpg_mj.studies.scenarios import ROBUSTNESS_COLUMNS
+
+    return ROBUSTNESS_COLUMNS
 
 
-def _threshold(t: dict) -> str:
-    v, n = t.get("value"), t.get("next")
-    none = v is None or (isinstance(v, float) and math.isnan(v))
-    text = "none" if none else f"{v:g}"
-    if n is None:
-        return text + " (all held)"
-    return text + f" [{'-' if none else f'{v:g}'}, {n:g})"
+def _threshold(scenario: str, t: dict) -> str:
+    from cpg_mj.studies.scenarios import threshold_text
+
+    return threshold_text(scenario, t)
 
 
 def robustness(run: Run) -> str:
@@ -309,16 +306,17 @@ def robustness(run: Run) -> str:
     sc = suite["scenarios"]
     modes = list(next(iter(sc.values()))["scores"])
     cols = []
-    for s, k, label in ROBUSTNESS_COLUMNS:
+    for s, k, label in _robustness_columns():
         if s in sc and all(k in sc[s]["thresholds"][m] for m in modes):
             cols.append((s, k, label))
-    rows = [[m] + [_threshold(sc[s]["thresholds"][m][k]) for s, k, _ in cols] for m in modes]
+    rows = [[m] + [_threshold(s, sc[s]["thresholds"][m][k]) for s, k, _ in cols] for m in modes]
     sel = []
     for name, d in list(sc.items()) + [("overall", suite["overall"])]:
         x = d["selection"]
         sel.append([name, str(x["selected"]), "no" if x["decided"] else "**tie**: " + ", ".join(x["tie"])])
     return (table(["mode"] + [c[2] for c in cols], rows)
-            + "\n\nThreshold, then [last level that held, first that did not).\n\n"
+            + "\n\nThreshold, then [hardest level that held, easiest that failed); pushes: dv50 (half the gait "
+            "phases fail) [95% interval].\n\n"
             + table(["criterion", "selected", "tie?"], sel) + "\n\n" + provenance(run, eval_params(run)))
 
 
@@ -655,17 +653,25 @@ def scenario_levels() -> str:
     def vals(v, unit=""):
         return ", ".join(f"{x:g}" for x in v) + unit
 
-    rows = [["push", f"{vals(sc.PUSH_COARSE, ' m/s')}, then {sc.PUSH_FINE_STEP:g} m/s steps in the bracket",
-             f"{sc.PUSH_MIN_UPRIGHT} of {sc.PUSH_REPLICAS} replicas upright {sc.PUSH_AFTER_S:g} s after the kick"],
-            ["friction", vals(sc.FRICTION_LEVELS), "every seed upright and advancing"],
-            ["slope", vals(sc.SLOPE_LEVELS_DEG, " deg") + ", up and down",
-             "up: every seed upright and advancing; down: every seed upright"],
-            ["rough", vals(sc.ROUGH_LEVELS_M, " m") + " (heights in [-a, a])", "every seed upright"],
-            ["payload", vals(sc.PAYLOAD_LEVELS) + " x the robot's mass", "every seed upright and advancing"],
+    def axis(a, scale=1.0, unit=""):
+        return (f"{a.level(a.start) * scale:.3g} to {a.level(a.limit) * scale:.3g}{unit}, "
+                f"to {a.resolution * scale:g}{unit}")
+
+    from cpg_mj.studies import pushes
+
+    rough = sc.rough_axis(__import__("cpg_mj").get_robot("quadruped"))
+    rule = f"upright, and forward at >= {sc.PASS_SPEED_FRACTION:g} of the mode's flat speed"
+    rows = [["push", axis(sc.PUSH_AXIS, unit=" m/s") + f", {', '.join(pushes.DIRECTIONS)}, {pushes.PHASES} phases",
+             f"more than half the phases: {rule} over the last {pushes.RESUME_WINDOW_S:g} s"],
+            ["friction", axis(sc.FRICTION_AXIS) + " (friction coefficient)", rule],
+            ["slope", axis(sc.SLOPE_AXIS, unit=" deg") + ", up and down", rule],
+            ["rough", axis(rough, unit=" m") + " on our quadruped (up to half the hip height)", rule],
+            ["payload", axis(sc.PAYLOAD_AXIS) + " x the robot's mass", rule],
             ["speed range", vals(sr.FREQUENCIES_HZ, " Hz") + f", {sr.SECONDS:g} s runs", "upright in every seed"]]
-    return (table(["scenario", "levels", "a level holds when"], rows)
-            + f"\n\nFriction, slope, rough and payload runs last {sc.SCENARIO_SECONDS:g} s; kicks come after "
-            f"{sc.SETTLE_S:g} s plus a random fraction of a gait cycle.")
+    return (table(["scenario", "searched", "a level holds when"], rows)
+            + f"\n\nFriction, slope, rough and payload runs last {sc.SCENARIO_SECONDS:g} s (every seed must pass); "
+            f"pushes come after {pushes.SETTLE_S:g} s plus k/{pushes.PHASES} of a gait cycle, the same for "
+            f"every mode, and the run goes on {pushes.PUSH_AFTER_S:g} s.")
 
 
 def robot_schema() -> str:

@@ -141,13 +141,71 @@ def test_trot_walks_over_one_centimetre_of_rough_ground():
     assert rec.torso_pos[-1, 2] > 0.15 and rec.torso_pos[-1, 0] > 1.0  # upright, and off the flat patch
 
 
-def test_scenario_runs_find_thresholds_in_one_batch():
-    cfg = EvalConfig(seeds=1, modes=("trot",), seconds=8.0) if False else EvalConfig(seeds=1, modes=("trot",))
-    res = sc.run_push(cfg, coarse=(0.5, 3.0), fine_step=1.25, replicas=2, min_upright=2)
-    fa = res.thresholds["trot"]["fore-aft"]
-    assert fa.value in (0.0, 0.5, 1.75, 3.0)
-    assert set(fa.held) >= {0.5, 3.0}
-    assert fa.held[3.0] <= fa.held[0.5]
+def test_the_search_grows_then_bisects_to_failure_per_mode():
+    from cpg_mj.studies.search import Axis, search
+
+    axis = Axis("x", "u", start=0.5, limit=10.0, resolution=0.1)
+    true = [1.37, 4.2, 100.0]  # mode 2 holds everything: the limit held
+    asked = []
+
+    def run_round(asks):
+        asked.append(list(asks))
+        return [1.0 if lv <= true[i] else 0.0 for i, lv in asks]
+
+    th = search(axis, 3, run_round)
+    for t, x in zip(th[:2], true[:2]):
+        assert t.value <= x < t.next and t.next - t.value <= 0.1 + 1e-12 and not t.limit_held
+    assert th[2].value == 10.0 and th[2].next is None and th[2].limit_held
+    # one mode's levels depend only on its own results: alone, mode 0 is asked the same levels
+    alone = search(axis, 1, lambda asks: [1.0 if lv <= true[0] else 0.0 for _, lv in asks])[0]
+    assert alone == th[0]
+    # nothing holds: the bracket starts at "none"
+    none = search(axis, 1, lambda asks: [0.0 for _ in asks])[0]
+    assert math.isnan(none.value) and none.next <= 0.1
+
+
+def test_pushes_are_the_same_kicks_for_every_mode_and_separated_by_direction(monkeypatch):
+    calls = []
+    real = sc.simulate
+
+    def spy(sim, scheds, seeds, **kw):
+        calls.append([(m.name, s, k[0][0], tuple(np.round(k[0][1], 9))) for m, s, k in zip(scheds, seeds, kw["kicks"])])
+        return real(sim, scheds, seeds, **kw)
+
+    monkeypatch.setattr(sc, "simulate", spy)
+    cfg = EvalConfig(seeds=1, modes=("trot", "walk"))
+    res = sc.run_push(cfg, {"trot": 0.1, "walk": 0.1}, directions=("+x", "-y"))
+    mass = float(np.sum(get_robot("quadruped").load_model().body_mass))
+    first = calls[0]  # the first round: both modes at 0.5 m/s, +x
+    by_mode = {}
+    for name, seed, step, dv in first:
+        by_mode.setdefault(name, []).append((seed, step, dv))
+    assert by_mode["trot"] == by_mode["walk"]  # common random numbers
+    assert len({step for _, step, _ in by_mode["trot"]}) == 8  # 8 gait phases
+    assert all(dv == (0.5, 0.0, 0.0) for _, _, dv in by_mode["trot"])
+    for m in ("trot", "walk"):
+        for d in ("+x", "-y"):
+            t = res.thresholds[m][d].to_dict()
+            assert t["next"] is not None and t["value"] < t["next"]
+            assert t["value"] <= t["dv50_mps"] <= t["next"] and t["ci95"][0] <= t["dv50_mps"]
+            assert t["momentum_kgmps"] == pytest.approx(t["dv50_mps"] * mass)
+            assert 0 <= t["worst_phase"] < 8
+    # a mode's thresholds do not change when another mode leaves the study
+    alone = sc.run_push(EvalConfig(seeds=1, modes=("trot",)), {"trot": 0.1}, directions=("+x",))
+    assert alone.thresholds["trot"]["+x"].to_dict() == res.thresholds["trot"]["+x"].to_dict()
+    kept = {k for k in res.recordings}
+    assert ("trot", "+x", "held") in kept and ("trot", "+x", "failed") in kept
+    rec = res.recordings[("trot", "+x", "failed")]
+    assert float(np.max(np.abs(rec["push_dv_mps"]))) > 0
+
+
+def test_the_pass_rule_needs_the_mode_to_keep_walking():
+    cfg = EvalConfig(seeds=1, modes=("trot",))
+    fast = sc.run_payload(cfg, {"trot": 0.1})
+    never = sc.run_payload(cfg, {"trot": 10.0})  # a speed it cannot reach: nothing passes
+    assert fast.thresholds["trot"]["largest"].value > 0.25
+    assert math.isnan(never.thresholds["trot"]["largest"].value)
+    assert sc.required_speed(-0.05) == math.inf  # a mode that does not walk on flat ground passes nothing
 
 
 def test_unknown_scenario_is_refused():
@@ -181,11 +239,15 @@ def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_pa
     res = cpg_mj.evaluate("quadruped", modes=["trot"], seeds=1, seconds=4, scenarios=["payload"])
     assert set(res.scenarios["scenarios"]) == {"payload"}
     th = res.scenarios["scenarios"]["payload"]["thresholds"]["trot"]["largest"]
-    assert set(th["held"]) == {repr(x) for x in sc.PAYLOAD_LEVELS}
+    assert th["next"] is not None and th["value"] < th["next"] and len(th["held"]) >= 3
     out = cpg_mj.write_run(res, tmp_path / "run", video=False, progress=False)
     data = json.loads((out / "scores.json").read_text())
     assert data["selected"] == "trot" and data["tie"] == ["trot"] and "scenarios" in data
     assert (out / "plots" / "scenario_heatmap.png").is_file() and "Robustness" in (out / "index.html").read_text()
+    for which in ("held", "failed"):  # the runs either side of the threshold, kept and listed
+        f = sc.recording_file("payload", "largest", "trot", which)
+        assert (out / f).is_file() and f in json.loads((out / "manifest.json").read_text())["files"]
+        assert f in (out / "index.html").read_text()
 
 
 def test_a_scenario_keeps_the_evaluations_other_physics_settings():

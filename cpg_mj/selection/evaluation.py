@@ -56,6 +56,8 @@ class Results:
         scenarios: the scenario suite (:func:`cpg_mj.studies.scenarios.run_suite`), or None
             (filled by :func:`cpg_mj.studies.evaluate.run_evaluation`).
         speed: the CoT-speed curves (:func:`cpg_mj.studies.speedrange.speed_range`), or None.
+        scenario_recordings: per scenario, ``{(mode, key, "held" | "failed"): Recording}``:
+            the run of the hardest level that held and of the easiest that failed.
         tie: the modes that cannot be told apart from the best-ranked one (itself first;
             just ``(selected,)`` when the selection is decided). ``selected`` stays the
             best-ranked mode either way; a tie is reported by ``tie`` / ``decision``.
@@ -75,6 +77,7 @@ class Results:
     tie: tuple[str, ...] = ()
     scenarios: dict | None = None
     speed: dict | None = None
+    scenario_recordings: dict = dataclasses.field(default_factory=dict)
 
     @property
     def rows(self) -> list[dict]:

@@ -24,7 +24,8 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
         return res
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else None
     w = {n: 1.0 for n in cfg.scenarios} | dict(cfg.scenario_weights)
-    res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, weights=w, say=say)
+    res.scenarios = run_suite(res, cfg.scenarios, nthread=nthread, weights=w, say=say,
+                              recordings=res.scenario_recordings)
     if set(cfg.scenarios) == set(SCENARIOS):  # "all" also sweeps the speed range
         t1 = time.time()
         res.speed = speed_range(cfg.replace(scenarios=[]), nthread=nthread)

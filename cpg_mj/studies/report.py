@@ -53,7 +53,7 @@ def default_run_dir(cfg) -> Path:
 
 TOOL = "cpg-mj"
 """``manifest.json``'s ``tool``: how a run folder of this package is recognised."""
-SUBFOLDERS = ("recordings", "plots", "videos")
+SUBFOLDERS = ("recordings/scenarios", "recordings", "plots", "videos")
 
 
 def _our_manifest(folder: Path) -> dict | None:
@@ -148,6 +148,8 @@ def planned_files(res, video: bool) -> list[str]:
         names += [f"videos/{m.name}.mp4" for m in res.modes] + ["contact_sheet.png"]
     if getattr(res, "scenarios", None):
         names += ["robustness.json", "robustness.md", "plots/scenario_heatmap.png"]
+        names += [scenarios.recording_file(sc, k, m, w) for sc, by in res.scenario_recordings.items()
+                  for (m, k, w) in by]
     if getattr(res, "speed", None):
         names += ["speed_range.json", "plots/cot_speed.png"]
     return names + ["scores.json", "scores.csv", "index.html"]
@@ -284,11 +286,17 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
             io.write_text(out / "robustness.md", scenarios.robustness_table(res.scenarios) + "\n\n"
                           + scenarios.selection_lines(res.scenarios) + "\n")
             scenarios.heatmap(res.scenarios, out / "plots" / "scenario_heatmap.png")
+            if any(res.scenario_recordings.values()):
+                (out / "recordings" / "scenarios").mkdir(parents=True, exist_ok=True)
+            for sc, by in res.scenario_recordings.items():
+                for (m, k, w), rec in by.items():
+                    io.save_recording(out / scenarios.recording_file(sc, k, m, w), rec)
         if res.speed:
             summary["speed_range"] = res.speed
             io.write_json(out / "speed_range.json", res.speed)
             speedrange.plot(res.speed, out / "plots" / "cot_speed.png")
-        extra_html = scenarios.html_section(res.scenarios, res.speed) if res.scenarios else ""
+        kept = {scenarios.recording_file(sc, k, m, w) for sc, by in res.scenario_recordings.items() for (m, k, w) in by}
+        extra_html = scenarios.html_section(res.scenarios, res.speed, kept) if res.scenarios else ""
     extra_html += _footfall_html(res.rows)
     io.write_json(out / "scores.json", summary)
     io.write_text(out / "scores.csv", _csv_text(res.rows))

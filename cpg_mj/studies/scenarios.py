@@ -2,48 +2,45 @@
 
 Tokiwa & Yamakawa leave the criteria of their section 5 open ("based on some evaluation
 criteria, e.g. energy consumption"); locomotion work measures stability as what a robot
-survives. Each scenario runs every mode x seed x level in one :class:`mujoco.batch.Batch`
-(per-simulation models through ``Batch.set_models``; velocity kicks written to the
-batch's ``qvel`` between rollout chunks), then reads off a *threshold* per mode:
+survives. Every scenario has one pass rule (:func:`run_passes`): a run passes when the
+robot stays upright for the whole run **and** moves forward at least
+:data:`PASS_SPEED_FRACTION` of the mode's own flat-ground speed (a mode that does not move
+forward on flat ground passes nothing). Each threshold is searched **until it fails**
+(:mod:`cpg_mj.studies.search`: grow, then bisect to the axis's resolution, up to a
+physical sanity limit far beyond any robot here), one search per mode, each round one
+:class:`mujoco.batch.Batch`; a mode's threshold never depends on which other modes are in
+the study. A threshold is its bracket ``[value, next)``: the hardest level that held and
+the easiest that failed.
 
 ``flat``
-    Today's evaluation (:func:`cpg_mj.selection.evaluation.run_evaluation`).
+    Today's evaluation (:func:`cpg_mj.selection.evaluation.evaluate_modes`).
 ``push``
-    A velocity kick as mujoco_playground's push: after :data:`SETTLE_S` plus a random
-    fraction of a gait cycle (so a random time and gait phase), the torso's free-joint
-    linear velocity changes by ``dv`` (world frame), fore-aft (random sign) or lateral
-    (random sign), in :data:`PUSH_REPLICAS` replicas per magnitude (replica r uses seed r).
-    A magnitude *holds* when at least :data:`PUSH_MIN_UPRIGHT` replicas stay upright
-    to the end (:data:`PUSH_AFTER_S` after the kick). The *recoverable push* is the
-    largest ``dv`` such that it and every smaller magnitude tried hold. Coarse to fine:
-    first :data:`PUSH_COARSE` (0.5 m/s steps to 3 m/s), then 0.1 m/s steps between the
-    last coarse magnitude that held and the first that did not, in a second batch; the
-    resolution is 0.1 m/s. Recordings carry ``push_time_s`` and ``push_dv_mps``.
+    A step of the whole robot's base velocity in each of four directions (``+x``, ``-x``,
+    ``+y``, ``-y``) at :data:`cpg_mj.studies.pushes.PHASES` gait phases, the same kicks
+    for every mode; the gait must resume after it. Per direction ``dv50_mps`` (half the
+    phases fail) with its 95% interval, the worst phase and the momentum
+    (:mod:`cpg_mj.studies.pushes`). Search: 0.5 m/s up to 10 m/s, to 0.1 m/s.
 ``friction``
-    Every geom's sliding friction set to each level of :data:`FRICTION_LEVELS` (MuJoCo
-    takes the larger coefficient of a pair, so the floor contact uses the level). A level
-    holds when every seed stays upright and advances; the threshold is the lowest level
-    such that it and every higher level hold.
+    Every geom's sliding friction set to the level (MuJoCo takes the larger coefficient of
+    a pair, so the floor contact uses it): the lowest coefficient that passes, searched
+    from 0.5 down to 0, to 0.05.
 ``slope``
     Gravity tilted by the slope angle about the lateral (y) axis, so the floor plane *is*
-    the slope and ``forward`` (along world x) and ``height`` (along world z) are measured
-    in the slope frame with no change to the metrics. Uphill (gravity pulls backwards)
-    holds when every seed stays upright and advances (climbs); downhill when every seed
-    stays upright. Thresholds: the steepest angle such that it and every gentler one hold.
+    the slope and ``forward`` and ``height`` are measured in the slope frame: the steepest
+    climb and the steepest descent that pass, from 5 deg up to 45 deg, to 1 deg.
 ``rough``
     A seeded random heightfield (:func:`heightfield`: uniform heights on a 5 cm grid over
-    10 m x 4 m, a flat 0.8 m x 0.6 m patch under the start) of amplitude ``a`` each
-    level of :data:`ROUGH_LEVELS_M`: heights uniform in ``[-a, a]`` about the floor's
-    height (peak to peak ``2a``, up to 10 cm), compiled in place; the plane floor is
-    compiled 1 m down, under the field. Holds when every seed stays upright; threshold the largest.
+    10 m x 4 m, a flat 0.8 m x 0.6 m patch under the start) of amplitude ``a``: heights
+    uniform in ``[-a, a]`` about the floor's height, compiled in place, with the plane
+    floor compiled 1 m down (:func:`rough_base_model`); a fresh terrain per seed. From 1 cm
+    up to half the robot's hip height, to 2.5 mm.
 ``payload``
-    Mass added to the torso, as a fraction of the robot's mass (:data:`PAYLOAD_LEVELS`,
-    inertia scaled with it). Holds when every seed stays upright and advances.
+    Mass added to the torso as a fraction of the robot's mass (inertia scaled with it),
+    from a quarter up to 5 times the robot's mass, to 5%.
 
-Every threshold comes with the bracket it was found in: ``[threshold, next level
-tried]`` (the value lies between the last level that held and the first that did not;
-``next`` is None when every level held). This is the threshold's interval: the
-search's resolution, with the replicas' or seeds' pass rule above.
+The run folder keeps, per scenario, mode and threshold, the recording of the hardest level
+that held and of the easiest that failed (``recordings/scenarios/``; pushes carry
+``push_time_s`` and ``push_dv_mps``).
 """
 
 from __future__ import annotations
@@ -58,7 +55,6 @@ import mujoco
 import numpy as np
 
 from cpg_mj.metrics.measures import compute_metrics
-from cpg_mj.metrics.physics import detect_fall
 from cpg_mj.output.plots import plt, save_figure
 from cpg_mj.robots.registry import derived_spec, get_robot
 from cpg_mj.robots.spec import RobotSpec
@@ -66,26 +62,41 @@ from cpg_mj.selection.config import EvalConfig, parse_scenarios
 from cpg_mj.sim.backends import apply_physics_overrides, check_run
 from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.simulation import simulate
+from cpg_mj.studies import pushes
+from cpg_mj.studies.pushes import PUSH_AXIS, PushThreshold
+from cpg_mj.studies.search import Axis, Threshold, search
 from cpg_mj.util.errors import ParameterError
 
 SETTLE_S = 2.0
-"""Time before any kick, and the metrics' window start in the scenarios, s."""
+"""The metrics' window starts here in the scenario runs, s."""
 
 SCENARIO_SECONDS = 8.0
 """Length of the friction, slope, rough and payload runs, s (6 s after settling)."""
 
-PUSH_AFTER_S = 4.0
-"""How long a kicked robot must stay upright after the kick, s."""
+PASS_SPEED_FRACTION = 0.5
+"""A scenario run passes when it stays upright and moves forward at least this fraction of
+the mode's own flat-ground speed (a push run: over its last 2 s, the gait resumed)."""
 
-PUSH_REPLICAS = 5
-PUSH_MIN_UPRIGHT = 4
-PUSH_COARSE = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
-PUSH_FINE_STEP = 0.1
+FRICTION_AXIS = Axis("lowest friction", "friction coefficient", start=0.5, limit=1.0, resolution=0.05,
+                     to_level=lambda x: round(1.0 - x, 12))
+"""Difficulty ``1 - mu``: from mu 0.5 down to 0 (no friction at all), to 0.05."""
 
-FRICTION_LEVELS = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2)
-SLOPE_LEVELS_DEG = (3.0, 6.0, 9.0, 12.0, 15.0)
-ROUGH_LEVELS_M = (0.01, 0.02, 0.03, 0.04, 0.05)
-PAYLOAD_LEVELS = (0.1, 0.2, 0.3, 0.4, 0.5)
+SLOPE_AXIS = Axis("steepest climb", "deg", start=5.0, limit=45.0, resolution=1.0)
+"""Slope angle from 5 deg up to 45 deg, to 1 deg (uphill; downhill the same, negated)."""
+
+PAYLOAD_AXIS = Axis("largest payload", "fraction of robot mass", start=0.25, limit=5.0, resolution=0.05)
+"""Mass added to the torso from a quarter of the robot's mass up to 5 times it, to 5%."""
+
+ROUGH_RESOLUTION_M = 0.0025
+"""Rough-ground amplitude resolution, m."""
+
+
+def rough_axis(robot: RobotSpec) -> Axis:
+    """Roughness amplitude ``a`` (heights in ``[-a, a]``) from 1 cm up to half the robot's
+    hip height, to :data:`ROUGH_RESOLUTION_M`."""
+    return Axis("largest roughness", "m amplitude (heights in [-a, a])", start=0.01,
+                limit=max(0.5 * float(robot.hip_height), 0.02), resolution=ROUGH_RESOLUTION_M)
+
 
 HFIELD_CELL_M = 0.05
 HFIELD_HALF_M = (5.0, 2.0)
@@ -174,50 +185,17 @@ def level_model(base: mujoco.MjModel, robot: RobotSpec, kind: str, level: float,
 
 
 # ------------------------------------------------------------------------------ results
-@dataclasses.dataclass(frozen=True)
-class Threshold:
-    """A mode's threshold in one scenario.
-
-    Attributes:
-        value: the threshold (the last level that held; the scenario's base value
-            (0 push, 0 slope, 0 rough, 0 payload, no friction) when the first level failed).
-        next: the first level tried that did not hold (the bracket's other end), or None.
-        held: ``{level: fraction of runs that passed}`` over every level tried.
-        unit: the value's unit.
-    """
-
-    value: float
-    next: float | None
-    held: dict[float, float]
-    unit: str
-
-    def to_dict(self) -> dict:
-        return {"value": self.value, "next": self.next, "unit": self.unit,
-                "held": {repr(k): v for k, v in self.held.items()}}
-
-
-def threshold(levels, passed: dict[float, bool], frac: dict[float, float], base: float, unit: str) -> Threshold:
-    """The last of ``levels`` (in the order of difficulty) such that it and every easier
-    level passed."""
-    value, nxt = base, None
-    for lv in levels:
-        if passed[lv]:
-            value = lv
-        else:
-            nxt = lv
-            break
-    return Threshold(float(value), None if nxt is None else float(nxt), {float(k): float(v) for k, v in frac.items()}, unit)
-
-
 @dataclasses.dataclass
 class ScenarioResult:
-    """One scenario over every mode: thresholds (per mode, and per direction for push and slope)."""
+    """One scenario over every mode: thresholds per mode and key (a direction, or the
+    threshold's name), the runs it took, and per mode and key the recordings of the last
+    level that held and the first that failed (``{(mode, key, "held" | "failed"): rec}``)."""
 
     name: str
-    thresholds: dict[str, dict[str, Threshold]]  # mode -> key -> Threshold
+    thresholds: dict[str, dict[str, Threshold | PushThreshold]]  # mode -> key -> threshold
     runs: int
     wall_s: float
-    recordings: dict | None = None
+    recordings: dict = dataclasses.field(default_factory=dict)
 
     def table(self) -> dict:
         return {mode: {k: t.to_dict() for k, t in d.items()} for mode, d in self.thresholds.items()}
@@ -234,175 +212,154 @@ def _scenario_sim(cfg: EvalConfig, seconds: float, kind: str = "") -> SimConfig:
     return dataclasses.replace(cfg.sim, **changes)
 
 
-def _pass_rows(cfg, sim, modes, seeds, models, need_advance, kicks=None, nthread=0):
-    recs = simulate(sim, [m for m in modes for _ in seeds], [s for _ in modes for s in seeds],
-                    nthread=nthread, models=models, kicks=kicks)
-    out = []
-    for j, rec in enumerate(recs):
-        m = modes[j // len(seeds)]
-        if need_advance:
-            met = compute_metrics(rec, intended_lags=m.intended_lags, standing_height=rec.standing_height,
-                                  hip_height=rec.hip_height, settle=min(SETTLE_S, sim.seconds - 1.0))
-            ok = met.upright and met.advancing and met.forward_speed_mps > 0
-        else:
-            ok = detect_fall(rec, rec.standing_height)[0] is None
-        out.append((ok, rec))
-    return out
+def required_speed(flat_speed: float, fraction: float = PASS_SPEED_FRACTION) -> float:
+    """The forward speed a scenario run needs to pass: ``fraction`` of the mode's own
+    flat-ground speed (inf for a mode that does not move forward on flat ground)."""
+    return fraction * flat_speed if flat_speed > 0 else math.inf
 
 
-def run_levels(cfg: EvalConfig, kind: str, levels, need_advance, nthread: int = 0, keep: bool = False):
-    """Every mode x seed x level of one kind in one batch; ``{mode: {level: (passed, fraction)}}``."""
+def run_passes(rec, mode, settle: float, need: float) -> bool:
+    """The one pass rule: upright for the whole run and forward speed over the window
+    (after ``settle``, along the run's start heading) at least ``need`` m/s."""
+    met = compute_metrics(rec, intended_lags=mode.intended_lags, standing_height=rec.standing_height,
+                          hip_height=rec.hip_height, settle=settle)
+    return bool(met.upright) and met.forward_speed_mps >= need
+
+
+class _Keeper:
+    """Per (mode, key) the recording of the hardest level that held and of the easiest that
+    failed, as the search goes (one run each: the first seed or phase)."""
+
+    def __init__(self, harder_is_larger: bool = True):
+        self.best: dict = {}
+        self.sign = 1.0 if harder_is_larger else -1.0
+
+    def offer(self, mode: str, key: str, level: float, passed: bool, rec) -> None:
+        slot = (mode, key, "held" if passed else "failed")
+        old = self.best.get(slot)
+        x = self.sign * level
+        if old is None or (passed and x > old[0]) or (not passed and x < old[0]):
+            self.best[slot] = (x, rec)
+
+    def recordings(self) -> dict:
+        return {k: v[1] for k, v in self.best.items()}
+
+
+def _level_search(cfg: EvalConfig, kind: str, key: str, axis: Axis, need: dict[str, float], nthread: int,
+                  keeper: _Keeper) -> tuple[dict[str, Threshold], int]:
+    """One axis of a graded scenario: per mode, its own search; each round one batch of the
+    unfinished modes x seeds at their own levels."""
     robot = get_robot(cfg.sim.robot)
     sim = _scenario_sim(cfg, SCENARIO_SECONDS, kind)
-    if kind == "rough":
-        bases = {lv: rough_base_model(robot, lv) for lv in levels}
-        for b in bases.values():
-            apply_physics_overrides(b, robot, sim)
-    else:
-        base = check_run(sim)[1]
-        bases = {lv: base for lv in levels}
+    base = None if kind == "rough" else check_run(sim)[1]
     modes, seeds = list(cfg.modes), cfg.seed_list
-    cache = {}
-    models, cases = [], []
-    for lv in levels:
-        for m in modes:
+    runs = 0
+
+    def run_round(asks):
+        nonlocal runs
+        models, scheds, sds = [], [], []
+        for i, lv in asks:
+            b = base
+            if kind == "rough":
+                b = rough_base_model(robot, lv)
+                apply_physics_overrides(b, robot, sim)
             for s in seeds:
-                key = (lv, s if kind == "rough" else 0)
-                if key not in cache:
-                    cache[key] = level_model(bases[lv], robot, kind, lv, seed=s)
-                models.append(cache[key])
-                cases.append((lv, m.name, s))
-    # one batch: order (level, mode, seed); run through simulate with the modes repeated per level
-    big_modes = [m for _ in levels for m in modes]
-    flat = _pass_rows(cfg, sim, big_modes, seeds, models,
-                      need_advance if not callable(need_advance) else True, nthread=nthread)
-    res: dict[str, dict[float, list[bool]]] = {m.name: {lv: [] for lv in levels} for m in modes}
-    recs = {}
-    for (lv, name, s), (ok, rec) in zip(cases, flat):
-        if callable(need_advance):
-            ok = need_advance(lv, rec, ok)
-        res[name][lv].append(bool(ok))
-        if keep:
-            recs[(name, lv, s)] = rec
-    return res, recs
+                models.append(level_model(b, robot, kind, lv, seed=s))
+                scheds.append(modes[i])
+                sds.append(s)
+        recs = simulate(sim, scheds, sds, nthread=nthread, models=models)
+        runs += len(recs)
+        fracs = []
+        for j, (i, lv) in enumerate(asks):
+            ok = [run_passes(recs[j * len(seeds) + k], modes[i], SETTLE_S, need[modes[i].name])
+                  for k in range(len(seeds))]
+            keeper.offer(modes[i].name, key, lv, all(ok), recs[j * len(seeds)])
+            fracs.append(float(np.mean(ok)))
+        return fracs
+
+    ths = search(axis, len(modes), run_round)
+    return {m.name: t for m, t in zip(modes, ths)}, runs
 
 
-def _summarize_levels(res, levels, base, unit, min_pass=None):
-    out = {}
-    for name, by in res.items():
-        frac = {lv: float(np.mean(v)) for lv, v in by.items()}
-        passed = {lv: (all(v) if min_pass is None else sum(v) >= min_pass) for lv, v in by.items()}
-        out[name] = threshold(levels, passed, frac, base, unit)
-    return out
-
-
-def _run_level_scenario(cfg: EvalConfig, name: str, levels, flag: bool, base: float, unit: str, key: str,
-                        nthread: int) -> ScenarioResult:
-    """One graded scenario: every level x mode x seed in one batch, its threshold per mode."""
+def _graded(cfg: EvalConfig, name: str, axes: dict[str, tuple[str, Axis]], need, nthread: int,
+            harder_is_larger: bool = True) -> ScenarioResult:
     t0 = time.time()
-    res, _ = run_levels(cfg, name, levels, flag, nthread)
-    th = _summarize_levels(res, levels, base, unit)
-    return ScenarioResult(name, {m: {key: t} for m, t in th.items()},
-                          len(levels) * len(cfg.modes) * cfg.seeds, time.time() - t0)
+    keeper = _Keeper(harder_is_larger)
+    out: dict[str, dict[str, Threshold]] = {m.name: {} for m in cfg.modes}
+    runs = 0
+    for key, (kind, axis) in axes.items():
+        th, n = _level_search(cfg, kind, key, axis, need, nthread, keeper)
+        runs += n
+        for m, t in th.items():
+            out[m][key] = t
+    return ScenarioResult(name, out, runs, time.time() - t0, keeper.recordings())
 
 
-def run_friction(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
-    return _run_level_scenario(cfg, "friction", FRICTION_LEVELS, True, math.nan, "friction coefficient",
-                               "lowest", nthread)
+def run_friction(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
+    return _graded(cfg, "friction", {"lowest": ("friction", FRICTION_AXIS)}, need, nthread, harder_is_larger=False)
 
 
-def run_payload(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
-    return _run_level_scenario(cfg, "payload", PAYLOAD_LEVELS, True, 0.0, "fraction of robot mass",
-                               "largest", nthread)
+def run_payload(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
+    return _graded(cfg, "payload", {"largest": ("payload", PAYLOAD_AXIS)}, need, nthread)
 
 
-def run_rough(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
-    return _run_level_scenario(cfg, "rough", ROUGH_LEVELS_M, False, 0.0, "m amplitude (heights in [-a, a])",
-                               "largest", nthread)
+def run_rough(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
+    return _graded(cfg, "rough", {"largest": ("rough", rough_axis(get_robot(cfg.sim.robot)))}, need, nthread)
 
 
-def run_slope(cfg: EvalConfig, nthread: int = 0) -> ScenarioResult:
-    """Uphill (climbs: upright and advancing) and downhill (upright) in one batch."""
+def run_slope(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
+    """Uphill and downhill, each searched on its own (the same pass rule: upright, and
+    moving forward at the required speed)."""
+    down = dataclasses.replace(SLOPE_AXIS, name="steepest descent", to_level=lambda x: -x)
+    res = _graded(cfg, "slope", {"up": ("slope", SLOPE_AXIS), "down": ("slope", down)}, need, nthread)
+    for d in res.thresholds.values():  # downhill angles reported as positive degrees
+        t = d["down"]
+        d["down"] = dataclasses.replace(t, value=-t.value, next=None if t.next is None else -t.next,
+                                        held={-k: v for k, v in t.held.items()})
+    return res
+
+
+def run_push(cfg: EvalConfig, need: dict[str, float], nthread: int = 0,
+             directions=tuple(pushes.DIRECTIONS)) -> ScenarioResult:
+    """Pushes in each direction at :data:`cpg_mj.studies.pushes.PHASES` gait phases, the
+    same kicks for every mode (see :mod:`cpg_mj.studies.pushes`)."""
     t0 = time.time()
-    levels = tuple(SLOPE_LEVELS_DEG) + tuple(-a for a in SLOPE_LEVELS_DEG)
+    robot = get_robot(cfg.sim.robot)
+    sim = _scenario_sim(cfg, pushes.run_seconds(cfg.sim.frequency_hz))
+    mass = float(np.sum(check_run(sim)[1].body_mass))
+    modes = list(cfg.modes)
+    keeper = _Keeper()
+    out: dict[str, dict[str, PushThreshold]] = {m.name: {} for m in modes}
+    runs = 0
+    del robot
+    for direction in directions:
+        unit = np.asarray(pushes.DIRECTIONS[direction])
 
-    def rule(lv, rec, ok_advancing):
-        return ok_advancing if lv > 0 else detect_fall(rec, rec.standing_height)[0] is None
+        def run_phases(asks, direction=direction, unit=unit):
+            nonlocal runs
+            scheds, sds, kicks = [], [], []
+            for i, dv in asks:
+                for p in range(pushes.PHASES):
+                    scheds.append(modes[i])
+                    sds.append(p % max(cfg.seeds, 1))
+                    kicks.append([(pushes.push_step(p, sim.control_dt, sim.frequency_hz), dv * unit)])
+            recs = simulate(sim, scheds, sds, nthread=nthread, kicks=kicks)
+            runs += len(recs)
+            res = []
+            for j, (i, dv) in enumerate(asks):
+                ok = []
+                for p in range(pushes.PHASES):
+                    rec = recs[j * pushes.PHASES + p]
+                    passed = (run_passes(rec, modes[i], pushes.SETTLE_S, -math.inf)
+                              and pushes.resumed_speed(rec) >= need[modes[i].name])
+                    ok.append(passed)
+                keeper.offer(modes[i].name, direction, dv, np.mean(ok) > 0.5, recs[j * pushes.PHASES])
+                res.append(ok)
+            return res
 
-    res, _ = run_levels(cfg, "slope", levels, rule, nthread)
-    up = {m: {lv: v for lv, v in by.items() if lv > 0} for m, by in res.items()}
-    down = {m: {-lv: v for lv, v in by.items() if lv < 0} for m, by in res.items()}
-    th_up = _summarize_levels(up, SLOPE_LEVELS_DEG, 0.0, "deg")
-    th_down = _summarize_levels(down, SLOPE_LEVELS_DEG, 0.0, "deg")
-    return ScenarioResult("slope", {m: {"up": th_up[m], "down": th_down[m]} for m in res},
-                          len(levels) * len(cfg.modes) * cfg.seeds, time.time() - t0)
-
-
-def push_plan(cfg: EvalConfig, mags, direction: str, replicas: int = PUSH_REPLICAS):
-    """Kicks of one push batch, order (magnitude, mode, replica): ``(seeds, kicks)``."""
-    dt = cfg.sim.control_dt
-    settle_k = int(round(SETTLE_S / dt))
-    cycle_k = max(1, int(round(1.0 / (cfg.sim.frequency_hz * dt))))
-    seeds, kicks = [], []
-    for mag in mags:
-        for mi, _ in enumerate(cfg.modes):
-            for r in range(replicas):
-                rng = np.random.default_rng([r, mi, int(round(mag * 1000)), 0 if direction == "fore-aft" else 1])
-                k = settle_k + int(rng.integers(0, cycle_k))
-                sign = 1.0 if rng.random() < 0.5 else -1.0
-                dv = np.zeros(3)
-                dv[0 if direction == "fore-aft" else 1] = sign * mag
-                seeds.append(r)
-                kicks.append([(k, dv)])
-    return seeds, kicks
-
-
-def _push_batch(cfg, mags, direction, nthread, replicas=PUSH_REPLICAS):
-    sim = _scenario_sim(cfg, SETTLE_S + 1.0 / cfg.sim.frequency_hz + PUSH_AFTER_S)
-    seeds, kicks = push_plan(cfg, mags, direction, replicas)
-    scheds = [m for _ in mags for m in cfg.modes for _ in range(replicas)]
-    recs = simulate(sim, scheds, seeds, nthread=nthread, kicks=kicks)
-    out: dict[str, dict[float, list[bool]]] = {m.name: {mag: [] for mag in mags} for m in cfg.modes}
-    j = 0
-    for mag in mags:
-        for m in cfg.modes:
-            for _ in range(replicas):
-                out[m.name][mag].append(detect_fall(recs[j], recs[j].standing_height)[0] is None)
-                j += 1
-    return out, recs
-
-
-def run_push(cfg: EvalConfig, nthread: int = 0, coarse=PUSH_COARSE, fine_step=PUSH_FINE_STEP,
-             replicas: int = PUSH_REPLICAS, min_upright: int = PUSH_MIN_UPRIGHT) -> ScenarioResult:
-    """Recoverable push fore-aft and lateral, coarse then fine (two batches per direction...
-    both directions share each batch's call order: coarse batch, then fine batch)."""
-    t0 = time.time()
-    thresholds: dict[str, dict[str, Threshold]] = {m.name: {} for m in cfg.modes}
-    nruns = 0
-    for direction in ("fore-aft", "lateral"):
-        res, _ = _push_batch(cfg, coarse, direction, nthread, replicas)
-        nruns += len(coarse) * len(cfg.modes) * replicas
-        coarse_th = _summarize_levels(res, coarse, 0.0, "m/s", min_pass=min_upright)
-        fine: set[float] = set()
-        for th in coarse_th.values():
-            if th.next is not None:
-                lo = th.value
-                k = 1
-                while lo + k * fine_step < th.next - 1e-9:
-                    fine.add(round(lo + k * fine_step, 6))
-                    k += 1
-        fine_mags = tuple(sorted(fine))
-        if fine_mags:
-            res_f, _ = _push_batch(cfg, fine_mags, direction, nthread, replicas)
-            nruns += len(fine_mags) * len(cfg.modes) * replicas
-            for name in res:
-                res[name].update(res_f[name])
-        for name, by in res.items():
-            mags = tuple(sorted(by))
-            frac = {mg: float(np.mean(v)) for mg, v in by.items()}
-            passed = {mg: sum(v) >= min_upright for mg, v in by.items()}
-            thresholds[name][direction] = threshold(mags, passed, frac, 0.0, "m/s")
-    return ScenarioResult("push", thresholds, nruns, time.time() - t0)
+        for m, pt in zip(modes, pushes.search_direction(direction, len(modes), run_phases, mass)):
+            out[m.name][direction] = pt
+    return ScenarioResult("push", out, runs, time.time() - t0, keeper.recordings())
 
 
 RUNNERS = {"push": run_push, "friction": run_friction, "slope": run_slope, "rough": run_rough,
@@ -410,33 +367,41 @@ RUNNERS = {"push": run_push, "friction": run_friction, "slope": run_slope, "roug
 
 
 # ------------------------------------------------------------------------------ scores
+SCORE_REFERENCE = {"push": 3.0, "friction": 0.8, "slope": 15.0, "rough": 0.05, "payload": 0.5}
+"""The difficulty that scores 1 in each scenario (a threshold beyond it also scores 1):
+push dv50 3 m/s, friction down to 0.2 (``1 - mu`` = 0.8), slope 15 deg, rough 5 cm,
+payload half the robot's mass."""
+
+
+def _clip01(v: float) -> float:
+    return 0.0 if not math.isfinite(v) else float(min(max(v, 0.0), 1.0))
+
+
 def scenario_scores(name: str, res: ScenarioResult) -> dict[str, float]:
-    """A robustness score in [0, 1] per mode for a scenario: the threshold over the
-    hardest level (push: mean of fore-aft and lateral over 3 m/s; friction: (1 - lowest)
-    / (1 - 0.2), 0 when even 1.0 fails; slope: mean of up and down over 15 deg; rough:
-    over 5 cm; payload: over 50%)."""
+    """A robustness score in [0, 1] per mode: the threshold over :data:`SCORE_REFERENCE`
+    (push: the mean over the four directions of dv50; friction: ``1 - lowest``; slope:
+    the mean of up and down); 0 when nothing held."""
+    ref = SCORE_REFERENCE[name]
     out = {}
     for mode, d in res.thresholds.items():
         if name == "push":
-            v = np.mean([min(d[k].value / 3.0, 1.0) for k in ("fore-aft", "lateral")])
+            v = np.mean([_clip01(t.dv50_mps / ref) for t in d.values()])
         elif name == "friction":
-            low = d["lowest"].value
-            v = 0.0 if math.isnan(low) else (FRICTION_LEVELS[0] - low) / (FRICTION_LEVELS[0] - FRICTION_LEVELS[-1])
+            v = _clip01((1.0 - d["lowest"].value) / ref)
         elif name == "slope":
-            v = np.mean([d[k].value / SLOPE_LEVELS_DEG[-1] for k in ("up", "down")])
-        elif name == "rough":
-            v = d["largest"].value / ROUGH_LEVELS_M[-1]
+            v = np.mean([_clip01(d[k].value / ref) for k in ("up", "down")])
         else:
-            v = d["largest"].value / PAYLOAD_LEVELS[-1]
+            v = _clip01(d["largest"].value / ref)
         out[mode] = float(v)
     return out
 
 
-SCORE_RESOLUTION = {"push": PUSH_FINE_STEP / 3.0 / 2, "friction": 0.1 / (FRICTION_LEVELS[0] - FRICTION_LEVELS[-1]),
-                    "slope": (SLOPE_LEVELS_DEG[1] - SLOPE_LEVELS_DEG[0]) / SLOPE_LEVELS_DEG[-1] / 2,
-                    "rough": (ROUGH_LEVELS_M[1] - ROUGH_LEVELS_M[0]) / ROUGH_LEVELS_M[-1],
-                    "payload": (PAYLOAD_LEVELS[1] - PAYLOAD_LEVELS[0]) / PAYLOAD_LEVELS[-1]}
-"""Score of one level step of each scenario's search: thresholds closer than this are
+SCORE_RESOLUTION = {"push": PUSH_AXIS.resolution / SCORE_REFERENCE["push"],
+                    "friction": FRICTION_AXIS.resolution / SCORE_REFERENCE["friction"],
+                    "slope": SLOPE_AXIS.resolution / SCORE_REFERENCE["slope"],
+                    "rough": ROUGH_RESOLUTION_M / SCORE_REFERENCE["rough"],
+                    "payload": PAYLOAD_AXIS.resolution / SCORE_REFERENCE["payload"]}
+"""Score of one resolution step of each scenario's search: thresholds closer than this are
 not told apart. The overall selection's tie margin is their weighted mean (with the flat
 run's largest 95% half-width of the total for ``flat``)."""
 
@@ -452,17 +417,19 @@ def select_scenario(scores: dict[str, float], margin: float = 0.0) -> dict:
 
 # ------------------------------------------------------------------------------ the suite
 ROBUSTNESS_COLUMNS = (
-    ("push", "fore-aft", "push fore-aft m/s"), ("push", "lateral", "push lateral m/s"),
-    ("friction", "lowest", "lowest friction"), ("slope", "up", "slope up deg"),
+    ("push", "+x", "push +x dv50 m/s"), ("push", "-x", "push -x dv50 m/s"), ("push", "+y", "push +y dv50 m/s"),
+    ("push", "-y", "push -y dv50 m/s"), ("friction", "lowest", "lowest friction"), ("slope", "up", "slope up deg"),
     ("slope", "down", "slope down deg"), ("rough", "largest", "rough m"), ("payload", "largest", "payload x mass"),
 )
 
 
-def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None, say=None) -> dict:
+def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None, say=None,
+              recordings: dict | None = None) -> dict:
     """Every scenario of ``scenarios`` for the modes of an evaluation ``results`` (the flat
     run). Returns plain data: per scenario its thresholds, scores per mode in [0, 1],
     selection (with ties) and wall time; ``overall``: the weighted mean of the scenario
-    scores (``weights``: scenario -> weight, default 1 each) and its selection."""
+    scores (``weights``: scenario -> weight, default 1 each) and its selection.
+    ``recordings``, if given, receives per scenario the held / failed recordings."""
     cfg = results.config
     names = parse_scenarios(scenarios)
     weights = {n: 1.0 for n in names} if weights is None else {n: float(weights.get(n, 0.0)) for n in names}
@@ -480,8 +447,11 @@ def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None,
             continue
         if say:
             say(f"scenario {name} ...")
-        res = RUNNERS[name](cfg, nthread=nthread)
+        need = {r["name"]: required_speed(float(r["forward_speed_mps"])) for r in results.table}
+        res = RUNNERS[name](cfg, need, nthread=nthread)
         scores = scenario_scores(name, res)
+        if recordings is not None:
+            recordings[name] = res.recordings
         out["scenarios"][name] = {"scores": scores, "selection": select_scenario(scores), "thresholds": res.table(),
                                   "runs": res.runs, "wall_s": time.time() - t0}
         if say:
@@ -496,20 +466,34 @@ def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None,
     return out
 
 
+def recording_file(scenario: str, key: str, mode: str, which: str) -> str:
+    """The run folder's file for a kept scenario recording (``which``: held or failed)."""
+    k = key.replace("+", "plus").replace("-", "minus")
+    return f"recordings/scenarios/{scenario}_{k}_{mode}_{which}.npz"
+
+
+def threshold_text(scenario: str, t: dict) -> str:
+    """One threshold as text: a push's ``dv50 [95% interval]``, else ``value [value, next)``."""
+    def g(v):
+        return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3g}"
+    if scenario == "push":
+        lo, hi = t["ci95"]
+        return f"{g(t['dv50_mps'])} [{g(lo)}, {g(hi)}]"
+    if t.get("limit_held"):
+        return f"{g(t['value'])} (the sanity limit held)"
+    return f"{g(t['value'])} [{g(t['value'])}, {g(t['next'])})"
+
+
 def robustness_table(suite: dict) -> str:
-    """The robustness table as Markdown: per mode each threshold with its bracket."""
+    """The robustness table as Markdown: per mode each threshold with its bracket (a push:
+    dv50 with its 95% interval)."""
     sc = suite["scenarios"]
     cols = [c for c in ROBUSTNESS_COLUMNS if c[0] in sc]
     modes = list(next(iter(sc.values()))["scores"])
     head = "| mode | " + " | ".join(c[2] for c in cols) + " |"
     lines = [head, "|" + "---|" * (len(cols) + 1)]
     for m in modes:
-        cells = []
-        for s, k, _ in cols:
-            t = sc[s]["thresholds"][m][k]
-            v, n = t["value"], t["next"]
-            txt = "none" if isinstance(v, float) and math.isnan(v) else f"{v:g}"
-            cells.append(txt + (f" [{v if not math.isnan(v) else '-'}, {n:g})" if n is not None else " (all held)"))
+        cells = [threshold_text(s, sc[s]["thresholds"][m][k]) for s, k, _ in cols]
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -541,7 +525,7 @@ def heatmap(suite: dict, path) -> None:
     save_figure(fig, path)
 
 
-def html_section(suite: dict, speed: dict | None) -> str:
+def html_section(suite: dict, speed: dict | None, kept=()) -> str:
     """The robustness part of index.html."""
 
     e = html.escape
@@ -552,5 +536,17 @@ def html_section(suite: dict, speed: dict | None) -> str:
         for i, row in enumerate(cells)) + "</table>"
     sel = "<br>".join(e(x) for x in selection_lines(suite).splitlines())
     sp = '<h2>Cost of transport against speed</h2><img src="plots/cot_speed.png" width="900">' if speed else ""
-    return (f'<h2>Robustness</h2><p>Thresholds per mode, [last level that held, first that did not).</p>{table}'
+    links = []
+    for name, d in suite["scenarios"].items():
+        for m, by in (d.get("thresholds") or {}).items():
+            for k in by:
+                files = [(w, recording_file(name, k, m, w)) for w in ("held", "failed")
+                         if recording_file(name, k, m, w) in kept]
+                if files:
+                    links.append(f"{e(name)} {e(k)} {e(m)}: " + ", ".join(
+                        f'<a href="{e(f)}">{w}</a>' for w, f in files))
+    rec = ("<details><summary>Recordings of the hardest level that held and the easiest that failed"
+           "</summary>" + "<br>".join(links) + "</details>") if links else ""
+    return (f'<h2>Robustness</h2><p>Thresholds per mode, [last level that held, first that failed); pushes: '
+            f'dv50 (half the gait phases fail) [95% interval].</p>{table}{rec}'
             f'<p><b>Selection per scenario</b><br>{sel}</p><img src="plots/scenario_heatmap.png" width="800">{sp}')

@@ -1,0 +1,154 @@
+"""Pushes, paired across modes and separated by direction.
+
+What a push is here: after :data:`SETTLE_S` s plus a fraction ``p / PHASES`` of a gait
+cycle (``p = 0 .. PHASES - 1``, the *gait phase* of the push), the linear velocity of the
+robot's free joint changes by ``dv`` in one of four directions of the world frame (``+x``
+forward, ``-x`` backward, ``+y`` left, ``-y`` right). The free joint is the root of the
+kinematic tree, so this is a step of the base velocity of the whole robot: every body's
+velocity changes by ``dv``, the joints' relative motion is untouched, and the momentum
+added is the robot's total mass times ``dv`` (reported as ``momentum_kgmps``).
+
+Common random numbers: the push times, phases and seeds are the same for every mode (they
+depend only on the phase index and the direction), so two modes' thresholds differ
+because of the modes, not because of the kicks they happened to draw.
+
+A run passes when it is upright for the whole run and the gait *resumes*: its forward
+speed over the last :data:`RESUME_WINDOW_S` s is at least ``pass_speed_fraction`` of the
+mode's own flat-ground speed. Per direction, ``dv`` is searched per mode (grow, then
+bisect: :mod:`cpg_mj.studies.search`) for the push at which half the phases fail:
+``dv50_mps`` is the middle of the final bracket, its ``ci95`` a bootstrap over the phases
+(the bracket recomputed from the levels tried, with the phases resampled), and the
+*worst phase* the one that fell at the smallest ``dv``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from cpg_mj.studies.search import Axis, Threshold, search
+
+SETTLE_S = 2.0
+"""Time before a push, s (the network and the gait have settled)."""
+
+PHASES = 8
+"""Gait phases a push is tried at, per cycle."""
+
+PUSH_AFTER_S = 4.0
+"""How long the robot runs after the push, s."""
+
+RESUME_WINDOW_S = 2.0
+"""The gait has resumed when the speed over this last window is high enough, s."""
+
+DIRECTIONS = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0)}
+"""The four push directions (world frame; the robot starts heading +x)."""
+
+PUSH_AXIS = Axis("dv at which half the gait phases fail", "m/s", start=0.5, limit=10.0, resolution=0.1)
+"""Searched from 0.5 m/s, doubling, up to 10 m/s, to 0.1 m/s."""
+
+BOOTSTRAP = 400
+"""Bootstrap resamples of the phases for dv50's interval."""
+
+
+def push_step(phase: int, control_dt: float, frequency_hz: float) -> int:
+    """The control step of a push at gait phase ``phase`` (of :data:`PHASES`)."""
+    cycle = 1.0 / frequency_hz
+    return int(round((SETTLE_S + cycle * phase / PHASES) / control_dt))
+
+
+def run_seconds(frequency_hz: float) -> float:
+    """Length of a push run: settle, a cycle of push phases, then :data:`PUSH_AFTER_S`."""
+    return SETTLE_S + 1.0 / frequency_hz + PUSH_AFTER_S
+
+
+def resumed_speed(rec, window_s: float = RESUME_WINDOW_S) -> float:
+    """Forward speed over the last ``window_s`` s, along the run's start heading (m/s)."""
+    t = np.asarray(rec["t"])
+    p = np.asarray(rec["torso_pos"])
+    q = np.asarray(rec["torso_quat"])[0]
+    yaw = math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+    k = int(np.searchsorted(t, t[-1] - window_s))
+    d = p[-1, :2] - p[k, :2]
+    return float((d[0] * math.cos(yaw) + d[1] * math.sin(yaw)) / max(t[-1] - t[k], 1e-9))
+
+
+@dataclasses.dataclass(frozen=True)
+class PushThreshold:
+    """One mode's push tolerance in one direction."""
+
+    direction: str
+    dv50_mps: float
+    ci95: tuple[float, float]
+    worst_phase: int | None
+    worst_phase_dv_mps: float | None
+    momentum_kgmps: float
+    threshold: Threshold
+    outcomes: dict[float, tuple[bool, ...]]  # dv -> passed per phase
+
+    def to_dict(self) -> dict:
+        t = self.threshold.to_dict()
+        return {"direction": self.direction, "dv50_mps": self.dv50_mps, "ci95": list(self.ci95),
+                "worst_phase": self.worst_phase, "worst_phase_dv_mps": self.worst_phase_dv_mps,
+                "momentum_kgmps": self.momentum_kgmps, "value": t["value"], "next": t["next"], "unit": "m/s",
+                "limit_held": t["limit_held"], "held": t["held"],
+                "phases_passed": {repr(k): [bool(x) for x in v] for k, v in sorted(self.outcomes.items())}}
+
+
+def _bracket(outcomes: dict[float, np.ndarray]) -> tuple[float, float]:
+    """(last dv where fewer than half failed, first dv where at least half failed)."""
+    lo, hi = 0.0, math.inf
+    for dv in sorted(outcomes):
+        failed = np.mean(~outcomes[dv])
+        if failed >= 0.5:
+            hi = min(hi, dv)
+    for dv in sorted(outcomes):
+        if dv < hi and np.mean(~outcomes[dv]) < 0.5:
+            lo = max(lo, dv)
+    return lo, hi
+
+
+def summarize(direction: str, th: Threshold, outcomes: dict[float, tuple[bool, ...]], mass_kg: float,
+              seed: int = 0) -> PushThreshold:
+    """dv50, its bootstrap interval over phases, the worst phase (see the module docstring)."""
+    arr = {dv: np.asarray(v, dtype=bool) for dv, v in outcomes.items()}
+    lo, hi = _bracket(arr)
+    dv50 = 0.5 * (lo + hi) if math.isfinite(hi) else math.nan
+    rng = np.random.default_rng(seed)
+    n = len(next(iter(arr.values()))) if arr else 0
+    mids = []
+    for _ in range(BOOTSTRAP if n else 0):
+        idx = rng.integers(0, n, n)
+        b_lo, b_hi = _bracket({dv: v[idx] for dv, v in arr.items()})
+        mids.append(0.5 * (b_lo + b_hi) if math.isfinite(b_hi) else math.nan)
+    mids = np.asarray(mids)
+    finite = mids[np.isfinite(mids)]
+    if finite.size == mids.size and mids.size:
+        ci = (float(np.percentile(finite, 2.5)), float(np.percentile(finite, 97.5)))
+    else:  # some resamples never reach half failing: the upper end is open
+        ci = (float(np.percentile(finite, 2.5)) if finite.size else math.nan, math.inf)
+    worst, worst_dv = None, None
+    for p in range(n):
+        fell = [dv for dv in sorted(arr) if not arr[dv][p]]
+        if fell and (worst_dv is None or fell[0] < worst_dv):
+            worst, worst_dv = p, float(fell[0])
+    return PushThreshold(direction, float(dv50), ci, worst, worst_dv, float(mass_kg * dv50) if math.isfinite(dv50)
+                         else math.nan, th, {dv: tuple(bool(x) for x in v) for dv, v in arr.items()})
+
+
+def search_direction(direction: str, n_modes: int, run_phases, mass_kg: float) -> list[PushThreshold]:
+    """One direction's search for every mode. ``run_phases(list of (mode index, dv))``
+    returns, per item, the pass/fail of each of the :data:`PHASES` phases."""
+    outcomes: list[dict[float, tuple[bool, ...]]] = [{} for _ in range(n_modes)]
+
+    def run_round(asks):
+        res = run_phases(asks)
+        fr = []
+        for (i, dv), passed in zip(asks, res):
+            outcomes[i][float(dv)] = tuple(bool(x) for x in passed)
+            fr.append(float(np.mean(passed)))
+        return fr
+
+    ths = search(PUSH_AXIS, n_modes, run_round, passes=lambda frac: frac > 0.5)
+    return [summarize(direction, th, outcomes[i], mass_kg) for i, th in enumerate(ths)]
