@@ -118,8 +118,8 @@ def test_evaluate_finishes_everything_but_videos(fallback_run):
     assert line.startswith(f"cpg-mj: offscreen rendering unavailable (MUJOCO_GL={backend}")
     assert "install Mesa's EGL" in line and "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri" in line
     assert line.endswith("continuing without videos")
-    if backend == "bogus":  # --quiet: that line is all there is on stderr
-        assert res.stderr.splitlines() == [line]
+    if backend == "bogus":  # --quiet: that line is all there is on stderr, besides the slip measure's warning
+        assert [x for x in res.stderr.splitlines() if not x.startswith("cpg-mj: warning: the feet slide")] == [line]
     assert "selected:" in res.stdout
 
     manifest = json.loads((out / report.MANIFEST).read_text())

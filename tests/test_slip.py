@@ -64,3 +64,20 @@ def test_a_sliding_block_slips_at_its_speed():
 def test_no_contact_is_no_slip_sample():
     s, pos = run("sphere", 0.05, 1.0, 0.075, 1.0, [0.3, 0, 0, 0, 0, 0], seconds=0.2)  # falling, never lands
     assert np.all(np.isnan(s)) and np.isnan(slip_ratio(s, pos, 0.01))
+
+
+def test_every_scores_row_has_the_slip_ratio_and_heavy_slip_is_said(tmp_path, capsys):
+    from cpg_mj.cli import main
+
+    rc = main(["evaluate", "--seconds", "4", "--seeds", "1", "--set", "modes=[\"trot\", \"gallop\"]", "--no-video", "--quiet",
+               "--out", str(tmp_path / "r")])
+    assert rc == 0
+    import json
+
+    rows = json.loads((tmp_path / "r" / "scores.json").read_text())["modes"]
+    assert all(0 <= r["slip_ratio"] < 5 for r in rows)
+    err = capsys.readouterr().err
+    heavy = [r["name"] for r in rows if r["slip_ratio"] > 0.3]
+    said = [x for x in err.splitlines() if x.startswith("cpg-mj: warning: the feet slide")]
+    assert len(said) == (1 if heavy else 0)
+    assert all(n in said[0] for n in heavy)

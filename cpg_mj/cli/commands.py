@@ -16,6 +16,7 @@ from cpg_mj.cli.options import (
     settings_from_args,
 )
 from cpg_mj.metrics.physics import DEFAULT_SETTLE_S, detect_fall
+from cpg_mj.metrics.slip import HEAVY_SLIP_RATIO
 from cpg_mj.network.constraints import PAPER_CONSTRAINTS, enumerate_modes, load_constraints
 from cpg_mj.network.cpg import run_network
 from cpg_mj.network.modes import parse_mode
@@ -136,6 +137,10 @@ def cmd_evaluate(args) -> int:
     if pinned:
         print(f"cpg-mj: warning: hip targets pinned at their actuator limit for more than "
               f"{SATURATION_WARNING:.0%} of the run: {', '.join(pinned)} (lower --hip-amplitude)", file=sys.stderr)
+    slipping = [f"{r['name']} {r['slip_ratio']:.2f}" for r in res.table if r["slip_ratio"] > HEAVY_SLIP_RATIO]
+    if slipping:
+        print(f"cpg-mj: warning: the feet slide heavily (slip ratio above {HEAVY_SLIP_RATIO:g}: the loaded feet "
+              f"slide at that fraction of the body's speed): {', '.join(slipping)}", file=sys.stderr)
     if nothing_selectable(res.table):
         print("cpg-mj: no mode stayed upright in every seed: nothing selected", file=sys.stderr)
         return 1

@@ -114,6 +114,9 @@ class Metrics:
         touchdown_lag_errors: circular error of each against the intended lag, cycles.
         touchdowns_per_cycle: mean touchdowns per gait cycle of each foot (1: clean).
         footfall_error_cycles: max of touchdown_lag_errors over RF, LH, RH.
+        slip_ratio: mean slip speed of the loaded feet over the torso's mean horizontal
+            speed (:mod:`cpg_mj.metrics.slip`); NaN until the evaluation measures it
+            (it needs the robot's model).
         hind_duty_factor: mean duty factor of LH and RH.
         limb_phase: Hildebrand's limb phase (fore touchdown after ipsilateral hind), cycles.
         walking: hind duty factor > 0.5 (Hildebrand: walking; else running).
@@ -160,6 +163,7 @@ class Metrics:
     limb_phase: float = math.nan
     walking: bool = False
     gait_class: str = "undetermined"
+    slip_ratio: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dict (``json.dumps(..., allow_nan=False)`` works).

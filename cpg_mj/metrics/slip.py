@@ -104,3 +104,16 @@ def slip_ratio(slip_speeds: np.ndarray, torso_pos: np.ndarray, dt: float) -> flo
     if not body > 0:
         return math.nan
     return float(np.mean(vals) / body)
+
+
+def run_slip_ratio(model: mujoco.MjModel, robot, rec, settle: float) -> float:
+    """The slip ratio of one recorded run over its window (``t >= settle``); NaN for a run
+    whose state is not finite."""
+    t = np.asarray(rec["t"])
+    w = t >= settle
+    qpos = np.asarray(rec["qpos"])[w]
+    if w.sum() < 2 or not np.all(np.isfinite(qpos)):
+        return math.nan
+    dt = float(t[1] - t[0])
+    speeds = foot_slip_speeds(model, robot, qpos, np.asarray(rec["foot_contact"])[w], dt)
+    return slip_ratio(speeds, np.asarray(rec["torso_pos"])[w], dt)

@@ -21,6 +21,7 @@ from tqdm import tqdm
 from cpg_mj.metrics.confidence import Decision, decide, row_intervals
 from cpg_mj.metrics.footfalls import circ_mean
 from cpg_mj.metrics.measures import Metrics, compute_metrics
+from cpg_mj.metrics.slip import run_slip_ratio
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import EvalConfig
@@ -161,6 +162,7 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
                        if all(math.isfinite(m.limb_phase) for m in summary.runs) else math.nan),
         "gait_class": _majority([m.gait_class for m in summary.runs]),
         "walking": _majority([bool(m.walking) for m in summary.runs]),
+        "slip_ratio": mean["slip_ratio"],
     }
     for k in TERMS:
         row[k] = summary.score_mean[k]
@@ -180,7 +182,8 @@ def mode_row(mode: TransitionMatrix, summary, weights: Weights) -> dict:
               "cot_positive": "cot_positive", "cot_electrical": "cot_electrical", "roll_rms_deg": "roll_rms_deg",
               "pitch_rms_deg": "pitch_rms_deg", "min_torso_up": "min_torso_up",
               "phase_error_cycles": "phase_error_cycles", "footfall_error_cycles": "footfall_error_cycles",
-              "hind_duty_factor": "hind_duty_factor", **{k: k for k in TERMS}, "score": "score"}
+              "hind_duty_factor": "hind_duty_factor", "slip_ratio": "slip_ratio", **{k: k for k in TERMS},
+              "score": "score"}
     hw = row_intervals(summary, list(fields.values()))
     row["ci95"] = {k: hw[f] for k, f in fields.items()}
     row["weights"] = weights.as_dict()
@@ -239,15 +242,18 @@ def evaluate_modes(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     recs = simulate(cfg.sim, [m for m, _ in pairs], [s for _, s in pairs], nthread=nthread, progress=bar)
     bar.close()
     t_sim = time.time() - t0
-    motor = get_robot(cfg.sim.robot).motor
+    robot = get_robot(cfg.sim.robot)
+    motor = robot.motor
+    kinematics = robot.load_model()  # forward kinematics of the recorded qpos, for the foot slip
     recordings: dict[str, dict[int, Recording]] = {m.name: {} for m in modes}
     metrics: dict[str, dict[int, Metrics]] = {m.name: {} for m in modes}
     for (m, s), rec in zip(pairs, recs):
         recordings[m.name][s] = rec
-        metrics[m.name][s] = compute_metrics(
+        met = compute_metrics(
             rec, intended_lags=m.intended_lags, standing_height=rec.standing_height,
             hip_height=rec.hip_height, settle=cfg.settle_s, motor=motor,
         )
+        metrics[m.name][s] = dataclasses.replace(met, slip_ratio=run_slip_ratio(kinematics, robot, rec, cfg.settle_s))
     summaries = aggregate({m.name: [metrics[m.name][s] for s in seeds] for m in modes}, cfg.weights)
     front = pareto_front(summaries)
     sel = select(summaries, cfg.weights)
