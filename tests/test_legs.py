@@ -169,3 +169,36 @@ def test_invalid_scales_raise(name, kw):
     args = {"amplitude": AMP, "omega": OMEGA, **kw}
     with pytest.raises(ParameterError, match=name):
         leg_targets(LegMapping(), np.zeros(4), np.zeros(4), **args)
+
+
+# ------------------------------------------------------------------ the phase-warped hip
+def _cycle(mapping, n=2000):
+    th = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    x = np.cos(th)[:, None] * np.ones(4)
+    v = -np.sin(th)[:, None] * np.ones(4)
+    return leg_targets(mapping, x, v, 1.0, 1.0)
+
+
+@pytest.mark.parametrize("duty", [0.5, 0.6, 0.75, 0.85])
+def test_the_warped_hip_retracts_over_the_duty_factor_and_lifts_only_in_swing(duty):
+    hip, knee = _cycle(LegMapping(duty_factor=duty, shape="warped"))
+    dh = np.diff(np.concatenate([hip[:, 0], hip[:1, 0]]))
+    assert np.mean(dh < 0) == pytest.approx(duty, abs=2e-3)  # stance: the foot moves back for d T
+    assert np.mean(knee[:, 0] > 0) == pytest.approx(1 - duty, abs=2e-3)  # lifted only in swing
+    assert np.all(knee[dh < 0, 0] == 0)  # never lifted while retracting
+    assert hip.max() == pytest.approx(0.25, abs=1e-4) and hip.min() == pytest.approx(-0.25, abs=1e-4)
+    # smooth at the switches: the slope changes by a small fraction of its largest value per sample
+    assert np.abs(np.diff(dh)).max() < 0.02 * np.abs(dh).max()
+
+
+def test_the_sine_hip_is_the_symmetric_sinusoid_whatever_the_duty_factor():
+    for duty in (0.6, 0.85):
+        hip, knee = _cycle(LegMapping(duty_factor=duty))
+        dh = np.diff(np.concatenate([hip[:, 0], hip[:1, 0]]))
+        assert np.mean(dh < 0) == pytest.approx(0.5, abs=2e-3)  # half the cycle, not the duty factor
+        assert np.mean(knee[:, 0] > 0) == pytest.approx(1 - duty, abs=2e-3)
+
+
+def test_an_unknown_shape_is_refused():
+    with pytest.raises(ParameterError, match="mapping.shape must be one of sine, warped"):
+        LegMapping(shape="square")

@@ -9,8 +9,23 @@ On the limit cycle ``x ~ a cos(theta)`` and, with ``v = dx/dt`` in the network's
     theta = atan2(-v / omega, x)            (cycles: phi = theta / 2 pi mod 1)
 
 and the hip moves forward fastest (``v`` at its maximum) at ``phi = 3/4``: mid-swing.
-The foot is lifted in a window of width ``1 - duty_factor`` cycles centred there and is
-down for the remaining ``duty_factor`` of the cycle (stance, hip pushing back).
+
+Two shapes (``LegMapping.shape``):
+
+``"sine"``
+    ``hip = hip_amplitude x / 2A``: a symmetric sinusoid, so the hip retracts (stance) for
+    exactly half of every cycle whatever the duty factor; the foot is lifted in a window
+    of width ``1 - duty_factor`` cycles centred on mid-swing, and ``duty_factor`` only
+    narrows that window (less clearance, not a longer stance).
+``"warped"``
+    A phase-warped hip (stance/swing modulation as in Righetti & Ijspeert's CPGs): the
+    phase is warped, ``psi = phi / (2 d)`` over stance ``phi in [0, d)`` and ``psi = 1/2 +
+    (phi - d) / (2 (1 - d))`` over swing, with ``d = duty_factor``, and ``hip =
+    hip_amplitude cos(2 pi psi)``. The hip retracts over ``d T`` and protracts over ``(1 -
+    d) T``; the switches fall at the hip's extremes, where its velocity is zero on both
+    sides, so the target is smooth (C1). The knee lifts during swing only, a raised cosine
+    over the whole swing. The foot is most forward at ``phi = 0`` in both shapes, so
+    touchdowns keep the network's phases.
 """
 
 from __future__ import annotations
@@ -25,6 +40,9 @@ from cpg_mj.util.errors import ParameterError
 SWING_CENTRE = 0.75
 """Phase (cycles, ``theta / 2 pi``) of the maximum forward hip velocity: mid-swing."""
 
+SHAPES = ("sine", "warped")
+"""The hip shapes (see the module docstring)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class LegMapping:
@@ -37,17 +55,22 @@ class LegMapping:
         hip_amplitude: half the fore-aft hip swing at full CPG amplitude (rad), in
             [0, pi/2].
         knee_lift: knee offset at mid-swing, positive = lift (rad), in [0, pi/2].
-        duty_factor: fraction of each cycle the foot is down, 0 < d < 1.
+        duty_factor: fraction of each cycle the foot is down, 0 < d < 1 (``"sine"``: the
+            width of the lift window only; ``"warped"``: the hip's stance fraction).
+        shape: ``"sine"`` or ``"warped"`` (see the module docstring).
     """
 
     hip_amplitude: float = 0.25
     knee_lift: float = 0.4
     duty_factor: float = 0.7
+    shape: str = "sine"
 
     def __post_init__(self):
         _check(self, "hip_amplitude", 0.0, math.pi / 2, lo_open=False)
         _check(self, "knee_lift", 0.0, math.pi / 2, lo_open=False)
         _check(self, "duty_factor", 0.0, 1.0, lo_open=True, hi_open=True)
+        if self.shape not in SHAPES:
+            raise ParameterError(f"mapping.shape must be one of {', '.join(SHAPES)}, got {self.shape!r}")
 
     @property
     def swing_fraction(self) -> float:
@@ -99,6 +122,14 @@ def lift_window(phase, duty_factor: float) -> np.ndarray:
     return np.where(inside, 0.5 * (1.0 + np.cos(2.0 * np.pi * s / w)), 0.0)
 
 
+def warped_phase(phase, duty_factor: float) -> np.ndarray:
+    """The warped phase ``psi`` in [0, 1): stance ``[0, d)`` maps onto ``[0, 1/2)``, swing
+    ``[d, 1)`` onto ``[1/2, 1)`` (both linear)."""
+    phi = np.mod(np.asarray(phase, dtype=float), 1.0)
+    d = float(duty_factor)
+    return np.where(phi < d, 0.5 * phi / d, 0.5 + 0.5 * (phi - d) / (1.0 - d))
+
+
 def leg_targets(mapping: LegMapping, x, v, amplitude: float, omega: float, ramp=1.0):
     """Hip and knee offsets (rad) of each leg from the CPG outputs.
 
@@ -118,7 +149,12 @@ def leg_targets(mapping: LegMapping, x, v, amplitude: float, omega: float, ramp=
         * ``knee_offset = knee_lift * ramp * lift_window(phase, duty_factor)``, positive =
           lift, with ``phase = oscillator_phase(x, v, omega)``: a raised-cosine window of
           width ``1 - duty_factor`` cycles centred on the maximum forward hip velocity,
-          zero (foot down) for the other ``duty_factor`` of the cycle.
+          zero (foot down) for the other ``duty_factor`` of the cycle;
+
+        for ``shape = "warped"``, ``hip_offset = hip_amplitude * ramp * r cos(2 pi psi)``
+        with ``psi = warped_phase(phase, duty_factor)`` and ``r`` the oscillator's
+        normalised radius (1 on the limit cycle, so a network still growing onto it moves
+        the hip less), and ``knee_offset = knee_lift * ramp * lift_window(psi, 1/2)``.
 
     Raises:
         ParameterError: ``amplitude`` or ``omega`` is not a positive finite number.
@@ -131,9 +167,15 @@ def leg_targets(mapping: LegMapping, x, v, amplitude: float, omega: float, ramp=
     x = np.asarray(x, dtype=float)
     v = np.asarray(v, dtype=float)
     ramp = np.asarray(ramp, dtype=float)
-    hip = (mapping.hip_amplitude / amplitude) * ramp * x
-    window = lift_window(oscillator_phase(x, v, omega), mapping.duty_factor)
-    knee = mapping.knee_lift * ramp * window
+    phase = oscillator_phase(x, v, omega)
+    if mapping.shape == "warped":
+        psi = warped_phase(phase, mapping.duty_factor)
+        radius = np.hypot(x, v / omega) / amplitude
+        hip = mapping.hip_amplitude * ramp * radius * np.cos(2.0 * np.pi * psi)
+        knee = mapping.knee_lift * ramp * lift_window(psi, 0.5)
+    else:
+        hip = (mapping.hip_amplitude / amplitude) * ramp * x
+        knee = mapping.knee_lift * ramp * lift_window(phase, mapping.duty_factor)
     shape = np.broadcast_shapes(hip.shape, knee.shape)
     if hip.shape != shape:
         hip = np.broadcast_to(hip, shape).copy()
