@@ -537,6 +537,17 @@ def convergence_table(run: Run) -> str:
     return text + "\n\n" + provenance(run, f"{d['robot']}, {d['mode']}, {d['seconds']:g} s x {d['seeds']} seeds")
 
 
+def mapping_shapes_table(run: Run) -> str:
+    d = run.json("mapping_shapes.json")
+    rows = [[r["mode"], r["shape"], r["upright"], fmt(r["speed_mps"]), fmt(r["cot"], ".2f"), fmt(r["slip_ratio"], ".2f"),
+             fmt(r["touchdowns_per_cycle_max"], ".2f"), fmt(r["footfall_error_cycles"], ".3f"),
+             " ".join(f"{x:.2f}" for x in r["duty_factor"])] for r in sorted(d["rows"], key=lambda r: r["mode"])]
+    return (table(["mode", "hip shape", "upright", "speed m/s", "CoT", "slip ratio", "most touchdowns per cycle",
+                   "footfall error (cycles)", "duty factor LF RF LH RH"], rows)
+            + "\n\n" + provenance(run, f"{d['robot']}, duty factor {d['duty_factor']:g}, {d['seconds']:g} s x "
+                                         f"{d['seeds']} seeds, every mode"))
+
+
 def cli_reference() -> str:
     """Every subcommand of ``cpg_mj.cli.build_parser()`` with its flags, as Markdown."""
     import argparse
@@ -758,6 +769,9 @@ BLOCKS: dict[str, Block] = {
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),
                          ("python experiments/convergence.py --json DIR/convergence.json",), ("convergence.json",)),
+    "mapping-shapes": Block(mapping_shapes_table, ("mapping-shapes",),
+                            ("python experiments/mapping_shapes.py --json DIR/mapping_shapes.json",),
+                            ("mapping_shapes.json",)),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),
     "config-bounds": Block(config_bounds),
