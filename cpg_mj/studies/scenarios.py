@@ -23,7 +23,7 @@ the easiest that failed.
 ``friction``
     Every geom's sliding friction set to the level (MuJoCo takes the larger coefficient of
     a pair, so the floor contact uses it): the lowest coefficient that passes, searched
-    from 0.5 down to 0, to 0.05.
+    from 0.5 down to 0.001, to 0.05.
 ``slope``
     Gravity tilted by the slope angle about the lateral (y) axis, so the floor plane *is*
     the slope and ``forward`` and ``height`` are measured in the slope frame: the steepest
@@ -77,9 +77,11 @@ PASS_SPEED_FRACTION = 0.5
 """A scenario run passes when it stays upright and moves forward at least this fraction of
 the mode's own flat-ground speed (a push run: over its last 2 s, the gait resumed)."""
 
-FRICTION_AXIS = Axis("lowest friction", "friction coefficient", start=0.5, limit=1.0, resolution=0.05,
+FRICTION_AXIS = Axis("lowest friction", "friction coefficient", start=0.5, limit=0.999, resolution=0.05,
                      to_level=lambda x: round(1.0 - x, 12))
-"""Difficulty ``1 - mu``: from mu 0.5 down to 0 (no friction at all), to 0.05."""
+"""Difficulty ``1 - mu``: from mu 0.5 down to 0.001, to 0.05. (Not to 0 itself: with no
+friction at all MuJoCo's solver diverges within a fraction of a second, a numerical
+failure that would be counted as the robot's.)"""
 
 SLOPE_AXIS = Axis("steepest climb", "deg", start=5.0, limit=45.0, resolution=1.0)
 """Slope angle from 5 deg up to 45 deg, to 1 deg (uphill; downhill the same, negated)."""
