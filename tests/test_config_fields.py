@@ -148,7 +148,7 @@ def test_the_study_configurations_are_set_by_set_config_file_and_python(tmp_path
 def _other(v, name=""):
     """A different valid value of a configuration field."""
     special = {"robot": "dmc-quadruped", "dead_zone": "none", "modes": ("trot", "walk"), "scenarios": ("payload",),
-               "scenario_weights": (("payload", 2.0),), "friction": 0.8, "tau": 2.0}
+               "scenario_weights": (("payload", 2.0),), "friction": 0.8, "tau": 2.0, "shape": "warped"}
     if name in special:
         return special[name]
     if isinstance(v, bool):

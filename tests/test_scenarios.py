@@ -76,7 +76,7 @@ def test_friction_slope_and_payload_levels_are_what_the_model_has():
 
 def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
     robot = get_robot("quadruped")
-    base = sc.rough_base_model(robot)
+    base = sc.rough_base_model(robot, 0.05)
     a = sc.level_model(base, robot, "rough", 0.05, seed=3)
     b = sc.level_model(base, robot, "rough", 0.05, seed=3)
     c = sc.level_model(base, robot, "rough", 0.05, seed=4)
@@ -85,21 +85,127 @@ def test_rough_heightfield_same_seed_same_ground_other_seed_differs():
     hid = mujoco.mj_name2id(a, mujoco.mjtObj.mjOBJ_HFIELD, "cpg_rough")
     assert a.hfield_size[hid, 2] == pytest.approx(0.10)  # heights in [-a, a], a = 5 cm
     assert a.hfield_data.min() < 0.1 and a.hfield_data.max() > 0.9
-    # the robot stands on the field (not on the plane, moved 1 m down) and the field is rough
-    cfg = SimConfig(seconds=3.0)
-    rec = Simulation(cfg, [NAMED_MODES["trot"]], [0], models=[a]).run().recordings()[0]
-    flat = Simulation(cfg, [NAMED_MODES["trot"]], [0]).run().recordings()[0]
-    assert rec.torso_pos[-1, 2] > 0.15
-    assert not np.array_equal(rec.torso_pos, flat.torso_pos)
+    with pytest.raises(ParameterError, match="rough_base_model"):  # a level needs its own compiled ground
+        sc.level_model(base, robot, "rough", 0.02, seed=3)
 
 
-def test_scenario_runs_find_thresholds_in_one_batch():
-    cfg = EvalConfig(seeds=1, modes=("trot",), seconds=8.0) if False else EvalConfig(seeds=1, modes=("trot",))
-    res = sc.run_push(cfg, coarse=(0.5, 3.0), fine_step=1.25, replicas=2, min_upright=2)
-    fa = res.thresholds["trot"]["fore-aft"]
-    assert fa.value in (0.0, 0.5, 1.75, 3.0)
-    assert set(fa.held) >= {0.5, 3.0}
-    assert fa.held[3.0] <= fa.held[0.5]
+def _probe(model, x, y):
+    """Where the ground is at (x, y), and which geom is there: a ray straight down from 2 m
+    up (the robot stands near the origin; probe away from it or below its feet)."""
+    data = mujoco.MjData(model)
+    geomid = np.zeros(1, dtype=np.int32)
+    mujoco.mj_forward(model, data)
+    d = mujoco.mj_ray(model, data, np.array([x, y, 2.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+    return 2.0 - d, int(geomid[0])
+
+
+def test_rough_ground_is_where_the_model_says():
+    """The field spans [-a, a] about the floor's height, the plane no longer floors its pits,
+    and the robot starts on the flat patch with its feet on its surface (within 2 mm)."""
+    robot = get_robot("quadruped")
+    a = 0.03
+    m = sc.level_model(sc.rough_base_model(robot, a), robot, "rough", a, seed=1)
+    gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "cpg_rough")
+    data = mujoco.MjData(m)
+    mujoco.mj_forward(m, data)
+    assert data.geom_xpos[gid][2] == pytest.approx(-a)  # the compiled place, not an ignored edit
+    planes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    assert planes and all(data.geom_xpos[g][2] == pytest.approx(-1.0) for g in planes)
+    heights = [_probe(m, x, y) for x in np.linspace(1.0, 4.5, 15) for y in np.linspace(-1.5, 1.5, 7)]
+    assert all(g == gid for _, g in heights)  # every ray lands on the field, none on the plane
+    zs = np.array([h for h, _ in heights])
+    assert zs.min() < -0.6 * a and zs.max() > 0.6 * a and zs.min() >= -a - 1e-6 and zs.max() <= a + 1e-6
+    assert _probe(m, 0.35, 0.25)[0] == pytest.approx(0.0, abs=1e-6)  # the flat patch at the floor's height
+    # the standing robot's lowest foot point on the patch's surface at t = 0
+    robot.reset(m, data)
+    mujoco.mj_forward(m, data)
+    feet = [m.site_bodyid[m.sensor_objid[m.sensor(n).id]] for n in robot.foot_sensors]
+    lowest = []
+    for b in feet:
+        geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_contype[g]]
+        lowest.append(min(data.geom_xpos[g][2] - m.geom_size[g, 0] for g in geoms))
+    assert min(lowest) == pytest.approx(0.0, abs=0.002)
+
+
+def test_trot_walks_over_one_centimetre_of_rough_ground():
+    """On the old ground (the field floored by the plane, the feet embedded) trot moved
+    0.000 m/s from 3 cm on; a real 1 cm roughness slows it a little, it does not stop it."""
+    robot = get_robot("quadruped")
+    a = 0.01
+    m = sc.level_model(sc.rough_base_model(robot, a), robot, "rough", a, seed=0)
+    cfg = SimConfig(seconds=8.0)
+    rec = Simulation(cfg, [NAMED_MODES["trot"]], [0], models=[m]).run().recordings()[0]
+    w = rec.t >= 2.0
+    speed = (rec.torso_pos[w][-1, 0] - rec.torso_pos[w][0, 0]) / (rec.t[w][-1] - rec.t[w][0])
+    assert speed >= 0.2
+    assert rec.torso_pos[-1, 2] > 0.15 and rec.torso_pos[-1, 0] > 1.0  # upright, and off the flat patch
+
+
+def test_the_search_grows_then_bisects_to_failure_per_mode():
+    from cpg_mj.studies.search import Axis, search
+
+    axis = Axis("x", "u", start=0.5, limit=10.0, resolution=0.1)
+    true = [1.37, 4.2, 100.0]  # mode 2 holds everything: the limit held
+    asked = []
+
+    def run_round(asks):
+        asked.append(list(asks))
+        return [1.0 if lv <= true[i] else 0.0 for i, lv in asks]
+
+    th = search(axis, 3, run_round)
+    for t, x in zip(th[:2], true[:2]):
+        assert t.value <= x < t.next and t.next - t.value <= 0.1 + 1e-12 and not t.limit_held
+    assert th[2].value == 10.0 and th[2].next is None and th[2].limit_held
+    # one mode's levels depend only on its own results: alone, mode 0 is asked the same levels
+    alone = search(axis, 1, lambda asks: [1.0 if lv <= true[0] else 0.0 for _, lv in asks])[0]
+    assert alone == th[0]
+    # nothing holds: the bracket starts at "none"
+    none = search(axis, 1, lambda asks: [0.0 for _ in asks])[0]
+    assert math.isnan(none.value) and none.next <= 0.1
+
+
+def test_pushes_are_the_same_kicks_for_every_mode_and_separated_by_direction(monkeypatch):
+    calls = []
+    real = sc.simulate
+
+    def spy(sim, scheds, seeds, **kw):
+        calls.append([(m.name, s, k[0][0], tuple(np.round(k[0][1], 9))) for m, s, k in zip(scheds, seeds, kw["kicks"])])
+        return real(sim, scheds, seeds, **kw)
+
+    monkeypatch.setattr(sc, "simulate", spy)
+    cfg = EvalConfig(seeds=1, modes=("trot", "walk"))
+    res = sc.run_push(cfg, {"trot": 0.1, "walk": 0.1}, directions=("+x", "-y"))
+    mass = float(np.sum(get_robot("quadruped").load_model().body_mass))
+    first = calls[0]  # the first round: both modes at 0.5 m/s, +x
+    by_mode = {}
+    for name, seed, step, dv in first:
+        by_mode.setdefault(name, []).append((seed, step, dv))
+    assert by_mode["trot"] == by_mode["walk"]  # common random numbers
+    assert len({step for _, step, _ in by_mode["trot"]}) == 8  # 8 gait phases
+    assert all(dv == (0.5, 0.0, 0.0) for _, _, dv in by_mode["trot"])
+    for m in ("trot", "walk"):
+        for d in ("+x", "-y"):
+            t = res.thresholds[m][d].to_dict()
+            assert t["next"] is not None and t["value"] < t["next"]
+            assert t["value"] <= t["dv50_mps"] <= t["next"] and t["ci95"][0] <= t["dv50_mps"]
+            assert t["momentum_kgmps"] == pytest.approx(t["dv50_mps"] * mass)
+            assert 0 <= t["worst_phase"] < 8
+    # a mode's thresholds do not change when another mode leaves the study
+    alone = sc.run_push(EvalConfig(seeds=1, modes=("trot",)), {"trot": 0.1}, directions=("+x",))
+    assert alone.thresholds["trot"]["+x"].to_dict() == res.thresholds["trot"]["+x"].to_dict()
+    kept = {k for k in res.recordings}
+    assert ("trot", "+x", "held") in kept and ("trot", "+x", "failed") in kept
+    rec = res.recordings[("trot", "+x", "failed")]
+    assert float(np.max(np.abs(rec["push_dv_mps"]))) > 0
+
+
+def test_the_pass_rule_needs_the_mode_to_keep_walking():
+    cfg = EvalConfig(seeds=1, modes=("trot",))
+    fast = sc.run_payload(cfg, {"trot": 0.1})
+    never = sc.run_payload(cfg, {"trot": 10.0})  # a speed it cannot reach: nothing passes
+    assert fast.thresholds["trot"]["largest"].value > 0.25
+    assert math.isnan(never.thresholds["trot"]["largest"].value)
+    assert sc.required_speed(-0.05) == math.inf  # a mode that does not walk on flat ground passes nothing
 
 
 def test_unknown_scenario_is_refused():
@@ -133,11 +239,15 @@ def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_pa
     res = cpg_mj.evaluate("quadruped", modes=["trot"], seeds=1, seconds=4, scenarios=["payload"])
     assert set(res.scenarios["scenarios"]) == {"payload"}
     th = res.scenarios["scenarios"]["payload"]["thresholds"]["trot"]["largest"]
-    assert set(th["held"]) == {repr(x) for x in sc.PAYLOAD_LEVELS}
+    assert th["next"] is not None and th["value"] < th["next"] and len(th["held"]) >= 3
     out = cpg_mj.write_run(res, tmp_path / "run", video=False, progress=False)
     data = json.loads((out / "scores.json").read_text())
     assert data["selected"] == "trot" and data["tie"] == ["trot"] and "scenarios" in data
     assert (out / "plots" / "scenario_heatmap.png").is_file() and "Robustness" in (out / "index.html").read_text()
+    for which in ("held", "failed"):  # the runs either side of the threshold, kept and listed
+        f = sc.recording_file("payload", "largest", "trot", which)
+        assert (out / f).is_file() and f in json.loads((out / "manifest.json").read_text())["files"]
+        assert f in (out / "index.html").read_text()
 
 
 def test_a_scenario_keeps_the_evaluations_other_physics_settings():

@@ -201,7 +201,7 @@ def add_cpg_flags(p: argparse.ArgumentParser) -> None:
 
 def add_mapping_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("leg mapping (default: the robot's own; shorthands for --set mapping.NAME=VALUE)")
-    add_field_flags(g, LegMapping, "mapping.", [f.name for f in dataclasses.fields(LegMapping)], label="key",
+    add_field_flags(g, LegMapping, "mapping.", ["hip_amplitude", "knee_lift", "duty_factor"], label="key",
                     whole=True, kind_error="leg mapping flags must be numbers, got {{{field!r}: {text!r}}}",
                     default_note="the robot's own")
 
