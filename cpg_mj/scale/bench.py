@@ -11,7 +11,7 @@
   median and spread of each and the median of the per-round ratios are reported. A ratio
   above :data:`FAULT_RATIO` (the pipeline does strictly more work than the limit) can only
   come from noise, a busy machine slowing the limit's turn: it is reported as a
-  measurement fault, with its spread, never as a result (issue 14);
+  measurement fault, with its spread, never as a result;
 - the CPG network alone, per network step, at batch 1 and 128;
 - video: wall seconds per second of 640x480 video (simulation, rendering and encoding),
   and the cost per frame of rendering and of encoding, measured separately;

@@ -1,4 +1,4 @@
-"""Gait selection by commanded speed, and the baselines it is compared with (issue 12, parts 2-3).
+"""Gait selection by commanded speed, and the baselines it is compared with.
 
 The paper's title promises an *automatic selection* of locomotion signals; its section 5
 leaves the selection "based on some evaluation criteria, e.g. energy consumption". Here the
@@ -10,8 +10,8 @@ selection follows a commanded speed:
   seed stayed upright, and the evaluation's *criterion at a given speed*: its weighted
   total score without the speed term (at a commanded speed every mode that reaches it
   has the same speed), ``sum_{k != speed} w_k term_k / sum_{k != speed} w_k``. A table
-  can be written and read back (``speed_table.json``), so issue 11's speed range can
-  replace it.
+  can be written and read back (``speed_table.json``), so the CoT-speed range
+  (:mod:`cpg_mj.studies.speedrange`) can replace it.
 * **Reaching a speed** (:meth:`SpeedTable.reach`): a mode reaches ``v`` if ``v`` lies on a
   segment between two neighbouring table frequencies where the mode was upright and its
   speed rises; the frequency is interpolated linearly on that segment (the first such
@@ -170,7 +170,7 @@ def speed_table(sim: SimConfig, modes: Sequence[TransitionMatrix], frequencies=D
                 seconds: float = 10.0, seeds: int = 1, weights: Weights = Weights(), nthread: int = 0) -> SpeedTable:
     """Measure every mode at every frequency (one ``evaluate`` batch per frequency).
 
-    A small stand-in for issue 11's speed range: it can be replaced by any table with
+    A small stand-in for the CoT-speed range: it can be replaced by any table with
     the same fields (:meth:`SpeedTable.from_dict`).
     """
 

@@ -1,4 +1,4 @@
-"""Every mode-to-mode transition measured in physics (issue 12, part 1).
+"""Every mode-to-mode transition measured in physics.
 
 The paper switches the transition matrix of a running network (section 5, Fig. 6: bound
 -> mode 4 -> trot at steps 0, 1500, 2000) and shows that amplitude and period are held.
