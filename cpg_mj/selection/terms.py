@@ -141,8 +141,9 @@ def gait_term(phase_error_cycles: float) -> float:
     e = phase_error_cycles
     if math.isnan(e):
         return 0.0
-    return float(_dmc_rewards.tolerance(float(e), bounds=(-math.inf, 0.0), margin=GAIT_ERROR_ZERO_CYCLES,
-                                        sigmoid="linear", value_at_margin=0.0))
+    with np.errstate(over="ignore"):  # a huge error over the margin overflows to inf: 0, as it should
+        return float(_dmc_rewards.tolerance(float(e), bounds=(-math.inf, 0.0), margin=GAIT_ERROR_ZERO_CYCLES,
+                                            sigmoid="linear", value_at_margin=0.0))
 
 
 def terms(m: Metrics) -> dict[str, float]:
