@@ -542,9 +542,16 @@ def mapping_shapes_table(run: Run) -> str:
     rows = [[r["mode"], r["shape"], r["upright"], fmt(r["speed_mps"]), fmt(r["cot"], ".2f"), fmt(r["slip_ratio"], ".2f"),
              fmt(r["touchdowns_per_cycle_max"], ".2f"), fmt(r["footfall_error_cycles"], ".3f"),
              " ".join(f"{x:.2f}" for x in r["duty_factor"])] for r in sorted(d["rows"], key=lambda r: r["mode"])]
-    return (table(["mode", "hip shape", "upright", "speed m/s", "CoT", "slip ratio", "most touchdowns per cycle",
-                   "footfall error (cycles)", "duty factor LF RF LH RH"], rows)
-            + "\n\n" + provenance(run, f"{d['robot']}, duty factor {d['duty_factor']:g}, {d['seconds']:g} s x "
+    text = table(["mode", "hip shape", "upright", "speed m/s", "CoT", "slip ratio", "most touchdowns per cycle",
+                  "footfall error (cycles)", "duty factor LF RF LH RH"], rows)
+    if d.get("robot_rows"):
+        rr = [[r["robot"], r["shape"], f"{r['upright']}/{r['modes']}", f"{r['forward']}/{r['modes']}",
+               fmt(r["median_speed_mps"]), fmt(r["median_cot"], ".2f"), fmt(r["median_slip_ratio"], ".2f")]
+              for r in d["robot_rows"]]
+        text += ("\n\nEvery robot at its own mapping, only the hip shape changed (medians over the modes):\n\n"
+                 + table(["robot", "hip shape", "modes upright", "modes forward", "median speed m/s", "median CoT",
+                          "median slip ratio"], rr))
+    return (text + "\n\n" + provenance(run, f"{d['robot']}, duty factor {d['duty_factor']:g}, {d['seconds']:g} s x "
                                          f"{d['seeds']} seeds, every mode"))
 
 

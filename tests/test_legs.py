@@ -23,7 +23,7 @@ def cycle(n=4000, amp=AMP, omega=OMEGA, lags=(0.0, 0.5, 0.75, 0.25)):
 
 
 def test_hip_follows_x_exactly():
-    mp = LegMapping(hip_amplitude=0.3)
+    mp = LegMapping(hip_amplitude=0.3, shape="sine")
     _, x, v = cycle()
     hip, _ = leg_targets(mp, x, v, AMP, OMEGA)
     np.testing.assert_array_equal(hip, 0.3 * x / AMP)
@@ -32,7 +32,7 @@ def test_hip_follows_x_exactly():
 
 
 def test_hip_does_not_depend_on_v():
-    mp = LegMapping()
+    mp = LegMapping(shape="sine")
     x = np.array([0.3, -1.0, 2.0, 0.0])
     h1, _ = leg_targets(mp, x, np.zeros(4), AMP, OMEGA)
     h2, _ = leg_targets(mp, x, np.full(4, 5.0), AMP, OMEGA)
@@ -47,7 +47,7 @@ def test_phase_convention():
 
 
 def test_knee_zero_in_stance_and_peaks_mid_swing():
-    mp = LegMapping(knee_lift=0.4, duty_factor=0.7)
+    mp = LegMapping(knee_lift=0.4, duty_factor=0.7, shape="sine")
     s, x, v = cycle()
     hip, knee = leg_targets(mp, x, v, AMP, OMEGA)
     k0 = knee[:, 0]
@@ -193,10 +193,14 @@ def test_the_warped_hip_retracts_over_the_duty_factor_and_lifts_only_in_swing(du
 
 def test_the_sine_hip_is_the_symmetric_sinusoid_whatever_the_duty_factor():
     for duty in (0.6, 0.85):
-        hip, knee = _cycle(LegMapping(duty_factor=duty))
+        hip, knee = _cycle(LegMapping(duty_factor=duty, shape="sine"))
         dh = np.diff(np.concatenate([hip[:, 0], hip[:1, 0]]))
         assert np.mean(dh < 0) == pytest.approx(0.5, abs=2e-3)  # half the cycle, not the duty factor
         assert np.mean(knee[:, 0] > 0) == pytest.approx(1 - duty, abs=2e-3)
+
+
+def test_the_default_shape_is_the_warped_hip():
+    assert LegMapping().shape == "warped"
 
 
 def test_an_unknown_shape_is_refused():

@@ -48,8 +48,12 @@ SHAPES = ("sine", "warped")
 class LegMapping:
     """How a CPG output becomes hip and knee offsets.
 
-    Defaults are those measured stable on the ``quadruped`` robot in all 8 paper modes
-    at 2 Hz (``experiments/tune_robot.py``; see ``assets/README.md``).
+    The amplitudes and duty factor are those measured stable on the ``quadruped`` robot in
+    all 8 paper modes at 2 Hz (``experiments/tune_robot.py``; ``assets/robots/quadruped.md``).
+    The default shape is ``"warped"``: with it every registered robot keeps every mode
+    upright, faster, cheaper and with less foot slip than with ``"sine"``
+    (``experiments/mapping_shapes.py``; docs/robots.md); ``"sine"`` reproduces runs made
+    before.
 
     Attributes:
         hip_amplitude: half the fore-aft hip swing at full CPG amplitude (rad), in
@@ -63,7 +67,7 @@ class LegMapping:
     hip_amplitude: float = 0.25
     knee_lift: float = 0.4
     duty_factor: float = 0.7
-    shape: str = "sine"
+    shape: str = "warped"
 
     def __post_init__(self):
         _check(self, "hip_amplitude", 0.0, math.pi / 2, lo_open=False)
