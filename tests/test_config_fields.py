@@ -15,9 +15,9 @@ import cpg_mj
 from cpg_mj.cli import build_parser
 from cpg_mj.cli.commands import eval_config_from_args
 from cpg_mj.cli.options import FIELD_BOUNDS, cpg_params_from_args, field_of, settings_from_args
-from cpg_mj.network.params import CPGParams
+from cpg_mj.network.params import DEAD_ZONES, CPGParams
 from cpg_mj.output.provenance import config_dict, config_hash, robot_identity
-from cpg_mj.robots.legs import LegMapping
+from cpg_mj.robots.legs import SHAPES, LegMapping
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.scale.grid import parse_grid
 from cpg_mj.selection import config, terms
@@ -147,10 +147,13 @@ def test_the_study_configurations_are_set_by_set_config_file_and_python(tmp_path
 
 def _other(v, name=""):
     """A different valid value of a configuration field."""
-    special = {"robot": "dmc-quadruped", "dead_zone": "none", "modes": ("trot", "walk"), "scenarios": ("payload",),
-               "scenario_weights": (("payload", 2.0),), "friction": 0.8, "tau": 2.0, "shape": "warped"}
+    special = {"robot": "dmc-quadruped", "modes": ("trot", "walk"), "scenarios": ("payload",),
+               "scenario_weights": (("payload", 2.0),), "friction": 0.8, "tau": 2.0}
+    choices = {"dead_zone": DEAD_ZONES, "shape": SHAPES}
     if name in special:
         return special[name]
+    if name in choices:
+        return next(c for c in choices[name] if c != v)
     if isinstance(v, bool):
         return not v
     if isinstance(v, int):

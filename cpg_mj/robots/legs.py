@@ -56,8 +56,12 @@ SHAPES = ("sine", "warped")
 class LegMapping:
     """How a CPG output becomes hip and knee offsets.
 
-    Defaults are those measured stable on the ``quadruped`` robot in all 8 paper modes
-    at 2 Hz (``experiments/tune_robot.py``; see ``assets/README.md``).
+    The amplitudes and duty factor are those measured stable on the ``quadruped`` robot in
+    all 8 paper modes at 2 Hz (``experiments/tune_robot.py``; ``assets/robots/quadruped.md``).
+    The default shape is ``"warped"``: with it every registered robot keeps every mode
+    upright, faster, cheaper and with less foot slip than with ``"sine"``
+    (``experiments/mapping_shapes.py``; docs/robots.md); ``"sine"`` reproduces runs made
+    before.
 
     Attributes:
         hip_amplitude: half the fore-aft hip swing at full CPG amplitude (rad), in
@@ -71,7 +75,7 @@ class LegMapping:
     hip_amplitude: float = dataclasses.field(default=0.25, metadata={"help": "hip swing amplitude, rad"})
     knee_lift: float = dataclasses.field(default=0.4, metadata={"help": "knee lift at mid-swing, rad"})
     duty_factor: float = dataclasses.field(default=0.7, metadata={"help": "fraction of the cycle a foot is down"})
-    shape: str = dataclasses.field(default="sine", metadata={"help": "hip shape", "choices": SHAPES})
+    shape: str = dataclasses.field(default="warped", metadata={"help": "hip shape", "choices": SHAPES})
 
     def __post_init__(self):
         for name in MAPPING_BOUNDS:
