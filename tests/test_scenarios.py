@@ -187,7 +187,8 @@ def test_pushes_are_the_same_kicks_for_every_mode_and_separated_by_direction(mon
         for d in ("+x", "-y"):
             t = res.thresholds[m][d].to_dict()
             assert t["next"] is not None and t["value"] < t["next"]
-            assert t["value"] <= t["dv50_mps"] <= t["next"] and t["ci95"][0] <= t["dv50_mps"]
+            assert t["ci95"][0] <= t["value"] < t["next"] <= t["ci95"][1]  # the interval holds the bracket
+            assert t["ci95"][0] <= t["dv50_mps"] <= t["ci95"][1] and t["bracket"] == [t["value"], t["next"]]
             assert t["momentum_kgmps"] == pytest.approx(t["dv50_mps"] * mass)
             assert 0 <= t["worst_phase"] < 8
     # a mode's thresholds do not change when another mode leaves the study
@@ -197,6 +198,24 @@ def test_pushes_are_the_same_kicks_for_every_mode_and_separated_by_direction(mon
     assert ("trot", "+x", "held") in kept and ("trot", "+x", "failed") in kept
     rec = res.recordings[("trot", "+x", "failed")]
     assert float(np.max(np.abs(rec["push_dv_mps"]))) > 0
+
+
+def test_dv50_is_the_logistic_midpoint_of_the_phases_outcomes():
+    from cpg_mj.studies import pushes
+    from cpg_mj.studies.search import Threshold
+
+    rng = np.random.default_rng(1)
+    out = {}
+    for dv in (0.5, 1.0, 2.0, 1.5, 1.75, 1.625, 1.5625, 1.6875):
+        p = 1 / (1 + np.exp(-(dv - 1.6) / 0.15))
+        out[dv] = tuple(bool(x) for x in rng.random(8) > p)
+    r = pushes.summarize("+x", Threshold(1.5625, 1.625, {}, "m/s"), out, 10.0)
+    assert abs(r.dv50_mps - 1.6) < 0.1 and r.ci95[0] < 1.6 < r.ci95[1] and r.ci95[1] - r.ci95[0] < 0.5
+    assert r.momentum_kgmps == pytest.approx(10.0 * r.dv50_mps)
+    # perfectly separated outcomes: the middle of the gap, the interval the bracket
+    sep = {0.5: (True,) * 8, 1.0: (True,) * 8, 1.25: (True,) * 8, 1.375: (False,) * 8, 2.0: (False,) * 8}
+    r = pushes.summarize("+x", Threshold(1.25, 1.375, {}, "m/s"), sep, 10.0)
+    assert 1.25 <= r.dv50_mps <= 1.375 and r.ci95 == (1.25, 1.375) and r.worst_phase == 0
 
 
 def test_the_pass_rule_needs_the_mode_to_keep_walking():

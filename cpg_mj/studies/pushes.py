@@ -15,10 +15,15 @@ because of the modes, not because of the kicks they happened to draw.
 A run passes when it is upright for the whole run and the gait *resumes*: its forward
 speed over the last :data:`RESUME_WINDOW_S` s is at least ``pass_speed_fraction`` of the
 mode's own flat-ground speed. Per direction, ``dv`` is searched per mode (grow, then
-bisect: :mod:`cpg_mj.studies.search`) for the push at which half the phases fail:
-``dv50_mps`` is the middle of the final bracket, its ``ci95`` a bootstrap over the phases
-(the bracket recomputed from the levels tried, with the phases resampled), and the
-*worst phase* the one that fell at the smallest ``dv``.
+bisect: :mod:`cpg_mj.studies.search`) for the push at which half the phases fail. Then a
+logistic curve ``P(fail) = 1 / (1 + exp(-(dv - dv50) / s))`` is fitted by maximum
+likelihood to every (dv, phase) outcome tried: ``dv50_mps`` is its midpoint and ``ci95``
+the 2.5 and 97.5 percentiles of the midpoint refitted on :data:`BOOTSTRAP` resamples of
+the phases (the spread ``s`` kept at the full fit's; ``s`` is bounded below by a tenth
+of the search's resolution, so outcomes that separate perfectly give the middle of the
+gap rather than no answer); the interval is widened to hold the search's final bracket,
+so it is never narrower than the resolution. The *worst phase* is the one that fell at the smallest
+``dv``. ``bracket`` keeps the search's own ``[last held, first failed)``.
 """
 
 from __future__ import annotations
@@ -50,6 +55,9 @@ PUSH_AXIS = Axis("dv at which half the gait phases fail", "m/s", start=0.5, limi
 
 BOOTSTRAP = 400
 """Bootstrap resamples of the phases for dv50's interval."""
+
+_MU = np.linspace(0.0, PUSH_AXIS.limit, 2001)  # candidate midpoints, m/s (0.005 m/s apart)
+_SPREAD = np.geomspace(PUSH_AXIS.resolution / 10, 2.0, 41)  # candidate spreads, m/s
 
 
 def push_step(phase: int, control_dt: float, frequency_hz: float) -> int:
@@ -90,51 +98,63 @@ class PushThreshold:
     def to_dict(self) -> dict:
         t = self.threshold.to_dict()
         return {"direction": self.direction, "dv50_mps": self.dv50_mps, "ci95": list(self.ci95),
+                "bracket": [t["value"], t["next"]],
                 "worst_phase": self.worst_phase, "worst_phase_dv_mps": self.worst_phase_dv_mps,
                 "momentum_kgmps": self.momentum_kgmps, "value": t["value"], "next": t["next"], "unit": "m/s",
                 "limit_held": t["limit_held"], "held": t["held"],
                 "phases_passed": {repr(k): [bool(x) for x in v] for k, v in sorted(self.outcomes.items())}}
 
 
-def _bracket(outcomes: dict[float, np.ndarray]) -> tuple[float, float]:
-    """(last dv where fewer than half failed, first dv where at least half failed)."""
-    lo, hi = 0.0, math.inf
-    for dv in sorted(outcomes):
-        failed = np.mean(~outcomes[dv])
-        if failed >= 0.5:
-            hi = min(hi, dv)
-    for dv in sorted(outcomes):
-        if dv < hi and np.mean(~outcomes[dv]) < 0.5:
-            lo = max(lo, dv)
-    return lo, hi
+def _log_terms(mu, spread, levels):
+    """``(log P(fail), log P(pass))`` of the logistic curve at each level, for every mu (and
+    spread) of the grids: arrays (..., levels), computed stably."""
+    z = (levels - mu) / spread
+    return -np.logaddexp(0.0, -z), -np.logaddexp(0.0, z)
+
+
+def fit_dv50(levels: np.ndarray, fails: np.ndarray, passes: np.ndarray) -> tuple[float, float]:
+    """Maximum-likelihood ``(dv50, spread)`` of the logistic fall curve on grids, from the
+    number of phases that failed and passed at each level (the middle of the maximum when
+    it is flat, as under perfect separation)."""
+    lf, lp = _log_terms(_MU[:, None, None], _SPREAD[None, :, None], levels[None, None, :])
+    ll = (lf * fails).sum(-1) + (lp * passes).sum(-1)
+    j = int(np.unravel_index(int(np.argmax(ll)), ll.shape)[1])
+    top = np.flatnonzero(ll[:, j] >= ll[:, j].max() - 1e-9)
+    return float(_MU[top].mean()), float(_SPREAD[j])
 
 
 def summarize(direction: str, th: Threshold, outcomes: dict[float, tuple[bool, ...]], mass_kg: float,
               seed: int = 0) -> PushThreshold:
-    """dv50, its bootstrap interval over phases, the worst phase (see the module docstring)."""
-    arr = {dv: np.asarray(v, dtype=bool) for dv, v in outcomes.items()}
-    lo, hi = _bracket(arr)
-    dv50 = 0.5 * (lo + hi) if math.isfinite(hi) else math.nan
-    rng = np.random.default_rng(seed)
-    n = len(next(iter(arr.values()))) if arr else 0
-    mids = []
-    for _ in range(BOOTSTRAP if n else 0):
-        idx = rng.integers(0, n, n)
-        b_lo, b_hi = _bracket({dv: v[idx] for dv, v in arr.items()})
-        mids.append(0.5 * (b_lo + b_hi) if math.isfinite(b_hi) else math.nan)
-    mids = np.asarray(mids)
-    finite = mids[np.isfinite(mids)]
-    if finite.size == mids.size and mids.size:
-        ci = (float(np.percentile(finite, 2.5)), float(np.percentile(finite, 97.5)))
-    else:  # some resamples never reach half failing: the upper end is open
-        ci = (float(np.percentile(finite, 2.5)) if finite.size else math.nan, math.inf)
+    """dv50 from the logistic fit, its bootstrap interval over phases, the worst phase (see
+    the module docstring)."""
+    arr = {dv: np.asarray(v, dtype=bool) for dv, v in sorted(outcomes.items())}
+    levels = np.array(list(arr))
+    table = np.array([arr[dv] for dv in levels]) if arr else np.zeros((0, 0), dtype=bool)  # (levels, phases)
+    n = table.shape[1] if table.size else 0
+    if n == 0 or table.all() or not table.any():  # nothing failed, or nothing passed: no curve to fit
+        dv50, ci = (math.nan, (math.nan, math.nan)) if n == 0 or table.all() else (0.0, (0.0, 0.0))
+    else:
+        failed = ~table  # (levels, phases)
+        dv50, spread = fit_dv50(levels, failed.sum(1), (~failed).sum(1))
+        rng = np.random.default_rng(seed)
+        idx = rng.integers(0, n, (BOOTSTRAP, n))
+        f = failed[:, idx].sum(-1).T  # (BOOTSTRAP, levels): failures among the resampled phases
+        lf, lp = _log_terms(_MU[:, None], spread, levels[None, :])  # (mu, levels)
+        ll = f @ lf.T + (n - f) @ lp.T  # (BOOTSTRAP, mu)
+        best = ll.max(axis=1, keepdims=True)
+        flat = ll >= best - 1e-9
+        mids = (flat * _MU[None, :]).sum(1) / flat.sum(1)
+        ci = (float(np.percentile(mids, 2.5)), float(np.percentile(mids, 97.5)))
+        if th.next is not None and math.isfinite(th.value):  # never narrower than the search's own bracket
+            ci = (min(ci[0], float(th.value)), max(ci[1], float(th.next)))
     worst, worst_dv = None, None
     for p in range(n):
-        fell = [dv for dv in sorted(arr) if not arr[dv][p]]
+        fell = [dv for dv in arr if not arr[dv][p]]
         if fell and (worst_dv is None or fell[0] < worst_dv):
             worst, worst_dv = p, float(fell[0])
-    return PushThreshold(direction, float(dv50), ci, worst, worst_dv, float(mass_kg * dv50) if math.isfinite(dv50)
-                         else math.nan, th, {dv: tuple(bool(x) for x in v) for dv, v in arr.items()})
+    return PushThreshold(direction, float(dv50), ci, worst, worst_dv,
+                         float(mass_kg * dv50) if math.isfinite(dv50) else math.nan, th,
+                         {dv: tuple(bool(x) for x in v) for dv, v in arr.items()})
 
 
 def search_direction(direction: str, n_modes: int, run_phases, mass_kg: float) -> list[PushThreshold]:
