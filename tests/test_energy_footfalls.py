@@ -90,3 +90,16 @@ def test_a_foot_that_lands_twice_per_cycle_counts_two_touchdowns_and_the_longer_
     assert ff.touchdowns_per_cycle[0] == pytest.approx(2.0, abs=0.3)
     assert ff.touchdowns_per_cycle[1] == pytest.approx(1.0, abs=0.3)
     assert ff.footfall_error_cycles < 0.03  # within 1.5 samples (a sample is 0.02 cycles)
+
+
+def test_a_walk_whose_feet_trot_scores_low_on_gait():
+    """At duty 0.85 the sine hip's walk tracks walk phases at the hips while its feet trot:
+    the gait term reads the feet."""
+    import cpg_mj
+
+    r = cpg_mj.evaluate("quadruped", modes=["walk"], seconds=10, seeds=1,
+                        mapping=cpg_mj.LegMapping(duty_factor=0.85, shape="sine"))
+    row = r.table[0]
+    assert row["phase_error_cycles"] < 0.05  # the hips do what the network says
+    assert "trot" in row["gait_class"] and row["footfall_error_cycles"] > 0.25  # the feet trot
+    assert row["gait"] < 0.5

@@ -20,7 +20,7 @@ BASE = Metrics(
     forward_distance_m=2.5, forward_speed_mps=0.25, lateral_drift_m=0.0,
     heading_change_deg=0.0, froude=0.02, advancing=True,
     phase_lags=(0.0, 0.5, 0.75, 0.25), phase_errors=(0.0, 0.0, 0.0, 0.0),
-    phase_error_cycles=0.0, gait_period_s=0.5, gait_cycles=20,
+    phase_error_cycles=0.0, gait_period_s=0.5, gait_cycles=20, footfall_error_cycles=0.0,
     duty_factor=(0.7, 0.7, 0.7, 0.7), duty_factor_mean=0.7, settle_s=2.0, duration_s=10.0,
 )  # fmt: skip
 
@@ -99,10 +99,16 @@ def test_terms_bounded_and_total_is_weighted_mean(m, w):
 
 
 def test_total_by_hand_with_default_weights():
-    m = mk(roll_rms_deg=0.0, cot=1.0, forward_speed_mps=0.25, phase_error_cycles=0.125)
+    m = mk(roll_rms_deg=0.0, cot=1.0, forward_speed_mps=0.25, footfall_error_cycles=0.125)
     s = S.score(m)
     assert s.terms == pytest.approx({"stability": 1.0, "energy": 0.5, "speed": 0.5, "gait": 0.5})
     assert s.total == pytest.approx(0.25 * 1.0 + 0.35 * 0.5 + 0.25 * 0.5 + 0.15 * 0.5)
+
+
+def test_the_gait_term_scores_the_feet_not_the_hips():
+    trotting_feet = mk(phase_error_cycles=0.0, footfall_error_cycles=0.33)  # hips on walk phases, feet trot
+    assert S.score(trotting_feet).terms["gait"] == 0.0
+    assert S.score(mk(phase_error_cycles=0.3, footfall_error_cycles=0.0)).terms["gait"] == 1.0
 
 
 def test_fallen_run_scores_zero_but_keeps_terms():

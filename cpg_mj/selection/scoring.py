@@ -8,7 +8,7 @@ random). Here each criterion is a named term in [0, 1] computed from
 * ``stability = tolerance(sqrt(roll_rms^2 + pitch_rms^2)) * clip((min_up - 0.7) / 0.3)``
 * ``energy = 1 / (1 + COT / COT_REF)``, 0 for an ``inf`` (not advancing) COT
 * ``speed = v / (v + SPEED_REF_MPS)``, 0 if not advancing
-* ``gait = clip(1 - phase_error / GAIT_ERROR_ZERO_CYCLES, 0, 1)``
+* ``gait = clip(1 - footfall_error / GAIT_ERROR_ZERO_CYCLES, 0, 1)`` (the feet's lags, not the hips')
 
 The total is the weighted mean ``sum_k w_k term_k / sum_k w_k`` and is 0 for a run that
 fell (its terms are still reported). Over seeds, :func:`aggregate` gives per-mode means

@@ -129,16 +129,19 @@ def speed_term(forward_speed_mps: float, advancing: bool = True) -> float:
                                         sigmoid="reciprocal", value_at_margin=0.5))
 
 
-def gait_term(phase_error_cycles: float) -> float:
-    """Phase fidelity in [0, 1]: ``clip(1 - err / GAIT_ERROR_ZERO_CYCLES, 0, 1)``.
+def gait_term(footfall_error_cycles: float) -> float:
+    """Gait fidelity in [0, 1]: ``clip(1 - err / GAIT_ERROR_ZERO_CYCLES, 0, 1)``.
 
-    ``err`` is the largest circular error (cycles) of a leg's achieved lag behind LF;
-    1 at zero error, 0 at >= 0.25 cycles. NaN (a leg that does not oscillate) -> 0.
+    ``err`` is the largest circular error (cycles) of a foot's touchdown lag behind LF's
+    against the mode's intended lag (:mod:`cpg_mj.metrics.footfalls`): what the feet
+    did, not how well the hip servos tracked the network (a "walk" whose feet trot scores
+    0 however well its hips follow walk phases). 1 at zero error, 0 at >= 0.25 cycles.
+    NaN (a foot without touchdowns to measure) -> 0.
     Written as ``rewards.tolerance(err, bounds=(-inf, 0), margin=GAIT_ERROR_ZERO_CYCLES,
     sigmoid="linear", value_at_margin=0)``: the linear sigmoid is ``1 - d`` for ``d < 1``
     (``d = err / margin``), else 0, the formula above.
     """
-    e = phase_error_cycles
+    e = footfall_error_cycles
     if math.isnan(e):
         return 0.0
     with np.errstate(over="ignore"):  # a huge error over the margin overflows to inf: 0, as it should
@@ -152,7 +155,7 @@ def terms(m: Metrics) -> dict[str, float]:
         "stability": stability_term(m.roll_rms_deg, m.pitch_rms_deg, m.min_torso_up),
         "energy": energy_term(m.cot),
         "speed": speed_term(m.forward_speed_mps, m.advancing),
-        "gait": gait_term(m.phase_error_cycles),
+        "gait": gait_term(m.footfall_error_cycles),
     }
 
 
