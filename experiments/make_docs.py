@@ -722,7 +722,7 @@ def score_terms() -> str:
                      f"clip((min torso_up - {sc.UP_FLOOR:g}) / {1 - sc.UP_FLOOR:g})",
         "energy": f"1 / (1 + CoT / {sc.COT_REF:g}); 0 when not advancing (CoT infinite)",
         "speed": f"v / (v + {sc.SPEED_REF_MPS:g} m/s); 0 when not advancing",
-        "gait": f"1 - hip phase error / {sc.GAIT_ERROR_ZERO_CYCLES:g} cycles, clipped to [0, 1]",
+        "gait": f"1 - footfall error / {sc.GAIT_ERROR_ZERO_CYCLES:g} cycles (the feet's touchdown lags), clipped to [0, 1]",
     }
     rows = [[f"`{t}`", formulas.get(t, "-"), f"{getattr(w, t):g}"] for t in sc.TERMS]
     return table(["term", "in [0, 1]", "default weight"], rows)
