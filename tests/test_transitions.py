@@ -139,3 +139,24 @@ def test_cli_bad_input_is_one_line_exit_2(argv, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.startswith("cpg-mj: error:") and err.count("\n") == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_every_target_passes_its_own_relock_test_on_its_control_runs():
+    """A fixed 0.05-cycle tolerance sits at some modes' steady-state error, so a mode that
+    never switched would "never relock"; against its own steady band (leave one out) every
+    control run relocks at once, and a real switch is still judged."""
+    walk, trot = parse_mode("walk"), parse_mode("trot")
+    tc = TransitionConfig(modes=(walk, trot), seeds=1, phases=4, before_s=2.5, after_s=5.0)
+    res = run_transitions(tc)
+    for p in res.pairs:
+        if p["control"]:
+            assert p["false_fail_rate"] is not None and p["false_fail_rate"] <= 0.05, p
+            assert 0 < p["band_physics_cycles"] < 0.25
+    for r in res.runs:
+        assert r["band_physics_cycles"] > 0
+        if r["from"] == r["to"] and r["upright"]:
+            assert r["relock_physics_cycles"] is not None and r["relock_physics_cycles"] <= tc.safe_cycles
+    # the band is the target's: every run into walk is judged against walk's band
+    bands = {r["band_physics_cycles"] for r in res.runs if r["to"] == "walk" and r["from"] == "trot"
+             and r["style"] == "instant"}
+    assert len(bands) == 1

@@ -21,14 +21,20 @@ This module asks the same of a robot, for every ordered pair of the evaluated mo
   ``blend_cycles`` gait cycles (:attr:`cpg_mj.sim.config.SimConfig.switch_blend_cycles`).
 * **Per run** (:func:`measure_run`): upright from the switch to the end (the
   :class:`cpg_mj.metrics.measures.FallRule`; a fall before the switch is reported as such);
-  *relock time in physics*: from the switch until the hip-angle phases, measured cycle
-  by cycle from the recording (:func:`cpg_mj.network.phase.lag_series` on the hip angles less
-  their mean after the switch, LF as reference), stay within ``tol`` (0.05) cycles of
-  the new mode's intended lags up to the end of the run (:func:`cpg_mj.network.phase.relock_time`,
-  the measure of ``cpg-mj paper``'s Fig. 6 table); ``None`` (JSON ``null``, CSV empty,
-  "never" in the summary) when the run ends unlocked or fell; *relock time in the
-  network*: the same measure on the network outputs ``x_i`` of the same run (the
-  network is open loop, so these are the network alone); *peak tilt*: the largest
+  *relock time in physics*: the hip-angle phases are measured cycle by cycle from the
+  recording (:func:`cpg_mj.network.phase.lag_series` on the hip angles less their mean
+  after the switch, LF as reference; the largest circular error against the new mode's
+  intended lags), and the relock is the first cycle after which their trailing 3-cycle
+  median stays, up to the end, within the *target mode's own steady band*: the largest
+  such median of its control runs ``b -> b`` (no switch) plus ``band_margin``
+  (:func:`apply_relock`; a control run is judged against the other control runs' band,
+  so the controls measure the test's false-fail rate, reported per target). A fixed
+  ``tol`` would sit at some modes' steady-state error and count their bias as never
+  relocking. ``None`` (JSON ``null``, CSV empty, "never" in the summary) when the run
+  ends unlocked or fell; *relock time in the network*: on the network outputs ``x_i`` of
+  the same run (the network is open loop, so these are the network alone), every cycle's
+  error within ``tol`` up to the end: the measure of ``cpg-mj paper``'s Fig. 6 table (the
+  network's steady error is about 0, so a fixed tolerance is right there); *peak tilt*: the largest
   ``acos(torso_up)`` from the switch to the end (deg); *speed dip*: mean forward speed
   over the ``window_cycles`` before the switch minus the lowest one-cycle moving
   average after it, within ``window_cycles`` (m/s, along the heading at the switch);
@@ -115,9 +121,9 @@ def switch_steps(cfg: SimConfig, modes: Sequence[TransitionMatrix], seeds: Seque
 
 
 # ------------------------------------------------------------------------------ measures
-def relock_cycles(signals: np.ndarray, t0: float, dt: float, switch_t: float, intended,
-                  period_s: float, tol: float = LOCK_TOL_CYCLES) -> float | None:
-    """Cycles from ``switch_t`` until every signal's lag stays within ``tol`` of ``intended``.
+def error_series(signals: np.ndarray, t0: float, dt: float, switch_t: float, intended,
+                 period_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Cycle-by-cycle phase error after ``switch_t``: ``(cycles since the switch, error)``.
 
     Args:
         signals: (T, n) oscillating signals (hip angles or network outputs) around 0,
@@ -125,14 +131,13 @@ def relock_cycles(signals: np.ndarray, t0: float, dt: float, switch_t: float, in
         t0: time of sample 0 (s); samples are ``dt`` apart.
         switch_t: the switch time (s).
         intended: the new mode's intended lags behind column 0 (cycles).
-        period_s: the gait period (s), to express the result in cycles.
-        tol: lock tolerance (cycles).
+        period_s: the gait period (s).
 
     Returns:
-        Cycles (float), or ``None`` when the lag never stays within ``tol`` up to the end.
-        Cycle-by-cycle lags come from :func:`cpg_mj.network.phase.lag_series` (one event per
-        upward zero crossing of column 0); events of the last cycle, where a leg may not
-        have crossed yet, are left out (they carry no information, not an unlock).
+        One event per upward zero crossing of column 0
+        (:func:`cpg_mj.network.phase.lag_series`) from the switch on, the last cycle left
+        out (a leg may not have crossed yet), each with the largest circular error of a
+        leg's lag against ``intended``; ``None`` for a non-finite signal.
     """
     s = np.asarray(signals, dtype=float)
     if not np.all(np.isfinite(s)):
@@ -140,9 +145,65 @@ def relock_cycles(signals: np.ndarray, t0: float, dt: float, switch_t: float, in
     times, lags = phase.lag_series(s, dt)
     times = times + t0
     end = t0 + (s.shape[0] - 1) * dt - period_s
-    err = phase.circular_error(lags, np.asarray(intended, float)).max(axis=1) if times.size else times
-    t = phase.relock_time(times, err, switch_t, end, tol)
-    return None if not math.isfinite(t) else t / period_s
+    if not times.size:
+        return np.empty(0), np.empty(0)
+    err = phase.circular_error(lags, np.asarray(intended, float)).max(axis=1)
+    sel = (times >= switch_t) & (times < end)
+    return (times[sel] - switch_t) / period_s, err[sel]
+
+
+def median3(errors: np.ndarray) -> np.ndarray:
+    """The trailing 3-cycle median of an error series (from its third event on): one slow
+    cycle is noise, three in a row are not."""
+    e = np.asarray(errors, dtype=float)
+    if e.size < 3:
+        return np.empty(0)
+    e = np.where(np.isfinite(e), e, np.inf)
+    return np.median(np.stack([e[:-2], e[1:-1], e[2:]]), axis=0)
+
+
+def relock_from_series(series, band: float) -> float | None:
+    """Cycles from the switch to the first event after which the 3-cycle median error stays
+    within ``band`` up to the end; ``None`` when it never does (or no series)."""
+    if series is None:
+        return None
+    cyc, err = series
+    m = median3(err)
+    if m.size == 0:
+        return None
+    ok = m <= band
+    if ok.all():
+        return float(cyc[2])
+    bad = np.flatnonzero(~ok)
+    if bad[-1] == m.size - 1:
+        return None
+    return float(cyc[bad[-1] + 3])
+
+
+def relock_cycles(signals: np.ndarray, t0: float, dt: float, switch_t: float, intended,
+                  period_s: float, tol: float = LOCK_TOL_CYCLES) -> float | None:
+    """Cycles from ``switch_t`` until every cycle's phase error stays within ``tol`` up to
+    the end (:func:`cpg_mj.network.phase.relock_time` on :func:`error_series`: the measure
+    of ``cpg-mj paper``'s Fig. 6 table, used for the network, whose steady error is ~0);
+    ``None`` if it never does."""
+    ser = error_series(signals, t0, dt, switch_t, intended, period_s)
+    if ser is None:
+        return None
+    cyc, err = ser
+    t = phase.relock_time(cyc, err, 0.0, math.inf, tol)
+    return None if not math.isfinite(t) else t
+
+
+def steady_bands(runs: list[dict], key: str, margin: float) -> dict[tuple[str, str], list]:
+    """Per (style, mode): the largest 3-cycle median error of each of its control runs
+    (``key``: the run field holding the error series)."""
+    out: dict[tuple[str, str], list] = {}
+    for r in runs:
+        if r["from"] == r["to"]:
+            ser = r.get(key)
+            m = median3(ser[1]) if ser is not None else np.empty(0)
+            out.setdefault((r["style"], r["to"]), []).append(float(m.max()) if m.size else math.inf)
+    return out
 
 
 def measure_run(rec, switch_step: int, to_mode: TransitionMatrix, cfg: SimConfig, window_cycles: float,
@@ -176,8 +237,10 @@ def measure_run(rec, switch_step: int, to_mode: TransitionMatrix, cfg: SimConfig
     hips = hips - hips[switch_step - k_lo:].mean(axis=0)
     net = np.asarray(rec["cpg_x"])[k_lo:]
     intended = to_mode.intended_lags
-    out["relock_physics_cycles"] = (
-        relock_cycles(hips, t[k_lo], dt, ts, intended, period, tol) if upright else None)
+    # physics: the 3-cycle median rule, here against ``tol``; the study re-judges it against
+    # the target mode's own steady band (apply_relock)
+    out["_physics_errors"] = error_series(hips, t[k_lo], dt, ts, intended, period) if upright else None
+    out["relock_physics_cycles"] = relock_from_series(out["_physics_errors"], tol)
     # cpg_x[k] is the network output at the start of control step k, time k dt
     out["relock_network_cycles"] = relock_cycles(net, k_lo * dt, dt, ts, intended, period, tol)
     up = np.clip(np.asarray(rec["torso_up"])[after], -1.0, 1.0)
@@ -269,11 +332,40 @@ def run_transitions(tc: TransitionsConfig, progress=None, nthread: int = 0) -> T
             done += len(part)
             if progress is not None:
                 progress(done, total)
+    apply_relock(runs, tc)
     control = {(r["style"], r["to"], r["seed"], r["phase"]): r["work_j"] for r in runs if r["from"] == r["to"]}
     for r in runs:
         c = control.get((r["style"], r["to"], r["seed"], r["phase"]))
         r["excess_work_j"] = None if c is None else r["work_j"] - c
     return TransitionResults(tc, runs, summarize(runs, tc), time.time() - t_start)
+
+
+def apply_relock(runs: list[dict], tc: TransitionsConfig) -> None:
+    """Relock times of every run against the target mode's own steady band.
+
+    The band of mode b (per switch style) is the largest 3-cycle median phase error of its
+    control runs ``b -> b`` (no switch) plus ``tc.band_margin``; a control run itself is
+    judged against the band of the *other* control runs (leave one out), so its relock
+    test is a real check of the band, whose failures are the target's false-fail rate.
+    With fewer than two control runs the fixed ``tc.tol`` is the band.
+    """
+    for key, field in (("_physics_errors", "relock_physics_cycles"),):
+        bands = steady_bands(runs, key, tc.band_margin)
+        seen: dict[tuple[str, str], int] = {}
+        for r in runs:
+            g = (r["style"], r["to"])
+            vals = bands.get(g, [])
+            if r["from"] == r["to"]:
+                i = seen.get(g, 0)
+                seen[g] = i + 1
+                others = vals[:i] + vals[i + 1:]
+                band = max(others) + tc.band_margin if others else tc.tol
+            else:
+                band = max(vals) + tc.band_margin if len(vals) >= 2 else tc.tol
+            r[field] = relock_from_series(r.get(key), band)
+            r["band_physics_cycles"] = float(band)
+    for r in runs:
+        r.pop("_physics_errors", None)
 
 
 def _stat(values, fn):
@@ -315,6 +407,10 @@ def summarize(runs: list[dict], tc: TransitionsConfig) -> list[dict]:
             "work_j_mean": _stat([r["work_j"] for r in rs], np.mean),
             "excess_work_j_mean": _stat([r["excess_work_j"] for r in rs], np.mean),
         }
+        row["band_physics_cycles"] = _stat([r.get("band_physics_cycles") for r in rs], max)
+        if a == b:  # the control: how often the target's own steady runs fail its relock test
+            late = [x is None or x > tc.safe_cycles for x in phys]
+            row["false_fail_rate"] = float(np.mean(late)) if late else None
         mx = row["relock_physics_cycles_max"]
         row["safe"] = bool(n_up == len(rs) and never == 0 and mx is not None and mx <= tc.safe_cycles)
         out.append(row)
@@ -327,12 +423,13 @@ PAIR_COLUMNS = (
     "relock_physics_cycles_median", "relock_physics_cycles_max", "relock_physics_cycles_min",
     "n_never_network", "relock_network_cycles_median", "relock_network_cycles_max",
     "peak_tilt_deg_max", "peak_tilt_deg_mean", "speed_dip_mps_mean", "speed_dip_mps_max",
-    "work_j_mean", "excess_work_j_mean",
+    "work_j_mean", "excess_work_j_mean", "band_physics_cycles", "false_fail_rate",
 )
 RUN_COLUMNS = (
     "style", "from", "to", "seed", "phase", "switch_phase", "switch_step", "switch_t", "upright",
     "fell_before_switch", "fell_after_s", "relock_physics_cycles", "relock_network_cycles", "peak_tilt_deg",
     "speed_before_mps", "speed_min_after_mps", "speed_dip_mps", "work_j", "excess_work_j", "fall_reason",
+    "band_physics_cycles",
 )
 
 
@@ -344,9 +441,10 @@ def summary_text(res: TransitionResults) -> str:
         f"Transitions on {tc.sim.robot_name}: {n_mode * (n_mode - 1)} ordered pairs of {n_mode} modes x "
         f"{tc.seeds} seeds x {tc.phases} switch phases, switched after {tc.before_s:g} s, observed "
         f"{tc.after_s:g} s; instant switch and a linear blend of c over {tc.blend_cycles:g} cycles.",
-        f"safe = upright after the switch in every seed and phase AND hip phases relocked within "
-        f"{tc.tol:g} cycles of the new mode's lags, for good, within {tc.safe_cycles:g} cycles of the switch "
-        "in every seed and phase.",
+        "safe = upright after the switch in every seed and phase AND the 3-cycle median hip phase error "
+        "back within the new mode's own steady band (its control runs' largest, plus "
+        f"{tc.band_margin:g} cycles), for good, within {tc.safe_cycles:g} cycles of the switch in every seed "
+        "and phase.",
     ]
     for style in STYLES:
         rows = [p for p in res.pairs if p["style"] == style and not p["control"]]
@@ -363,15 +461,16 @@ def summary_text(res: TransitionResults) -> str:
             lines.append("  falls: " + ", ".join(f"{p['from']}->{p['to']} ({p['n_fell']}/{p['runs']})" for p in fell))
         ctrl = [p for p in res.pairs if p["style"] == style and p["control"]]
         if ctrl:
-            lines.append("  controls (a -> a): " + ", ".join(
-                f"{p['from']} {format_value(p['relock_physics_cycles_max'])}" for p in ctrl))
+            lines.append("  controls (a -> a), steady band and false-fail rate of the relock test: " + ", ".join(
+                f"{p['from']} {format_value(p['band_physics_cycles'], '.3f')} cycles "
+                f"{format_value(p.get('false_fail_rate'), '.0%')}" for p in ctrl))
     lines.append("")
     lines.append(f"{len(res.runs)} simulations, {res.wall_s:.0f} s wall time.")
     return "\n".join(lines) + "\n"
 
 
-def format_value(x) -> str:
-    return "never" if x is None else f"{x:.1f}"
+def format_value(x, spec: str = ".1f") -> str:
+    return "never" if x is None else format(x, spec)
 
 
 def heatmaps(res: TransitionResults, out: Path) -> list[Path]:

@@ -43,6 +43,7 @@ TRANSITIONS_BOUNDS = {
     "window_cycles": {"ge": 1, "le": 100},
     "safe_cycles": {"gt": 0, "le": 1000},
     "tol": {"gt": 0, "lt": 0.5},
+    "band_margin": {"ge": 0, "lt": 0.5},
     "batch": {"ge": 1, "le": 4096, "integer": True},
 }
 """Bounds of TransitionsConfig's numeric fields. ``before_s`` must also be at least the
@@ -71,7 +72,10 @@ class TransitionsConfig:
         window_cycles: cycles after the switch over which energy and the speed dip are
             measured (and before it, the reference speed).
         safe_cycles: a pair is safe if every run relocks within this many cycles.
-        tol: lock tolerance (cycles).
+        tol: lock tolerance (cycles) where no control run gives the target mode's own
+            steady band (``diagonal = False``, or a single control run).
+        band_margin: the relock band is the target mode's own steady band (the largest
+            3-cycle median error of its control runs) plus this margin (cycles).
         batch: simulations per :class:`mujoco.batch.Batch`.
         diagonal: also run each mode switched to itself (the control runs).
     """
@@ -87,7 +91,8 @@ class TransitionsConfig:
     window_cycles: float = _field(4.0, "cycles of the energy and speed-dip windows")
     safe_cycles: float = _field(5.0, "a safe pair relocks within this many cycles in every run",
                                 flag="safe-cycles")
-    tol: float = _field(LOCK_TOL_CYCLES, "lock tolerance, cycles")
+    tol: float = _field(LOCK_TOL_CYCLES, "lock tolerance without control runs, cycles")
+    band_margin: float = _field(0.01, "relock band: the target's own steady band plus this margin, cycles")
     batch: int = _field(192, "simulations per batch (results do not depend on it)")
     diagonal: bool = _field(True, "also run each mode switched to itself (the control runs)")
 
