@@ -20,7 +20,7 @@ from cpg_mj.network.constraints import PAPER_CONSTRAINTS, enumerate_modes, load_
 from cpg_mj.network.cpg import run_network
 from cpg_mj.network.modes import parse_mode
 from cpg_mj.network.schedule import Schedule, parse_schedule
-from cpg_mj.robots.registry import REGISTRY, describe_robot, get_robot
+from cpg_mj.robots.registry import REGISTRY, describe_robot, get_robot, model_status
 from cpg_mj.scale import bench, sweep
 from cpg_mj.selection import config
 from cpg_mj.selection.config import EvalConfig, parse_number
@@ -174,7 +174,14 @@ def cmd_bench(args) -> int:
 def cmd_robots(args) -> int:
     """``cpg-mj robots``: the known robots, their mass, standing height, gains, origin."""
     names = args.robot or list(REGISTRY)
-    rows = [describe_robot(get_robot(n)) for n in names]
+    rows = []
+    for n in names:
+        # a registered robot whose model is not installed is listed, not derived
+        missing = model_status(n) if isinstance(n, str) and n in REGISTRY else None
+        if missing is not None:
+            rows.append({"name": n, "model": f"missing ({missing})", "origin": None})
+        else:
+            rows.append({**describe_robot(get_robot(n)), "model": "present"})
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
@@ -185,10 +192,14 @@ def cmd_robots(args) -> int:
         lo, hi = v
         return fmt.format(lo) if abs(hi - lo) < 0.05 * max(abs(hi), 1e-9) else f"{fmt.format(lo)}-{fmt.format(hi)}"
 
-    print("| robot | mass kg | standing height m | hip servo Hz / zeta | knee servo Hz / zeta | servos | model from |")
-    print("|---|---|---|---|---|---|---|")
+    print("| robot | model | mass kg | standing height m | hip servo Hz / zeta | knee servo Hz / zeta | servos "
+          "| model from |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['name']} | {r['mass_kg']:.1f} | {r['standing_height_m']:.3f} | "
+        if r["model"] != "present":
+            print(f"| {r['name']} | {r['model']} | - | - | - | - | - | - |")
+            continue
+        print(f"| {r['name']} | present | {r['mass_kg']:.1f} | {r['standing_height_m']:.3f} | "
               f"{span(r['hip_hz'], '{:.1f}')} / {span(r['hip_zeta'], '{:.2f}')} | "
               f"{span(r['knee_hz'], '{:.1f}')} / {span(r['knee_zeta'], '{:.2f}')} | "
               f"{', '.join(r['servos'])} | {r['origin']} |")

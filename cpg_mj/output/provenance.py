@@ -16,7 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cpg_mj.robots.registry import get_robot, robot_provenance
+from cpg_mj.robots.registry import robot_identity, robot_provenance
 from cpg_mj.util.io import json_safe
 from cpg_mj.util.version import VERSION as __version__
 
@@ -37,17 +37,26 @@ def git_commit() -> str | None:
     return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
+def _sim_dict(sim) -> dict:
+    """A SimConfig as plain data, the robot by content (:func:`robot_identity`)."""
+    d = {}
+    for f in dataclasses.fields(sim):
+        v = getattr(sim, f.name)
+        d[f.name] = dataclasses.asdict(v) if dataclasses.is_dataclass(v) and f.name != "robot" else v
+    d["robot"] = robot_identity(sim.robot)
+    return d
+
+
 def config_dict(cfg) -> dict:
-    """The configuration as plain JSON data (an EvalConfig: every field, nested; the robot
-    by name, modes as name and flat matrix)."""
-    sim = dataclasses.asdict(dataclasses.replace(cfg.sim, robot="")) if hasattr(cfg, "sim") else {}
+    """The configuration as plain JSON data (an EvalConfig: every field, nested; modes as
+    name and flat matrix). The robot is given by content: its name and the hashes of its
+    description, model files and compiled model (:func:`cpg_mj.robots.registry.robot_identity`),
+    so equal configurations give equal data in every process."""
     if hasattr(cfg, "sim"):
-        sim["robot"] = cfg.sim.robot_name
-        d = {"sim": sim, "seeds": cfg.seeds, "weights": cfg.weights.as_dict(), "settle_s": cfg.settle_s,
-             "modes": [{"name": m.name, "c": list(m.flat)} for m in cfg.modes]}
+        d = {"sim": _sim_dict(cfg.sim), "seeds": cfg.seeds, "weights": cfg.weights.as_dict(),
+             "settle_s": cfg.settle_s, "modes": [{"name": m.name, "c": list(m.flat)} for m in cfg.modes]}
     else:  # a SimConfig alone
-        d = dataclasses.asdict(dataclasses.replace(cfg, robot=""))
-        d["robot"] = cfg.robot_name
+        d = _sim_dict(cfg)
     return json_safe(d)
 
 
@@ -61,6 +70,6 @@ def model_hashes(robot) -> dict:
     derived spec (gains, signs, keyframe): :func:`cpg_mj.robots.registry.robot_provenance`.
 
     Args:
-        robot: a registry name, a description path or a RobotSpec.
+        robot: the RobotSpec (a configuration's ``sim.robot``).
     """
-    return robot_provenance(get_robot(robot))
+    return robot_provenance(robot)

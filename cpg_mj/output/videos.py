@@ -1,8 +1,9 @@
 """The per-mode videos of an evaluation, rendered and encoded on every core.
 
 Implements issue 14's "videos on every core". Each video is an independent job: the
-recorded poses (``qpos``) and times (``t``) of one run, the robot's name and the output
-path go to a worker process, which renders the frames (:class:`cpg_mj.output.render.Camera`,
+recorded poses (``qpos``) and times (``t``) of one run, the robot's spec (with its
+compiled model: the worker looks nothing up by name) and the output path go to a worker
+process, which renders the frames (:class:`cpg_mj.output.render.Camera`,
 its own EGL context), encodes them (:func:`cpg_mj.output.render.write_video`, the same encoder
 settings as the one-job path) and sends back the frames of the contact sheet. So the
 videos and the sheet are the same bytes whatever the number of jobs (tested).
@@ -32,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from cpg_mj.output import render
-from cpg_mj.robots.registry import get_robot
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.util.errors import ParameterError
 
@@ -50,8 +50,8 @@ class VideoJob:
     """One video to make: everything a worker process needs, all picklable.
 
     Attributes:
-        robot: what :func:`cpg_mj.robots.registry.get_robot` resolves (a name, a description path
-            or a picklable RobotSpec).
+        robot: the :class:`~cpg_mj.robots.spec.RobotSpec` (it pickles with its compiled
+            model, so a worker process needs no description file and no registry).
         name: the mode's name (the on-screen label and the sheet's row).
         t: recorded times, s (samples,).
         qpos: recorded poses (samples, nq).
@@ -60,7 +60,7 @@ class VideoJob:
         width, height, fps: video size and frame rate.
     """
 
-    robot: object
+    robot: RobotSpec
     name: str
     t: np.ndarray
     qpos: np.ndarray
@@ -71,8 +71,8 @@ class VideoJob:
     fps: float = render.FPS
 
     def __post_init__(self):
-        if (isinstance(self.robot, str) and not self.robot) or not isinstance(self.robot, (str, RobotSpec)):
-            raise ParameterError(f"robot must be a robot name or RobotSpec, got {self.robot!r}")
+        if not isinstance(self.robot, RobotSpec):
+            raise ParameterError(f"robot must be a RobotSpec, got {type(self.robot).__name__}")
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError(f"name must be a non-empty string, got {self.name!r}")
         t, q = np.asarray(self.t), np.asarray(self.qpos)
@@ -122,9 +122,8 @@ def make_video(job: VideoJob, camera: render.Camera) -> VideoResult:
     return VideoResult(job.name, n, sheet, time.perf_counter() - t0)
 
 
-def _camera_for(robot, width: int, height: int) -> render.Camera:
-    spec = get_robot(robot)
-    return render.Camera(spec.load_model(), spec.camera, width=width, height=height)
+def _camera_for(robot: RobotSpec, width: int, height: int) -> render.Camera:
+    return render.Camera(robot.load_model(), robot.camera, width=width, height=height)
 
 
 # ----------------------------------------------------------------- worker processes
@@ -142,7 +141,8 @@ def _init_worker(gl_backend: str, lp_threads: str | None) -> None:
 
 
 def _worker_make(job: VideoJob) -> VideoResult:
-    key = (getattr(job.robot, "name", job.robot), job.width, job.height)
+    prov = job.robot.provenance or {}
+    key = (job.robot.name, prov.get("derived", {}).get("compiled_model_sha256"), job.width, job.height)
     cam = _WORKER_CAMERAS.get(key)
     if cam is None:
         cam = _WORKER_CAMERAS[key] = _camera_for(job.robot, job.width, job.height)

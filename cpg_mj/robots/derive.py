@@ -92,9 +92,9 @@ def _quat_from_axes(x, y) -> list[float]:
     return q.tolist()
 
 
-def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujoco.MjSpec]:
-    """The robot a parsed description ``d`` (read from ``path``, bytes ``raw``) describes,
-    and the edited MjSpec behind its compiled model."""
+def derive(d: dict, path: Path, raw: bytes, where: str) -> RobotSpec:
+    """The robot a parsed description ``d`` (read from ``path``, bytes ``raw``) describes;
+    it carries its compiled model and the edited MJCF behind it (``RobotSpec.mjcf``)."""
     model_path = resolve_model_path(d["model"], path.parent, where)
     try:
         if d["builder"]:
@@ -452,8 +452,9 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
         xml_path=model_path, mapping=d["mapping"], compiled=model, description=path, motor=d.get("motor"),
         origin=d["origin"] or str(model_path),
         provenance={"files": file_hashes, "derived": derived, "model_path": model_path},
+        mjcf=(spec.to_xml(), str(spec.modelfiledir or model_path.parent)),  # the edited MjSpec, in step with the compiled model
     )
-    return robot, spec  # the edited MjSpec, in step with the compiled model: scenarios edit a copy
+    return robot
 
 
 def model_sha256(model) -> str:

@@ -1,8 +1,11 @@
 """The robot registry: every robot is a description file; a name is resolved here, once,
 to a :class:`~cpg_mj.robots.spec.RobotSpec`, which is what the rest of the package receives.
 
-Registered names are the description files in ``assets/robots/`` (:data:`REGISTRY`); a
-robot loaded from any other description in this process is also found by its ``name``.
+Registered names are the description files in ``assets/robots/`` (:data:`REGISTRY`). A
+robot from any other description is reached by its file, never by its name: the
+configurations carry the spec itself (which pickles with its compiled model and its MJCF,
+:attr:`~cpg_mj.robots.spec.RobotSpec.mjcf`), so no consumer, Dask worker or video worker
+looks a robot up again.
 """
 
 from __future__ import annotations
@@ -16,24 +19,15 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from cpg_mj.robots.derive import derive, model_servos, model_sha256
-from cpg_mj.robots.description import description_error, parse_description
+from cpg_mj.robots import derive as derivation
+from cpg_mj.robots.derive import model_servos, model_sha256
+from cpg_mj.robots.description import description_error, model_problem, parse_description
 from cpg_mj.robots.mjcf import file_label, model_files, sha256
 from cpg_mj.robots.spec import ASSETS, RobotSpec
 from cpg_mj.util.errors import ModelError
 
 ROBOT_FILES = ASSETS / "robots"
 
-_SPECS: dict[str, mujoco.MjSpec] = {}
-"""The derived MjSpec of each description loaded in this process, by robot name."""
-
-
-def derived_spec(robot) -> mujoco.MjSpec | None:
-    """A copy of the edited MjSpec behind a described robot (servos, sensors, keyframe),
-    for models built on it (the rough-ground scenario); None if not derived here."""
-    spec = _SPECS.get(getattr(robot, "name", robot))
-    return None if spec is None else spec.copy()
-"""The description files of the registered robots."""
 
 REGISTRY = {
     "quadruped": "quadruped.toml",
@@ -45,15 +39,21 @@ REGISTRY = {
 }
 """Registry name -> description file in :data:`ROBOT_FILES`."""
 
-_LOADED: dict[str, Any] = {}       # (resolved path, sha256) -> RobotSpec
-_BY_NAME: dict[str, Any] = {}      # robot name -> RobotSpec loaded in this process
+_LOADED: dict[Any, Any] = {}
+"""(resolved path, description sha256) -> RobotSpec: a memo of the derivation, keyed by the
+file's content; nothing depends on it but the time a second derivation would take."""
+
+
+def forget_derivations() -> None:
+    """Empty the memo of :func:`load_description` (the next load derives again)."""
+    _LOADED.clear()
 
 
 # ------------------------------------------------------------------------ the derivation
 def load_description(path) -> RobotSpec:  # noqa: F821 - forward reference
     """The :class:`~cpg_mj.robots.spec.RobotSpec` described by a description file.
 
-    Derived once per process and file content (cached by path and SHA-256).
+    Derived once per process and file content (memoised by path and SHA-256).
 
     Raises:
         ModelError: one line naming the file and the element: a missing or malformed
@@ -78,28 +78,22 @@ def load_description(path) -> RobotSpec:  # noqa: F821 - forward reference
     except tomllib.TOMLDecodeError as e:
         raise description_error(where, f"invalid TOML: {' '.join(str(e).split())}") from None
     d = parse_description(data, where)
-    robot, spec = derive(d, p, raw, where)
-    old = _BY_NAME.get(robot.name)
-    if old is not None and old.description is not None and Path(old.description).resolve() != p.resolve():
-        raise description_error(where, f"robot name {robot.name!r} is already used by {old.description}; "
-                          "give this description another name")
+    robot = derivation.derive(d, p, raw, where)
     _LOADED[key] = robot
-    _BY_NAME[robot.name] = robot
-    _SPECS[robot.name] = spec
     return robot
 
 
-def register(robot) -> None:
-    """Make a spec (e.g. one received by a Dask worker) known to ``get_robot`` by name.
-
-    The spec a task carries replaces any older one of that name: a long-lived worker
-    never runs a task on a stale copy of an edited description."""
-    _BY_NAME[robot.name] = robot
-
-
-def loaded(name: str):
-    """A robot loaded from a description in this process, by name, or None."""
-    return _BY_NAME.get(name)
+def model_status(name: str) -> str | None:
+    """Whether a registered robot's model file is present, without deriving the robot:
+    ``None`` if it is, else the one-line reason (with the install command, for a model
+    from a known Python package)."""
+    path = ROBOT_FILES / REGISTRY[name]
+    try:
+        data = tomllib.loads(path.read_text("utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None  # a broken file is reported by its derivation
+    ref = data.get("model") if isinstance(data, dict) else None
+    return model_problem(ref, path.parent) if isinstance(ref, str) else None
 
 
 # ------------------------------------------------------------------------- provenance
@@ -130,6 +124,15 @@ def robot_provenance(robot) -> dict:
     derived["builder"] = robot.source if robot.builder is not None else None
     derived["compiled_model_sha256"] = model_sha256(model)
     return {"files": {"model": files}, "derived": derived}
+
+
+def robot_identity(robot) -> dict:
+    """The robot of a configuration by content, for its hash: the name, the hashes of its
+    description and model files and of its compiled model. Equal in every process for
+    the same files (a spec's Python identity plays no part)."""
+    prov = robot_provenance(robot)
+    return {"name": robot.name, "files": prov["files"],
+            "compiled_model_sha256": prov["derived"].get("compiled_model_sha256")}
 
 
 def describe_robot(robot) -> dict:
@@ -194,9 +197,10 @@ def acceptance(result) -> dict:
 def get_robot(name) -> RobotSpec:
     """A robot from a registry name, a description file's path, or a :class:`RobotSpec`.
 
-    Registry names (:data:`cpg_mj.robots.REGISTRY`) are description files in
-    ``assets/robots/``; a robot loaded from any description in this process is also
-    found by its ``name``. See :func:`cpg_mj.robots.load_description`.
+    Registry names (:data:`REGISTRY`) are description files in ``assets/robots/``; any
+    other description is given by its path. Called once, where a robot enters (the API,
+    the command line, a configuration made from a name); everything below receives the
+    spec. See :func:`load_description`.
 
     Raises:
         ModelError: unknown name; the message lists the valid names.
@@ -206,9 +210,6 @@ def get_robot(name) -> RobotSpec:
     if isinstance(name, Path) or (isinstance(name, str) and name.endswith(".toml")):
         return load_description(name)
     if isinstance(name, str):
-        spec = loaded(name)
-        if spec is not None:
-            return spec
         if name in REGISTRY:
             return load_description(ROBOT_FILES / REGISTRY[name])
     valid = ", ".join(REGISTRY)

@@ -149,6 +149,11 @@ class RobotSpec:
         motor: the actuators' motor model for the electrical energy estimate
             (:class:`cpg_mj.robots.motor.MotorModel`), or ``None`` for
             :data:`cpg_mj.robots.motor.DEFAULT_MOTOR`.
+        mjcf: ``(xml, model_dir)``: the edited MJCF behind ``compiled`` (servos, sensors,
+            keyframe) as text, and the folder its mesh and texture files are relative to;
+            :meth:`model_spec` rebuilds an editable MjSpec from it in any process (the
+            rough-ground scenario adds its terrain there). ``None`` for a spec not derived
+            from a description.
     """
 
     name: str
@@ -176,6 +181,7 @@ class RobotSpec:
     origin: str = ""
     provenance: dict | None = dataclasses.field(default=None, repr=False, compare=False)
     motor: MotorModel | None = None
+    mjcf: tuple[str, str] | None = dataclasses.field(default=None, repr=False, compare=False)
     _layout: RobotLayout | None = dataclasses.field(
         default=None, init=False, repr=False, compare=False
     )
@@ -232,6 +238,28 @@ class RobotSpec:
         if self._layout is None:
             object.__setattr__(self, "_layout", layout)
         return model
+
+    def model_spec(self) -> mujoco.MjSpec:
+        """A new, editable :class:`mujoco.MjSpec` of this robot's model, for models built
+        on it (the rough-ground scenario).
+
+        A described robot's spec is rebuilt from :attr:`mjcf` (carried by the spec, so a
+        process that received it by pickle needs neither the description file nor a
+        cache); its values are then copied from ``compiled``, since the MJCF text holds
+        numbers to fewer digits than the compiled model.
+        """
+        if self.mjcf is not None and self.compiled is not None:
+            xml, model_dir = self.mjcf
+            spec = mujoco.MjSpec.from_string(xml)
+            spec.modelfiledir = model_dir
+            spec.compile()
+            spec.copy_back(self.compiled)
+            return spec
+        if self.builder is not None:
+            return self.builder()
+        if self.xml_path is None:
+            raise ModelError(f"robot {self.name!r}: neither xml_path nor builder is set")
+        return mujoco.MjSpec.from_file(str(self.xml_path))
 
     def bind(self, model: mujoco.MjModel) -> RobotLayout:
         """Look up this spec's elements in a compiled model.

@@ -279,12 +279,16 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         video_seconds: float = 10.0, say=print, rounds: int = 5, commands=("evaluate",),
         evaluate_seconds: float = 20.0, compare_pairs: int = 0) -> dict:
     """Measure everything; returns the numbers (also printed line by line through ``say``)."""
-    out = {"robot": robot, "control_steps": control_steps, "rounds": rounds, "machine": _machine(),
+    from cpg_mj.robots.registry import get_robot
+
+    spec = get_robot(robot)  # resolved once; the commands timed get the name or file given
+    out = {"robot": robot if isinstance(robot, str) else spec.name, "control_steps": control_steps,
+           "rounds": rounds, "machine": _machine(),
            "load_before": list(os.getloadavg()), "sizes": {}}
     say(f"load average {out['load_before'][0]:.2f} (1 min) on {os.cpu_count()} cores; "
         f"limit and pipeline alternate, {rounds} rounds each")
     for n in sizes:
-        m = limit_and_pipeline(robot, n, control_steps, rounds)
+        m = limit_and_pipeline(spec, n, control_steps, rounds)
         out["sizes"][str(n)] = m
         sp = m["spread"]
         line = (f"{n:4d} sims: physics limit {m['limit_steps_per_s']:9.0f} steps/s "
@@ -316,7 +320,7 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
     say(f"CPG alone: {out['cpg_us_per_network_step']['1']:.1f} us per network step at batch 1, "
         f"{out['cpg_us_per_network_step']['128']:.2f} us at batch 128")
     try:
-        v = video_cost(robot, video_seconds)
+        v = video_cost(spec, video_seconds)
         out["video_wall_s_per_s"] = v["wall_s_per_s"]
         out["video_per_frame"] = v
         say(f"video: {v['wall_s_per_s']:.3f} wall s per s of 640x480 video (simulation + rendering + encoding); "

@@ -101,15 +101,10 @@ def config_json(cfg) -> dict:
     return config_dict(cfg)
 
 
-_ENV_CACHE: dict[str, dict] = {}
-
-
 def environment(robot) -> dict:
-    """What else a point's results depend on: versions and the robot's model files."""
-    key = robot if isinstance(robot, str) else getattr(robot, "name", str(robot))
-    if key not in _ENV_CACHE:
-        _ENV_CACHE[key] = {"cpg_mj": __version__, "mujoco": mujoco.__version__, "model_files": model_hashes(robot)}
-    return _ENV_CACHE[key]
+    """What else a point's results depend on: versions and the robot's model files
+    (``robot``: the point's RobotSpec)."""
+    return {"cpg_mj": __version__, "mujoco": mujoco.__version__, "model_files": model_hashes(robot)}
 
 
 def point_hash(cfg_json: dict, env: dict) -> str:

@@ -106,6 +106,7 @@ cores; scores do not depend on it.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import fcntl
 import json
@@ -121,7 +122,7 @@ import uuid
 from pathlib import Path
 
 from cpg_mj.output.provenance import versions
-from cpg_mj.robots.registry import get_robot, register
+from cpg_mj.robots.registry import robot_identity
 from cpg_mj.scale.grid import (
     HASH_LEN,
     MAX_POINTS,
@@ -163,13 +164,33 @@ class SweepInterrupted(SweepError):
     exit_status = 130
 
 
-def _run_point(cfg, nthread: int, robot=None) -> dict:
+def _without_robot(cfg):
+    """``cfg`` with no robot in it: what a task carries, the spec travelling apart (scattered
+    to the workers once, not pickled into every task)."""
+    sim = copy.copy(cfg.sim)
+    object.__setattr__(sim, "robot", None)
+    out = copy.copy(cfg)
+    object.__setattr__(out, "sim", sim)
+    return out
+
+
+def _with_robot(cfg, robot):
+    """The configuration :func:`_without_robot` took the robot from, with ``robot`` back."""
+    sim = copy.copy(cfg.sim)
+    object.__setattr__(sim, "robot", robot)
+    out = copy.copy(cfg)
+    object.__setattr__(out, "sim", sim)
+    return out
+
+
+def _run_point(cfg, nthread: int, robot) -> dict:
     """One task: evaluate one grid point (all modes x seeds in one batch).
 
-    ``robot``: the point's :class:`~cpg_mj.robots.spec.RobotSpec` (with its compiled model),
-    sent along so that a worker needs no copy of a description file or its model."""
-    if robot is not None:
-        register(robot)
+    ``cfg``: the point's configuration without its robot (:func:`_without_robot`);
+    ``robot``: the point's :class:`~cpg_mj.robots.spec.RobotSpec` (with its compiled model
+    and MJCF), so that a worker needs no copy of a description file or its model, and
+    looks nothing up by name."""
+    cfg = _with_robot(cfg, robot)
     t0 = time.time()
     try:
         res = run_evaluation(cfg, progress=False, nthread=nthread)
@@ -453,12 +474,12 @@ def _compute(client, pending, nthread, points_dir, records, bar, failures=None, 
     futures = {}
     specs = {}  # each robot's spec (and compiled model) is sent to the workers once
     for p in pending:
-        name = p.config.sim.robot_name
-        if name not in specs:
-            spec = get_robot(p.config.sim.robot)
-            specs[name] = client.scatter(spec, broadcast=True) if spec.compiled is not None else None
-        f = client.submit(_run_point, p.config, nthread, specs[name], key=f"cpg-mj-point-{p.hash}-{token}",
-                          pure=False)
+        spec = p.config.sim.robot
+        ident = json.dumps(robot_identity(spec), sort_keys=True)
+        if ident not in specs:
+            specs[ident] = client.scatter(spec, broadcast=True)
+        f = client.submit(_run_point, _without_robot(p.config), nthread, specs[ident],
+                          key=f"cpg-mj-point-{p.hash}-{token}", pure=False)
         futures[f] = p
     done = 0
     bar(0, len(pending))

@@ -112,7 +112,7 @@ def summarize(grid: Grid, rows: list[dict]) -> tuple[dict, str]:
     counts = {m: c for m, c in sorted(counts.items(), key=lambda kv: (-kv[1], order.index(kv[0]))) if c}
     fixed = grid.points[0].config
     lines = [f"sweep of {n} points ({' x '.join(f'{k} ({len(v)})' for k, v in grid.swept.items())}); "
-             f"robot {fixed.sim.robot}" + (f", {fixed.sim.seconds:g} s, {fixed.seeds} seed(s)"
+             f"robot {fixed.sim.robot_name}" + (f", {fixed.sim.seconds:g} s, {fixed.seeds} seed(s)"
                                           if "seconds" not in keys and "seeds" not in keys else ""),
              "winners: " + ", ".join(f"{m} {c}/{n}" for m, c in counts.items())]
     fell = [h for h, w in win.items() if not w["upright"]]
@@ -233,7 +233,7 @@ def sweep_heatmap(grid, rows: list[dict], path) -> Path:
     others = keys[2:]
     cfg = grid.points[0].config
     title = f"winning mode over {x}" + (f" x {y}" if y else "")
-    sub = f"robot {cfg.sim.robot}; {len(grid.points)} points; cell text: winner and "
+    sub = f"robot {cfg.sim.robot_name}; {len(grid.points)} points; cell text: winner and "
     if others:
         n_other = len(grid.points) // (len(xs) * len(ys))
         title += (f"\nmajority over the other swept parameters ({n_other} points per cell): "

@@ -49,7 +49,7 @@ from cpg_mj.network.constraints import PAPER_CONSTRAINTS, Constraint, enumerate_
 from cpg_mj.network.modes import TransitionMatrix, name_for, parse_mode
 from cpg_mj.network.params import CPGParams
 from cpg_mj.robots.legs import LegMapping
-from cpg_mj.robots.registry import get_robot
+from cpg_mj.robots.registry import REGISTRY, ROBOT_FILES, get_robot
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.selection.scoring import Weights
 from cpg_mj.sim.config import SimConfig
@@ -154,7 +154,7 @@ class EvalConfig:
         if not isinstance(self.weights, Weights):
             raise ParameterError(f"weights must be a Weights, got {type(self.weights).__name__}")
         if self.sim.mapping is None:  # record the mapping actually used
-            object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=get_robot(self.sim.robot).mapping))
+            object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=self.sim.robot.mapping))
         object.__setattr__(self, "seeds", number(self.seeds, "seeds", ge=1, le=MAX_SEEDS, integer=True))
         object.__setattr__(self, "settle_s", number(self.settle_s, "settle_s", ge=0, le=self.sim.seconds))
         if self.sim.seconds - self.settle_s < 1.0:
@@ -326,17 +326,27 @@ def _groups(settings: Mapping[str, Any], where: str) -> tuple[dict, dict]:
 def _apply_sim(sim: SimConfig, groups: dict, whole: dict) -> SimConfig:
     changes = dict(groups["sim"])
     robot_changed = "robot" in changes
-    if robot_changed:
-        get_robot(changes["robot"])  # an unknown robot is refused here, by name
+    if robot_changed:  # resolved once, here (an unknown robot is refused by name)
+        changes["robot"] = get_robot(changes["robot"])
     cpg = whole.get("cpg") or (dataclasses.replace(sim.cpg, **groups["cpg"]) if groups["cpg"] else sim.cpg)
     if "mapping" in whole:
         mapping = whole["mapping"]
     else:
-        start = get_robot(changes["robot"]).mapping if robot_changed else sim.mapping
+        start = changes["robot"].mapping if robot_changed else sim.mapping
         if start is None:
-            start = get_robot(sim.robot).mapping
+            start = sim.robot.mapping
         mapping = dataclasses.replace(start, **groups["mapping"]) if groups["mapping"] else start
     return dataclasses.replace(sim, cpg=cpg, mapping=mapping, **changes)
+
+
+def _base_sim(groups: dict) -> SimConfig:
+    """The default SimConfig, on the robot the settings name if they name one (resolved
+    here, once; ``groups`` then holds the spec), so the default robot is not derived for
+    nothing."""
+    if "robot" not in groups["sim"]:
+        return SimConfig()
+    groups["sim"]["robot"] = get_robot(groups["sim"]["robot"])
+    return SimConfig(robot=groups["sim"]["robot"])
 
 
 def apply_sim(base: SimConfig | None, settings: Mapping[str, Any], where: str = "") -> SimConfig:
@@ -352,7 +362,7 @@ def apply_sim(base: SimConfig | None, settings: Mapping[str, Any], where: str = 
     if extra:
         raise ConfigError(f"{where + ' ' if where else ''}{extra[0]} is a setting of an evaluation, "
                           "not of a single simulation")
-    return _apply_sim(SimConfig() if base is None else base, groups, whole)
+    return _apply_sim(_base_sim(groups) if base is None else base, groups, whole)
 
 
 def apply(base: EvalConfig | None, settings: Mapping[str, Any], where: str = "") -> EvalConfig:
@@ -368,8 +378,8 @@ def apply(base: EvalConfig | None, settings: Mapping[str, Any], where: str = "")
     Raises:
         ConfigError, ParameterError: one line naming the key.
     """
-    base = EvalConfig() if base is None else base
     groups, whole = _groups(settings, where)
+    base = EvalConfig(sim=_base_sim(groups)) if base is None else base
     sim = _apply_sim(base.sim, groups, whole)
     weights = whole.get("weights") or (
         dataclasses.replace(base.weights, **groups["weights"]) if groups["weights"] else base.weights)
@@ -468,6 +478,17 @@ def load_file(path: str | os.PathLike) -> dict[str, Any]:
     return settings
 
 
+def robot_setting(robot: RobotSpec):
+    """A configuration's robot as a setting: its registry name if it is that registered
+    robot, else its description file, else (a spec made in Python) the spec itself."""
+    if robot.description is not None:
+        reg = REGISTRY.get(robot.name)
+        if reg is not None and Path(robot.description).resolve() == (ROBOT_FILES / reg).resolve():
+            return robot.name
+        return str(robot.description)
+    return robot
+
+
 def to_settings(cfg: EvalConfig) -> dict[str, Any]:
     """The flat settings of a configuration (every key of :data:`KEYS` but constraints and
     unset optional ones; ``modes`` as flat matrices): ``apply(None, to_settings(cfg))``
@@ -482,6 +503,6 @@ def to_settings(cfg: EvalConfig) -> dict[str, Any]:
         obj = {"sim": sim, "eval": cfg, "cpg": sim.cpg, "mapping": sim.mapping, "weights": cfg.weights}[p.owner]
         v = getattr(obj, p.field)
         if k == "robot":
-            v = sim.robot_name
+            v = robot_setting(sim.robot)
         out[k] = [list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v
     return {k: v for k, v in out.items() if v is not None}

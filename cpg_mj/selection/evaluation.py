@@ -22,7 +22,6 @@ from cpg_mj.metrics.confidence import Decision, decide, row_intervals
 from cpg_mj.metrics.footfalls import circ_mean
 from cpg_mj.metrics.measures import Metrics, compute_metrics
 from cpg_mj.network.modes import TransitionMatrix
-from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import EvalConfig
 from cpg_mj.selection.scoring import ModeSummary, Selection, Weights, aggregate, pareto_front, select
 from cpg_mj.selection.terms import TERMS
@@ -236,7 +235,7 @@ def evaluate_modes(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     recs = simulate(cfg.sim, [m for m, _ in pairs], [s for _, s in pairs], nthread=nthread, progress=bar)
     bar.close()
     t_sim = time.time() - t0
-    motor = get_robot(cfg.sim.robot).motor
+    motor = cfg.sim.robot.motor
     recordings: dict[str, dict[int, Recording]] = {m.name: {} for m in modes}
     metrics: dict[str, dict[int, Metrics]] = {m.name: {} for m in modes}
     for (m, s), rec in zip(pairs, recs):
@@ -252,7 +251,7 @@ def evaluate_modes(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     sel = dataclasses.replace(sel, why=f"{sel.why}; {decision.text()}")
     by_name = {m.name: m for m in modes}
     rows = [mode_row(by_name[s.mode], s, cfg.weights) for s in summaries]
-    layout = get_robot(cfg.sim.robot).layout
+    layout = cfg.sim.robot.layout
     for r in rows:
         r["hip_saturation"] = float(np.mean([command_saturation(recordings[r["name"]][s], layout) for s in seeds]))
     order = {name: i for i, (name, _) in enumerate(sel.ranking)}

@@ -15,7 +15,6 @@ import numpy as np
 from cpg_mj.network.cpg import limit_cycle_states
 from cpg_mj.network.params import CPGParams
 from cpg_mj.network.schedule import Schedule
-from cpg_mj.robots.registry import get_robot
 from cpg_mj.robots.spec import RobotSpec, torso_up_from_quat
 from cpg_mj.sim.config import NWARNING, SimConfig
 from cpg_mj.util.errors import ParameterError
@@ -64,7 +63,7 @@ def check_run(config: SimConfig) -> tuple[RobotSpec, mujoco.MjModel, int]:
     Raises:
         ParameterError, ModelError: with a one-line reason.
     """
-    robot = get_robot(config.robot)
+    robot = config.robot
     model = robot.load_model()
     apply_physics_overrides(model, robot, config)
     ts = model.opt.timestep

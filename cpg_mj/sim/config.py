@@ -80,8 +80,10 @@ class SimConfig:
     """Everything that defines a physics run except the schedule and the seed.
 
     Attributes:
-        robot: a registry name, a robot description file path or a
-            :class:`~cpg_mj.robots.spec.RobotSpec` (see :func:`cpg_mj.robots.registry.get_robot`).
+        robot: the :class:`~cpg_mj.robots.spec.RobotSpec` driven. A registry name or a
+            description file path given here is resolved once, when the configuration is
+            made (:func:`cpg_mj.robots.registry.get_robot`); the field then holds the spec,
+            which every consumer (and every worker process) uses as it is.
         seconds: simulated time (s). > 0.
         frequency_hz: gait frequency: one network period per gait cycle (Hz). > 0.
         control_hz: control rate (Hz); the model timestep must divide its period.
@@ -135,10 +137,9 @@ class SimConfig:
             raise ParameterError(
                 f"robot must be a registry name, a description file path or a RobotSpec, got {excerpt(self.robot)}"
             )
-        if isinstance(self.robot, str) and self.robot.endswith(".toml"):
-            # a description file: loaded (and registered by its name in this process) once;
-            # the configuration holds the name, and the provenance the file's hashes
-            object.__setattr__(self, "robot", get_robot(self.robot).name)
+        if isinstance(self.robot, str):
+            # resolved once, here: the configuration carries the spec, never a name
+            object.__setattr__(self, "robot", get_robot(self.robot))
         if self.cpg.n != 4:
             raise ParameterError(f"a quadruped needs 4 CPGs, cpg_init has {self.cpg.n}")
         self.network_params()  # refuses a network step too small for the control rate
@@ -153,8 +154,8 @@ class SimConfig:
 
     @property
     def robot_name(self) -> str:
-        """The robot's name (a RobotSpec's ``name``, or the registry name / path given)."""
-        return self.robot.name if isinstance(self.robot, RobotSpec) else str(self.robot)
+        """The robot's name (its RobotSpec's ``name``)."""
+        return self.robot.name
 
     def network_steps(self) -> tuple[float, float]:
         """RK4 steps one network takes ``(settling, run)``: the work the config implies.

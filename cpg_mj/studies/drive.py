@@ -52,7 +52,6 @@ from cpg_mj.network.schedule import Schedule
 from cpg_mj.output import render
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
-from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import EvalConfig, parse_number
 from cpg_mj.selection.evaluation import evaluate_modes
 from cpg_mj.selection.scoring import Weights
@@ -523,7 +522,7 @@ def drive_video(res: dict, cmd: Command, sim: SimConfig, path: Path) -> str | No
     v = moving_speed(rec)
     t = np.asarray(rec["t"])
     vc = cmd.at(t - sim.control_dt)
-    spec = get_robot(sim.robot)
+    spec = sim.robot
     cam = render.Camera(spec.load_model(), spec.camera)
     try:
         render.write_video(cam, rec, path, "", label_at=lambda k: (

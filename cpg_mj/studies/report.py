@@ -254,9 +254,16 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
     t0 = time.time()
     video_stats = None
     if run is not None:
-        results = run.finish()
-        video_stats = run.stats
-        render.contact_sheet({r.name: r.sheet for r in results}, out / "contact_sheet.png")
+        try:
+            results = run.finish()
+            video_stats = run.stats
+            render.contact_sheet({r.name: r.sheet for r in results}, out / "contact_sheet.png")
+        except Exception as e:  # noqa: BLE001 - a failed video never loses the evaluation
+            run.abort()
+            why = " ".join(str(e).split()) if isinstance(e, CpgMjError) else f"{type(e).__name__}: {' '.join(str(e).split())}"
+            video_note = f"video rendering failed ({io.shorten(why, 300)})"
+            print(f"cpg-mj: {video_note}; writing the scores, recordings and plots without the videos",
+                  file=sys.stderr)
     t_video = time.time() - t0  # the wait for the videos after the plots
 
     t0 = time.time()
@@ -295,7 +302,7 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
     io.write_text(out / "index.html", _html(res, cfg, sel, video_note, by, video, none).replace(
         "<h2>Contact sheet</h2>", extra_html + "<h2>Contact sheet</h2>"))
     timing = _timing(res.timing, t_recordings, t_plots, t_video, time.time() - t0, t_start, video_stats)
-    _write_manifest(out, cfg, timing, planned, video_stats)
+    _write_manifest(out, cfg, timing, planned, video_stats, video_note if video else None)
     if progress:
         print(time_line(timing, video_stats), file=sys.stderr)
 
@@ -357,10 +364,27 @@ def file_hashes(out: Path, names=None) -> dict:
     return h
 
 
-def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dict | None = None) -> None:
+COMPLETE = ("complete", "complete_without_videos")
+"""Statuses of a run whose scores, recordings and plots are all written: ``complete``, or
+``complete_without_videos`` when videos were asked for but some are missing (no GL
+backend, or rendering failed); the manifest's ``missing`` says which files and why."""
+
+
+def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dict | None = None,
+                    video_problem: str | None = None) -> None:
+    files = file_hashes(out, planned)
+    missing = {n: (video_problem if n.startswith("videos/") or n == "contact_sheet.png" else None)
+               for n in (planned or []) if n != MANIFEST and n not in files}
+    if not missing:
+        status = "complete"
+    elif all(why is not None for why in missing.values()):
+        status = "complete_without_videos"
+    else:
+        status = "incomplete"
     io.write_json(out / MANIFEST, json_safe({
         "tool": TOOL,
-        "status": "complete",
+        "status": status,
+        "missing": {n: why or "not written" for n, why in missing.items()},
         "created": datetime.datetime.now().isoformat(timespec="seconds"),
         "command": sys.argv,
         "config": config_dict(cfg),
@@ -369,14 +393,18 @@ def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dic
         "versions": versions(),
         "git_commit": git_commit(),
         "model_files": model_hashes(cfg.sim.robot),
-        "files": file_hashes(out, planned),
+        "files": files,
         "wall_seconds": timing,
         "video_work": video_stats,
     }))
 
 
 def read_run(path) -> dict:
-    """Read a run folder's ``scores.json``; refuse a folder that did not complete."""
+    """Read a run folder's ``scores.json``; refuse a folder that did not complete.
+
+    A run whose status is one of :data:`COMPLETE` is read: ``complete_without_videos``
+    has every score, recording and plot (only videos are missing, listed in the
+    manifest's ``missing``)."""
     p = Path(path)
     man = p / MANIFEST
     if not man.is_file():
@@ -385,7 +413,7 @@ def read_run(path) -> dict:
         m = io.read_json(man, f"{p}: {MANIFEST}")
     except CpgMjError as e:
         raise CpgMjError(f"{p}: unreadable {MANIFEST} ({io.shorten(e, 200)})") from None
-    if not isinstance(m, dict) or m.get("status") != "complete":
+    if not isinstance(m, dict) or m.get("status") not in COMPLETE:
         status = m.get("status") if isinstance(m, dict) else None
         raise CpgMjError(f"{p}: run status is {io.excerpt(status)}, not complete: the run did not complete")
     scores = p / "scores.json"

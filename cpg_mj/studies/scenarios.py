@@ -60,7 +60,6 @@ import numpy as np
 from cpg_mj.metrics.measures import compute_metrics
 from cpg_mj.metrics.physics import detect_fall
 from cpg_mj.output.plots import plt, save_figure
-from cpg_mj.robots.registry import derived_spec, get_robot
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.selection.config import EvalConfig, parse_scenarios
 from cpg_mj.sim.backends import apply_physics_overrides, check_run
@@ -110,21 +109,9 @@ def _hfield_shape() -> tuple[int, int]:
     return (int(round(2 * HFIELD_HALF_M[1] / HFIELD_CELL_M)) + 1, int(round(2 * HFIELD_HALF_M[0] / HFIELD_CELL_M)) + 1)
 
 
-def _spec(robot: RobotSpec) -> mujoco.MjSpec:
-    if robot.description is not None:
-        spec = derived_spec(robot)
-        if spec is None:
-            raise ParameterError(f"robot {robot.name!r}: its derived model is not in this process; "
-                                 "load it from its description file first")
-        return spec
-    if robot.builder is not None:
-        return robot.builder()
-    return mujoco.MjSpec.from_file(str(robot.xml_path))
-
-
 def rough_base_model(robot: RobotSpec) -> mujoco.MjModel:
     """The robot's model with a heightfield geom ``cpg_rough`` in the world (flat data)."""
-    spec = _spec(robot)
+    spec = robot.model_spec()  # the derived model, rebuilt from what the spec carries
     nrow, ncol = _hfield_shape()
     spec.add_hfield(name="cpg_rough", size=[HFIELD_HALF_M[0], HFIELD_HALF_M[1], 0.01, 0.1], nrow=nrow, ncol=ncol,
                     userdata=[0.5] * (nrow * ncol))
@@ -245,7 +232,7 @@ def _pass_rows(cfg, sim, modes, seeds, models, need_advance, kicks=None, nthread
 
 def run_levels(cfg: EvalConfig, kind: str, levels, need_advance, nthread: int = 0, keep: bool = False):
     """Every mode x seed x level of one kind in one batch; ``{mode: {level: (passed, fraction)}}``."""
-    robot = get_robot(cfg.sim.robot)
+    robot = cfg.sim.robot
     sim = _scenario_sim(cfg, SCENARIO_SECONDS, kind)
     if kind == "rough":
         base = rough_base_model(robot)
