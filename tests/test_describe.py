@@ -271,18 +271,18 @@ def test_spec_travels_to_a_process_in_another_directory_without_the_files(tmp_pa
     elsewhere.mkdir()
     code = textwrap.dedent(f"""
         import pickle
-        from cpg_mj.robots.registry import register
         from cpg_mj.network.modes import parse_mode
         from cpg_mj.sim.config import SimConfig
         from cpg_mj.sim.simulation import simulate
+        from cpg_mj.studies.scenarios import rough_base_model
         spec = pickle.loads(open({str(blob)!r}, "rb").read())
-        register(spec)
-        rec = simulate(SimConfig(robot="toy-travel", seconds=1.0), [parse_mode("trot")], [0])[0]
-        print("ok", rec["failure"] == "", rec["torso_up"].min() > 0.9)
+        rec = simulate(SimConfig(robot=spec, seconds=1.0), [parse_mode("trot")], [0])[0]
+        rough = rough_base_model(spec)  # the derived MJCF travels with the spec
+        print("ok", rec["failure"] == "", rec["torso_up"].min() > 0.9, rough.nhfield == 1)
     """)
     res = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, capture_output=True, text=True,
                          timeout=120, check=False)
-    assert res.stdout.split() == ["ok", "True", "True"], res.stderr[-2000:]
+    assert res.stdout.split() == ["ok", "True", "True", "True"], res.stderr[-2000:]
 
 
 def test_cli_robots_lists_every_robot_with_gains_and_origin(capsys):
@@ -310,3 +310,74 @@ def test_sweep_over_two_description_files_runs_on_workers_without_the_files(tmp_
     assert {r["robot"] for r in rows} == {str(a), str(b)} and len(rows) == 16
     assert len({r["point"] for r in rows}) == 2 and all(r["score"] == r["score"] for r in rows)
     assert res is not None
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sweep_runs_on_a_real_dask_cluster_started_elsewhere_without_the_description(tmp_path):
+    """A ``dask scheduler`` and two ``dask worker`` processes (loopback, one thread each,
+    started in a folder of their own) run a sweep over a description file that is deleted
+    before they run: the tasks carry the spec, never a path or a name."""
+    import time
+
+    from cpg_mj.scale.sweep import POINTS, load_grid, run_sweep
+
+    src = tmp_path / "robots"
+    src.mkdir()
+    robot = src / "aliengo-copy.toml"
+    shutil.copy(DATA / "aliengo.toml", robot)
+    grid_file = tmp_path / "grid.toml"
+    grid_file.write_text(f'[fixed]\nrobot = "{robot}"\nseconds = 3\nseeds = 1\nmodes = ["walk", "trot"]\n'
+                         '[sweep]\nmapping.knee_lift = [0.6, 0.7]\n')
+    grid = load_grid(grid_file)
+    shutil.rmtree(src)  # gone before any worker starts
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port),
+             "--no-dashboard"], cwd=elsewhere, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--no-nanny",
+                 "--host", "127.0.0.1", "--no-dashboard", "--local-directory", str(elsewhere), "--memory-limit", "0"],
+                cwd=elsewhere, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        from distributed import Client
+
+        deadline = time.time() + 60
+        client = None
+        while client is None:
+            try:
+                client = Client(address, timeout="5s")
+            except (OSError, TimeoutError):
+                assert time.time() < deadline, "the dask scheduler did not start"
+                time.sleep(0.5)
+        try:
+            client.wait_for_workers(2, timeout=60)
+        finally:
+            client.close()
+        res = run_sweep(grid, tmp_path / "out", scheduler=address, progress=False)
+        worker_pids = {p.pid for p in procs[1:]}
+        recs = [json.loads(f.read_text()) for f in sorted((tmp_path / "out" / POINTS).glob("*.json"))]
+        assert len(recs) == 2 and all("error" not in r for r in recs), recs
+        assert {int(r["worker"].rsplit(":", 1)[1]) for r in recs} <= worker_pids  # run there, not here
+        assert all(len(r["rows"]) == 2 and r["rows"][0]["name"] in ("walk", "trot") for r in recs)
+        assert res.computed == 2
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs[::-1]:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=20)

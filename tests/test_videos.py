@@ -11,6 +11,7 @@ import pytest
 
 from cpg_mj.network.modes import NAMED_MODES
 from cpg_mj.output import render, videos
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.simulation import simulate
 from cpg_mj.studies import report
@@ -26,7 +27,7 @@ def recs():
 
 def jobs_for(recs, folder):
     folder.mkdir(parents=True, exist_ok=True)
-    return [videos.VideoJob("quadruped", n, r["t"], r["qpos"], str(folder / f"{n}.mp4"), settle_s=0.5)
+    return [videos.VideoJob(get_robot("quadruped"), n, r["t"], r["qpos"], str(folder / f"{n}.mp4"), settle_s=0.5)
             for n, r in zip(NAMES, recs)]
 
 
@@ -84,8 +85,6 @@ def test_cpu_use_is_measured_over_the_phase(both):
 
 def test_a_frame_depends_on_its_pose_only(recs):
     """MuJoCo places the floor near the previous update's camera; Camera.frame must not show it."""
-    from cpg_mj.robots.registry import get_robot
-
     spec = get_robot("quadruped")
     q_far, q = recs[0]["qpos"][-1].copy(), recs[1]["qpos"][0]
     q_far[0] += 2.0  # the camera two metres away
@@ -109,6 +108,7 @@ def test_one_job_for_one_video_and_bad_jobs(recs, tmp_path):
 
 @pytest.mark.parametrize("field, value, needle", [
     ("robot", "", "robot must be"),
+    ("robot", "quadruped", "robot must be a RobotSpec"),  # a worker is given the spec, never a name
     ("name", "", "name must be"),
     ("t", np.zeros((0,)), "t must be a non-empty"),
     ("qpos", np.zeros((5, 19)), "qpos must have shape"),
@@ -117,7 +117,7 @@ def test_one_job_for_one_video_and_bad_jobs(recs, tmp_path):
 ])
 def test_video_job_checks_its_fields(recs, tmp_path, field, value, needle):
     r = recs[0]
-    kw = {"robot": "quadruped", "name": "walk", "t": r["t"], "qpos": r["qpos"], "path": str(tmp_path / "x.mp4")}
+    kw = {"robot": get_robot("quadruped"), "name": "walk", "t": r["t"], "qpos": r["qpos"], "path": str(tmp_path / "x.mp4")}
     kw[field] = value
     with pytest.raises(ParameterError, match=needle):
         videos.VideoJob(**kw)

@@ -246,14 +246,25 @@ class RobotSpec:
         A described robot's spec is rebuilt from :attr:`mjcf` (carried by the spec, so a
         process that received it by pickle needs neither the description file nor a
         cache); its values are then copied from ``compiled``, since the MJCF text holds
-        numbers to fewer digits than the compiled model.
+        numbers to fewer digits than the compiled model. (``MjSpec.copy_back`` takes
+        only a model compiled from that spec: a pickled model has lost its signature,
+        so the compiled values go through a fresh compilation first.)
         """
         if self.mjcf is not None and self.compiled is not None:
             xml, model_dir = self.mjcf
             spec = mujoco.MjSpec.from_string(xml)
             spec.modelfiledir = model_dir
-            spec.compile()
-            spec.copy_back(self.compiled)
+            fresh = spec.compile()
+            for name in dir(fresh):
+                if name.startswith("_"):
+                    continue
+                dst = getattr(fresh, name)
+                if isinstance(dst, np.ndarray) and dst.size:
+                    src = getattr(self.compiled, name)
+                    if src.shape != dst.shape:
+                        raise ModelError(f"robot {self.name!r}: its MJCF does not match its compiled model ({name})")
+                    dst[...] = src
+            spec.copy_back(fresh)
             return spec
         if self.builder is not None:
             return self.builder()
