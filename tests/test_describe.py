@@ -207,7 +207,7 @@ def test_every_robot_walks_upright_in_all_modes(name):
     """8 modes x 1 seed x 8 s in one batch: every run upright with no MuJoCo warning,
     every hip phase error <= 0.1 cycles, at least 6 modes advancing."""
     robot = get_robot(name)
-    res = run_evaluation(EvalConfig(sim=SimConfig(robot=robot.name, seconds=8.0), seeds=1), progress=False)
+    res = run_evaluation(EvalConfig(sim=SimConfig(robot=robot, seconds=8.0), seeds=1), progress=False)
     acc = acceptance(res)
     assert acc["all_upright"], acc["failures"]
     assert acc["max_phase_error"] <= 0.1, res.rows
@@ -277,7 +277,7 @@ def test_spec_travels_to_a_process_in_another_directory_without_the_files(tmp_pa
         from cpg_mj.studies.scenarios import rough_base_model
         spec = pickle.loads(open({str(blob)!r}, "rb").read())
         rec = simulate(SimConfig(robot=spec, seconds=1.0), [parse_mode("trot")], [0])[0]
-        rough = rough_base_model(spec)  # the derived MJCF travels with the spec
+        rough = rough_base_model(spec, 0.02)  # the derived MJCF travels with the spec
         print("ok", rec["failure"] == "", rec["torso_up"].min() > 0.9, rough.nhfield == 1)
     """)
     res = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, capture_output=True, text=True,

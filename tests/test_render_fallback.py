@@ -123,8 +123,10 @@ def test_evaluate_finishes_everything_but_videos(fallback_run):
     assert "selected:" in res.stdout
 
     manifest = json.loads((out / report.MANIFEST).read_text())
-    assert manifest["status"] == "complete"
-    scores = report.read_run(out)
+    assert manifest["status"] == "complete_without_videos"  # asked for, not made: said, and why
+    assert "contact_sheet.png" in manifest["missing"] and "videos/trot.mp4" in manifest["missing"]
+    assert manifest["missing"]["videos/trot.mp4"].startswith("offscreen rendering unavailable")
+    scores = report.read_run(out)  # every score, recording and plot is there
     assert scores["video"].startswith("offscreen rendering unavailable")
     names = [m["name"] for m in scores["modes"]]
     assert sorted(names) == sorted(["walk", "trot", "bound", "gallop", "mode1", "mode2", "mode3", "mode4"])

@@ -23,6 +23,7 @@ before. Rendering reads copies of the recorded poses and never changes a simulat
 from __future__ import annotations
 
 import concurrent.futures
+import copy
 import dataclasses
 import multiprocessing
 import os
@@ -128,11 +129,16 @@ def _camera_for(robot: RobotSpec, width: int, height: int) -> render.Camera:
 
 # ----------------------------------------------------------------- worker processes
 _WORKER_CAMERAS: dict = {}
+_WORKER_ROBOTS: list = []
 
 
-def _init_worker(gl_backend: str, lp_threads: str | None) -> None:
-    """Runs first in each spawned worker, before MuJoCo is imported there."""
+def _init_worker(gl_backend: str, lp_threads: str | None, robots: list | None = None) -> None:
+    """Runs first in each spawned worker, before MuJoCo is imported there. ``robots``: the
+    specs of the jobs, sent once per worker (a spec pickles with its compiled model, tens
+    of MB for a meshed robot), not once per video."""
     import signal
+
+    _WORKER_ROBOTS[:] = robots or []
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle (abort)
     os.environ["MUJOCO_GL"] = gl_backend
@@ -140,12 +146,19 @@ def _init_worker(gl_backend: str, lp_threads: str | None) -> None:
         os.environ["LP_NUM_THREADS"] = lp_threads
 
 
-def _worker_make(job: VideoJob) -> VideoResult:
-    prov = job.robot.provenance or {}
-    key = (job.robot.name, prov.get("derived", {}).get("compiled_model_sha256"), job.width, job.height)
+def _without_robot(job: VideoJob) -> VideoJob:
+    out = copy.copy(job)
+    object.__setattr__(out, "robot", None)  # the worker has the spec (:func:`_init_worker`)
+    return out
+
+
+def _worker_make(robot_index: int, job: VideoJob) -> VideoResult:
+    robot = _WORKER_ROBOTS[robot_index]
+    object.__setattr__(job, "robot", robot)
+    key = (robot_index, job.width, job.height)
     cam = _WORKER_CAMERAS.get(key)
     if cam is None:
-        cam = _WORKER_CAMERAS[key] = _camera_for(job.robot, job.width, job.height)
+        cam = _WORKER_CAMERAS[key] = _camera_for(robot, job.width, job.height)
     return make_video(job, cam)
 
 
@@ -182,12 +195,18 @@ class VideoRun:
         """Launch the workers (``jobs > 1``); with one job nothing happens until :meth:`finish`."""
         if self.jobs > 1:
             self._t0, self._c0 = time.perf_counter(), _cpu_seconds()
+            robots, index = [], {}
+            for j in self.todo:
+                if id(j.robot) not in index:
+                    index[id(j.robot)] = len(robots)
+                    robots.append(j.robot)
             try:
                 ctx = multiprocessing.get_context("spawn")
                 self.pool = concurrent.futures.ProcessPoolExecutor(
                     max_workers=self.jobs, mp_context=ctx, initializer=_init_worker,
-                    initargs=(os.environ.get("MUJOCO_GL", "egl"), worker_lp_threads(self.jobs)))
-                self.futures = [self.pool.submit(_worker_make, j) for j in self.todo]
+                    initargs=(os.environ.get("MUJOCO_GL", "egl"), worker_lp_threads(self.jobs), robots))
+                self.futures = [self.pool.submit(_worker_make, index[id(j.robot)], _without_robot(j))
+                                for j in self.todo]
             except (OSError, RuntimeError) as e:  # no processes or semaphores here
                 self._fallback(e)
         return self
