@@ -155,17 +155,17 @@ def cmd_bench(args) -> int:
     if unknown or (not names and args.commands != "none"):
         raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
                          f"got {args.commands!r}")
-    get_robot(args.robot)  # an unknown robot is refused before any measurement
+    robot = get_robot(args.robot)  # resolved once: an unknown robot is refused before any measurement
     if args.scheduler and not args.suite:
         raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
     if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
         raise CpgMjError(f"--evaluate-seconds must be >= {DEFAULT_SETTLE_S + 1.0:g} (the settle time + 1 s), "
                          f"got {args.evaluate_seconds:g}")
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
-    res = bench.run(args.robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
+    res = bench.run(robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
                     commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
     if getattr(args, "suite", False):
-        res.update(bench.suite_wall_time(args.robot, say=say, scheduler=args.scheduler))
+        res.update(bench.suite_wall_time(robot, say=say, scheduler=args.scheduler))
     if args.json:
         print(json.dumps(res, indent=2))
     return 0

@@ -280,9 +280,14 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         evaluate_seconds: float = 20.0, compare_pairs: int = 0) -> dict:
     """Measure everything; returns the numbers (also printed line by line through ``say``)."""
     from cpg_mj.robots.registry import get_robot
+    from cpg_mj.selection.config import robot_setting
+    from cpg_mj.util.errors import ParameterError
 
-    spec = get_robot(robot)  # resolved once; the commands timed get the name or file given
-    out = {"robot": robot if isinstance(robot, str) else spec.name, "control_steps": control_steps,
+    spec = get_robot(robot)  # resolved once (a spec passes through); the commands timed get its name or file
+    arg = robot if isinstance(robot, str) else robot_setting(spec)
+    if not isinstance(arg, str) and commands:
+        raise ParameterError(f"robot {spec.name!r} has no registry name or description file to give a command")
+    out = {"robot": arg if isinstance(arg, str) else spec.name, "control_steps": control_steps,
            "rounds": rounds, "machine": _machine(),
            "load_before": list(os.getloadavg()), "sizes": {}}
     say(f"load average {out['load_before'][0]:.2f} (1 min) on {os.cpu_count()} cores; "
@@ -333,7 +338,7 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
     for name in commands:
         try:
             with tempfile.TemporaryDirectory() as d:
-                r = COMMANDS[name](robot, evaluate_seconds, Path(d) / "run")
+                r = COMMANDS[name](arg, evaluate_seconds, Path(d) / "run")
             r.pop("files", None)
             out["commands"][name] = r
             say(_command_line(name, r))
@@ -343,7 +348,7 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
     if compare_pairs:
         say(f"evaluate ({evaluate_seconds:g} s, 3 seeds, videos): --jobs 1 against the default, side by side")
         try:
-            c = compare_jobs(robot, evaluate_seconds, compare_pairs, say)
+            c = compare_jobs(arg, evaluate_seconds, compare_pairs, say)
             out["compare_jobs"] = c
             busy = c["video_cores_busy"]
             busy_s = "?" if busy is None else f"{100 * busy['median']:.0f}%"
@@ -399,6 +404,6 @@ def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, schedul
     runs = sum(d["runs"] for d in res.scenarios["scenarios"].values())
     out = {"suite_wall_s": total, "suite_runs": runs, "suite_parts_s": parts, "cpus": os.cpu_count(),
            "suite_where": f"Dask scheduler {scheduler}" if scheduler else "this process"}
-    say(f"full suite ({robot}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
+    say(f"full suite ({getattr(robot, 'name', robot)}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
         f"sweep on {os.cpu_count()} cores ({', '.join(f'{k} {v:.1f} s' for k, v in parts.items())}); target < 600 s")
     return out
