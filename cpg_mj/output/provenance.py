@@ -16,7 +16,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cpg_mj.robots.registry import robot_identity, robot_provenance
+from cpg_mj.network.modes import TransitionMatrix
+from cpg_mj.robots.registry import robot_fingerprint, robot_provenance
+from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.util.io import json_safe
 from cpg_mj.util.version import VERSION as __version__
 
@@ -37,27 +39,36 @@ def git_commit() -> str | None:
     return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
-def _sim_dict(sim) -> dict:
-    """A SimConfig as plain data, the robot by content (:func:`robot_identity`)."""
-    d = {}
-    for f in dataclasses.fields(sim):
-        v = getattr(sim, f.name)
-        d[f.name] = dataclasses.asdict(v) if dataclasses.is_dataclass(v) and f.name != "robot" else v
-    d["robot"] = robot_identity(sim.robot)
-    return d
+def robot_identity(robot) -> dict | str:
+    """The robot's entry in a configuration's dictionary (and so its hash): the robot by
+    content, its name and the hashes of its description, model files and compiled model
+    (:func:`cpg_mj.robots.registry.robot_fingerprint`), never the Python object, so equal
+    configurations give equal data in every process. The one place a robot is turned into
+    plain data for :func:`config_dict`."""
+    return robot_fingerprint(robot) if isinstance(robot, RobotSpec) else str(robot)
+
+
+def plain(obj):
+    """A configuration value as plain JSON data: a dataclass as ``{field: value}`` over
+    every field (nested), a mode as its name and flat matrix, a robot by
+    :func:`robot_identity`, tuples as lists."""
+    if isinstance(obj, TransitionMatrix):
+        return {"name": obj.name, "c": list(obj.flat)}
+    if isinstance(obj, RobotSpec):
+        return robot_identity(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: robot_identity(getattr(obj, f.name)) if f.name == "robot" else plain(getattr(obj, f.name))
+                for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [plain(x) for x in obj]
+    return obj
 
 
 def config_dict(cfg) -> dict:
-    """The configuration as plain JSON data (an EvalConfig: every field, nested; modes as
-    name and flat matrix). The robot is given by content: its name and the hashes of its
-    description, model files and compiled model (:func:`cpg_mj.robots.registry.robot_identity`),
-    so equal configurations give equal data in every process."""
-    if hasattr(cfg, "sim"):
-        d = {"sim": _sim_dict(cfg.sim), "seeds": cfg.seeds, "weights": cfg.weights.as_dict(),
-             "settle_s": cfg.settle_s, "modes": [{"name": m.name, "c": list(m.flat)} for m in cfg.modes]}
-    else:  # a SimConfig alone
-        d = _sim_dict(cfg)
-    return json_safe(d)
+    """The configuration as plain JSON data: every field of the dataclass (an EvalConfig,
+    a SimConfig, a study's configuration), nested, by :func:`plain`; the robot by
+    :func:`robot_identity`, modes as name and flat matrix."""
+    return json_safe(plain(cfg))
 
 
 def config_hash(cfg) -> str:

@@ -126,7 +126,7 @@ def robot_provenance(robot) -> dict:
     return {"files": {"model": files}, "derived": derived}
 
 
-def robot_identity(robot) -> dict:
+def robot_fingerprint(robot) -> dict:
     """The robot of a configuration by content, for its hash: the name, the hashes of its
     description and model files and of its compiled model. Equal in every process for
     the same files (a spec's Python identity plays no part)."""

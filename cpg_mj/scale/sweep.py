@@ -122,7 +122,7 @@ import uuid
 from pathlib import Path
 
 from cpg_mj.output.provenance import versions
-from cpg_mj.robots.registry import robot_identity
+from cpg_mj.robots.registry import robot_fingerprint
 from cpg_mj.scale.grid import (
     HASH_LEN,
     MAX_POINTS,
@@ -475,7 +475,7 @@ def _compute(client, pending, nthread, points_dir, records, bar, failures=None, 
     specs = {}  # each robot's spec (and compiled model) is sent to the workers once
     for p in pending:
         spec = p.config.sim.robot
-        ident = json.dumps(robot_identity(spec), sort_keys=True)
+        ident = json.dumps(robot_fingerprint(spec), sort_keys=True)
         if ident not in specs:
             specs[ident] = client.scatter(spec, broadcast=True)
         f = client.submit(_run_point, _without_robot(p.config), nthread, specs[ident],
