@@ -200,8 +200,11 @@ def test_a_sweep_with_scenarios_has_other_point_hashes():
 
 def test_the_robot_enters_the_hash_through_robot_identity():
     spec = dataclasses.replace(get_robot("quadruped"), name="my-quadruped")
-    assert robot_identity(spec) == "my-quadruped" and robot_identity("go1") == "go1"
-    assert config_dict(SimConfig(robot=spec))["robot"] == "my-quadruped"
+    ident = robot_identity(spec)  # by content: the name and the file and model hashes
+    assert ident["name"] == "my-quadruped" and len(ident["compiled_model_sha256"]) == 64
+    assert list(ident["files"]["description"]) == ["quadruped.toml"]
+    assert config_dict(SimConfig(robot=spec))["robot"] == ident
+    assert robot_identity(get_robot("quadruped"))["name"] == "quadruped"
 
 
 # ------------------------------------------------------------------------------ score terms

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from cpg_mj.network.modes import TransitionMatrix
-from cpg_mj.robots.registry import get_robot, robot_provenance
+from cpg_mj.robots.registry import robot_fingerprint, robot_provenance
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.util.io import json_safe
 from cpg_mj.util.version import VERSION as __version__
@@ -39,11 +39,13 @@ def git_commit() -> str | None:
     return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
-def robot_identity(robot) -> str:
-    """The robot's entry in a configuration's dictionary (and so its hash): its name (a
-    RobotSpec's ``name``, or the registry name / path given). The one place a robot is
-    turned into plain data for :func:`config_dict`."""
-    return robot.name if isinstance(robot, RobotSpec) else str(robot)
+def robot_identity(robot) -> dict | str:
+    """The robot's entry in a configuration's dictionary (and so its hash): the robot by
+    content, its name and the hashes of its description, model files and compiled model
+    (:func:`cpg_mj.robots.registry.robot_fingerprint`), never the Python object, so equal
+    configurations give equal data in every process. The one place a robot is turned into
+    plain data for :func:`config_dict`."""
+    return robot_fingerprint(robot) if isinstance(robot, RobotSpec) else str(robot)
 
 
 def plain(obj):
@@ -79,6 +81,6 @@ def model_hashes(robot) -> dict:
     derived spec (gains, signs, keyframe): :func:`cpg_mj.robots.registry.robot_provenance`.
 
     Args:
-        robot: a registry name, a description path or a RobotSpec.
+        robot: the RobotSpec (a configuration's ``sim.robot``).
     """
-    return robot_provenance(get_robot(robot))
+    return robot_provenance(robot)

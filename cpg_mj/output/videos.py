@@ -1,8 +1,9 @@
 """The per-mode videos of an evaluation, rendered and encoded on every core.
 
 Implements issue 14's "videos on every core". Each video is an independent job: the
-recorded poses (``qpos``) and times (``t``) of one run, the robot's name and the output
-path go to a worker process, which renders the frames (:class:`cpg_mj.output.render.Camera`,
+recorded poses (``qpos``) and times (``t``) of one run, the robot's spec (with its
+compiled model: the worker looks nothing up by name) and the output path go to a worker
+process, which renders the frames (:class:`cpg_mj.output.render.Camera`,
 its own EGL context), encodes them (:func:`cpg_mj.output.render.write_video`, the same encoder
 settings as the one-job path) and sends back the frames of the contact sheet. So the
 videos and the sheet are the same bytes whatever the number of jobs (tested).
@@ -22,6 +23,7 @@ before. Rendering reads copies of the recorded poses and never changes a simulat
 from __future__ import annotations
 
 import concurrent.futures
+import copy
 import dataclasses
 import multiprocessing
 import os
@@ -32,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 from cpg_mj.output import render
-from cpg_mj.robots.registry import get_robot
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.util.errors import ParameterError
 
@@ -50,8 +51,8 @@ class VideoJob:
     """One video to make: everything a worker process needs, all picklable.
 
     Attributes:
-        robot: what :func:`cpg_mj.robots.registry.get_robot` resolves (a name, a description path
-            or a picklable RobotSpec).
+        robot: the :class:`~cpg_mj.robots.spec.RobotSpec` (it pickles with its compiled
+            model, so a worker process needs no description file and no registry).
         name: the mode's name (the on-screen label and the sheet's row).
         t: recorded times, s (samples,).
         qpos: recorded poses (samples, nq).
@@ -60,7 +61,7 @@ class VideoJob:
         width, height, fps: video size and frame rate.
     """
 
-    robot: object
+    robot: RobotSpec
     name: str
     t: np.ndarray
     qpos: np.ndarray
@@ -71,8 +72,8 @@ class VideoJob:
     fps: float = render.FPS
 
     def __post_init__(self):
-        if (isinstance(self.robot, str) and not self.robot) or not isinstance(self.robot, (str, RobotSpec)):
-            raise ParameterError(f"robot must be a robot name or RobotSpec, got {self.robot!r}")
+        if not isinstance(self.robot, RobotSpec):
+            raise ParameterError(f"robot must be a RobotSpec, got {type(self.robot).__name__}")
         if not isinstance(self.name, str) or not self.name:
             raise ParameterError(f"name must be a non-empty string, got {self.name!r}")
         t, q = np.asarray(self.t), np.asarray(self.qpos)
@@ -122,18 +123,22 @@ def make_video(job: VideoJob, camera: render.Camera) -> VideoResult:
     return VideoResult(job.name, n, sheet, time.perf_counter() - t0)
 
 
-def _camera_for(robot, width: int, height: int) -> render.Camera:
-    spec = get_robot(robot)
-    return render.Camera(spec.load_model(), spec.camera, width=width, height=height)
+def _camera_for(robot: RobotSpec, width: int, height: int) -> render.Camera:
+    return render.Camera(robot.load_model(), robot.camera, width=width, height=height)
 
 
 # ----------------------------------------------------------------- worker processes
 _WORKER_CAMERAS: dict = {}
+_WORKER_ROBOTS: list = []
 
 
-def _init_worker(gl_backend: str, lp_threads: str | None) -> None:
-    """Runs first in each spawned worker, before MuJoCo is imported there."""
+def _init_worker(gl_backend: str, lp_threads: str | None, robots: list | None = None) -> None:
+    """Runs first in each spawned worker, before MuJoCo is imported there. ``robots``: the
+    specs of the jobs, sent once per worker (a spec pickles with its compiled model, tens
+    of MB for a meshed robot), not once per video."""
     import signal
+
+    _WORKER_ROBOTS[:] = robots or []
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle (abort)
     os.environ["MUJOCO_GL"] = gl_backend
@@ -141,11 +146,19 @@ def _init_worker(gl_backend: str, lp_threads: str | None) -> None:
         os.environ["LP_NUM_THREADS"] = lp_threads
 
 
-def _worker_make(job: VideoJob) -> VideoResult:
-    key = (getattr(job.robot, "name", job.robot), job.width, job.height)
+def _without_robot(job: VideoJob) -> VideoJob:
+    out = copy.copy(job)
+    object.__setattr__(out, "robot", None)  # the worker has the spec (:func:`_init_worker`)
+    return out
+
+
+def _worker_make(robot_index: int, job: VideoJob) -> VideoResult:
+    robot = _WORKER_ROBOTS[robot_index]
+    object.__setattr__(job, "robot", robot)
+    key = (robot_index, job.width, job.height)
     cam = _WORKER_CAMERAS.get(key)
     if cam is None:
-        cam = _WORKER_CAMERAS[key] = _camera_for(job.robot, job.width, job.height)
+        cam = _WORKER_CAMERAS[key] = _camera_for(robot, job.width, job.height)
     return make_video(job, cam)
 
 
@@ -182,12 +195,18 @@ class VideoRun:
         """Launch the workers (``jobs > 1``); with one job nothing happens until :meth:`finish`."""
         if self.jobs > 1:
             self._t0, self._c0 = time.perf_counter(), _cpu_seconds()
+            robots, index = [], {}
+            for j in self.todo:
+                if id(j.robot) not in index:
+                    index[id(j.robot)] = len(robots)
+                    robots.append(j.robot)
             try:
                 ctx = multiprocessing.get_context("spawn")
                 self.pool = concurrent.futures.ProcessPoolExecutor(
                     max_workers=self.jobs, mp_context=ctx, initializer=_init_worker,
-                    initargs=(os.environ.get("MUJOCO_GL", "egl"), worker_lp_threads(self.jobs)))
-                self.futures = [self.pool.submit(_worker_make, j) for j in self.todo]
+                    initargs=(os.environ.get("MUJOCO_GL", "egl"), worker_lp_threads(self.jobs), robots))
+                self.futures = [self.pool.submit(_worker_make, index[id(j.robot)], _without_robot(j))
+                                for j in self.todo]
             except (OSError, RuntimeError) as e:  # no processes or semaphores here
                 self._fallback(e)
         return self

@@ -279,11 +279,20 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         video_seconds: float = 10.0, say=print, rounds: int = 5, commands=("evaluate",),
         evaluate_seconds: float = 20.0, compare_pairs: int = 0) -> dict:
     """Measure everything; returns the numbers (also printed line by line through ``say``)."""
-    out = {"robot": robot, "control_steps": control_steps, "rounds": rounds, "machine": _machine(),
+    from cpg_mj.robots.registry import get_robot
+    from cpg_mj.selection.config import robot_setting
+    from cpg_mj.util.errors import ParameterError
+
+    spec = get_robot(robot)  # resolved once (a spec passes through); the commands timed get its name or file
+    arg = robot if isinstance(robot, str) else robot_setting(spec)
+    if not isinstance(arg, str) and commands:
+        raise ParameterError(f"robot {spec.name!r} has no registry name or description file to give a command")
+    out = {"robot": arg if isinstance(arg, str) else spec.name, "control_steps": control_steps,
+           "rounds": rounds, "machine": _machine(),
            "load_before": list(os.getloadavg()), "sizes": {}}
     say(f"load average {out['load_before'][0]:.2f} (1 min) on {os.cpu_count()} cores; "
         f"limit and pipeline alternate, {rounds} rounds each")
-    _measure_sizes(out, robot, sizes, control_steps, rounds, say)
+    _measure_sizes(out, spec, sizes, control_steps, rounds, say)
     _best_batch(out)
     faults = {k: v["fault"] for k, v in out["sizes"].items() if v.get("fault")}
     if faults:
@@ -291,10 +300,10 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
     out["cpg_us_per_network_step"] = {"1": cpg_cost_us(1), "128": cpg_cost_us(128)}
     say(f"CPG alone: {out['cpg_us_per_network_step']['1']:.1f} us per network step at batch 1, "
         f"{out['cpg_us_per_network_step']['128']:.2f} us at batch 128")
-    _measure_video(out, robot, video_seconds, say)
-    _measure_commands(out, robot, commands, evaluate_seconds, say)
+    _measure_video(out, spec, video_seconds, say)
+    _measure_commands(out, arg, commands, evaluate_seconds, say)
     if compare_pairs:
-        _measure_jobs(out, robot, evaluate_seconds, compare_pairs, say)
+        _measure_jobs(out, arg, evaluate_seconds, compare_pairs, say)
     out["load_after"] = list(os.getloadavg())
     if out["pipeline_over_limit"] is None:
         say(f"best batch >= 32: no valid measurement ({out['pipeline_over_limit_fault']}); "
@@ -419,6 +428,6 @@ def suite_wall_time(robot: str = "quadruped", seeds: int = 3, say=print, schedul
     runs = sum(d["runs"] for d in res.scenarios["scenarios"].values())
     out = {"suite_wall_s": total, "suite_runs": runs, "suite_parts_s": parts, "cpus": os.cpu_count(),
            "suite_where": f"Dask scheduler {scheduler}" if scheduler else "this process"}
-    say(f"full suite ({robot}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
+    say(f"full suite ({getattr(robot, 'name', robot)}, {seeds} seeds, no video): {total:.1f} s wall for {runs} scenario runs + the speed "
         f"sweep on {os.cpu_count()} cores ({', '.join(f'{k} {v:.1f} s' for k, v in parts.items())}); target < 600 s")
     return out

@@ -56,7 +56,6 @@ import numpy as np
 
 from cpg_mj.metrics.measures import compute_metrics
 from cpg_mj.output.plots import plt, save_figure
-from cpg_mj.robots.registry import derived_spec, get_robot
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.selection.config import EvalConfig, parse_scenarios
 from cpg_mj.sim.backends import apply_physics_overrides, check_run
@@ -123,18 +122,6 @@ def _hfield_shape() -> tuple[int, int]:
     return (int(round(2 * HFIELD_HALF_M[1] / HFIELD_CELL_M)) + 1, int(round(2 * HFIELD_HALF_M[0] / HFIELD_CELL_M)) + 1)
 
 
-def _spec(robot: RobotSpec) -> mujoco.MjSpec:
-    if robot.description is not None:
-        spec = derived_spec(robot)
-        if spec is None:
-            raise ParameterError(f"robot {robot.name!r}: its derived model is not in this process; "
-                                 "load it from its description file first")
-        return spec
-    if robot.builder is not None:
-        return robot.builder()
-    return mujoco.MjSpec.from_file(str(robot.xml_path))
-
-
 def rough_base_model(robot: RobotSpec, amplitude: float) -> mujoco.MjModel:
     """The robot's model on rough ground of ``amplitude`` a (m): a heightfield geom
     ``cpg_rough`` whose heights span ``[-a, a]`` about the floor's height (flat data, 0.5,
@@ -146,7 +133,7 @@ def rough_base_model(robot: RobotSpec, amplitude: float) -> mujoco.MjModel:
     compiled place), so they cannot be moved afterwards.
     """
     amp = max(float(amplitude), 1e-4)
-    spec = _spec(robot)
+    spec = robot.model_spec()  # the derived model, rebuilt from what the spec carries
     nrow, ncol = _hfield_shape()
     for g in spec.worldbody.geoms:
         if g.type == mujoco.mjtGeom.mjGEOM_PLANE:
@@ -251,7 +238,7 @@ def _level_search(cfg: EvalConfig, kind: str, key: str, axis: Axis, need: dict[s
                   keeper: _Keeper) -> tuple[dict[str, Threshold], int]:
     """One axis of a graded scenario: per mode, its own search; each round one batch of the
     unfinished modes x seeds at their own levels."""
-    robot = get_robot(cfg.sim.robot)
+    robot = cfg.sim.robot
     sim = _scenario_sim(cfg, SCENARIO_SECONDS, kind)
     base = None if kind == "rough" else check_run(sim)[1]
     modes, seeds = list(cfg.modes), cfg.seed_list
@@ -306,7 +293,7 @@ def run_payload(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> Sc
 
 
 def run_rough(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
-    return _graded(cfg, "rough", {"largest": ("rough", rough_axis(get_robot(cfg.sim.robot)))}, need, nthread)
+    return _graded(cfg, "rough", {"largest": ("rough", rough_axis(cfg.sim.robot))}, need, nthread)
 
 
 def run_slope(cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
@@ -326,7 +313,7 @@ def run_push(cfg: EvalConfig, need: dict[str, float], nthread: int = 0,
     """Pushes in each direction at :data:`cpg_mj.studies.pushes.PHASES` gait phases, the
     same kicks for every mode (see :mod:`cpg_mj.studies.pushes`)."""
     t0 = time.time()
-    robot = get_robot(cfg.sim.robot)
+    robot = cfg.sim.robot
     sim = _scenario_sim(cfg, pushes.run_seconds(cfg.sim.frequency_hz))
     mass = float(np.sum(check_run(sim)[1].body_mass))
     modes = list(cfg.modes)
