@@ -45,6 +45,7 @@ from cpg_mj.network.cpg import CPGNetwork, run_network  # noqa: E402
 from cpg_mj.network.modes import NAMED_MODES, PAPER_MODES, TransitionMatrix, parse_mode  # noqa: E402
 from cpg_mj.network.params import CPGParams  # noqa: E402
 from cpg_mj.network.schedule import Schedule, parse_schedule  # noqa: E402
+from cpg_mj.robots.builders import register_builder  # noqa: E402
 from cpg_mj.robots.legs import LegMapping  # noqa: E402
 from cpg_mj.robots.registry import REGISTRY, get_robot  # noqa: E402
 from cpg_mj.robots.spec import RobotSpec  # noqa: E402
@@ -62,6 +63,7 @@ from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError  # noqa: E
 from cpg_mj.util.version import VERSION as __version__  # noqa: E402
 
 __all__ = [
+    "register_builder",
     "evaluate", "simulate", "make_config", "write_run", "read_run", "run_evaluation", "Results",
     "EvalConfig", "SimConfig", "KEYS", "apply", "load_file", "parse_set",
     "CPGParams", "CPGNetwork", "run_network", "reproduce_paper", "dead_zone_study", "steady_state", "LegMapping", "Weights",

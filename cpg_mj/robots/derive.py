@@ -4,6 +4,7 @@ stages are listed in :mod:`cpg_mj.robots.description`)."""
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import pickle
@@ -12,73 +13,19 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from cpg_mj.robots.builders import find_builder
+from cpg_mj.robots.derive_plan import drives, element_names, find_feet, servo_plan, valid_list
 from cpg_mj.robots.description import (
     MIN_UPRIGHT,
     SERVO_ERROR_RAD,
     SERVO_KEYS,
     ZETA,
     description_error,
-    find_builder,
     resolve_model_path,
 )
-from cpg_mj.robots.mjcf import actuator_kind, file_label, model_files, sha256
+from cpg_mj.robots.mjcf import file_label, model_files, sha256
 from cpg_mj.robots.spec import LEGS, RobotSpec
 from cpg_mj.util.errors import ModelError
-
-
-# ----------------------------------------------------------------------------- helpers
-def _names(model, objtype, n, pred=None) -> list[str]:
-    out = []
-    for i in range(n):
-        nm = mujoco.mj_id2name(model, objtype, i)
-        if nm and (pred is None or pred(i)):
-            out.append(nm)
-    return out
-
-
-def _valid(names: list[str], limit: int = 40) -> str:
-    shown = ", ".join(names[:limit])
-    return shown + (f", ... ({len(names)} in all)" if len(names) > limit else "")
-
-
-def _hinge(model, name: str, where: str, field: str) -> int:
-    j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-    hinges = _names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt,
-                    lambda i: model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE)
-    if j < 0:
-        raise description_error(where, f"{field}: no joint {name!r}; the model's hinge joints are {_valid(hinges)}")
-    if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-        kind = mujoco.mjtJoint(model.jnt_type[j]).name.removeprefix("mjJNT_").lower()
-        raise description_error(where, f"{field}: joint {name!r} is a {kind} joint, not a hinge")
-    return j
-
-
-def _joint_actuators(model, j: int) -> list[int]:
-    return [a for a in range(model.nu)
-            if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == j]
-
-
-def _motor_limit(model, a: int) -> float | None:
-    """|ctrlrange| x gear of a motor, capped by its forcerange; None if neither is set."""
-    lims = []
-    if model.actuator_ctrllimited[a]:
-        lims.append(np.max(np.abs(model.actuator_ctrlrange[a])) * abs(model.actuator_gear[a, 0]))
-    if model.actuator_forcelimited[a]:
-        lims.append(np.max(np.abs(model.actuator_forcerange[a])))
-    return float(min(lims)) if lims else None
-
-
-def _joint_limit(model, j: int) -> float | None:
-    if model.jnt_actfrclimited[j]:
-        return float(np.max(np.abs(model.jnt_actfrcrange[j])))
-    return None
-
-
-def _drives(model, actuator: str, j: int) -> bool:
-    """Whether the named actuator drives joint ``j`` directly (a joint transmission)."""
-    a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator)
-    return (j >= 0 and a >= 0 and model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-            and model.actuator_trnid[a, 0] == j)
 
 
 def _quat_from_axes(x, y) -> list[float]:
@@ -92,148 +39,94 @@ def _quat_from_axes(x, y) -> list[float]:
     return q.tolist()
 
 
-def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujoco.MjSpec]:
-    """The robot a parsed description ``d`` (read from ``path``, bytes ``raw``) describes,
-    and the edited MjSpec behind its compiled model."""
+@contextlib.contextmanager
+def captured_mujoco_warnings():
+    """MuJoCo's warnings during a derivation recorded in :data:`MUJOCO_WARNINGS` instead of
+    printed, so that a refusal is one line (the callback only records: an exception raised
+    inside it would abort the process)."""
+    try:
+        old = mujoco.get_mju_user_warning()
+    except Exception:  # noqa: BLE001 - no getter on this build: restore the default
+        old = None
+    MUJOCO_WARNINGS.clear()
+    mujoco.set_mju_user_warning(_record_warning)
+    try:
+        yield MUJOCO_WARNINGS
+    finally:
+        mujoco.set_mju_user_warning(old)
+
+
+MUJOCO_WARNINGS: list[str] = []
+"""MuJoCo warnings of the last derivation (at most 100 kept)."""
+
+
+def _record_warning(msg) -> None:
+    if len(MUJOCO_WARNINGS) < 100:
+        MUJOCO_WARNINGS.append(str(msg))
+
+
+def _compile_source(d: dict, path: Path, where: str):
+    """The model's MjSpec (from the file or its builder), compiled once: ``(spec, model,
+    model_path, files)``. Unnamed actuators are named after their target (so a published
+    model whose motors are named only by their joint works)."""
     model_path = resolve_model_path(d["model"], path.parent, where)
     try:
         if d["builder"]:
-            spec = find_builder(d["builder"], where)(model_path)
+            builder = find_builder(d["builder"], where)
+            try:
+                spec = builder(model_path)
+            except (ModelError, ValueError):
+                raise
+            except Exception as e:  # noqa: BLE001 - a registered builder's bug: one line
+                raise description_error(where, f"builder {d['builder']!r} failed: "
+                                        f"{type(e).__name__}: {' '.join(str(e).split())[:200]}") from None
             if not isinstance(spec, mujoco.MjSpec):
                 raise description_error(where, f"builder {d['builder']!r} did not return a mujoco.MjSpec")
         else:
             spec = mujoco.MjSpec.from_file(str(model_path))
+        _name_unnamed(spec)
         model0 = spec.compile()
     except ValueError as e:
         if isinstance(e, ModelError):
             raise
         text = "; ".join(x.strip() for x in str(e).splitlines() if x.strip())
         raise description_error(where, f"model {model_path} does not compile: {text}") from None
-    files = model_files(spec, model_path)
-    m = model0
-    obj = mujoco.mjtObj
+    return spec, model0, model_path, model_files(spec, model_path)
 
+
+def _name_unnamed(spec) -> None:
+    """Give every unnamed actuator a name (``cpgmj_<target>``, else ``cpgmj_actuator<i>``)."""
+    taken = {a.name for a in spec.actuators if a.name}
+    for i, a in enumerate(spec.actuators):
+        if a.name:
+            continue
+        base = f"cpgmj_{a.target}" if a.target else f"cpgmj_actuator{i}"
+        name, n = base, 1
+        while name in taken:
+            name, n = f"{base}_{n}", n + 1
+        a.name = name
+        taken.add(name)
+
+
+def _torso(m, d: dict, where: str) -> tuple[int, int]:
+    """The torso body's id and its free joint's id."""
+    obj = mujoco.mjtObj
     torso = mujoco.mj_name2id(m, obj.mjOBJ_BODY, d["torso"])
     if torso < 0:
         raise description_error(where, f"torso: no body {d['torso']!r}; the model's bodies are "
-                          f"{_valid(_names(m, obj.mjOBJ_BODY, m.nbody))}")
+                          f"{valid_list(element_names(m, obj.mjOBJ_BODY, m.nbody))}")
     ja = m.body_jntadr[torso]
     if ja < 0 or m.jnt_type[ja] != mujoco.mjtJoint.mjJNT_FREE:
         frees = [mujoco.mj_id2name(m, obj.mjOBJ_BODY, m.jnt_bodyid[j]) for j in range(m.njnt)
                  if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         raise description_error(where, f"torso: body {d['torso']!r} has no free joint "
-                          f"(bodies with one: {_valid([f for f in frees if f]) or 'none'})")
+                          f"(bodies with one: {valid_list([f for f in frees if f]) or 'none'})")
+    return torso, ja
 
-    # ---- servos: which actuator drives each named joint; what to convert or add
-    roles = []  # (leg, role, joint id or -1, actuator id or -1, neutral, label)
-    for leg, L in zip(LEGS, d["legs"]):
-        for role, jname, aname, neutral in (("hip", L.hip, L.hip_actuator, L.hip_neutral),
-                                            ("knee", L.knee, L.knee_actuator, L.knee_neutral)):
-            j = _hinge(m, jname, where, f"[legs.{leg}] {role}")
-            roles.append((leg, role, j, aname, neutral, f"[legs.{leg}] {role}"))
-        for hname, value in L.hold:
-            j = mujoco.mj_name2id(m, obj.mjOBJ_JOINT, hname)
-            if j < 0 and mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, hname) >= 0:
-                roles.append((leg, "hold", -1, hname, value, f"[legs.{leg}] hold.{hname}"))
-                continue
-            j = _hinge(m, hname, where, f"[legs.{leg}] hold")
-            roles.append((leg, "hold", j, None, value, f"[legs.{leg}] hold.{hname}"))
 
-    plan = []  # (leg, role, joint, actuator name, action, limit, neutral, label)
-    used = set()
-    act_names = _names(m, obj.mjOBJ_ACTUATOR, m.nu)
-    for leg, role, j, aname, neutral, label in roles:
-        jn = mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j) if j >= 0 else None
-        if aname is not None:
-            a = mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, aname)
-            if a < 0:
-                raise description_error(where, f"{label}: no actuator {aname!r}; the model's actuators are {_valid(act_names)}")
-        else:
-            acts = _joint_actuators(m, j)
-            if len(acts) > 1:
-                names = ", ".join(mujoco.mj_id2name(m, obj.mjOBJ_ACTUATOR, a) or str(a) for a in acts)
-                raise description_error(where, f"{label}: joint {jn!r} has several actuators ({names}); name one with "
-                                  f"{role}_actuator")
-            a = acts[0] if acts else -1
-        limit = d["servo"].get("torque_limit", {}).get(role)
-        if a >= 0:
-            if a in used:
-                raise description_error(where, f"{label}: actuator {mujoco.mj_id2name(m, obj.mjOBJ_ACTUATOR, a)!r} is named twice")
-            used.add(a)
-            kind = actuator_kind(m, a)
-            an = mujoco.mj_id2name(m, obj.mjOBJ_ACTUATOR, a)
-            if kind == "motor":
-                if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
-                    raise description_error(where, f"{label}: actuator {an!r} is a torque motor on a "
-                                      "non-joint transmission; cpg-mj converts only joint motors")
-                if limit is None:
-                    limit = _motor_limit(m, a)
-                if limit is None:
-                    limit = _joint_limit(m, j)
-                if limit is None:
-                    raise description_error(where, f"{label}: motor {an!r} has no ctrlrange, forcerange or joint "
-                                      f"actuatorfrcrange: give [servo] torque_limit.{role}")
-                plan.append((leg, role, j, an, "converted motor", limit, neutral, label))
-            elif kind == "position":
-                plan.append((leg, role, j, an, "model's servo", limit, neutral, label))
-            else:
-                raise description_error(where, f"{label}: actuator {an!r} is neither a torque motor nor a position "
-                                  "servo (its dynamics, gain or bias is another kind)")
-        else:
-            if limit is None:
-                limit = _joint_limit(m, j)
-            if limit is None:
-                raise description_error(where, f"{label}: joint {jn!r} has no actuator, so a position servo is added, "
-                                  f"but no torque limit is known: give [servo] torque_limit.{role} "
-                                  "or the joint an actuatorfrcrange")
-            plan.append((leg, role, j, f"cpgmj_{jn}", "added servo", limit, neutral, label))
-    unused = [i for i in range(m.nu) if i not in used]
-    if unused:
-        a = unused[0]
-        an = mujoco.mj_id2name(m, obj.mjOBJ_ACTUATOR, a) or str(a)
-        tgt = ""
-        if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
-            tgt = f" (joint {mujoco.mj_id2name(m, obj.mjOBJ_JOINT, m.actuator_trnid[a, 0])!r})"
-        raise description_error(where, f"actuator {an!r}{tgt} is not named by any leg: add it to a leg's hold "
-                          f"(e.g. hold = {{ {an} = 0.0 }})")
-
-    # ---- feet
-    feet = []  # (foot body id, point in body frame, site radius, touch name or None)
-    for leg, L in zip(LEGS, d["legs"]):
-        knee_j = mujoco.mj_name2id(m, obj.mjOBJ_JOINT, L.knee)
-        if L.foot is not None:
-            b = mujoco.mj_name2id(m, obj.mjOBJ_BODY, L.foot)
-            if b < 0:
-                raise description_error(where, f"[legs.{leg}] foot: no body {L.foot!r}; the model's bodies are "
-                                  f"{_valid(_names(m, obj.mjOBJ_BODY, m.nbody))}")
-        else:
-            b = int(m.jnt_bodyid[knee_j])
-        bn = mujoco.mj_id2name(m, obj.mjOBJ_BODY, b)
-        radius = 0.03
-        if L.foot_pos is not None:
-            point = np.asarray(L.foot_pos)
-        else:
-            geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b
-                     and (m.geom_contype[g] or m.geom_conaffinity[g])]
-            spheres = [g for g in geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE]
-            pick = spheres if len(spheres) == 1 else geoms if len(geoms) == 1 else []
-            if not pick:
-                raise description_error(where, f"[legs.{leg}] foot: body {bn!r} has {len(geoms)} collision geoms "
-                                  f"({len(spheres)} spheres): give foot_pos")
-            g = pick[0]
-            point = m.geom_pos[g].copy()
-            radius = 1.5 * float(m.geom_size[g, 0]) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE \
-                else float(m.geom_rbound[g])
-        if L.touch is not None:
-            s = mujoco.mj_name2id(m, obj.mjOBJ_SENSOR, L.touch)
-            if s < 0 or m.sensor_type[s] != mujoco.mjtSensor.mjSENS_TOUCH:
-                touches = _names(m, obj.mjOBJ_SENSOR, m.nsensor,
-                                 lambda i: m.sensor_type[i] == mujoco.mjtSensor.mjSENS_TOUCH)
-                raise description_error(where, f"[legs.{leg}] touch: no touch sensor {L.touch!r} "
-                                  f"(touch sensors: {_valid(touches) or 'none'})")
-        feet.append((b, point, radius, L.touch))
-
-    # ---- edit the spec
+def _edit_servos(spec, m, d: dict, plan) -> None:
+    """Convert, add or retune the planned servos in ``spec`` (gains but kv)."""
+    obj = mujoco.mjtObj
     for leg, role, j, an, action, limit, neutral, label in plan:
         if action == "added servo":
             act = spec.add_actuator(name=an, trntype=mujoco.mjtTrn.mjTRN_JOINT,
@@ -246,7 +139,7 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
         if kp is None:  # a model's servo with only kv given
             kp = float(m.actuator_gainprm[mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, an), 0])
         act.set_to_position(kp=kp, kv=0.0)
-        direct = action == "added servo" or _drives(m, an, j)
+        direct = action == "added servo" or drives(m, an, j)
         if direct:
             act.gear = [1, 0, 0, 0, 0, 0]
         if direct and m.jnt_limited[j]:
@@ -257,6 +150,13 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
         if limit:
             act.forcerange = [-limit, limit]
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+
+
+def _edit_scene(spec, m, d: dict, plan, feet, torso: int, where: str):
+    """Foot sensors, floor, light, camera and the keyframe slot; the edited model compiled.
+
+    Returns ``(model, sensors, camera, neutral_q)``."""
+    obj = mujoco.mjtObj
     sensors = []
     for leg, (b, point, radius, touch) in zip(LEGS, feet):
         if touch is not None:
@@ -273,18 +173,17 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
                                 size=[0, 0, 0.05], rgba=[0.45, 0.5, 0.55, 1])
     if m.nlight == 0:
         spec.worldbody.add_light(name="cpgmj_light", pos=[0, 0, 6], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
-    camera = d["camera"]
+    camera, keyframe = d["camera"], d["keyframe"]
     if camera is not None and mujoco.mj_name2id(m, obj.mjOBJ_CAMERA, camera) < 0:
         raise description_error(where, f"camera: no camera {camera!r} (cameras: "
-                          f"{_valid(_names(m, obj.mjOBJ_CAMERA, m.ncam)) or 'none'})")
-    keyframe = d["keyframe"]
+                          f"{valid_list(element_names(m, obj.mjOBJ_CAMERA, m.ncam)) or 'none'})")
     if keyframe is not None and mujoco.mj_name2id(m, obj.mjOBJ_KEY, keyframe) < 0:
         raise description_error(where, f"keyframe: no keyframe {keyframe!r} (keyframes: "
-                          f"{_valid(_names(m, obj.mjOBJ_KEY, m.nkey)) or 'none'})")
+                          f"{valid_list(element_names(m, obj.mjOBJ_KEY, m.nkey)) or 'none'})")
     # size the camera from the leg length at the neutral pose (computed on the first model)
     neutral_q = m.qpos0.copy()
     for leg, role, j, an, action, limit, neutral, label in plan:
-        if action == "added servo" or _drives(m, an, j):
+        if action == "added servo" or drives(m, an, j):
             neutral_q[m.jnt_qposadr[j]] = neutral
     dat = mujoco.MjData(m)
     dat.qpos[:] = neutral_q
@@ -306,8 +205,12 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
     except ValueError as e:
         text = "; ".join(x.strip() for x in str(e).splitlines() if x.strip())
         raise description_error(where, f"the edited model does not compile: {text}") from None
+    return model, sensors, camera, neutral_q
 
-    # ---- gains from the inertia at the neutral pose
+
+def _gains(spec, model, m, d: dict, plan, neutral_q):
+    """kv from the inertia at the neutral pose; the recorded servo table. ``(servos, data)``."""
+    obj = mujoco.mjtObj
     data = mujoco.MjData(model)
     data.qpos[:] = neutral_q if model.nq == m.nq else model.qpos0
     mujoco.mj_forward(model, data)
@@ -338,18 +241,26 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
                            "natural_hz": fn, "damping_ratio": zeta})
         act = spec.actuator(an)  # keep the spec in step (for export)
         act.biasprm = model.actuator_biasprm[a].tolist()
+    return servos, data
 
-    # ---- the neutral ctrl and the standing keyframe
+
+def _neutral_ctrl(model, plan, where: str) -> np.ndarray:
     neutral_ctrl = np.zeros(model.nu)
     for leg, role, j, an, action, limit, neutral, label in plan:
-        neutral_ctrl[mujoco.mj_name2id(model, obj.mjOBJ_ACTUATOR, an)] = neutral
+        neutral_ctrl[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, an)] = neutral
     lo = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 0], -np.inf)
     hi = np.where(model.actuator_ctrllimited, model.actuator_ctrlrange[:, 1], np.inf)
     for i in np.flatnonzero((neutral_ctrl < lo) | (neutral_ctrl > hi)):
         lab = next(p[7] for p in plan if p[3] == model.actuator(i).name)
         raise description_error(where, f"{lab}: neutral {neutral_ctrl[i]:g} is outside the range "
                           f"[{lo[i]:g}, {hi[i]:g}] of {model.actuator(i).name!r}")
-    feet_ids = [(b, pt) for b, pt, _, _ in feet]
+    return neutral_ctrl
+
+
+def _pose(model, data, d: dict, feet, ja: int, neutral_q, neutral_ctrl, where: str) -> None:
+    """Put ``data`` at the start pose: the keyframe, or the neutral angles with the torso
+    upright and the lowest foot on the floor; each foot must be below its knee."""
+    keyframe = d["keyframe"]
     if keyframe is not None:
         mujoco.mj_resetDataKeyframe(model, data, model.key(keyframe).id)
     else:
@@ -357,9 +268,8 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
         data.qpos[:] = neutral_q
     data.ctrl[:] = neutral_ctrl
     mujoco.mj_kinematics(model, data)
-    # foot not below its knee
-    for leg, L, (b, pt) in zip(LEGS, d["legs"], feet_ids):
-        kj = mujoco.mj_name2id(model, obj.mjOBJ_JOINT, L.knee)
+    for leg, L, (b, pt, _, _) in zip(LEGS, d["legs"], feet):
+        kj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, L.knee)
         fz = (data.xpos[b] + data.xmat[b].reshape(3, 3) @ pt)[2]
         kz = data.xanchor[kj, 2]
         if not fz < kz - 1e-3:
@@ -367,12 +277,21 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
                               f"{model.body(b).name!r} is not below knee {L.knee!r} at the standing pose "
                               f"({fz - kz:+.3f} m): check foot, foot_pos and the neutral angles")
     if keyframe is None:
-        fw = np.array([data.xpos[b] + data.xmat[b].reshape(3, 3) @ pt for b, pt in feet_ids])
+        fw = np.array([data.xpos[b] + data.xmat[b].reshape(3, 3) @ pt for b, pt, _, _ in feet])
         rad = np.array([r for _, _, r, _ in feet]) / 1.5
         fq = model.jnt_qposadr[ja]
         data.qpos[fq:fq + 2] = 0.0
         data.qpos[fq + 2] += -float(np.min(fw[:, 2] - rad)) + 0.005
         data.qpos[fq + 3:fq + 7] = [1, 0, 0, 0]
+
+
+def _standing_keyframe(spec, model, data, d: dict, plan, feet, torso: int, ja: int, sensors,
+                       neutral_q, where: str):
+    """Settle, check that it stands, store ``cpgmj_home``. ``(key id, neutral ctrl,
+    standing height, hip height)``."""
+    keyframe = d["keyframe"]
+    neutral_ctrl = _neutral_ctrl(model, plan, where)
+    _pose(model, data, d, feet, ja, neutral_q, neutral_ctrl, where)
     settle = d["settle_s"] if keyframe is None else min(d["settle_s"], 1.0)
     start_q = data.qpos.copy()
     start_act = data.act.copy()
@@ -384,7 +303,7 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
         problem = f"the torso sinks from {z0:.3f} m to {z1:.3f} m (the legs give way)"
     if not problem:
         for leg, role, j, an, action, limit, neutral, label in plan:
-            if (action == "added servo" or _drives(model, an, j)) and role != "hold":
+            if (action == "added servo" or drives(model, an, j)) and role != "hold":
                 err = float(data.qpos[model.jnt_qposadr[j]] - neutral)
                 if abs(err) > 0.25:
                     problem = (f"joint {model.joint(j).name!r} ({label}) ends {err:+.2f} rad from its "
@@ -394,12 +313,8 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
         what = f"keyframe {keyframe!r}" if keyframe else "the neutral pose"
         raise description_error(where, f"{what} does not stand: after {settle:g} s at the neutral targets {problem}")
     k = model.key("cpgmj_home").id
-    if keyframe is None:
-        model.key_qpos[k] = data.qpos
-        model.key_act[k] = data.act
-    else:
-        model.key_qpos[k] = start_q
-        model.key_act[k] = start_act
+    model.key_qpos[k] = data.qpos if keyframe is None else start_q
+    model.key_act[k] = data.act if keyframe is None else start_act
     model.key_qvel[k] = 0.0
     model.key_ctrl[k] = neutral_ctrl
     key_spec = spec.key("cpgmj_home")
@@ -408,29 +323,43 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
     mujoco.mj_resetDataKeyframe(model, data, k)
     mujoco.mj_forward(model, data)
     standing = float(data.xpos[torso, 2])
-    hip_ids = [mujoco.mj_name2id(model, obj.mjOBJ_JOINT, L.hip) for L in d["legs"]]
+    hip_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, L.hip) for L in d["legs"]]
     hip_height = float(np.mean(data.xanchor[hip_ids, 2]))
+    return k, neutral_ctrl, standing, hip_height
 
-    # ---- signs from the kinematics at the keyframe
+
+def _signs(model, data, torso: int, plan, feet, where: str) -> dict:
+    """Hip and knee signs from the kinematics at the keyframe (``data`` there)."""
     R = data.xmat[torso].reshape(3, 3)
     signs = {"hip": [], "knee": []}
     by_role = {(p[0], p[1]): p for p in plan}
-    for leg, (b, pt) in zip(LEGS, feet_ids):
+    for leg, (b, pt, _, _) in zip(LEGS, feet):
         for role, axis in (("hip", 0), ("knee", 2)):
             an = by_role[(leg, role)][3]
-            move = _foot_motion(model, data, mujoco.mj_name2id(model, obj.mjOBJ_ACTUATOR, an), b, pt)
+            move = _foot_motion(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, an), b, pt)
             dv = R.T @ move
             if abs(dv[axis]) < 0.05 * np.linalg.norm(dv) or np.linalg.norm(dv) == 0:
                 what = "forward" if role == "hip" else "up"
                 raise description_error(where, f"[legs.{leg}] {role}: actuator {an!r} hardly moves the foot {what} "
                                   f"(torso frame motion {np.round(dv, 4).tolist()} per rad)")
             signs[role].append(1.0 if dv[axis] > 0 else -1.0)
+    return signs
+
+
+def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujoco.MjSpec]:
+    """The robot a parsed description ``d`` (read from ``path``, bytes ``raw``) describes,
+    and the edited MjSpec behind its compiled model."""
+    spec, m, model_path, files = _compile_source(d, path, where)
+    torso, ja = _torso(m, d, where)
+    plan = servo_plan(m, d, where)
+    feet = find_feet(m, d, where)
+    _edit_servos(spec, m, d, plan)
+    model, sensors, camera, neutral_q = _edit_scene(spec, m, d, plan, feet, torso, where)
+    servos, data = _gains(spec, model, m, d, plan, neutral_q)
+    k, neutral_ctrl, standing, hip_height = _standing_keyframe(
+        spec, model, data, d, plan, feet, torso, ja, sensors, neutral_q, where)
+    signs = _signs(model, data, torso, plan, feet, where)
     mujoco.mj_resetDataKeyframe(model, data, k)
-
-    def per(role, field):
-        return tuple(next(p for p in plan if p[0] == leg and p[1] == role)[field] for leg in LEGS)
-
-    other = tuple((p[3], p[6]) for p in plan if p[1] == "hold")
     derived = {
         "hip_sign": signs["hip"], "knee_sign": signs["knee"],
         "standing_height": standing, "hip_height": hip_height,
@@ -441,19 +370,29 @@ def derive(d: dict, path: Path, raw: bytes, where: str) -> tuple[RobotSpec, mujo
     }
     file_hashes = {"description": {path.name: sha256(raw)},
                    "model": {file_label(f, model_path): sha256(f.read_bytes()) for f in files}}
-    robot = RobotSpec(
+    return _assemble(d, path, plan, signs, sensors, standing, hip_height, camera, model, model_path,
+                     {"files": file_hashes, "derived": derived, "model_path": model_path,
+                      "model_file_paths": tuple(files)}), spec
+    # the edited MjSpec, in step with the compiled model: scenarios edit a copy
+
+
+def _assemble(d: dict, path: Path, plan, signs, sensors, standing, hip_height, camera, model,
+              model_path, provenance) -> RobotSpec:
+    def per(role, field):
+        return tuple(next(p for p in plan if p[0] == leg and p[1] == role)[field] for leg in LEGS)
+
+    return RobotSpec(
         name=d["name"],
         hip_actuators=per("hip", 3), knee_actuators=per("knee", 3),
         hip_joints=tuple(L.hip for L in d["legs"]), knee_joints=tuple(L.knee for L in d["legs"]),
         hip_sign=tuple(signs["hip"]), knee_sign=tuple(signs["knee"]),
         hip_neutral=per("hip", 6), knee_neutral=per("knee", 6),
-        other_neutral=other, torso_body=d["torso"], foot_sensors=tuple(sensors),
-        standing_height=standing, hip_height=hip_height, home_key="cpgmj_home", camera=camera,
-        xml_path=model_path, mapping=d["mapping"], compiled=model, description=path, motor=d.get("motor"),
-        origin=d["origin"] or str(model_path),
-        provenance={"files": file_hashes, "derived": derived, "model_path": model_path},
+        other_neutral=tuple((p[3], p[6]) for p in plan if p[1] == "hold"), torso_body=d["torso"],
+        foot_sensors=tuple(sensors), standing_height=standing, hip_height=hip_height,
+        home_key="cpgmj_home", camera=camera, xml_path=model_path, mapping=d["mapping"], compiled=model,
+        description=path, motor=d.get("motor"), origin=d["origin"] or str(model_path),
+        provenance=provenance,
     )
-    return robot, spec  # the edited MjSpec, in step with the compiled model: scenarios edit a copy
 
 
 def model_sha256(model) -> str:

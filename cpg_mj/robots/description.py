@@ -8,8 +8,9 @@ controller needs; everything else is derived from the model and recorded (docs/r
     # model: an MJCF path, absolute or relative to this file, or "package:PKG/path" for a
     # file inside an installed Python package (found with importlib.util.find_spec,
     # without importing the package).
-    builder = "cpg_mj.robots.dmc:dmc_quadruped_spec"   # optional: a function "module:name"
-    #   called with the model's path, returning an uncompiled mujoco.MjSpec (in-code edits)
+    builder = "dmc-quadruped"                     # optional: a builder's name (shipped, or
+    #   registered with cpg_mj.register_builder), called with the model's path, returning
+    #   an uncompiled mujoco.MjSpec (in-code edits); a description never imports code
     torso = "trunk"                                # the body with the free joint
     camera = "tracking"                            # optional: a camera of the model
     keyframe = "home"                              # optional: use the model's keyframe
@@ -77,12 +78,12 @@ file loaded (includes, meshes, textures) and the derived values.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import importlib.util
 import math
 import re
 from pathlib import Path
 
+from cpg_mj.robots.builders import find_builder
 from cpg_mj.robots.legs import LegMapping
 from cpg_mj.robots.motor import MotorModel
 from cpg_mj.robots.spec import LEGS
@@ -140,13 +141,21 @@ def resolve_model_path(ref: str, base: Path, where: str) -> Path:
     if ref.startswith("package:"):
         rest = ref.removeprefix("package:")
         pkg, _, inner = rest.partition("/")
+        if not pkg.isidentifier():  # a dotted name would import its parents
+            raise description_error(where, f"model {ref!r}: {pkg!r} is not a top-level package name")
+        if not inner or inner.startswith("/") or ".." in Path(inner).parts or "\\" in inner:
+            raise description_error(where, f"model {ref!r}: the path inside the package must be relative, "
+                                    "without '..'")
         try:
-            found = importlib.util.find_spec(pkg) if pkg else None
+            found = importlib.util.find_spec(pkg)
         except (ImportError, ValueError):
             found = None
         if found is None or not found.submodule_search_locations:
             raise description_error(where, f"model {ref!r}: Python package {pkg!r} is not installed")
-        path = Path(next(iter(found.submodule_search_locations))) / inner
+        root = Path(next(iter(found.submodule_search_locations))).resolve()
+        path = root / inner
+        if path.exists() and not path.resolve().is_relative_to(root):
+            raise description_error(where, f"model {ref!r} resolves outside package {pkg!r} (a symlink)")
     else:
         path = Path(ref)
         if not path.is_absolute():
@@ -154,16 +163,6 @@ def resolve_model_path(ref: str, base: Path, where: str) -> Path:
     if not path.is_file():
         raise description_error(where, f"model file {path} does not exist (model = {ref!r})")
     return path.resolve()
-
-
-def find_builder(ref: str, where: str):
-    mod, _, fn = ref.partition(":")
-    if not mod or not fn:
-        raise description_error(where, f"builder must be 'module:function', got {ref!r}")
-    try:
-        return getattr(importlib.import_module(mod), fn)
-    except (ImportError, AttributeError) as e:
-        raise description_error(where, f"builder {ref!r} cannot be found: {e}") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -261,6 +260,8 @@ def parse_description(data: dict, where: str):
         raise description_error(where, f"settle_s must be in (0, 30] s, got {settle:g}")
     opt = {k: (_string(data[k], where, k) if k in data else None)
            for k in ("builder", "camera", "keyframe", "origin")}
+    if opt["builder"] is not None:
+        find_builder(opt["builder"], where)  # refused here, before any model is read
     motor = _table_as(data, "motor", MotorModel, where, default=None)
     return dict(name=name, model=_string(data["model"], where, "model"),
                 torso=_string(data["torso"], where, "torso"), mapping=mapping, servo=servo_vals,

@@ -9,18 +9,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from cpg_mj.robots.derive import derive, model_servos, model_sha256
+from cpg_mj.robots.derive import captured_mujoco_warnings, derive, model_servos, model_sha256
 from cpg_mj.robots.description import description_error, parse_description
 from cpg_mj.robots.mjcf import file_label, model_files, sha256
 from cpg_mj.robots.spec import ASSETS, RobotSpec
 from cpg_mj.util.errors import ModelError
+from cpg_mj.util.io import loads_toml, read_input_bytes
 
 ROBOT_FILES = ASSETS / "robots"
 
@@ -45,7 +45,7 @@ REGISTRY = {
 }
 """Registry name -> description file in :data:`ROBOT_FILES`."""
 
-_LOADED: dict[str, Any] = {}       # (resolved path, sha256) -> RobotSpec
+_LOADED: dict[tuple, Any] = {}     # (resolved path, sha256) -> (RobotSpec, model file hashes)
 _BY_NAME: dict[str, Any] = {}      # robot name -> RobotSpec loaded in this process
 
 
@@ -64,29 +64,53 @@ def load_description(path) -> RobotSpec:  # noqa: F821 - forward reference
     """
     p = Path(path)
     where = f"robot description {p}"
-    try:
-        raw = p.read_bytes()
-    except OSError as e:
-        raise description_error(where, f"cannot read it ({e.strerror or e})") from None
+    if "\0" in str(path):
+        raise description_error(where.replace("\0", "\\0"), "the path contains a NUL character")
+    raw = read_input_bytes(p, where, ModelError, MAX_DESCRIPTION_BYTES)
     key = (str(p.resolve()), sha256(raw))
-    if key in _LOADED:
-        return _LOADED[key]
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise description_error(where, "not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise description_error(where, f"invalid TOML: {' '.join(str(e).split())}") from None
+    hit = _LOADED.get(key)
+    if hit is not None and _files_unchanged(hit[1]):
+        return hit[0]
+    data = loads_toml(raw, where, ModelError)[0]
     d = parse_description(data, where)
-    robot, spec = derive(d, p, raw, where)
-    old = _BY_NAME.get(robot.name)
-    if old is not None and old.description is not None and Path(old.description).resolve() != p.resolve():
-        raise description_error(where, f"robot name {robot.name!r} is already used by {old.description}; "
-                          "give this description another name")
-    _LOADED[key] = robot
+    _check_name_free(d["name"], p, where)
+    with captured_mujoco_warnings():
+        robot, spec = derive(d, p, raw, where)
+    _LOADED[key] = (robot, _file_stamps(robot.provenance.get("model_file_paths", ())))
     _BY_NAME[robot.name] = robot
     _SPECS[robot.name] = spec
     return robot
+
+
+MAX_DESCRIPTION_BYTES = 1 << 20
+"""Largest description file read (1 MiB; the shipped ones are a few kB)."""
+
+
+def _file_stamps(paths) -> tuple:
+    return tuple((str(f), _hash_or_none(f)) for f in paths)
+
+
+def _hash_or_none(f) -> str | None:
+    try:
+        return sha256(Path(f).read_bytes())
+    except OSError:
+        return None
+
+
+def _files_unchanged(stamps) -> bool:
+    """Whether every model file a cached robot was derived from still has its hash."""
+    return all(_hash_or_none(f) == h for f, h in stamps)
+
+
+def _check_name_free(name: str, p: Path, where: str) -> None:
+    """Refuse a description that takes a registry name, or a name another file took."""
+    if name in REGISTRY and (ROBOT_FILES / REGISTRY[name]).resolve() != p.resolve():
+        raise description_error(where, f"robot name {name!r} is a registered robot's name; "
+                                "give this description another name")
+    old = _BY_NAME.get(name)
+    if old is not None and old.description is not None and Path(old.description).resolve() != p.resolve():
+        raise description_error(where, f"robot name {name!r} is already used by {old.description}; "
+                                "give this description another name")
 
 
 def register(robot) -> None:

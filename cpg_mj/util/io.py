@@ -19,6 +19,7 @@ import math
 import os
 import re
 import reprlib
+import stat
 import tempfile
 import tomllib
 from collections.abc import Mapping
@@ -357,13 +358,26 @@ def check_shape(data, what: str, error=CpgMjError, max_depth: int = MAX_DEPTH,
 
 
 def _read_bytes(path: Path, what: str, error, limit: int) -> bytes:
+    """At most ``limit`` bytes of a regular file (after symlinks); a FIFO, a device or a
+    socket is refused at once (opened non-blocking, so a FIFO never hangs the open)."""
+    if "\0" in str(path):
+        raise error(f"{what}: the path contains a NUL character")
     try:
-        with open(path, "rb") as f:
-            raw = f.read(limit + 1)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
         raise error(f"{what}: cannot read it (file not found)") from None
+    except (OSError, ValueError) as e:
+        raise error(f"{what}: cannot read it ({getattr(e, 'strerror', None) or e})") from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise error(f"{what}: not a regular file (a folder, device, FIFO or socket)")
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            raw = f.read(limit + 1)
     except OSError as e:
         raise error(f"{what}: cannot read it ({e.strerror or e})") from None
+    finally:
+        os.close(fd)
     if len(raw) > limit:
         raise error(f"{what}: larger than {limit} bytes; this is not a settings file")
     return raw
@@ -386,6 +400,11 @@ def read_toml(path: str | Path, what: str, error=CpgMjError) -> dict:
             :data:`MAX_ITEMS` values; the message is one short line.
     """
     return loads_toml(_read_bytes(Path(path), what, error, MAX_INPUT_BYTES), what, error)[0]
+
+
+def read_input_bytes(path: str | Path, what: str, error=CpgMjError, limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file: a regular file of at most ``limit`` bytes (one-line errors)."""
+    return _read_bytes(Path(path), what, error, limit)
 
 
 def read_toml_text(path: str | Path, what: str, error=CpgMjError) -> tuple[dict, str]:
