@@ -115,7 +115,7 @@ def cmd_evaluate(args) -> int:
     cfg = eval_config_from_args(args)
     out = report.default_run_dir(cfg) if args.out is None else args.out
     io.check_dir_creatable(out)
-    report.check_run_dir(out)  # a non-empty folder that is not a previous run: refused now
+    report.check_run_dir(out, "evaluate")  # a non-empty folder that is not a previous run: refused now
     res = run_evaluation(cfg, progress=not args.quiet)
     folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
     print(report.ranking_table(res.table))
@@ -243,6 +243,7 @@ def cmd_transitions(args) -> int:
     if out.exists() and not out.is_dir():
         raise io.OutputError(f"--out {out} is a file, expected a folder")
     io.check_dir_creatable(out)
+    report.check_run_dir(out, "transitions")  # refused before any work
 
     bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
     res = tr.run_transitions(tc, progress=bar)
@@ -304,6 +305,7 @@ def cmd_drive(args) -> int:
     if out.exists() and not out.is_dir():
         raise io.OutputError(f"--out {out} is a file, expected a folder")
     io.check_dir_creatable(out)
+    report.check_run_dir(out, "drive")  # refused before any work
     if args.speed_table:
         st = args.speed_table / "speed_table.json" if args.speed_table.is_dir() else args.speed_table
         table = dr.SpeedTable.from_dict(io.read_json(st, "speed table", dr.DriveError), str(st))

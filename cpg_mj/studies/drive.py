@@ -52,6 +52,7 @@ from cpg_mj.network.schedule import Schedule
 from cpg_mj.output import render
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
+from cpg_mj.output.runfolder import run_folder
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import EvalConfig, parse_number
 from cpg_mj.selection.evaluation import evaluate_modes
@@ -538,6 +539,7 @@ METRIC_COLUMNS = ("controller", "seeds", "falls", "switches", "energy_per_m_j", 
                   "mean_speed_mps", "unreached_s", "modes_used")
 
 
+@run_folder("drive", lambda *a, **k: drive_files(*a, **k))
 def write_drive(res: dict, cmd: Command, table: SpeedTable, sim: SimConfig, out_dir, settings: dict,
                 video: bool = True, say=print) -> Path:
     """The run folder: drive.json, controllers.csv, speed_table.json, speed.png, recordings,
@@ -588,3 +590,10 @@ def check_settings(dwell_s, hysteresis, max_rate_hz_s, thresholds) -> None:
     v1, v2 = (number(v, "thresholds", ge=0, le=MAX_SPEED_MPS) for v in thresholds)
     if not v1 < v2:
         raise ParameterError(f"thresholds must be v1 < v2, got {v1:g}, {v2:g}")
+
+
+def drive_files(res: dict, cmd, table, sim, out_dir, settings, video: bool = True, say=print) -> list[str]:
+    """The files :func:`write_drive` writes (relative paths; the video only when GL works)."""
+    return [f"recordings/{name.replace(' ', '_').replace('/', '-')}_seed{rec.seed}.npz" for name, recs in
+            res["recordings"].items() for rec in recs] + ["selector_plan.npz", "speed.png", "speed_table.json",
+            "controllers.csv", "drive.json"] + (["selector.mp4"] if video and not render.gl_problem() else [])

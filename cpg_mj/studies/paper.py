@@ -19,7 +19,7 @@ from cpg_mj.network.modes import PAPER_MODES, TransitionMatrix
 from cpg_mj.network.params import DEAD_ZONES, CPGParams
 from cpg_mj.network.schedule import Schedule, parse_schedule
 from cpg_mj.output import plots
-from cpg_mj.studies.report import TOOL, check_run_dir, file_hashes, replace_previous_run
+from cpg_mj.output.runfolder import check_run_dir, finish_run, writing_run
 from cpg_mj.util import io
 
 FIG6_SCHEDULE = "0:bound,1500:mode4,2000:trot"
@@ -152,7 +152,7 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
     network diverge leave no folder or file behind.
     """
     io.check_dir_creatable(out_dir)
-    old = check_run_dir(out_dir)  # a folder of other files is refused before any work
+    check_run_dir(out_dir, "paper")  # a folder of other files is refused before any work
     modes = enumerate_modes(4, PAPER_CONSTRAINTS)
     table = [{"name": m.name, "c": list(m.flat), "targets": list(m.targets), "lags": m.intended_lags.tolist()} for m in modes]
     walk = run_network(params, Schedule.constant(PAPER_MODES[0]), FIG4_STEPS)
@@ -161,44 +161,41 @@ def reproduce(out_dir: str | Path, params: CPGParams = CPGParams(), progress=pri
     relock = relock_report(params, sched, FIG6_STEPS, fig6)
     locks = steady_state(params)
 
-    out = io.ensure_dir(out_dir)
-    replace_previous_run(out, old)
-    io.write_json(out / "manifest.json", {"tool": TOOL, "status": "writing", "planned": list(PAPER_FILES)})
-    io.write_json(out / "table3_modes.json", table)
-    progress(f"Table 3: {len(modes)} modes satisfy the four constraints: {', '.join(m.name for m in modes)}")
-    io.save_npz(out / "fig4_walk.npz", **walk)
-    plots.signals_figure(walk, params, out / "fig4_walk.png", title="Fig. 4: walk mode")
-    io.save_npz(out / "fig6_switching.npz", **fig6)
-    plots.signals_figure(
-        fig6, params, out / "fig6_switching.png", schedule=sched,
-        title="Fig. 6: bound -> mode 4 -> trot", show_b=True,
-    )
-    for r in relock:
-        progress(
-            f"Fig. 6 {r['mode']:>6s} from step {r['from_step']:4d}: relocked after "
-            f"{r['relock_cycles']:.2f} of {r['window_cycles']:.1f} cycles, final error "
-            f"{r['final_error_cycles']:.3f} cycles"
+    with writing_run(out_dir, "paper", PAPER_FILES) as out:  # locked while it writes
+        io.write_json(out / "table3_modes.json", table)
+        progress(f"Table 3: {len(modes)} modes satisfy the four constraints: {', '.join(m.name for m in modes)}")
+        io.save_npz(out / "fig4_walk.npz", **walk)
+        plots.signals_figure(walk, params, out / "fig4_walk.png", title="Fig. 4: walk mode")
+        io.save_npz(out / "fig6_switching.npz", **fig6)
+        plots.signals_figure(
+            fig6, params, out / "fig6_switching.png", schedule=sched,
+            title="Fig. 6: bound -> mode 4 -> trot", show_b=True,
         )
-    lock_rows = [
-        {
-            "mode": r.mode,
-            "max_error_cycles": float(np.max(r.errors)),
-            "amplitude_ratio": r.amplitude_ratio.tolist(),
-            "period_ratio": r.period_ratio.tolist(),
-            "locked": r.locked,
+        for r in relock:
+            progress(
+                f"Fig. 6 {r['mode']:>6s} from step {r['from_step']:4d}: relocked after "
+                f"{r['relock_cycles']:.2f} of {r['window_cycles']:.1f} cycles, final error "
+                f"{r['final_error_cycles']:.3f} cycles"
+            )
+        lock_rows = [
+            {
+                "mode": r.mode,
+                "max_error_cycles": float(np.max(r.errors)),
+                "amplitude_ratio": r.amplitude_ratio.tolist(),
+                "period_ratio": r.period_ratio.tolist(),
+                "locked": r.locked,
+            }
+            for r in locks
+        ]
+        plots.gait_phase_figure(modes, out / "table3_gaits.png")
+        summary = {
+            "params": dataclasses.asdict(params),
+            "tau": float(fig6["tau"]),
+            "modes": table,
+            "steady_state": lock_rows,
+            "fig6_relock": relock,
         }
-        for r in locks
-    ]
-    plots.gait_phase_figure(modes, out / "table3_gaits.png")
-    summary = {
-        "params": dataclasses.asdict(params),
-        "tau": float(fig6["tau"]),
-        "modes": table,
-        "steady_state": lock_rows,
-        "fig6_relock": relock,
-    }
-    io.write_json(out / "summary.json", summary)
-    io.write_json(out / "manifest.json", {"tool": TOOL, "command": "paper", "status": "complete",
-                                          "files": file_hashes(out, PAPER_FILES)})
+        io.write_json(out / "summary.json", summary)
+        finish_run(out, "paper", PAPER_FILES, command="paper")
     progress(f"wrote {out}/: table3_modes.json, table3_gaits.png, fig4_walk.png, fig6_switching.png, summary.json")
     return summary

@@ -25,6 +25,16 @@ import numpy as np
 from cpg_mj.metrics.physics import footfall
 from cpg_mj.output import plots, render, videos
 from cpg_mj.output.provenance import config_dict, config_hash, git_commit, model_hashes, versions
+from cpg_mj.output.runfolder import (
+    MANIFEST,
+    TOOL,
+    RunLock,
+    check_run_dir,
+    completion,
+    file_hashes,
+    previous_run,
+    replace_previous_run,
+)
 from cpg_mj.selection.terms import TERMS
 from cpg_mj.studies import scenarios, speedrange
 from cpg_mj.util import io
@@ -32,9 +42,9 @@ from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.io import json_safe
 
 __all__ = ["write_run", "read_run", "ranking_table", "default_run_dir", "config_dict", "config_hash",
-           "model_hashes", "versions", "git_commit"]
+           "model_hashes", "versions", "git_commit", "MANIFEST", "TOOL", "check_run_dir", "file_hashes",
+           "replace_previous_run"]
 
-MANIFEST = "manifest.json"
 CSV_COLUMNS = (
     "rank", "name", "c", "upright", "fell_at", "score", "score_std", *TERMS, "forward_speed_mps",
     "cost_of_transport", "work_j", "mean_power_w", "roll_rms_deg", "pitch_rms_deg", "min_torso_up",
@@ -51,75 +61,6 @@ def default_run_dir(cfg) -> Path:
     return Path("results") / f"{stamp}-{name}"
 
 
-TOOL = "cpg-mj"
-"""``manifest.json``'s ``tool``: how a run folder of this package is recognised."""
-SUBFOLDERS = ("recordings", "plots", "videos")
-
-
-def _our_manifest(folder: Path) -> dict | None:
-    """The folder's manifest if it is one this package wrote (any status), else None."""
-    man = folder / MANIFEST
-    if not man.is_file() or man.is_symlink():
-        return None
-    try:
-        m = io.read_json(man, f"{man}")
-    except CpgMjError:
-        return None
-    if not isinstance(m, dict):
-        return None
-    ours = m.get("tool") == TOOL or (isinstance(m.get("files"), dict) and "status" in m)
-    return m if ours else None
-
-
-def _listed(folder: Path, m: dict) -> list[Path]:
-    """The regular files a manifest of ours lists (written or planned), inside ``folder``."""
-    names = list(m.get("files") or {}) if isinstance(m.get("files"), dict) else []
-    names += [n for n in m.get("planned") or [] if isinstance(n, str)] if isinstance(m.get("planned"), list) else []
-    root = folder.resolve()
-    out = []
-    for n in dict.fromkeys(names):
-        if not isinstance(n, str) or not n or Path(n).is_absolute() or ".." in Path(n).parts:
-            continue
-        p = folder / n
-        if p.is_file() and not p.is_symlink() and p.resolve().parent.is_relative_to(root):
-            out.append(p)
-    return out
-
-
-def check_run_dir(out_dir) -> dict | None:
-    """Check before any work that ``out_dir`` may hold this run: it does not exist, is
-    empty, or is a previous run of this tool (whose ``manifest.json`` is returned).
-
-    Raises:
-        OutputError: a file, an unwritable folder, or a non-empty folder that is not a
-            previous run (a run folder holds exactly one run, never files of another).
-    """
-    p = io.check_dir_creatable(out_dir)
-    if not p.is_dir():
-        return None
-    if not any(f.is_file() or f.is_symlink() for f in p.rglob("*")):
-        return None  # empty, or only empty folders (what a run that failed at once leaves)
-    m = _our_manifest(p)
-    if m is None:
-        raise io.OutputError(f"folder {p} is not empty and holds no {MANIFEST} of a previous cpg-mj run; "
-                             f"a run folder holds exactly one run: choose a new or empty folder")
-    return m
-
-
-def replace_previous_run(folder: Path, manifest: dict | None) -> None:
-    """Remove exactly the files a previous run's manifest lists (and the manifest)."""
-    if manifest is None:
-        return
-    for f in _listed(folder, manifest):
-        f.unlink(missing_ok=True)
-    (folder / MANIFEST).unlink(missing_ok=True)
-    for sub in SUBFOLDERS:  # folders the old run made and that are now empty
-        try:
-            (folder / sub).rmdir()
-        except OSError:
-            pass
-
-
 def prepare_run_dir(out_dir, cfg, video: bool = True) -> Path:
     """Create the run folder (default ``results/<time>-<robot>``).
 
@@ -130,8 +71,12 @@ def prepare_run_dir(out_dir, cfg, video: bool = True) -> Path:
     """
     if out_dir is None:
         out_dir = default_run_dir(cfg)
-    old = check_run_dir(out_dir)
+    old = check_run_dir(out_dir, "evaluate")
     out = io.ensure_dir(out_dir)
+    return _replace_and_make(out, old, video)
+
+
+def _replace_and_make(out: Path, old, video: bool) -> Path:
     replace_previous_run(out, old)
     for sub in ("recordings", "plots") + (("videos",) if video else ()):
         io.ensure_dir(out / sub)
@@ -216,20 +161,25 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
     if str(out_dir) == "":
         raise io.OutputError("the run folder name is empty")
     io.check_dir_creatable(out_dir)
-    out = prepare_run_dir(out_dir, cfg, video)
-    say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
-    planned = planned_files(res, video)
-    # first: a manifest that says "writing" and what will be written, so that a killed
-    # run is recognised as ours and replaced as a whole by the next run into this folder
-    io.write_json(out / MANIFEST, {"tool": TOOL, "status": "writing", "planned": planned})
-    t_start = time.time()
-    run, video_note = _start_videos(out, cfg, res, say, jobs, video)
-    try:
-        _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress)
-    except BaseException:
-        if run is not None:
-            run.abort()
-        raise
+    check_run_dir(out_dir, "evaluate")
+    out = io.ensure_dir(out_dir)
+    with RunLock(out):  # a second run into this folder is refused while this one writes
+        _replace_and_make(out, previous_run(out, "evaluate"), video)
+        say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
+        planned = planned_files(res, video)
+        # first: a manifest that says "writing" and what will be written, so that a killed
+        # run is recognised as ours and replaced as a whole by the next run into this folder
+        io.write_json(out / MANIFEST, {"tool": TOOL, "kind": "evaluate", "status": "writing", "planned": planned})
+        t_start = time.time()
+        run, video_note = _start_videos(out, cfg, res, say, jobs, video)
+        if video_note:  # no GL backend: no videos were to be made
+            planned = [n for n in planned if not (n.startswith("videos/") or n == "contact_sheet.png")]
+        try:
+            _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress)
+        except BaseException:
+            if run is not None:
+                run.abort()
+            raise
     return out
 
 
@@ -347,20 +297,13 @@ def time_line(timing: dict, video_stats: dict | None) -> str:
     return f"time: {', '.join(parts)}; total {timing['total']:.1f} s"
 
 
-def file_hashes(out: Path, names=None) -> dict:
-    """SHA-256 of the run's files: ``names`` (relative paths) that exist, else every file."""
-    h = {}
-    paths = sorted(out.rglob("*")) if names is None else [out / n for n in sorted(names)]
-    for p in paths:
-        if p.is_file() and p.name != MANIFEST and not p.name.startswith("."):
-            h[str(p.relative_to(out))] = hashlib.sha256(p.read_bytes()).hexdigest()
-    return h
-
-
 def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dict | None = None) -> None:
+    done = completion(out, planned) if planned is not None else {"status": "complete", "files": file_hashes(out)}
     io.write_json(out / MANIFEST, json_safe({
         "tool": TOOL,
-        "status": "complete",
+        "kind": "evaluate",
+        "status": done["status"],
+        **({"missing": done["missing"]} if "missing" in done else {}),
         "created": datetime.datetime.now().isoformat(timespec="seconds"),
         "command": sys.argv,
         "config": config_dict(cfg),
@@ -369,7 +312,7 @@ def _write_manifest(out: Path, cfg, timing: dict, planned=None, video_stats: dic
         "versions": versions(),
         "git_commit": git_commit(),
         "model_files": model_hashes(cfg.sim.robot),
-        "files": file_hashes(out, planned),
+        "files": done["files"],
         "wall_seconds": timing,
         "video_work": video_stats,
     }))
@@ -390,9 +333,9 @@ def read_run(path) -> dict:
         raise CpgMjError(f"{p}: run status is {io.excerpt(status)}, not complete: the run did not complete")
     scores = p / "scores.json"
     try:
-        data = scores.read_bytes()
-    except OSError as e:
-        raise CpgMjError(f"{p}: the manifest says complete but scores.json is unreadable ({e.strerror or e})") from None
+        data = io.read_input_bytes(scores, f"{p}: scores.json", CpgMjError, io.MAX_JSON_BYTES)
+    except CpgMjError as e:
+        raise CpgMjError(f"{p}: the manifest says complete but scores.json is unreadable ({e})") from None
     files = m.get("files")
     want = files.get("scores.json") if isinstance(files, dict) else None
     if want is not None and hashlib.sha256(data).hexdigest() != want:

@@ -59,6 +59,7 @@ from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
+from cpg_mj.output.runfolder import run_folder
 from cpg_mj.robots.legs import oscillator_phase
 from cpg_mj.selection.config import paper_modes
 from cpg_mj.sim.backends import plan_runs
@@ -524,6 +525,7 @@ def heatmaps(res: TransitionResults, out: Path) -> list[Path]:
     return paths
 
 
+@run_folder("transitions", lambda res, out_dir: TRANSITION_FILES)
 def write_transitions(res: TransitionResults, out_dir) -> Path:
     """Write the study's files into ``out_dir``; every file atomically.
 
@@ -550,3 +552,9 @@ def write_transitions(res: TransitionResults, out_dir) -> Path:
     io.write_text(out / "summary.txt", summary_text(res))
     io.write_json(out / "transitions.json", doc)
     return out
+
+
+TRANSITION_FILES = ("heatmap_relock.png", "heatmap_tilt.png", "heatmap_falls.png", "transitions.csv", "runs.csv",
+                    "summary.txt", "transitions.json")
+"""The files :func:`write_transitions` writes."""
+
