@@ -60,7 +60,7 @@ def cmd_modes(args) -> int:
 
 
 def cmd_signals(args) -> int:
-    out = io.check_writable(args.out)
+    out = io.check_writable(args.out, ours=("t", "x", "mode_index", "tau"))
     params = cpg_params_from_args(args)
     sched = parse_schedule(args.schedule)
     if sched.n != params.n:
@@ -81,7 +81,7 @@ def cmd_paper(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    out = io.check_writable(args.out)
+    out = io.check_writable(args.out, ours=("t", "qpos", "torso_pos"))
     sim = config.apply_sim(None, settings_from_args(args))
     sched = Schedule.constant(parse_mode(args.mode)) if args.mode else parse_schedule(args.schedule)
     rec = sim_simulate(sim, [sched], [args.seed], batched=not args.single)[0]

@@ -22,6 +22,7 @@ import reprlib
 import stat
 import tempfile
 import tomllib
+import zipfile
 from collections.abc import Mapping
 from io import StringIO as _StringIO
 from pathlib import Path
@@ -94,17 +95,37 @@ def _existing_ancestor(p: Path) -> Path:
     return a if a.is_dir() else a.parent
 
 
-def check_writable(path: str | Path) -> Path:
-    """Check before any work that ``path`` can be written; returns it as a Path."""
+def check_writable(path: str | Path, ours: tuple[str, ...] | None = None) -> Path:
+    """Check before any work that ``path`` can be written; returns it as a Path.
+
+    With ``ours`` (array names), an existing file is replaced only if it is an ``.npz``
+    holding those arrays, i.e. this tool's earlier output of that kind; any other file
+    (a user's notes, another program's data) is refused."""
     p = check_name_lengths(path)
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
         raise OutputError(f"{p} is a folder, expected a file path")
+    if ours is not None and (p.exists() or p.is_symlink()):
+        _check_ours(p, ours)
     if not parent.is_dir():
         raise OutputError(f"cannot write {p}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
         raise OutputError(f"cannot write {p}: permission denied")
     return p
+
+
+def _check_ours(p: Path, keys: tuple[str, ...]) -> None:
+    refuse = OutputError(f"{p} exists and is not a file this tool wrote (an .npz with "
+                         f"{', '.join(keys)}): not replaced; choose another --out or remove it")
+    if p.is_symlink() or not p.is_file():
+        raise refuse
+    try:
+        with zipfile.ZipFile(p) as z:
+            names = {n.removesuffix(".npy") for n in z.namelist()}
+    except (OSError, zipfile.BadZipFile, ValueError):
+        raise refuse from None
+    if not set(keys) <= names:
+        raise refuse
 
 
 TEMP_SUFFIX = ".tmp"
