@@ -8,17 +8,20 @@ itself (signals, hangs, output printed by MuJoCo).
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import cpg_mj
 from cpg_mj.cli import main
 from cpg_mj.robots import registry
 from cpg_mj.robots.spec import ASSETS
-from cpg_mj.util.errors import ModelError, ParameterError
+from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError
 
 REPO = Path(__file__).resolve().parents[1]
 QUAD_TOML = ASSETS / "robots" / "quadruped.toml"
@@ -198,3 +201,140 @@ def test_unnamed_knee_body_is_a_clear_error(tmp_path):
     with pytest.raises(ModelError, match="has no name") as e:
         registry.load_description(desc)
     assert "\n" not in str(e.value)
+
+
+# ------------------------------------------------------------- 3. drive/transitions --out
+TRANSITIONS = ["transitions", "--modes", "trot,walk", "--seeds", "1", "--phases", "1", "--before", "2",
+               "--after", "4", "--quiet"]
+
+
+def test_transitions_out_refuses_a_folder_of_user_files(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "summary.txt").write_text("notes")
+    rc, out, err = run(capsys, *TRANSITIONS, "--out", mine)
+    assert rc == 2 and "holds no manifest.json" in one_line_error(err)
+    assert (mine / "summary.txt").read_text() == "notes"
+
+
+def test_transitions_rerun_replaces_only_its_files_and_writes_a_manifest(tmp_path, capsys):
+    import json
+    out = tmp_path / "tr"
+    rc, _, err = run(capsys, *TRANSITIONS, "--out", out)
+    assert rc == 0, err
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["kind"] == "transitions" and man["status"] == "complete"
+    assert set(man["files"]) == {"heatmap_relock.png", "heatmap_tilt.png", "heatmap_falls.png", "transitions.csv",
+                                 "runs.csv", "summary.txt", "transitions.json"}
+    (out / "extra.txt").write_text("mine")
+    rc, _, err = run(capsys, *TRANSITIONS, "--out", out)
+    assert rc == 0, err
+    assert (out / "extra.txt").read_text() == "mine"
+    assert "extra.txt" not in json.loads((out / "manifest.json").read_text())["files"]
+    # a transitions folder is not a drive or evaluate folder
+    rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "1", "--no-video", "--quiet", "--out", out)
+    assert rc == 2 and "not a evaluate run" in one_line_error(err).replace("an evaluate", "a evaluate")
+
+
+def test_drive_out_refuses_a_folder_of_user_files(tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "drive.json").write_text("{}")
+    trans = tmp_path / "t.json"
+    trans.write_text('{"pairs": [], "settings": {"blend_cycles": 1}}')
+    rc, out, err = run(capsys, "drive", "--transitions", trans, "--out", mine, "--no-video", "--seeds", "1")
+    assert rc == 2 and "manifest.json" in one_line_error(err)
+    assert (mine / "drive.json").read_text() == "{}"
+
+
+# --------------------------------------------------------------- 4. single-file --out
+def test_signals_out_refuses_a_users_file(tmp_path, capsys):
+    notes = tmp_path / "notes.md"
+    notes.write_text("# my notes")
+    rc, _, err = run(capsys, "signals", "--schedule", "0:walk", "--steps", "10", "--out", notes)
+    assert rc == 2 and "not a file this tool wrote" in one_line_error(err)
+    assert notes.read_text() == "# my notes"
+    npz = tmp_path / "s.npz"
+    assert run(capsys, "signals", "--schedule", "0:walk", "--steps", "10", "--out", npz)[0] == 0
+    assert run(capsys, "signals", "--schedule", "0:walk", "--steps", "12", "--out", npz)[0] == 0  # ours: replaced
+    assert np.load(npz)["t"].shape[0] == 12
+    other = tmp_path / "other.npz"
+    np.savez(other, weights=np.zeros(3))
+    rc, _, err = run(capsys, "signals", "--schedule", "0:walk", "--steps", "10", "--out", other)
+    assert rc == 2 and set(np.load(other)) == {"weights"}
+
+
+def test_simulate_out_refuses_a_users_file_and_a_signals_file(tmp_path, capsys):
+    notes = tmp_path / "notes.md"
+    notes.write_text("# my notes")
+    rc, _, err = run(capsys, "simulate", "--mode", "walk", "--seconds", "3", "--out", notes)
+    assert rc == 2 and notes.read_text() == "# my notes"
+    sig = tmp_path / "s.npz"
+    assert run(capsys, "signals", "--schedule", "0:walk", "--steps", "10", "--out", sig)[0] == 0
+    before = sig.read_bytes()
+    rc, _, err = run(capsys, "simulate", "--mode", "walk", "--seconds", "3", "--out", sig)
+    assert rc == 2 and sig.read_bytes() == before
+
+
+# -------------------------------------------------------- 5. one run per folder at a time
+def test_second_run_into_a_locked_folder_is_refused(tmp_path, capsys):
+    from cpg_mj.output.runfolder import RunLock
+    out = tmp_path / "run"
+    out.mkdir()
+    with RunLock(out):
+        rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "1", "--no-video", "--quiet",
+                         "--out", out)
+        assert rc == 2 and "being written by another cpg-mj run" in one_line_error(err)
+        with pytest.raises(CpgMjError, match="being written"):
+            with RunLock(out):
+                pass
+    assert not (out / ".cpg-mj.lock").exists()
+    rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "1", "--no-video", "--quiet", "--out", out)
+    assert rc == 0, err
+
+
+def test_lock_of_a_killed_run_does_not_block(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    code = ("import os, sys; from cpg_mj.output.runfolder import RunLock; "
+            f"RunLock({str(out)!r}).__enter__(); os._exit(0)")
+    subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert (out / ".cpg-mj.lock").exists()  # left behind, but no longer held
+    from cpg_mj.output.runfolder import RunLock, check_run_dir
+    assert check_run_dir(out, "evaluate") is None
+    with RunLock(out):
+        pass
+
+
+def test_manifest_missing_a_planned_file_is_not_complete(tmp_path):
+    from cpg_mj.output.runfolder import completion
+    (tmp_path / "a.txt").write_text("a")
+    done = completion(tmp_path, ["a.txt", "recordings/walk_seed0.npz"])
+    assert done["status"] == "incomplete" and done["missing"] == ["recordings/walk_seed0.npz"]
+    assert completion(tmp_path, ["a.txt"])["status"] == "complete"
+
+
+# ----------------------------------------------------- 7. SIGINT while the cluster starts
+def test_sigint_while_the_sweep_cluster_starts_stops_it(tmp_path):
+    import json
+    grid = tmp_path / "g.toml"
+    grid.write_text("[fixed]\nseconds = 3.0\nseeds = 1\n[sweep]\nfrequency_hz = [1.5, 1.75, 2.0, 2.25, 2.5, 2.75]\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cpg_mj", "sweep", "--grid", str(grid), "--out", str(out),
+                             "--workers", "1", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    try:
+        deadline = time.time() + 60
+        while not (out / "sweep.json").is_file():  # written just before the cluster starts
+            assert proc.poll() is None and time.time() < deadline
+            time.sleep(0.01)
+        time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "sweep interrupted" in err and "Traceback" not in err
+    man = json.loads((out / "sweep.json").read_text())
+    assert man["status"] == "interrupted" and man["computed"] < 6

@@ -245,9 +245,10 @@ def _failure_text(grid: Grid, failures: list[dict]) -> str:
 def _interrupt_guard():
     """SIGINT sets an event instead of raising anywhere; worker processes ignore SIGINT.
 
-    Worker processes started inside inherit SIG_IGN (Python keeps an ignored SIGINT
-    ignored), so Ctrl-C on the terminal's process group reaches only this process, which
-    stops the sweep at the next poll. Off the main thread nothing is changed.
+    Local worker processes ignore SIGINT (:func:`dask_setup`), so Ctrl-C on the terminal's
+    process group reaches only this process, which stops the sweep at the next poll; one
+    sent while the cluster starts is kept and acted on as soon as the cluster is up. Off
+    the main thread nothing is changed.
     """
     stop = threading.Event()
     if threading.current_thread() is not threading.main_thread():
@@ -259,11 +260,20 @@ def _interrupt_guard():
             raise KeyboardInterrupt
         stop.set()
 
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # While the cluster starts, a SIGINT only sets the event (the workers ignore SIGINT
+    # themselves, see dask_setup); it is acted on at the first poll, once the cluster is up.
+    old = signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
     try:
         yield _Stop(stop, handler, old)
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+def dask_setup(worker) -> None:
+    """Run in each local worker process as it starts (a Dask preload): ignore SIGINT, so
+    that Ctrl-C on the terminal's process group reaches only the sweep's own process."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class _Stop:
@@ -314,7 +324,7 @@ def connect(scheduler: str | None, workers: int | None, pending: int, log):
         return client, None, f"scheduler {scheduler}"
     n = min(workers or _cores(), max(pending, 1))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           scheduler_kwargs={"dashboard": False},
+                           scheduler_kwargs={"dashboard": False}, preload=[__name__],
                            silence_logs=logging.ERROR)
     client = Client(cluster)
     return client, cluster, f"a local cluster of {n} worker process{'es' if n != 1 else ''}"
