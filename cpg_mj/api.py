@@ -25,8 +25,41 @@ from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.recording import Recording
 from cpg_mj.sim.simulation import simulate as _simulate
 from cpg_mj.studies.evaluate import run_evaluation
+from cpg_mj.util.errors import ParameterError
+from cpg_mj.util.io import excerpt
 
 _WHOLE = (CPGParams, LegMapping, Weights)
+MAX_SEED = 2**63 - 1
+"""Largest seed (a signed 64-bit integer, as on the command line)."""
+MAX_NTHREAD = 1024
+
+
+def _check_nthread(nthread) -> int:
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or not 0 <= nthread <= MAX_NTHREAD:
+        raise ParameterError(f"nthread must be an integer in [0, {MAX_NTHREAD}] (0: all cores), "
+                             f"got {excerpt(nthread)}")
+    return nthread
+
+
+def _check_config(config, cls):
+    if config is not None and not isinstance(config, cls):
+        raise ParameterError(f"config must be None or of type {cls.__name__}, got {type(config).__name__} "
+                             f"{excerpt(config)}")
+    return config
+
+
+def _check_seeds(seeds) -> list[int]:
+    seeds = [seeds] if isinstance(seeds, int) and not isinstance(seeds, bool) else seeds
+    try:
+        seeds = list(seeds)
+    except TypeError:
+        raise ParameterError(f"seeds must be an integer or a list of integers, got {excerpt(seeds)}") from None
+    if not seeds:
+        raise ParameterError("seeds must name at least one seed")
+    for x in seeds:
+        if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= MAX_SEED:
+            raise ParameterError(f"each seed must be an integer in [0, 2^63 - 1], got {excerpt(x)}")
+    return seeds
 
 
 def _settings(overrides: Mapping) -> dict:
@@ -44,6 +77,7 @@ def _settings(overrides: Mapping) -> dict:
 def make_config(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = None,
                 **overrides) -> EvalConfig:
     """The :class:`EvalConfig` that :func:`evaluate` runs (same arguments), without running it."""
+    _check_config(config, EvalConfig)
     settings = {}
     if robot is not None:
         settings["robot"] = robot
@@ -83,6 +117,7 @@ def evaluate(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = 
     Raises:
         CpgMjError: a bad setting (one line naming it).
     """
+    _check_nthread(nthread)
     cfg = make_config(robot, modes=modes, seeds=seeds, config=config, **overrides)
     return run_evaluation(cfg, progress=progress, nthread=nthread)
 
@@ -101,6 +136,9 @@ def simulate(robot=None, mode="trot", *, seeds: Sequence[int] | int = (0,), conf
         batched, nthread: run in one :class:`mujoco.batch.Batch` (default) or a loop.
         **overrides: settings of the run, ``cpg`` and ``mapping`` (as for :func:`evaluate`).
     """
+    _check_config(config, SimConfig)
+    _check_nthread(nthread)
+    seeds = _check_seeds(seeds)
     settings = {} if robot is None else {"robot": robot}
     settings.update(_settings(overrides))
     sim = _config.apply_sim(config, settings)
@@ -110,5 +148,4 @@ def simulate(robot=None, mode="trot", *, seeds: Sequence[int] | int = (0,), conf
         sched = parse_schedule(mode)
     else:
         sched = parse_mode(mode) if isinstance(mode, str) else TransitionMatrix.from_flat(mode)
-    seeds = [seeds] if isinstance(seeds, int) else list(seeds)
     return _simulate(sim, [sched] * len(seeds), seeds, batched=batched, nthread=nthread)

@@ -29,7 +29,7 @@ from cpg_mj.selection.scoring import load_scenario_weights, load_weights
 from cpg_mj.sim.config import MAX_FREQUENCY_HZ
 from cpg_mj.sim.simulation import simulate as sim_simulate
 from cpg_mj.studies import drive as dr
-from cpg_mj.studies import report
+from cpg_mj.studies import drive_inputs, report
 from cpg_mj.studies import transitions as tr
 from cpg_mj.studies.evaluate import run_evaluation
 from cpg_mj.studies.paper import reproduce
@@ -231,7 +231,7 @@ def cmd_transitions(args) -> int:
         key = "switch_blend_cycles" if "switch_blend_cycles" in settings else "seconds"
         raise config.ConfigError(f"transitions sets {key} itself: use --blend, --before and --after")
     sim = config.apply_sim(None, settings)
-    modes = config.resolve_modes([m for m in args.modes.split(",")] if args.modes else None, "--modes")
+    modes = config.resolve_modes([m for m in args.modes.split(",")] if args.modes is not None else None, "--modes")
     tc = tr.TransitionConfig(
         sim=sim, modes=modes, seeds=args.n_seeds, phases=args.phases, blend_cycles=args.blend,
         before_s=args.before, after_s=args.after, safe_cycles=args.safe_cycles,
@@ -283,7 +283,7 @@ def cmd_drive(args) -> int:
     if cmd.times[-1] >= sim.seconds:
         raise dr.DriveError(f"the command's last entry ({cmd.times[-1]:g} s) is not before the end of the run "
                             f"({sim.seconds:g} s)")
-    modes = config.resolve_modes(args.modes.split(",") if args.modes else None, "--modes")
+    modes = config.resolve_modes(args.modes.split(",") if args.modes is not None else None, "--modes")
     dr.check_size((len(modes) + 2) * args.n_seeds, sim.steps)
     name = "".join(c if c.isalnum() or c in "-_." else "_" for c in sim.robot_name)
     trans = args.transitions
@@ -292,12 +292,9 @@ def cmd_drive(args) -> int:
         if not trans.exists():
             raise dr.DriveError(f"no transitions measured: run `cpg-mj transitions` first (looked for {trans}) "
                                 "or pass --transitions FILE")
-    safe = dr.load_safe_pairs(trans, args.style)
+    safe = drive_inputs.safe_pairs(trans, args.style)
     if args.style == "blend":  # switch the way the safe pairs were measured
-        blend = io.read_json(trans, "transitions file", dr.DriveError).get("settings", {}).get("blend_cycles")
-        if not isinstance(blend, (int, float)) or not blend > 0:
-            raise dr.DriveError(f"transitions file {trans} holds no blend_cycles setting")
-        sim = dataclasses.replace(sim, switch_blend_cycles=float(blend))
+        sim = dataclasses.replace(sim, switch_blend_cycles=drive_inputs.blend_cycles(trans))
     out = report.default_run_dir(EvalConfig(sim=sim)).with_name(
         "drive-" + report.default_run_dir(EvalConfig(sim=sim)).name) if args.out is None else args.out
     if str(out) in ("", "."):
@@ -308,7 +305,7 @@ def cmd_drive(args) -> int:
     report.check_run_dir(out, "drive")  # refused before any work
     if args.speed_table:
         st = args.speed_table / "speed_table.json" if args.speed_table.is_dir() else args.speed_table
-        table = dr.SpeedTable.from_dict(io.read_json(st, "speed table", dr.DriveError), str(st))
+        table = drive_inputs.speed_table(st)
     else:
         freqs = tuple(float(parse_number(x, "--frequencies")) for x in args.frequencies.split(","))
         for f in freqs:

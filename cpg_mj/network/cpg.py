@@ -380,6 +380,10 @@ def dead_band_cycles(params: CPGParams) -> float:
     return 0.5 if r >= 1 else math.asin(r) / math.pi
 
 
+MAX_STEPS = 10**7
+"""Most steps :func:`run_network` records (about 2 GB of arrays for four CPGs)."""
+
+
 def run_network(params: CPGParams, schedule, steps: int, x0=None, v0=None) -> dict:
     """Integrate one network through a mode-switch schedule, recording every step.
 
@@ -398,8 +402,12 @@ def run_network(params: CPGParams, schedule, steps: int, x0=None, v0=None) -> di
     Raises:
         SimulationFailure: the state became non-finite (the message gives the step).
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise ParameterError(f"steps must be an integer >= 1, got {steps!r}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 1 <= steps <= MAX_STEPS:
+        raise ParameterError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r:.40}")
+    if not isinstance(params, CPGParams):
+        raise ParameterError(f"params must be a CPGParams, got {type(params).__name__}")
+    if not hasattr(schedule, "entries"):
+        raise ParameterError(f"schedule must be a Schedule (cpg_mj.parse_schedule), got {type(schedule).__name__}")
     entries = schedule.entries
     net = CPGNetwork(
         params,

@@ -175,6 +175,8 @@ class EvalConfig:
             name = parse_scenarios([item[0]])
             if len(name) != 1:
                 raise ParameterError(f"scenario_weights: {item[0]!r} names more than one scenario")
+            if any(k == name[0] for k, _ in sw):
+                raise ParameterError(f"scenario_weights: {name[0]!r} is given more than once")
             sw.append((name[0], number(item[1], f"scenario_weights.{name[0]}", ge=0, le=1e6)))
         object.__setattr__(self, "scenario_weights", tuple(sw))
 

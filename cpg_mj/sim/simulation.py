@@ -42,6 +42,7 @@ from cpg_mj.sim.config import (
     WARNING_NAMES,
     SimConfig,
 )
+from cpg_mj.sim.memory import check_recording_memory
 from cpg_mj.sim.recording import Recording
 from cpg_mj.util import io
 from cpg_mj.util.errors import ParameterError
@@ -70,6 +71,7 @@ class Simulation:
         self.config = config
         self.plan = plan = plan_runs(config, schedules, seeds)
         self.n, self.T = len(schedules), config.steps
+        check_recording_memory(self.n, self.T, plan.model)  # before any buffer or step
         if models is not None:
             models = list(models)
             if len(models) != self.n or not all(isinstance(m, mujoco.MjModel) for m in models):

@@ -6,8 +6,10 @@ from __future__ import annotations
 import sys
 import time
 
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import SCENARIOS, EvalConfig
 from cpg_mj.selection.evaluation import Results, evaluate_modes
+from cpg_mj.sim.memory import check_recording_memory
 from cpg_mj.studies.scenarios import run_suite
 from cpg_mj.studies.speedrange import speed_range
 
@@ -19,6 +21,7 @@ def run_evaluation(cfg: EvalConfig, progress: bool = True, nthread: int = 0) -> 
     All modes x seeds run in one :class:`mujoco.batch.Batch` (``nthread`` threads, 0 for
     all cores; the numbers do not depend on it).
     """
+    check_recording_memory(len(cfg.modes) * cfg.seeds, cfg.sim.steps, get_robot(cfg.sim.robot).load_model())
     res = evaluate_modes(cfg, progress=progress, nthread=nthread)
     if not cfg.scenarios:
         return res

@@ -38,7 +38,7 @@ from cpg_mj.output.runfolder import (
 from cpg_mj.selection.terms import TERMS
 from cpg_mj.studies import scenarios, speedrange
 from cpg_mj.util import io
-from cpg_mj.util.errors import CpgMjError
+from cpg_mj.util.errors import CpgMjError, ParameterError
 from cpg_mj.util.io import json_safe
 
 __all__ = ["write_run", "read_run", "ranking_table", "default_run_dir", "config_dict", "config_hash",
@@ -156,6 +156,8 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
     Returns:
         The run folder. Every file is written atomically; ``manifest.json`` last.
     """
+    if not hasattr(results, "config") or not hasattr(results, "recordings"):
+        raise ParameterError(f"write_run needs the Results of cpg_mj.evaluate, got {type(results).__name__}")
     cfg, res = results.config, results
     out_dir = default_run_dir(cfg) if out_dir is None else Path(out_dir)
     if str(out_dir) == "":
