@@ -338,3 +338,193 @@ def test_sigint_while_the_sweep_cluster_starts_stops_it(tmp_path):
     assert "sweep interrupted" in err and "Traceback" not in err
     man = json.loads((out / "sweep.json").read_text())
     assert man["status"] == "interrupted" and man["computed"] < 6
+
+
+# ------------------------------------------------------------------ 8. memory up front
+@pytest.mark.parametrize("argv", [
+    ["evaluate", "--seeds", "30", "--seconds", "3600", "--no-video", "--quiet"],
+    ["simulate", "--mode", "walk", "--seconds", "3600"],
+])
+def test_memory_estimate_refuses_before_any_run(tmp_path, capsys, argv, monkeypatch):
+    from cpg_mj.sim import memory
+    if argv[0] == "simulate":  # one hour of one run is small: make the machine small instead
+        monkeypatch.setattr(memory, "machine_memory", lambda: 100_000_000)
+    out = ["--out", tmp_path / ("x.npz" if argv[0] == "simulate" else "run")]
+    t0 = time.time()
+    rc, _, err = run(capsys, *argv, *out)
+    assert rc == 2
+    line = one_line_error(err)
+    assert re.search(r"need about [0-9.]+ GB of memory", line)
+    assert time.time() - t0 < 5
+    assert not (tmp_path / "x.npz").exists() and not (tmp_path / "run").exists()
+
+
+def test_memory_estimate_matches_a_recording():
+    from cpg_mj.sim.memory import bytes_per_step
+    rec = cpg_mj.simulate(seconds=3)[0]
+    per_step = sum(np.asarray(v).nbytes for v in rec.values()
+                   if np.ndim(v) >= 1 and np.shape(v)[0] == len(rec["t"])) / len(rec["t"])
+    assert bytes_per_step(registry.get_robot("quadruped").load_model()) == per_step
+
+
+def test_sweep_point_memory_checked_when_the_grid_is_read(tmp_path, capsys):
+    grid = tmp_path / "g.toml"
+    grid.write_text("[fixed]\nseconds = 3600.0\n[sweep]\nseeds = [1, 30]\n")
+    rc, _, err = run(capsys, "sweep", "--grid", grid, "--out", tmp_path / "sw")
+    assert rc == 2 and "point 2 of 2" in one_line_error(err) and "GB of memory" in err
+    assert not (tmp_path / "sw").exists()
+
+
+# ------------------------------------------------------------- 9. bounded input readers
+def _fifo(tmp_path, name):
+    p = tmp_path / name
+    os.mkfifo(p)
+    return p
+
+
+@pytest.mark.parametrize("flag,name", [("--config", "c.toml"), ("--robot", "r.toml"),
+                                       ("--constraints", "k.toml"), ("--weights", "w.toml")])
+def test_fifo_input_refused_at_once(tmp_path, flag, name):
+    fifo = _fifo(tmp_path, name)
+    r = cli("evaluate", flag, fifo, "--seconds", "3", "--seeds", "1", "--no-video", "--quiet",
+            "--out", tmp_path / "run", timeout=60)
+    assert r.returncode == 2, r
+    assert "not a regular file" in one_line_error(r.stderr)
+
+
+def test_fifo_grid_and_transitions_refused_at_once(tmp_path):
+    r = cli("sweep", "--grid", _fifo(tmp_path, "g.toml"), "--out", tmp_path / "sw", timeout=60)
+    assert r.returncode == 2 and "not a regular file" in one_line_error(r.stderr)
+    r = cli("drive", "--transitions", _fifo(tmp_path, "t.json"), "--out", tmp_path / "dr", timeout=60)
+    assert r.returncode == 2 and "not a regular file" in one_line_error(r.stderr)
+
+
+def test_description_symlinked_to_dev_zero_or_huge_refused(tmp_path):
+    z = tmp_path / "zero.toml"
+    z.symlink_to("/dev/zero")
+    with pytest.raises(ModelError, match="not a regular file"):
+        registry.load_description(z)
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as f:
+        f.write(QUAD_TOML.read_bytes())
+        f.write(b"# " + b"x" * (30 << 20) + b"\n")
+    t0 = time.time()
+    with pytest.raises(ModelError, match="larger than"):
+        registry.load_description(big)
+    assert time.time() - t0 < 2
+
+
+def test_scores_json_read_back_is_bounded(tmp_path):
+    from cpg_mj.studies import report
+    from cpg_mj.util import io
+    (tmp_path / "manifest.json").write_text('{"tool": "cpg-mj", "status": "complete", "files": {}}')
+    (tmp_path / "scores.json").symlink_to("/dev/zero")
+    with pytest.raises(CpgMjError, match="not a regular file"):
+        report.read_run(tmp_path)
+    assert io.MAX_JSON_BYTES < (1 << 30)
+
+
+# ---------------------------------------------------------- 11. one line, never a traceback
+def test_nul_in_a_config_path_is_one_line(tmp_path, capsys):
+    c = tmp_path / "c.toml"
+    c.write_text('robot = "x\\u0000.toml"\n')
+    rc, _, err = run(capsys, "evaluate", "--config", c, "--seconds", "3", "--out", tmp_path / "r")
+    assert rc == 2 and "NUL" in one_line_error(err)
+    g = tmp_path / "g.toml"
+    g.write_text('[fixed]\nseconds = 3.0\n[sweep]\nrobot = ["x\\u0000.toml", "quadruped"]\n')
+    rc, _, err = run(capsys, "sweep", "--grid", g, "--out", tmp_path / "s")
+    assert rc == 2 and "NUL" in one_line_error(err)
+
+
+@pytest.mark.parametrize("doc", ['{"pairs": 5}', "[1, 2]", '{"pairs": [], "settings": [1]}',
+                                 '{"pairs": [{"from": "walk"}]}', '{"pairs": [], "settings": {"blend_cycles": "x"}}'])
+def test_drive_blend_with_a_malformed_transitions_file_is_one_line(tmp_path, capsys, doc):
+    t = tmp_path / "t.json"
+    t.write_text(doc)
+    rc, _, err = run(capsys, "drive", "--style", "blend", "--transitions", t, "--out", tmp_path / "d")
+    assert rc == 2
+    one_line_error(err)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: cpg_mj.evaluate(config="x"),
+    lambda: cpg_mj.make_config(config=3),
+    lambda: cpg_mj.write_run(None, "unused-folder"),
+    lambda: cpg_mj.simulate(nthread="x"),
+    lambda: cpg_mj.simulate(nthread=-5),
+    lambda: cpg_mj.evaluate(nthread=True),
+    lambda: cpg_mj.simulate(config="x"),
+    lambda: cpg_mj.run_network(cpg_mj.CPGParams(), cpg_mj.parse_schedule("0:walk"), 10**12),
+    lambda: cpg_mj.run_network("p", cpg_mj.parse_schedule("0:walk"), 10),
+    lambda: cpg_mj.run_network(cpg_mj.CPGParams(), "0:walk", 10),
+    lambda: cpg_mj.simulate(seeds=[2**63]),
+    lambda: cpg_mj.simulate(seeds=[-1]),
+    lambda: cpg_mj.simulate(seeds=[]),
+])
+def test_api_misuse_is_a_one_line_parameter_error(call):
+    with pytest.raises(ParameterError) as e:
+        call()
+    assert "\n" not in str(e.value)
+    assert not Path("unused-folder").exists()
+
+
+# -------------------------------------------------------------- 12. nothing silently accepted
+def test_transitions_file_safe_must_be_a_boolean(tmp_path):
+    from cpg_mj.studies import drive_inputs
+    from cpg_mj.studies.drive import DriveError
+    pair = {"style": "instant", "from": "walk", "to": "trot", "control": False, "safe": "no"}
+    t = tmp_path / "t.json"
+    t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": True}}))
+    with pytest.raises(DriveError, match="safe must be true or false"):
+        drive_inputs.safe_pairs(t)
+    with pytest.raises(DriveError, match="blend_cycles"):
+        drive_inputs.blend_cycles(t)
+    pair["safe"] = True
+    t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": 0.5}}))
+    assert drive_inputs.safe_pairs(t) == {("walk", "trot")} and drive_inputs.blend_cycles(t) == 0.5
+
+
+def test_speed_table_of_nan_criteria_refused(tmp_path):
+    import json
+
+    from cpg_mj.studies import drive_inputs
+    from cpg_mj.studies.drive import DriveError
+    st = tmp_path / "speed_table.json"
+    st.write_text(json.dumps({"robot": "quadruped", "modes": ["walk", "trot"], "frequencies": [1.0, 2.0],
+                              "speed_mps": [[0.1, 0.2], [0.15, 0.3]], "cost_of_transport": [[1, 1], [1, 1]],
+                              "criterion": [["nan", "nan"], ["nan", "nan"]], "upright": [[True, True], [True, True]]}))
+    with pytest.raises(DriveError, match="criteria must be finite"):
+        drive_inputs.speed_table(st)
+
+
+@pytest.mark.parametrize("command", ["transitions", "drive"])
+def test_empty_modes_is_refused_not_all_modes(tmp_path, capsys, command):
+    rc, _, err = run(capsys, command, "--modes", "", "--out", tmp_path / "o")
+    assert rc == 2 and "unknown mode ''" in one_line_error(err)
+
+
+def test_repeated_scenario_weights_refused():
+    from cpg_mj.selection.config import EvalConfig
+    with pytest.raises(ParameterError, match="more than once"):
+        EvalConfig(scenarios=["push"], scenario_weights=[["push", 1.0], ["push", 2.0]])
+
+
+def test_absurd_foot_pos_refused(tmp_path):
+    desc = quad_description(tmp_path, "far-foot", replace={'touch = "touch_LF"': 'touch = "touch_LF"\nfoot_pos = [0, 0, -1e30]'})
+    with pytest.raises(ModelError, match="foot_pos"):
+        registry.load_description(desc)
+
+
+def test_robot_cache_follows_the_model_file(tmp_path):
+    folder = tmp_path / "model"
+    folder.mkdir()
+    shutil.copy(ASSETS / "quadruped" / "scene.xml", folder)
+    shutil.copy(ASSETS / "quadruped" / "robot.xml", folder)
+    desc = quad_description(tmp_path, "edited-model", model=str(folder / "scene.xml"))
+    a = registry.load_description(desc)
+    assert registry.load_description(desc) is a  # unchanged: cached
+    xml = (folder / "robot.xml").read_text()
+    (folder / "robot.xml").write_text(xml.replace('mass="0.3"', 'mass="0.4"', 1))
+    b = registry.get_robot("edited-model")  # by name, too
+    assert b is not a and registry.get_robot(str(desc)) is b
+    assert b.provenance["derived"]["mass"] > a.provenance["derived"]["mass"]

@@ -101,6 +101,8 @@ ZETA = {"hip": 0.7, "knee": 1.0, "hold": 0.7}
 MIN_UPRIGHT = math.cos(math.radians(18.0))
 """Settled torso z . world z below this: the neutral pose does not stand."""
 DEFAULT_SETTLE_S = 2.0
+MAX_FOOT_OFFSET_M = 5.0
+"""Largest foot_pos coordinate (m): a foot point is on its leg, not kilometres away."""
 
 TOP_KEYS = {"name", "model", "builder", "torso", "camera", "keyframe", "settle_s", "origin",
              "mapping", "servo", "legs", "motor"}
@@ -244,6 +246,9 @@ def parse_description(data: dict, where: str):
             if not isinstance(fp, list) or len(fp) != 3:
                 raise description_error(where, f"{w} foot_pos must be [x, y, z], got {fp!r}")
             fp = tuple(_number(x, where, f"{w} foot_pos") for x in fp)
+            if max(abs(x) for x in fp) > MAX_FOOT_OFFSET_M:
+                raise description_error(where, f"{w} foot_pos must be within {MAX_FOOT_OFFSET_M:g} m of its "
+                                        f"body, got {list(fp)!r}")
         opt = {k: (_string(t[k], where, f"{w} {k}") if k in t else None)
                for k in ("foot", "touch", "hip_actuator", "knee_actuator")}
         parsed.append(LegDescription(

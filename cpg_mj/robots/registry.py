@@ -87,7 +87,15 @@ MAX_DESCRIPTION_BYTES = 1 << 20
 
 
 def _file_stamps(paths) -> tuple:
-    return tuple((str(f), _hash_or_none(f)) for f in paths)
+    return tuple((str(f), _stat(f), _hash_or_none(f)) for f in paths)
+
+
+def _stat(f) -> tuple | None:
+    try:
+        st = Path(f).stat()
+    except OSError:
+        return None
+    return st.st_size, st.st_mtime_ns
 
 
 def _hash_or_none(f) -> str | None:
@@ -98,8 +106,9 @@ def _hash_or_none(f) -> str | None:
 
 
 def _files_unchanged(stamps) -> bool:
-    """Whether every model file a cached robot was derived from still has its hash."""
-    return all(_hash_or_none(f) == h for f, h in stamps)
+    """Whether every model file a cached robot was derived from still has its hash (the
+    hash is computed again only for a file whose size or time changed)."""
+    return all(_stat(f) == st or _hash_or_none(f) == h for f, st, h in stamps)
 
 
 def _check_name_free(name: str, p: Path, where: str) -> None:
@@ -231,6 +240,8 @@ def get_robot(name) -> RobotSpec:
         return load_description(name)
     if isinstance(name, str):
         spec = loaded(name)
+        if spec is not None and any(hit[0] is spec for hit in _LOADED.values()):
+            return load_description(spec.description)  # the cached spec, unless a file changed
         if spec is not None:
             return spec
         if name in REGISTRY:

@@ -22,8 +22,10 @@ from typing import Any
 import mujoco
 
 from cpg_mj.output.provenance import config_dict, model_hashes
+from cpg_mj.robots.registry import get_robot
 from cpg_mj.selection.config import KEYS, ConfigError, EvalConfig, Key, apply, check_value, flatten, unknown_key
 from cpg_mj.sim.backends import check_run
+from cpg_mj.sim.memory import check_recording_memory
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.version import VERSION as __version__
@@ -173,6 +175,7 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
         try:
             cfg = resolve({**fixed, **values}, params)
             cfg.sim.network_params()  # the per-point check the simulation makes (RK4 steps)
+            _check_memory(cfg)  # before any point runs
             plan_key = (cfg.sim.robot_name, cfg.sim.control_hz)
             if plan_key not in planned:  # what only the simulation's planning checks
                 _check_plan(cfg)
@@ -191,6 +194,11 @@ def parse_grid(data: dict, where: str = "grid", path: Path | None = None, text: 
 
 def _check_plan(cfg) -> None:
     check_run(cfg.sim)
+
+
+def _check_memory(cfg) -> None:
+    """A point's recordings (every mode x seed of its evaluation) must fit in memory."""
+    check_recording_memory(len(cfg.modes) * cfg.seeds, cfg.sim.steps, get_robot(cfg.sim.robot).load_model())
 
 
 def load_grid(path: str | os.PathLike, base: dict | None = None) -> Grid:
