@@ -240,7 +240,7 @@ def get_robot(name) -> RobotSpec:
         return load_description(name)
     if isinstance(name, str):
         spec = loaded(name)
-        if spec is not None and any(hit[0] is spec for hit in _LOADED.values()):
+        if spec is not None and Path(spec.description or "").is_file() and any(h[0] is spec for h in _LOADED.values()):
             return load_description(spec.description)  # the cached spec, unless a file changed
         if spec is not None:
             return spec

@@ -390,8 +390,11 @@ def _read_bytes(path: Path, what: str, error, limit: int) -> bytes:
     except (OSError, ValueError) as e:
         raise error(f"{what}: cannot read it ({getattr(e, 'strerror', None) or e})") from None
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise error(f"{what}: not a regular file (a folder, device, FIFO or socket)")
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise error(f"{what}: cannot read it (Is a directory)")
+        if not stat.S_ISREG(mode):
+            raise error(f"{what}: cannot read it (not a regular file: a device, FIFO or socket)")
         os.set_blocking(fd, True)
         with os.fdopen(fd, "rb", closefd=False) as f:
             raw = f.read(limit + 1)
