@@ -475,10 +475,11 @@ def test_transitions_file_safe_must_be_a_boolean(tmp_path):
     pair = {"style": "instant", "from": "walk", "to": "trot", "control": False, "safe": "no"}
     t = tmp_path / "t.json"
     t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": True}}))
+    from cpg_mj.studies.drive import load_safe_pairs
     with pytest.raises(DriveError, match="safe must be true or false"):
-        drive_inputs.safe_pairs(t)
+        load_safe_pairs(t)
     with pytest.raises(DriveError, match="blend_cycles"):
-        drive_inputs.blend_cycles(t)
+        drive_inputs.blend_cycles(t, DriveError)
     pair["safe"] = True
     t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": 0.5}}))
     assert drive_inputs.safe_pairs(t) == {("walk", "trot")} and drive_inputs.blend_cycles(t) == 0.5
@@ -493,8 +494,10 @@ def test_speed_table_of_nan_criteria_refused(tmp_path):
     st.write_text(json.dumps({"robot": "quadruped", "modes": ["walk", "trot"], "frequencies": [1.0, 2.0],
                               "speed_mps": [[0.1, 0.2], [0.15, 0.3]], "cost_of_transport": [[1, 1], [1, 1]],
                               "criterion": [["nan", "nan"], ["nan", "nan"]], "upright": [[True, True], [True, True]]}))
+    from cpg_mj.studies.drive import SpeedTable
+    table = SpeedTable.from_dict(drive_inputs.read_speed_table(st, DriveError), str(st))
     with pytest.raises(DriveError, match="criteria must be finite"):
-        drive_inputs.speed_table(st)
+        drive_inputs.check_criteria(table, str(st), DriveError)
 
 
 @pytest.mark.parametrize("command", ["transitions", "drive"])

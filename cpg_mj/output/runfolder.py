@@ -28,7 +28,7 @@ from cpg_mj.util.errors import CpgMjError
 MANIFEST = "manifest.json"
 TOOL = "cpg-mj"
 """``manifest.json``'s ``tool``: how a run folder of this package is recognised."""
-SUBFOLDERS = ("recordings", "plots", "videos")
+SUBFOLDERS = ("recordings/scenarios", "recordings", "plots", "videos")
 LOCK = ".cpg-mj.lock"
 """The lock file of a folder being written (hidden; never listed in a manifest)."""
 
@@ -128,8 +128,8 @@ def replace_previous_run(folder: Path, manifest: dict | None) -> None:
     for f in listed:
         f.unlink(missing_ok=True)
     (folder / MANIFEST).unlink(missing_ok=True)
-    subs = set(SUBFOLDERS) | {f.relative_to(folder).parts[0] for f in listed if len(f.relative_to(folder).parts) > 1}
-    for sub in sorted(subs):  # folders the old run made and that are now empty
+    tops = {f.relative_to(folder).parts[0] for f in listed if len(f.relative_to(folder).parts) > 1}
+    for sub in list(SUBFOLDERS) + sorted(tops - set(SUBFOLDERS)):  # the old run's folders, now empty
         try:
             (folder / sub).rmdir()
         except OSError:
