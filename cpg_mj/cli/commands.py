@@ -60,7 +60,7 @@ def cmd_modes(args) -> int:
 
 
 def cmd_signals(args) -> int:
-    out = io.check_writable(args.out)
+    out = io.check_writable(args.out, ours=("t", "x", "mode_index", "tau"))
     params = cpg_params_from_args(args)
     sched = parse_schedule(args.schedule)
     if sched.n != params.n:
@@ -81,7 +81,7 @@ def cmd_paper(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    out = io.check_writable(args.out)
+    out = io.check_writable(args.out, ours=("t", "qpos", "torso_pos"))
     sim = config.apply_sim(None, settings_from_args(args))
     sched = Schedule.constant(parse_mode(args.mode)) if args.mode else parse_schedule(args.schedule)
     rec = sim_simulate(sim, [sched], [args.seed], batched=not args.single)[0]
@@ -115,7 +115,7 @@ def cmd_evaluate(args) -> int:
     cfg = eval_config_from_args(args)
     out = report.default_run_dir(cfg) if args.out is None else args.out
     io.check_dir_creatable(out)
-    report.check_run_dir(out)  # a non-empty folder that is not a previous run: refused now
+    report.check_run_dir(out, "evaluate")  # a non-empty folder that is not a previous run: refused now
     res = run_evaluation(cfg, progress=not args.quiet)
     folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
     print(report.ranking_table(res.table))
@@ -238,12 +238,13 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _out_folder(out: Path) -> Path:
+def _out_folder(out: Path, kind: str) -> Path:
     if str(out) in ("", "."):
         raise io.OutputError("--out must name a folder, got an empty name")
     if out.exists() and not out.is_dir():
         raise io.OutputError(f"--out {out} is a file, expected a folder")
     io.check_dir_creatable(out)
+    report.check_run_dir(out, kind)  # another run's or a user's folder: refused before any work
     return out
 
 
@@ -251,7 +252,7 @@ def cmd_transitions(args) -> int:
     """``cpg-mj transitions``: every ordered pair of modes switched in physics."""
     tc = tr.transitions_config(settings_from_args(args))
     name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
-    out = _out_folder(Path("results") / f"transitions-{name}" if args.out is None else args.out)
+    out = _out_folder(Path("results") / f"transitions-{name}" if args.out is None else args.out, "transitions")
     bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
     res = tr.run_transitions(tc, progress=bar)
     bar.close()
@@ -268,7 +269,7 @@ def cmd_drive(args) -> int:
     if dc.transitions is None and not dc.transitions_path.exists():
         dr.safe_pairs(dc)  # refused now, before any folder is made
     default = report.default_run_dir(EvalConfig(sim=dc.sim))
-    out = _out_folder(default.with_name("drive-" + default.name) if args.out is None else args.out)
+    out = _out_folder(default.with_name("drive-" + default.name) if args.out is None else args.out, "drive")
     say = None if args.quiet else (lambda m: print(m, file=sys.stderr))
     res = dr.drive(dc, say=say)
     sim = res["sim"]

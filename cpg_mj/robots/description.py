@@ -8,8 +8,9 @@ controller needs; everything else is derived from the model and recorded (docs/r
     # model: an MJCF path, absolute or relative to this file, or "package:PKG/path" for a
     # file inside an installed Python package (found with importlib.util.find_spec,
     # without importing the package).
-    builder = "cpg_mj.robots.dmc:dmc_quadruped_spec"   # optional: a function "module:name"
-    #   called with the model's path, returning an uncompiled mujoco.MjSpec (in-code edits)
+    builder = "dmc-quadruped"                     # optional: a builder's name (shipped, or
+    #   registered with cpg_mj.register_builder), called with the model's path, returning
+    #   an uncompiled mujoco.MjSpec (in-code edits); a description never imports code
     torso = "trunk"                                # the body with the free joint
     camera = "tracking"                            # optional: a camera of the model
     keyframe = "home"                              # optional: use the model's keyframe
@@ -77,12 +78,12 @@ file loaded (includes, meshes, textures) and the derived values.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import importlib.util
 import math
 import re
 from pathlib import Path
 
+from cpg_mj.robots.builders import find_builder
 from cpg_mj.robots.legs import LegMapping
 from cpg_mj.robots.motor import MotorModel
 from cpg_mj.robots.spec import LEGS
@@ -100,6 +101,8 @@ ZETA = {"hip": 0.7, "knee": 1.0, "hold": 0.7}
 MIN_UPRIGHT = math.cos(math.radians(18.0))
 """Settled torso z . world z below this: the neutral pose does not stand."""
 DEFAULT_SETTLE_S = 2.0
+MAX_FOOT_OFFSET_M = 5.0
+"""Largest foot_pos coordinate (m): a foot point is on its leg, not kilometres away."""
 
 TOP_KEYS = {"name", "model", "builder", "torso", "camera", "keyframe", "settle_s", "origin",
              "mapping", "servo", "legs", "motor"}
@@ -184,10 +187,18 @@ def resolve_model_path(ref: str, base: Path, where: str) -> Path:
     if ref.startswith("package:"):
         rest = ref.removeprefix("package:")
         pkg, _, inner = rest.partition("/")
+        if not pkg.isidentifier():  # a dotted name would import its parents
+            raise description_error(where, f"model {ref!r}: {pkg!r} is not a top-level package name")
+        if not inner or inner.startswith("/") or ".." in Path(inner).parts or "\\" in inner:
+            raise description_error(where, f"model {ref!r}: the path inside the package must be relative, "
+                                    "without '..'")
         found = _package_dir(pkg)
         if found is None:
             raise description_error(where, f"model {ref!r}: {missing_package(pkg)}")
-        path = found / inner
+        root = found.resolve()
+        path = root / inner
+        if path.exists() and not path.resolve().is_relative_to(root):
+            raise description_error(where, f"model {ref!r} resolves outside package {pkg!r} (a symlink)")
     else:
         path = Path(ref)
         if not path.is_absolute():
@@ -195,16 +206,6 @@ def resolve_model_path(ref: str, base: Path, where: str) -> Path:
     if not path.is_file():
         raise description_error(where, f"model file {path} does not exist (model = {ref!r})")
     return path.resolve()
-
-
-def find_builder(ref: str, where: str):
-    mod, _, fn = ref.partition(":")
-    if not mod or not fn:
-        raise description_error(where, f"builder must be 'module:function', got {ref!r}")
-    try:
-        return getattr(importlib.import_module(mod), fn)
-    except (ImportError, AttributeError) as e:
-        raise description_error(where, f"builder {ref!r} cannot be found: {e}") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,6 +287,9 @@ def parse_description(data: dict, where: str):
             if not isinstance(fp, list) or len(fp) != 3:
                 raise description_error(where, f"{w} foot_pos must be [x, y, z], got {fp!r}")
             fp = tuple(_number(x, where, f"{w} foot_pos") for x in fp)
+            if max(abs(x) for x in fp) > MAX_FOOT_OFFSET_M:
+                raise description_error(where, f"{w} foot_pos must be within {MAX_FOOT_OFFSET_M:g} m of its "
+                                        f"body, got {list(fp)!r}")
         opt = {k: (_string(t[k], where, f"{w} {k}") if k in t else None)
                for k in ("foot", "touch", "hip_actuator", "knee_actuator")}
         parsed.append(LegDescription(
@@ -302,6 +306,8 @@ def parse_description(data: dict, where: str):
         raise description_error(where, f"settle_s must be in (0, 30] s, got {settle:g}")
     opt = {k: (_string(data[k], where, k) if k in data else None)
            for k in ("builder", "camera", "keyframe", "origin")}
+    if opt["builder"] is not None:
+        find_builder(opt["builder"], where)  # refused here, before any model is read
     motor = _table_as(data, "motor", MotorModel, where, default=None)
     return dict(name=name, model=_string(data["model"], where, "model"),
                 torso=_string(data["torso"], where, "torso"), mapping=mapping, servo=servo_vals,

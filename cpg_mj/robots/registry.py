@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +19,12 @@ import mujoco
 import numpy as np
 
 from cpg_mj.robots import derive as derivation
-from cpg_mj.robots.derive import model_servos, model_sha256
+from cpg_mj.robots.derive import captured_mujoco_warnings, model_servos, model_sha256
 from cpg_mj.robots.description import description_error, model_problem, parse_description
 from cpg_mj.robots.mjcf import file_label, model_files, sha256
 from cpg_mj.robots.spec import ASSETS, RobotSpec
 from cpg_mj.util.errors import ModelError
+from cpg_mj.util.io import loads_toml, read_input_bytes
 
 ROBOT_FILES = ASSETS / "robots"
 
@@ -39,9 +39,10 @@ REGISTRY = {
 }
 """Registry name -> description file in :data:`ROBOT_FILES`."""
 
-_LOADED: dict[Any, Any] = {}
-"""(resolved path, description sha256) -> RobotSpec: a memo of the derivation, keyed by the
-file's content; nothing depends on it but the time a second derivation would take."""
+_LOADED: dict[tuple, Any] = {}
+"""(resolved path, description sha256) -> (RobotSpec, model file stamps): a memo of the
+derivation, keyed by the file's content and checked against the model files; nothing
+depends on it but the time a second derivation would take."""
 
 
 def forget_derivations() -> None:
@@ -64,23 +65,57 @@ def load_description(path) -> RobotSpec:  # noqa: F821 - forward reference
     """
     p = Path(path)
     where = f"robot description {p}"
-    try:
-        raw = p.read_bytes()
-    except OSError as e:
-        raise description_error(where, f"cannot read it ({e.strerror or e})") from None
+    if "\0" in str(path):
+        raise description_error(where.replace("\0", "\\0"), "the path contains a NUL character")
+    raw = read_input_bytes(p, where, ModelError, MAX_DESCRIPTION_BYTES)
     key = (str(p.resolve()), sha256(raw))
-    if key in _LOADED:
-        return _LOADED[key]
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise description_error(where, "not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise description_error(where, f"invalid TOML: {' '.join(str(e).split())}") from None
+    hit = _LOADED.get(key)
+    if hit is not None and _files_unchanged(hit[1]):
+        return hit[0]
+    data = loads_toml(raw, where, ModelError)[0]
     d = parse_description(data, where)
-    robot = derivation.derive(d, p, raw, where)
-    _LOADED[key] = robot
+    _check_name_free(d["name"], p, where)
+    with captured_mujoco_warnings():
+        robot = derivation.derive(d, p, raw, where)
+    _LOADED[key] = (robot, _file_stamps(robot.provenance.get("model_file_paths", ())))
     return robot
+
+
+MAX_DESCRIPTION_BYTES = 1 << 20
+"""Largest description file read (1 MiB; the shipped ones are a few kB)."""
+
+
+def _file_stamps(paths) -> tuple:
+    return tuple((str(f), _stat(f), _hash_or_none(f)) for f in paths)
+
+
+def _stat(f) -> tuple | None:
+    try:
+        st = Path(f).stat()
+    except OSError:
+        return None
+    return st.st_size, st.st_mtime_ns
+
+
+def _hash_or_none(f) -> str | None:
+    try:
+        return sha256(Path(f).read_bytes())
+    except OSError:
+        return None
+
+
+def _files_unchanged(stamps) -> bool:
+    """Whether every model file a cached robot was derived from still has its hash (the
+    hash is computed again only for a file whose size or time changed)."""
+    return all(_stat(f) == st or _hash_or_none(f) == h for f, st, h in stamps)
+
+
+def _check_name_free(name: str, p: Path, where: str) -> None:
+    """Refuse a description that takes a registered robot's name (names are not looked up
+    otherwise: a robot from a file is reached through its file)."""
+    if name in REGISTRY and (ROBOT_FILES / REGISTRY[name]).resolve() != p.resolve():
+        raise description_error(where, f"robot name {name!r} is a registered robot's name; "
+                                "give this description another name")
 
 
 def model_status(name: str) -> str | None:
@@ -89,8 +124,8 @@ def model_status(name: str) -> str | None:
     from a known Python package)."""
     path = ROBOT_FILES / REGISTRY[name]
     try:
-        data = tomllib.loads(path.read_text("utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = loads_toml(read_input_bytes(path, str(path), ModelError, MAX_DESCRIPTION_BYTES), str(path), ModelError)[0]
+    except ModelError:
         return None  # a broken file is reported by its derivation
     ref = data.get("model") if isinstance(data, dict) else None
     return model_problem(ref, path.parent) if isinstance(ref, str) else None

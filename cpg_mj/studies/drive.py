@@ -51,12 +51,14 @@ from cpg_mj.network.schedule import Schedule
 from cpg_mj.output import render
 from cpg_mj.output.plots import plt
 from cpg_mj.output.provenance import config_dict, git_commit, versions
+from cpg_mj.output.runfolder import run_folder
 from cpg_mj.selection.config import EvalConfig
 from cpg_mj.selection.evaluation import evaluate_modes
 from cpg_mj.selection.scoring import Weights
 from cpg_mj.selection.terms import TERMS
 from cpg_mj.sim.config import MAX_FREQUENCY_HZ, SimConfig
 from cpg_mj.sim.simulation import simulate
+from cpg_mj.studies import drive_inputs
 from cpg_mj.studies.drive_config import (  # noqa: F401 - the drive's configuration, re-exported
     DEFAULT_COMMAND,
     DEFAULT_FREQUENCIES,
@@ -330,11 +332,7 @@ def drive_metrics(rec, plan: Plan, cmd: Command, settle_s: float = 2.0) -> dict:
 # ------------------------------------------------------------------------------ the run
 def load_safe_pairs(path, style: str = "instant") -> set:
     """The (from, to) pairs marked safe in a ``transitions.json``."""
-    doc = io.read_json(path, "transitions file", DriveError)
-    try:
-        return {(p["from"], p["to"]) for p in doc["pairs"] if p["style"] == style and p["safe"] and not p["control"]}
-    except (KeyError, TypeError) as e:
-        raise DriveError(f"transitions file {path}: not a transitions.json ({e})") from None
+    return drive_inputs.safe_pairs(path, style, DriveError)
 
 
 def check_reachable(cmd: Command, table: SpeedTable) -> None:
@@ -467,6 +465,7 @@ METRIC_COLUMNS = ("controller", "seeds", "falls", "switches", "energy_per_m_j", 
                   "mean_speed_mps", "unreached_s", "modes_used")
 
 
+@run_folder("drive", lambda *a, **k: drive_files(*a, **k))
 def write_drive(res: dict, cmd: Command, table: SpeedTable, sim: SimConfig, out_dir, settings: dict,
                 video: bool = True, say=print) -> Path:
     """The run folder: drive.json, controllers.csv, speed_table.json, speed.png, recordings,
@@ -520,10 +519,7 @@ def safe_pairs(dc: DriveConfig) -> tuple[set, SimConfig]:
     safe = load_safe_pairs(trans, dc.style)
     sim = dc.sim
     if dc.style == "blend":
-        blend = io.read_json(trans, "transitions file", DriveError).get("settings", {}).get("blend_cycles")
-        if not isinstance(blend, (int, float)) or not blend > 0:
-            raise DriveError(f"transitions file {trans} holds no blend_cycles setting")
-        sim = dataclasses.replace(sim, switch_blend_cycles=float(blend))
+        sim = dataclasses.replace(sim, switch_blend_cycles=drive_inputs.blend_cycles(trans, DriveError))
     return safe, sim
 
 
@@ -532,7 +528,8 @@ def drive_speed_table(dc: DriveConfig, sim: SimConfig, say=None, nthread: int = 
     if dc.speed_table is not None:
         st = Path(dc.speed_table)
         st = st / "speed_table.json" if st.is_dir() else st
-        return SpeedTable.from_dict(io.read_json(st, "speed table", DriveError), str(st))
+        table = SpeedTable.from_dict(drive_inputs.read_speed_table(st, DriveError), str(st))
+        return drive_inputs.check_criteria(table, f"speed table {st}", DriveError)
     if say is not None:
         say(f"measuring the speed table: {len(dc.modes)} modes x {len(dc.frequencies)} frequencies")
     return speed_table(sim, dc.modes, dc.frequencies, nthread=nthread)
@@ -565,3 +562,10 @@ def selector_text(res: dict, sim: SimConfig) -> str:
     sw = [(k * sim.control_dt, plan.modes[k]) for k in range(1, sim.steps) if plan.modes[k] != plan.modes[k - 1]]
     return (f"selector: starts in {plan.modes[0]}, switches " +
             (", ".join(f"to {m} at {t:.2f} s" for t, m in sw) or "never"))
+
+
+def drive_files(res: dict, cmd, table, sim, out_dir, settings, video: bool = True, say=print) -> list[str]:
+    """The files :func:`write_drive` writes (relative paths; the video only when GL works)."""
+    return [f"recordings/{name.replace(' ', '_').replace('/', '-')}_seed{rec.seed}.npz" for name, recs in
+            res["recordings"].items() for rec in recs] + ["selector_plan.npz", "speed.png", "speed_table.json",
+            "controllers.csv", "drive.json"] + (["selector.mp4"] if video and not render.gl_problem() else [])

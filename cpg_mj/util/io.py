@@ -19,8 +19,10 @@ import math
 import os
 import re
 import reprlib
+import stat
 import tempfile
 import tomllib
+import zipfile
 from collections.abc import Mapping
 from io import StringIO as _StringIO
 from pathlib import Path
@@ -93,17 +95,37 @@ def _existing_ancestor(p: Path) -> Path:
     return a if a.is_dir() else a.parent
 
 
-def check_writable(path: str | Path) -> Path:
-    """Check before any work that ``path`` can be written; returns it as a Path."""
+def check_writable(path: str | Path, ours: tuple[str, ...] | None = None) -> Path:
+    """Check before any work that ``path`` can be written; returns it as a Path.
+
+    With ``ours`` (array names), an existing file is replaced only if it is an ``.npz``
+    holding those arrays, i.e. this tool's earlier output of that kind; any other file
+    (a user's notes, another program's data) is refused."""
     p = check_name_lengths(path)
     parent = p.parent if str(p.parent) else Path(".")
     if p.is_dir():
         raise OutputError(f"{p} is a folder, expected a file path")
+    if ours is not None and (p.exists() or p.is_symlink()):
+        _check_ours(p, ours)
     if not parent.is_dir():
         raise OutputError(f"cannot write {p}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
         raise OutputError(f"cannot write {p}: permission denied")
     return p
+
+
+def _check_ours(p: Path, keys: tuple[str, ...]) -> None:
+    refuse = OutputError(f"{p} exists and is not a file this tool wrote (an .npz with "
+                         f"{', '.join(keys)}): not replaced; choose another --out or remove it")
+    if p.is_symlink() or not p.is_file():
+        raise refuse
+    try:
+        with zipfile.ZipFile(p) as z:
+            names = {n.removesuffix(".npy") for n in z.namelist()}
+    except (OSError, zipfile.BadZipFile, ValueError):
+        raise refuse from None
+    if not set(keys) <= names:
+        raise refuse
 
 
 TEMP_SUFFIX = ".tmp"
@@ -357,13 +379,29 @@ def check_shape(data, what: str, error=CpgMjError, max_depth: int = MAX_DEPTH,
 
 
 def _read_bytes(path: Path, what: str, error, limit: int) -> bytes:
+    """At most ``limit`` bytes of a regular file (after symlinks); a FIFO, a device or a
+    socket is refused at once (opened non-blocking, so a FIFO never hangs the open)."""
+    if "\0" in str(path):
+        raise error(f"{what}: the path contains a NUL character")
     try:
-        with open(path, "rb") as f:
-            raw = f.read(limit + 1)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
         raise error(f"{what}: cannot read it (file not found)") from None
+    except (OSError, ValueError) as e:
+        raise error(f"{what}: cannot read it ({getattr(e, 'strerror', None) or e})") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise error(f"{what}: cannot read it (Is a directory)")
+        if not stat.S_ISREG(mode):
+            raise error(f"{what}: cannot read it (not a regular file: a device, FIFO or socket)")
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            raw = f.read(limit + 1)
     except OSError as e:
         raise error(f"{what}: cannot read it ({e.strerror or e})") from None
+    finally:
+        os.close(fd)
     if len(raw) > limit:
         raise error(f"{what}: larger than {limit} bytes; this is not a settings file")
     return raw
@@ -386,6 +424,11 @@ def read_toml(path: str | Path, what: str, error=CpgMjError) -> dict:
             :data:`MAX_ITEMS` values; the message is one short line.
     """
     return loads_toml(_read_bytes(Path(path), what, error, MAX_INPUT_BYTES), what, error)[0]
+
+
+def read_input_bytes(path: str | Path, what: str, error=CpgMjError, limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file: a regular file of at most ``limit`` bytes (one-line errors)."""
+    return _read_bytes(Path(path), what, error, limit)
 
 
 def read_toml_text(path: str | Path, what: str, error=CpgMjError) -> tuple[dict, str]:

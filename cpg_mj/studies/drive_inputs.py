@@ -1,0 +1,63 @@
+"""Strict readers of the files ``cpg-mj drive`` takes: a ``transitions.json`` and a
+speed table. Every value has the type the writer gives it; anything else (``"safe":
+"no"``, ``"blend_cycles": true``, criteria that are not numbers) is refused in one line,
+never read as something else. (:mod:`cpg_mj.studies.drive` calls these with its
+``DriveError``.)"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
+
+
+def _transitions(path, error) -> dict:
+    doc = io.read_json(path, f"transitions file {path}", error)
+    if not isinstance(doc, dict) or not isinstance(doc.get("pairs"), list):
+        raise error(f"transitions file {path}: not a transitions.json (no list of pairs)")
+    return doc
+
+
+def safe_pairs(path, style: str = "instant", error=CpgMjError) -> set:
+    """The (from, to) pairs marked safe for ``style`` in a ``transitions.json``."""
+    out = set()
+    for i, p in enumerate(_transitions(path, error)["pairs"]):
+        where = f"transitions file {path}: pair {i + 1}"
+        if not isinstance(p, dict):
+            raise error(f"{where} is not an object")
+        for k in ("from", "to", "style"):
+            if not isinstance(p.get(k), str) or not p[k]:
+                raise error(f"{where}: {k} must be a mode name, got {io.excerpt(p.get(k))}")
+        for k in ("safe", "control"):
+            if not isinstance(p.get(k), bool):
+                raise error(f"{where}: {k} must be true or false, got {io.excerpt(p.get(k))}")
+        if p["style"] == style and p["safe"] and not p["control"]:
+            out.add((p["from"], p["to"]))
+    return out
+
+
+def blend_cycles(path, error=CpgMjError) -> float:
+    """The ``settings.blend_cycles`` a ``transitions.json`` was measured with (> 0)."""
+    settings = _transitions(path, error).get("settings")
+    blend = settings.get("blend_cycles") if isinstance(settings, dict) else None
+    if isinstance(blend, bool) or not isinstance(blend, (int, float)) or not math.isfinite(blend) or not blend > 0:
+        raise error(f"transitions file {path} holds no blend_cycles setting (a number > 0), got {io.excerpt(blend)}")
+    return float(blend)
+
+
+def read_speed_table(path, error=CpgMjError) -> dict:
+    doc = io.read_json(path, f"speed table {path}", error)
+    if not isinstance(doc, dict):
+        raise error(f"speed table {path}: not a speed table (not an object)")
+    return doc
+
+
+def check_criteria(table, where: str, error=CpgMjError):
+    """A speed table's criteria must be finite numbers wherever a mode stood (and one did)."""
+    if not np.any(table.upright) or not np.all(np.isfinite(table.criterion[table.upright])):
+        raise error(f"{where}: criteria must be finite numbers where a mode stood upright "
+                    "(and some mode must stand)")
+    return table
