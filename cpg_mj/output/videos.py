@@ -1,6 +1,6 @@
 """The per-mode videos of an evaluation, rendered and encoded on every core.
 
-Implements issue 14's "videos on every core". Each video is an independent job: the
+Each video is an independent job: the
 recorded poses (``qpos``) and times (``t``) of one run, the robot's spec (with its
 compiled model: the worker looks nothing up by name) and the output path go to a worker
 process, which renders the frames (:class:`cpg_mj.output.render.Camera`,

@@ -21,6 +21,7 @@ controller needs; everything else is derived from the model and recorded (docs/r
     hip_amplitude = 0.25
     knee_lift = 0.7
     duty_factor = 0.7
+    shape = "warped"     # the hip: "warped" (stance over the duty factor) or "sine"
 
     [servo]              # optional, each a table { hip =, knee =, hold = }
     torque_limit = { hip = 23.7 }       # N m
@@ -50,7 +51,7 @@ A key of ``hold`` names a joint (its actuator found through it, or added) or an 
    error (refused). Gains: ``kp = limit / 0.2 rad`` (the full torque at 0.2 rad of error,
    :data:`SERVO_ERROR_RAD`), ``kv = 2 zeta sqrt(kp I)`` with ``I`` the joint's diagonal
    of the joint-space inertia (``mj_fullM``, armature included) at the neutral pose,
-   ``zeta`` 0.7 for hips and held joints and 1.0 for knees (``/work/shared/NOTES.md``). The servo's ctrlrange is the
+   ``zeta`` 0.7 for hips and held joints and 1.0 for knees. The servo's ctrlrange is the
    joint's range. Natural frequency ``sqrt(kp / I) / 2 pi`` and damping ratio
    ``kv / (2 sqrt(kp I))`` are recorded for every servo, the model's own ones included.
    A position servo the model already has is kept as it is, unless ``[servo]`` gives a
@@ -92,10 +93,9 @@ from cpg_mj.util.errors import ModelError, ParameterError
 SERVO_ERROR_RAD = 0.2
 """The position error (rad) at which a derived servo gives its full torque limit.
 
-NOTES.md's 0.4 rad kept Go1, Go2, Mini Cheetah and Spot upright, but their hips then lag
-the CPG so much that whole modes lose their phase pattern (measured, 10 s, 1 seed: Go2's
-bound 0.48 cycles off, Mini Cheetah's worst mode 0.2-0.38 cycles at most mappings);
-0.2 rad (twice the stiffness) keeps every mode within 0.07 cycles at the same mappings."""
+A softer rule, the full torque at 0.4 rad, keeps Go1, Go2, Mini Cheetah and Spot upright,
+but their hips then lag the CPG so much that whole modes lose their phase pattern; at
+0.2 rad (twice the stiffness) every mode keeps it at the same mappings."""
 ZETA = {"hip": 0.7, "knee": 1.0, "hold": 0.7}
 """Damping ratio of derived servos by role."""
 MIN_UPRIGHT = math.cos(math.radians(18.0))

@@ -193,13 +193,14 @@ def describe_robot(robot) -> dict:
 
 # ------------------------------------------------------------------------ acceptance
 MAX_PHASE_ERROR = 0.1
-"""Issue 10's bound on every mode's hip phase error (cycles)."""
+"""The acceptance's bound on every mode's hip phase error (cycles)."""
 MIN_FORWARD_MODES = 6
-"""Issue 10: at least this many of the 8 modes move forward."""
+"""The acceptance: at least this many of the 8 modes move forward."""
 
 
 def acceptance(result) -> dict:
-    """Issue 10's "done" criteria on an :class:`~cpg_mj.evaluate.EvalResult`.
+    """A described robot's acceptance criteria on an evaluation's
+    :class:`~cpg_mj.selection.evaluation.Results`.
 
     A run is upright when it did not fall (min torso_up >= 0.7, torso height >= half the
     standing height: :func:`cpg_mj.metrics.measures.detect_fall`) and no MuJoCo warning or other
