@@ -334,7 +334,7 @@ def test_sweep_runs_on_a_real_dask_cluster_started_elsewhere_without_the_descrip
     shutil.copy(DATA / "aliengo.toml", robot)
     grid_file = tmp_path / "grid.toml"
     grid_file.write_text(f'[fixed]\nrobot = "{robot}"\nseconds = 3\nseeds = 1\nmodes = ["walk", "trot"]\n'
-                         '[sweep]\nmapping.knee_lift = [0.6, 0.7]\n')
+                         'scenarios = ["rough"]\n[sweep]\nmapping.knee_lift = [0.6, 0.7]\n')
     grid = load_grid(grid_file)
     shutil.rmtree(src)  # gone before any worker starts
     elsewhere = tmp_path / "elsewhere"
@@ -371,6 +371,9 @@ def test_sweep_runs_on_a_real_dask_cluster_started_elsewhere_without_the_descrip
         assert len(recs) == 2 and all("error" not in r for r in recs), recs
         assert {int(r["worker"].rsplit(":", 1)[1]) for r in recs} <= worker_pids  # run there, not here
         assert all(len(r["rows"]) == 2 and r["rows"][0]["name"] in ("walk", "trot") for r in recs)
+        for r in recs:  # the rough-ground scenario ran there too, on the spec's own MJCF
+            th = r["scenarios"]["scenarios"]["rough"]["thresholds"]
+            assert set(th) == {"walk", "trot"} and all(t["largest"]["next"] is not None for t in th.values())
         assert res.computed == 2
     finally:
         for p in procs[::-1]:

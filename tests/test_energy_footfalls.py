@@ -103,3 +103,20 @@ def test_a_walk_whose_feet_trot_scores_low_on_gait():
     assert row["phase_error_cycles"] < 0.05  # the hips do what the network says
     assert "trot" in row["gait_class"] and row["footfall_error_cycles"] > 0.25  # the feet trot
     assert row["gait"] < 0.5
+
+
+def test_walk_reports_the_same_footfall_lags_at_two_knee_lifts():
+    """With the sine hip the fore feet land twice per cycle and the touchdown that counts
+    flips with the knee lift (lags move by about 0.4 cycles); with the default hip each foot
+    lands once per cycle and the lags stay put."""
+    import cpg_mj
+
+    lags = []
+    for kl in (0.4, 0.55):
+        r = cpg_mj.evaluate("quadruped", modes=["walk"], seconds=10, seeds=1, mapping={"knee_lift": kl})
+        row = r.table[0]
+        assert all(abs(x - 1.0) <= 0.1 for x in row["touchdowns_per_cycle"]), row["touchdowns_per_cycle"]
+        lags.append(row["touchdown_lags"])
+    from cpg_mj.metrics.footfalls import circ_dist
+
+    assert max(circ_dist(a, b) for a, b in zip(*lags)) <= 0.02, lags

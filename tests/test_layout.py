@@ -174,9 +174,8 @@ def test_no_module_is_too_long():
 
 MAX_FUNCTION_LINES = 80
 LONG_FUNCTIONS_ALLOWED = {
-    "cpg_mj.robots.derive.derive": "split by the reliability work",
     "cpg_mj.robots.spec.RobotSpec.bind": "one pass over the model binding every joint, actuator and sensor "
-                                         "name; robots/ is split separately",
+                                         "name, each check with its own message",
 }
 """Functions allowed above MAX_FUNCTION_LINES, each with its reason (keep this short)."""
 

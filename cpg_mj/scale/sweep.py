@@ -197,9 +197,12 @@ def _run_point(cfg, nthread: int, robot) -> dict:
     except Exception as e:  # noqa: BLE001 - a failed point is a result: which one and why, not a traceback
         return {"error": io.shorten(f"{'' if isinstance(e, CpgMjError) else type(e).__name__ + ': '}{e}", 300),
                 "wall_s": time.time() - t0, "worker": f"{socket.gethostname()}:{os.getpid()}"}
-    return {"rows": json_safe(res.rows), "selected": res.selection.mode, "why": res.selection.why,
-            "pareto": list(res.pareto), "wall_s": time.time() - t0,
-            "worker": f"{socket.gethostname()}:{os.getpid()}", "nthread": nthread}
+    out = {"rows": json_safe(res.rows), "selected": res.selection.mode, "why": res.selection.why,
+           "pareto": list(res.pareto), "wall_s": time.time() - t0,
+           "worker": f"{socket.gethostname()}:{os.getpid()}", "nthread": nthread}
+    if res.scenarios:  # the point paid for its scenarios: they are part of its result
+        out["scenarios"] = json_safe(res.scenarios)
+    return out
 
 
 def read_point(path: Path, point: Point | None = None) -> dict | None:

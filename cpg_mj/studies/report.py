@@ -175,8 +175,7 @@ def write_run(results, out_dir=None, *, video: bool = True, progress: bool = Tru
         io.write_json(out / MANIFEST, {"tool": TOOL, "kind": "evaluate", "status": "writing", "planned": planned})
         t_start = time.time()
         run, video_note = _start_videos(out, cfg, res, say, jobs, video)
-        if video_note:  # no GL backend: no videos were to be made
-            planned = [n for n in planned if not (n.startswith("videos/") or n == "contact_sheet.png")]
+        # no GL backend: the videos stay planned, and the manifest says they are missing and why
         try:
             _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, progress)
         except BaseException:
