@@ -123,12 +123,19 @@ def provenance(run: Run, params: str = "") -> str:
             f"Stored in `{RESULTS.as_posix()}/{run.name}/`.")
 
 
+def robot_name(robot) -> str:
+    """A manifest's robot: its name (a configuration records the robot by content)."""
+    return str(robot.get("name", "?")) if isinstance(robot, dict) else str(robot)
+
+
 def eval_params(run: Run) -> str:
     """An evaluate run's settings, from its manifest."""
     c = run.manifest.get("config") or {}
     sim = c.get("sim") or {}
-    parts = [str(sim.get("robot", "?")), f"{sim.get('seconds', 0):g} s", count(c.get("seeds", "?"), "seed"),
-             f"{sim.get('frequency_hz', 0):g} Hz", count(len(c.get("modes", [])), "mode")]
+    mapping = sim.get("mapping") if isinstance(sim.get("mapping"), dict) else {}
+    shape = f"{mapping['shape']} hip" if "shape" in mapping else "sine hip"
+    parts = [robot_name(sim.get("robot", "?")), f"{sim.get('seconds', 0):g} s", count(c.get("seeds", "?"), "seed"),
+             f"{sim.get('frequency_hz', 0):g} Hz", count(len(c.get("modes", [])), "mode"), shape]
     w = c.get("weights")
     if isinstance(w, dict):
         parts.append("weights " + ", ".join(f"{k} {v:g}" for k, v in w.items()))
@@ -356,7 +363,7 @@ def robot_modes(runs: list[Run]) -> str:
         if s.get("selected") is not None and not s.get("decided"):
             sel += " (tie: " + ", ".join(s.get("tie") or []) + ")"
         up = sum(1 for r in s["modes"] if r["upright"])
-        rows.append([run.manifest["config"]["sim"]["robot"]] + cells + [f"{up}/{len(s['modes'])}", sel])
+        rows.append([robot_name(run.manifest["config"]["sim"]["robot"])] + cells + [f"{up}/{len(s['modes'])}", sel])
         lines.append(provenance(run, eval_params(run)))
     return (table(["robot"] + (names or []) + ["modes upright", "selected"], rows)
             + "\n\nEach cell: forward speed m/s / cost of transport (means over the seeds; a CoT of `inf`: the mode "
