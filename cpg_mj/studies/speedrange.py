@@ -24,6 +24,7 @@ import itertools
 import math
 
 import numpy as np
+from matplotlib.ticker import FuncFormatter
 
 from cpg_mj.metrics.physics import G
 from cpg_mj.output.plots import plt, save_figure
@@ -158,6 +159,9 @@ def plot(data: dict, path) -> None:
     for ax in axes:
         # a log axis: a mode that barely moves reaches CoT 50 and would flatten every other curve
         ax.set_yscale("log")
+        plain = FuncFormatter(lambda v, _: f"{v:g}")
+        ax.yaxis.set_major_formatter(plain)
+        ax.yaxis.set_minor_formatter(plain)
         ax.set_ylabel(f"cost of transport ({'absolute work' if key == 'cot' else key}, log)")
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8, ncol=2)
