@@ -17,8 +17,8 @@ import tracemalloc
 from pathlib import Path
 
 import pytest
+from cli_helpers import one_line_error, run
 
-from cpg_mj.cli import main
 from cpg_mj.network.constraints import enumerate_modes, load_constraints
 from cpg_mj.scale.sweep import GridError, parse_grid
 from cpg_mj.studies import report
@@ -26,21 +26,6 @@ from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 
 SHORT = ["--seconds", "3", "--seeds", "1", "--no-video", "--quiet"]
-
-
-def run(capsys, *argv):
-    """``cpg-mj argv`` in-process: (exit status, stdout, stderr)."""
-    rc = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def one_line_error(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("cpg-mj: error: ") and "Traceback" not in err, err
-    assert len(lines[0]) <= 500, len(lines[0])
-    return lines[0]
 
 
 def cli(*args, timeout=300, **kw):

@@ -16,28 +16,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import one_line_error, run
 
 import cpg_mj
-from cpg_mj.cli import main
 from cpg_mj.robots import registry
 from cpg_mj.robots.spec import ASSETS
 from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError
 
 REPO = Path(__file__).resolve().parents[1]
 QUAD_TOML = ASSETS / "robots" / "quadruped.toml"
-
-
-def run(capsys, *argv):
-    rc = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def one_line_error(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("cpg-mj: error: ") and "Traceback" not in err, err
-    return lines[0]
 
 
 def cli(*args, timeout=300, **kw):
