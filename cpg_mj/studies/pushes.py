@@ -33,6 +33,7 @@ import math
 
 import numpy as np
 
+from cpg_mj.metrics.physics import planar_displacement, quat_to_rpy
 from cpg_mj.studies.search import Axis, Threshold, search
 
 SETTLE_S = 2.0
@@ -74,12 +75,10 @@ def run_seconds(frequency_hz: float) -> float:
 def resumed_speed(rec, window_s: float = RESUME_WINDOW_S) -> float:
     """Forward speed over the last ``window_s`` s, along the run's start heading (m/s)."""
     t = np.asarray(rec["t"])
-    p = np.asarray(rec["torso_pos"])
-    q = np.asarray(rec["torso_quat"])[0]
-    yaw = math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+    _, _, yaw = quat_to_rpy(np.asarray(rec["torso_quat"])[0])
     k = int(np.searchsorted(t, t[-1] - window_s))
-    d = p[-1, :2] - p[k, :2]
-    return float((d[0] * math.cos(yaw) + d[1] * math.sin(yaw)) / max(t[-1] - t[k], 1e-9))
+    forward, _ = planar_displacement(np.asarray(rec["torso_pos"])[k:], float(yaw))
+    return float(forward / max(t[-1] - t[k], 1e-9))
 
 
 @dataclasses.dataclass(frozen=True)

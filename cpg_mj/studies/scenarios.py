@@ -313,14 +313,12 @@ def run_push(cfg: EvalConfig, need: dict[str, float], nthread: int = 0,
     """Pushes in each direction at :data:`cpg_mj.studies.pushes.PHASES` gait phases, the
     same kicks for every mode (see :mod:`cpg_mj.studies.pushes`)."""
     t0 = time.time()
-    robot = cfg.sim.robot
     sim = _scenario_sim(cfg, pushes.run_seconds(cfg.sim.frequency_hz))
     mass = float(np.sum(check_run(sim)[1].body_mass))
     modes = list(cfg.modes)
     keeper = _Keeper()
     out: dict[str, dict[str, PushThreshold]] = {m.name: {} for m in modes}
     runs = 0
-    del robot
     for direction in directions:
         unit = np.asarray(pushes.DIRECTIONS[direction])
 

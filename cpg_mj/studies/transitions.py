@@ -195,7 +195,7 @@ def relock_cycles(signals: np.ndarray, t0: float, dt: float, switch_t: float, in
     return None if not math.isfinite(t) else t
 
 
-def steady_bands(runs: list[dict], key: str, margin: float) -> dict[tuple[str, str], list]:
+def steady_bands(runs: list[dict], key: str) -> dict[tuple[str, str], list]:
     """Per (style, mode): the largest 3-cycle median error of each of its control runs
     (``key``: the run field holding the error series)."""
     out: dict[tuple[str, str], list] = {}
@@ -350,21 +350,20 @@ def apply_relock(runs: list[dict], tc: TransitionsConfig) -> None:
     test is a real check of the band, whose failures are the target's false-fail rate.
     With fewer than two control runs the fixed ``tc.tol`` is the band.
     """
-    for key, field in (("_physics_errors", "relock_physics_cycles"),):
-        bands = steady_bands(runs, key, tc.band_margin)
-        seen: dict[tuple[str, str], int] = {}
-        for r in runs:
-            g = (r["style"], r["to"])
-            vals = bands.get(g, [])
-            if r["from"] == r["to"]:
-                i = seen.get(g, 0)
-                seen[g] = i + 1
-                others = vals[:i] + vals[i + 1:]
-                band = max(others) + tc.band_margin if others else tc.tol
-            else:
-                band = max(vals) + tc.band_margin if len(vals) >= 2 else tc.tol
-            r[field] = relock_from_series(r.get(key), band)
-            r["band_physics_cycles"] = float(band)
+    bands = steady_bands(runs, "_physics_errors")
+    seen: dict[tuple[str, str], int] = {}
+    for r in runs:
+        g = (r["style"], r["to"])
+        vals = bands.get(g, [])
+        if r["from"] == r["to"]:
+            i = seen.get(g, 0)
+            seen[g] = i + 1
+            others = vals[:i] + vals[i + 1:]
+            band = max(others) + tc.band_margin if others else tc.tol
+        else:
+            band = max(vals) + tc.band_margin if len(vals) >= 2 else tc.tol
+        r["relock_physics_cycles"] = relock_from_series(r.get("_physics_errors"), band)
+        r["band_physics_cycles"] = float(band)
     for r in runs:
         r.pop("_physics_errors", None)
 
