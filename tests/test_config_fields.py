@@ -26,12 +26,13 @@ from cpg_mj.selection.scoring import Weights
 from cpg_mj.sim.config import SimConfig
 from cpg_mj.studies import drive as dr
 from cpg_mj.studies import transitions as tr
+from cpg_mj.studies.tune_config import TuneConfig, tune_config
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.validation import format_value
 
 BASES = {"signals": ["--schedule", "0:trot", "--steps", "10", "--out", "x.npz"],
          "simulate": ["--mode", "trot", "--out", "x.npz"], "evaluate": [], "transitions": [], "drive": [],
-         "paper": []}
+         "paper": [], "tune": []}
 
 
 def _built(command: str, args):
@@ -44,8 +45,8 @@ def _built(command: str, args):
     if command == "evaluate":
         cfg = eval_config_from_args(args)
         return {EvalConfig: cfg, SimConfig: cfg.sim, CPGParams: cfg.sim.cpg, LegMapping: cfg.sim.mapping}
-    study = tr.transitions_config(settings_from_args(args)) if command == "transitions" \
-        else dr.drive_config(settings_from_args(args))
+    make = {"transitions": tr.transitions_config, "tune": tune_config}.get(command, dr.drive_config)
+    study = make(settings_from_args(args))
     return {type(study): study, SimConfig: study.sim, CPGParams: study.sim.cpg, LegMapping: study.sim.mapping}
 
 
@@ -86,7 +87,7 @@ def test_the_flags_of_every_configuration_are_generated():
             ("drive", "--max-rate"), ("drive", "--thresholds"), ("drive", "--frequencies"), ("drive", "--style"),
             ("drive", "--command"), ("drive", "--seconds"), ("signals", "--dead-zone")} <= flags
     # every field of the two study configurations that had a flag has one now
-    for cls, command in ((tr.TransitionsConfig, "transitions"), (dr.DriveConfig, "drive")):
+    for cls, command in ((tr.TransitionsConfig, "transitions"), (dr.DriveConfig, "drive"), (TuneConfig, "tune")):
         flagged = {f.name for f in dataclasses.fields(cls) if "flag" in f.metadata}
         assert flagged == {a.field_name for c, a in GENERATED if c == command and a.field_class is cls}
 

@@ -29,6 +29,7 @@ from cpg_mj.cli.commands import (
     cmd_simulate,
     cmd_sweep,
     cmd_transitions,
+    cmd_tune,
 )
 from cpg_mj.cli.options import (
     EXIT_USAGE,
@@ -44,6 +45,7 @@ from cpg_mj.cli.options import (
     add_mapping_flags,
     at_most,
     finite_float,
+    finite_list,
     int_at_least,
     nonneg_int,
     out_path,
@@ -53,6 +55,7 @@ from cpg_mj.selection.config import EvalConfig
 from cpg_mj.sim.config import MAX_SECONDS, SimConfig
 from cpg_mj.studies.drive_config import DRIVE_KEYS, DriveConfig
 from cpg_mj.studies.transitions_config import TRANSITIONS_KEYS, TransitionsConfig
+from cpg_mj.studies.tune_config import TUNE_KEYS, TuneConfig
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.version import VERSION as __version__
@@ -63,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"cpg-mj {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
     sub.required = True
-    for add in (_modes, _signals, _simulate, _evaluate, _bench, _sweep, _robots, _transitions, _drive, _paper):
+    for add in (_modes, _signals, _simulate, _evaluate, _bench, _sweep, _robots, _transitions, _drive, _tune, _paper):
         add(sub)
     return p
 
@@ -124,6 +127,16 @@ def _evaluate(sub) -> None:
     ev.add_argument("--scenario", action="append", metavar="NAME",
                     help="also run a scenario: flat, push, friction, slope, rough, payload, or all "
                          "(all also sweeps the CoT-speed range); repeatable")
+    mg = ev.add_argument_group("matched speeds: each mode with its own gait, compared at the same speed")
+    mg.add_argument("--gaits", type=Path, default=None, metavar="FILE",
+                    help="gaits file (cpg-mj tune's gaits.toml, or written by hand): compare the modes at "
+                         "matched speeds, each with its own gait")
+    mg.add_argument("--speeds", type=finite_list("--speeds"), default=None, metavar="V,V,...",
+                    help="speeds to compare, m/s (default: every speed of the gaits file)")
+    mg.add_argument("--criterion", choices=("cot", "score"), default=None,
+                    help="cot: the cheapest mode that stays up and on speed (the default with --gaits); "
+                         "score: the weighted score of stability, energy, speed and gait terms at one shared "
+                         "gait (the default without --gaits)")
     ev.add_argument("--out", type=out_path, default=None, help="run folder (default results/<time>-<robot>)")
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     ev.add_argument("--jobs", type=at_most(positive_int("--jobs"), "--jobs", MAX_JOBS), default=None,
@@ -198,6 +211,22 @@ def _drive(sub) -> None:
     dp.add_argument("--quiet", action="store_true", help="no progress output")
     _sim_flags(dp)
     dp.set_defaults(func=cmd_drive, config_keys=DRIVE_KEYS)
+
+
+def _tune(sub) -> None:
+    tp = sub.add_parser("tune", help="search each mode's gait of least CoT at each target speed (CMA-ES); gaits.toml")
+    tp.add_argument("--robot", default=None, help=ROBOT_HELP)
+    g = tp.add_argument_group("the search (shorthands for --set tune.NAME=VALUE)")
+    add_field_flags(g, TuneConfig, "tune.")
+    add_field_flags(tp, SimConfig, "", ["frequency_hz"], helps={"frequency_hz": "the pilot's gait frequency, Hz"})
+    tp.add_argument("--out", type=out_path, default=None, help="output folder (default results/tune-<robot>)")
+    tp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run each population as a task on this Dask scheduler (tcp://host:8786)")
+    tp.add_argument("--workers", type=at_most(positive_int("--workers"), "--workers", MAX_JOBS), default=None,
+                    help="run the populations on a local Dask cluster of this many worker processes")
+    tp.add_argument("--quiet", action="store_true", help="no progress output")
+    _sim_flags(tp)
+    tp.set_defaults(func=cmd_tune, config_keys=TUNE_KEYS)
 
 
 def _paper(sub) -> None:

@@ -21,6 +21,7 @@ from cpg_mj.network.constraints import PAPER_CONSTRAINTS, enumerate_modes, load_
 from cpg_mj.network.cpg import run_network
 from cpg_mj.network.modes import parse_mode
 from cpg_mj.network.schedule import Schedule, parse_schedule
+from cpg_mj.output import render
 from cpg_mj.robots.registry import REGISTRY, describe_robot, get_robot, model_status
 from cpg_mj.scale import bench, sweep
 from cpg_mj.selection import config
@@ -29,12 +30,14 @@ from cpg_mj.selection.evaluation import SATURATION_WARNING, Progress, is_simulat
 from cpg_mj.selection.scoring import load_scenario_weights, load_weights
 from cpg_mj.sim.simulation import simulate as sim_simulate
 from cpg_mj.studies import drive as dr
-from cpg_mj.studies import report
+from cpg_mj.studies import matched, report, tune
 from cpg_mj.studies import transitions as tr
 from cpg_mj.studies.evaluate import run_evaluation
+from cpg_mj.studies.gaits import read_gaits
 from cpg_mj.studies.paper import reproduce
 from cpg_mj.studies.scenarios import robustness_table, selection_lines
 from cpg_mj.studies.speedrange import speed_table
+from cpg_mj.studies.tune_config import tune_config
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 
@@ -112,6 +115,8 @@ def eval_config_from_args(args) -> EvalConfig:
 
 
 def cmd_evaluate(args) -> int:
+    if args.gaits is not None or args.speeds is not None or args.criterion == "cot":
+        return cmd_matched(args)
     cfg = eval_config_from_args(args)
     out = report.default_run_dir(cfg) if args.out is None else args.out
     io.check_dir_creatable(out)
@@ -143,6 +148,55 @@ def cmd_evaluate(args) -> int:
     if nothing_selectable(res.table):
         print("cpg-mj: no mode stayed upright in every seed: nothing selected", file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_matched(args) -> int:
+    """``cpg-mj evaluate --gaits FILE [--speeds ...]``: every mode with its own gait, at matched speeds."""
+    if args.gaits is None:
+        raise config.ConfigError("--speeds and --criterion cot compare modes at matched speeds: give --gaits FILE "
+                                 "(cpg-mj tune writes one)")
+    if args.criterion == "score":
+        raise config.ConfigError("--criterion score ranks the modes at one shared gait by a weighted score; with "
+                                 "--gaits the criterion is CoT at matched speed (drop --criterion or --gaits)")
+    if args.scenario or args.weights or args.constraints:
+        raise config.ConfigError("--gaits compares CoT at matched speeds on flat ground: --scenario, --weights "
+                                 "and --constraints belong to the scored evaluation")
+    settings = settings_from_args(args)
+    seeds = settings.pop("seeds", matched.MIN_SEEDS)
+    cfg = make_config(**settings)
+    table = read_gaits(args.gaits, cfg.sim.robot.mapping)
+    mc = matched.MatchedConfig(sim=cfg.sim, gaits=table, speeds=args.speeds or (), seeds=seeds)
+    default = report.default_run_dir(cfg)
+    out = _out_folder(default.with_name("matched-" + default.name) if args.out is None else args.out, "matched")
+    if not args.quiet:
+        print(f"matched speeds: {len(mc.cells())} mode x speed cells x {mc.seeds} seeds", file=sys.stderr)
+    res = matched.run_matched(mc)
+    video = not args.no_video and render.gl_problem() is None
+    matched.write_matched(res, out, video=video)
+    print(matched.table_text(res), end="")
+    print(f"run folder: {out}")
+    return 0 if any(sp["selection"]["selected"] for sp in res["speeds"]) else 1
+
+
+def cmd_tune(args) -> int:
+    """``cpg-mj tune``: each mode's gait of least CoT at each target speed."""
+    tc = tune_config(settings_from_args(args))
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
+    out = _out_folder(Path("results") / f"tune-{name}" if args.out is None else args.out, "tune")
+    say = (lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
+    say(f"tune: {len(tc.modes)} modes x {len(tc.speeds)} speeds, {tc.budget} evaluations each on {tc.seeds} "
+        f"seeds: {tc.n_runs} runs of {tc.run_s:g} s")
+    bar = Progress(f"tune: {tc.generations} generations", not args.quiet)
+    if args.scheduler or args.workers:
+        with sweep.task_mapper(args.scheduler, args.workers, say) as map_tasks:
+            res = tune.run_tune(tc, progress=bar, map_tasks=map_tasks)
+    else:
+        res = tune.run_tune(tc, progress=bar)
+    bar.close()
+    tune.write_tune(res, out)
+    print(tune.summary_text(res), end="")
+    print(f"wrote {out}/: " + ", ".join(tune.TUNE_FILES))
     return 0
 
 

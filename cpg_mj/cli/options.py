@@ -15,6 +15,7 @@ from cpg_mj.selection.config import EVAL_BOUNDS, EvalConfig, parse_number
 from cpg_mj.sim.config import SIM_BOUNDS, SimConfig
 from cpg_mj.studies.drive_config import DRIVE_BOUNDS, DriveConfig
 from cpg_mj.studies.transitions_config import TRANSITIONS_BOUNDS, TransitionsConfig
+from cpg_mj.studies.tune_config import TUNE_BOUNDS, TuneConfig
 from cpg_mj.util.errors import CpgMjError
 from cpg_mj.util.validation import number
 
@@ -85,6 +86,18 @@ def finite_float(name, positive=True):
     return parse
 
 
+def finite_list(name):
+    """A comma-separated list of positive finite numbers."""
+    one = finite_float(name)
+
+    def parse(text):
+        items = [x.strip() for x in str(text).split(",")]
+        if not items or any(not x for x in items):
+            raise argparse.ArgumentTypeError(f"{name} must be numbers separated by commas, got {text!r}")
+        return tuple(one(x) for x in items)
+    return parse
+
+
 def at_most(parse, name, hi):
     """Wrap an argparse type so that values above ``hi`` are refused before any work."""
 
@@ -99,7 +112,7 @@ def at_most(parse, name, hi):
 
 # ----------------------------------------------------------------------------- generated flags
 FIELD_BOUNDS = {SimConfig: SIM_BOUNDS, EvalConfig: EVAL_BOUNDS, CPGParams: CPG_BOUNDS, LegMapping: MAPPING_BOUNDS,
-                TransitionsConfig: TRANSITIONS_BOUNDS, DriveConfig: DRIVE_BOUNDS}
+                TransitionsConfig: TRANSITIONS_BOUNDS, DriveConfig: DRIVE_BOUNDS, TuneConfig: TUNE_BOUNDS}
 """The bounds table of each configuration dataclass: the one its ``__post_init__`` uses."""
 
 _INT = re.compile(r"^\s*[+-]?\d+\s*$")

@@ -65,29 +65,35 @@ def _lowest_offset(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> np.nda
 def foot_slip_speeds(model: mujoco.MjModel, robot, qpos: np.ndarray, contact: np.ndarray,
                      dt: float) -> np.ndarray:
     """Horizontal speed of each foot's contact material point, (T - 1, 4) m/s (see the
-    module docstring); NaN out of contact."""
+    module docstring); NaN out of contact.
+
+    Forward kinematics runs once per sample; the geometry is then done for all samples
+    at once.
+    """
     qpos = np.asarray(qpos, dtype=float)
     contact = np.asarray(contact) > 0
     T = qpos.shape[0]
     geoms = foot_geoms(model, robot)
     data = mujoco.MjData(model)
-    local = np.full((T, 4, 3), np.nan)   # contact point in the foot body's frame at k
-    world_next = np.full((T, 4, 3), np.nan)  # where that body-fixed point is at k (for k - 1's point)
-    pos = np.empty((T, 4, 3))
+    used = [j for j, g in enumerate(geoms) if g >= 0]
+    g_ids = np.array([geoms[j] for j in used], dtype=int)
+    b_ids = np.array([model.geom_bodyid[g] for g in g_ids], dtype=int)
+    xpos = np.empty((T, len(used), 3))   # body origin
+    xmat = np.empty((T, len(used), 3, 3))  # body orientation
+    low = np.empty((T, len(used), 3))    # the geom's lowest point, world frame
     for k in range(T):
         data.qpos[:] = qpos[k]
         mujoco.mj_kinematics(model, data)
-        for j, g in enumerate(geoms):
-            if g < 0:
-                continue
-            b = model.geom_bodyid[g]
-            R = data.xmat[b].reshape(3, 3)
-            if k > 0 and np.all(np.isfinite(local[k - 1, j])):
-                world_next[k, j] = data.xpos[b] + R @ local[k - 1, j]
-            p = data.geom_xpos[g] + _lowest_offset(model, data, g)
-            pos[k, j] = p
-            local[k, j] = R.T @ (p - data.xpos[b])
-    v = np.linalg.norm((world_next[1:, :, :2] - pos[:-1, :, :2]), axis=-1) / dt
+        xpos[k] = data.xpos[b_ids]
+        xmat[k] = data.xmat[b_ids].reshape(-1, 3, 3)
+        for n, g in enumerate(g_ids):
+            low[k, n] = data.geom_xpos[g] + _lowest_offset(model, data, g)
+    v = np.full((max(T - 1, 0), 4), np.nan)
+    if T >= 2 and used:
+        # the body-fixed point under the foot at k, carried to k + 1 by the body's motion
+        local = np.einsum("tnji,tnj->tni", xmat[:-1], low[:-1] - xpos[:-1])
+        carried = xpos[1:] + np.einsum("tnij,tnj->tni", xmat[1:], local)
+        v[:, used] = np.linalg.norm(carried[..., :2] - low[:-1, :, :2], axis=-1) / dt
     both = contact[:-1] & contact[1:]
     return np.where(both, v, np.nan)
 

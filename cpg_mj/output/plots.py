@@ -157,3 +157,24 @@ def score_chart(rows: list[dict], terms: tuple[str, ...], path, selected: str, p
     ax.set_title("Mode scores")
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def footfall_grid(intervals: dict, path, t0: float, t1: float, title: str = "") -> Path:
+    """Footfall diagrams of several runs, one panel per run (``intervals[label]`` as in
+    :func:`gait_diagram`), sharing the time axis of ``[t0, t1]``."""
+    n = max(1, len(intervals))
+    fig, axes = plt.subplots(n, 1, figsize=(9, 0.95 * n + 0.9), sharex=True, squeeze=False)
+    for ax, (label, iv) in zip(axes[:, 0], intervals.items()):
+        for row, leg in enumerate(LEGS):
+            spans = [(a, b - a) for a, b in iv.get(leg, []) if b > t0 and a < t1]
+            ax.broken_barh(spans, (row - 0.38, 0.76), color=LEG_COLORS[row])
+        ax.set_yticks(range(4), LEGS, fontsize=6)
+        ax.set_ylim(3.6, -0.6)
+        ax.set_ylabel(label, rotation=0, ha="right", va="center", fontsize=8)
+        ax.grid(axis="x", alpha=0.3)
+    axes[-1, 0].set_xlim(t0, t1)
+    axes[-1, 0].set_xlabel("time (s)   (bars: foot on the ground)")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)

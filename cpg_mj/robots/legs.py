@@ -135,15 +135,38 @@ def warped_phase(phase, duty_factor: float) -> np.ndarray:
     """The warped phase ``psi`` in [0, 1): stance ``[0, d)`` maps onto ``[0, 1/2)``, swing
     ``[d, 1)`` onto ``[1/2, 1)`` (both linear)."""
     phi = np.mod(np.asarray(phase, dtype=float), 1.0)
-    d = float(duty_factor)
+    d = np.asarray(duty_factor, dtype=float)
     return np.where(phi < d, 0.5 * phi / d, 0.5 + 0.5 * (phi - d) / (1.0 - d))
 
 
-def leg_targets(mapping: LegMapping, x, v, amplitude: float, omega: float, ramp=1.0):
+@dataclasses.dataclass(frozen=True)
+class MappingBatch:
+    """One leg mapping per simulation, as columns: each numeric field an array (n, 1) that
+    broadcasts against the CPG outputs (n, 4); ``shapes`` the shape of each simulation."""
+
+    hip_amplitude: np.ndarray
+    knee_lift: np.ndarray
+    duty_factor: np.ndarray
+    shapes: tuple[str, ...]
+
+    @classmethod
+    def of(cls, mappings) -> "MappingBatch":
+        """The batch of a sequence of :class:`LegMapping`."""
+        mappings = list(mappings)
+        if not mappings or not all(isinstance(m, LegMapping) for m in mappings):
+            raise ParameterError("mappings must be a non-empty sequence of LegMapping")
+
+        def col(name):
+            return np.array([[getattr(m, name)] for m in mappings], dtype=float)
+
+        return cls(col("hip_amplitude"), col("knee_lift"), col("duty_factor"), tuple(m.shape for m in mappings))
+
+
+def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omega: float, ramp=1.0):
     """Hip and knee offsets (rad) of each leg from the CPG outputs.
 
     Args:
-        mapping: the leg mapping.
+        mapping: the leg mapping, or a :class:`MappingBatch` of one per row of ``x``.
         x: CPG outputs ``x_i``, array (..., 4), network units.
         v: their time derivatives ``dx_i/dt``, array (..., 4), network units.
         amplitude: the CPG's limit-cycle amplitude ``2A`` (``x / amplitude`` in [-1, 1]).
@@ -177,14 +200,19 @@ def leg_targets(mapping: LegMapping, x, v, amplitude: float, omega: float, ramp=
     v = np.asarray(v, dtype=float)
     ramp = np.asarray(ramp, dtype=float)
     phase = oscillator_phase(x, v, omega)
-    if mapping.shape == "warped":
+    shapes = (mapping.shapes if isinstance(mapping, MappingBatch) else (mapping.shape,))
+    warped = np.array([s == "warped" for s in shapes]).reshape(-1, 1)
+    hip = knee = None
+    if warped.any():
         psi = warped_phase(phase, mapping.duty_factor)
         radius = np.hypot(x, v / omega) / amplitude
         hip = mapping.hip_amplitude * ramp * radius * np.cos(2.0 * np.pi * psi)
         knee = mapping.knee_lift * ramp * lift_window(psi, 0.5)
-    else:
-        hip = (mapping.hip_amplitude / amplitude) * ramp * x
-        knee = mapping.knee_lift * ramp * lift_window(phase, mapping.duty_factor)
+    if not warped.all():
+        hip_s = (mapping.hip_amplitude / amplitude) * ramp * x
+        knee_s = mapping.knee_lift * ramp * lift_window(phase, mapping.duty_factor)
+        hip = hip_s if hip is None else np.where(warped, hip, hip_s)
+        knee = knee_s if knee is None else np.where(warped, knee, knee_s)
     shape = np.broadcast_shapes(hip.shape, knee.shape)
     if hip.shape != shape:
         hip = np.broadcast_to(hip, shape).copy()

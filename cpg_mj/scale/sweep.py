@@ -545,3 +545,23 @@ def _manifest(grid: Grid, status: str, scheduler) -> dict:
     })
 
 
+
+
+@contextlib.contextmanager
+def task_mapper(scheduler: str | None, workers: int | None, log=lambda m: None):
+    """A ``map_tasks(fn, argument tuples) -> results`` (in order) that runs every call as one
+    Dask task: on the scheduler at ``scheduler``, or on a local cluster of ``workers``
+    single-thread processes. Each task gets ``nthread`` as its last argument (1 when the
+    cluster has more than one worker thread, else 0: all cores). The cluster closes on exit."""
+    client, cluster, desc = connect(scheduler, workers, workers or _cores(), log)
+    log(f"running on {desc}")
+    nthread = _task_threads(client)
+
+    def map_tasks(fn, arg_list):
+        futures = [client.submit(fn, *args, nthread, pure=False) for args in arg_list]
+        return client.gather(futures)
+
+    try:
+        yield map_tasks
+    finally:
+        _quietly_close(client, cluster)

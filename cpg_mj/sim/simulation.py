@@ -33,7 +33,7 @@ import numpy as np
 from cpg_mj.network.cpg import CPGNetwork, NetworkState
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
-from cpg_mj.robots.legs import leg_targets
+from cpg_mj.robots.legs import MappingBatch, leg_targets
 from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramp
 from cpg_mj.sim.config import (
     MAX_CPG_SUBSTEPS,
@@ -61,7 +61,7 @@ class Simulation:
     """
 
     def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0,
-                 frequencies=None, models=None, kicks=None):
+                 frequencies=None, models=None, kicks=None, mappings=None):
         schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
         seeds = list(seeds)
         if len(schedules) != len(seeds) or not schedules:
@@ -92,6 +92,11 @@ class Simulation:
         self.rec = Recorder(plan, self.T)
         self.robot = plan.robot
         self.mapping = config.mapping if config.mapping is not None else plan.robot.mapping
+        if mappings is not None:
+            mappings = list(mappings)
+            if len(mappings) != self.n:
+                raise ParameterError(f"mappings must give one LegMapping per simulation ({self.n}), got {len(mappings)}")
+            self.mapping = MappingBatch.of(mappings)
         self._switches = [dict(s.entries) for s in schedules]
         self._switch_steps = sorted({k for s in schedules for k in s.switch_steps() if k > 0})
         self._entry_index = [{st: j for j, (st, _) in enumerate(s.entries)} for s in schedules]
@@ -400,6 +405,7 @@ def simulate(
     frequencies=None,
     models=None,
     kicks=None,
+    mappings=None,
 ) -> list[Recording]:
     """Run one physics simulation per (schedule, seed) pair.
 
@@ -421,6 +427,8 @@ def simulate(
         kicks: optional per simulation list of ``(control_step, dv)``: after that many
             control steps the torso's free-joint linear velocity (world frame) changes by
             ``dv`` (3,) m/s; recorded as ``push_time_s`` / ``push_dv_mps``.
+        mappings: optional :class:`~cpg_mj.robots.legs.LegMapping` per simulation (a
+            tuned gait per candidate); ``None``: the config's (or the robot's) for all.
 
     Returns:
         One :class:`~cpg_mj.sim.recording.Recording` per simulation: the arrays of
@@ -430,7 +438,7 @@ def simulate(
         ``hip_height``, ``control_dt``.
     """
     return Simulation(config, schedules, seeds, batched, nthread, frequencies, models=models,
-                      kicks=kicks).run(progress=progress).recordings()
+                      kicks=kicks, mappings=mappings).run(progress=progress).recordings()
 
 
 def save_recording(path, rec) -> None:
