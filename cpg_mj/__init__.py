@@ -27,7 +27,7 @@ from cpg_mj.util import glguard  # noqa: E402
 
 glguard.install()
 
-from cpg_mj.api import evaluate, make_config, simulate  # noqa: E402
+from cpg_mj.api import evaluate, make_config, simulate, tune  # noqa: E402
 from cpg_mj.metrics.measures import Metrics, compute_metrics  # noqa: E402
 from cpg_mj.network.constraints import (  # noqa: E402
     PAPER_CONSTRAINTS,
@@ -58,11 +58,15 @@ from cpg_mj.sim.simulation import Simulation  # noqa: E402
 from cpg_mj.studies.drive import drive  # noqa: E402
 from cpg_mj.studies.drive_config import DriveConfig, drive_config  # noqa: E402
 from cpg_mj.studies.evaluate import run_evaluation  # noqa: E402
+from cpg_mj.studies.gaits import Gait, GaitTable, read_gaits, write_gaits  # noqa: E402
+from cpg_mj.studies.matched import MatchedConfig, run_matched, write_matched  # noqa: E402
 from cpg_mj.studies.paper import dead_zone_study, steady_state  # noqa: E402
 from cpg_mj.studies.paper import reproduce as reproduce_paper  # noqa: E402
 from cpg_mj.studies.report import read_run, write_run  # noqa: E402
 from cpg_mj.studies.transitions import run_transitions, write_transitions  # noqa: E402
 from cpg_mj.studies.transitions_config import TransitionsConfig, transitions_config  # noqa: E402
+from cpg_mj.studies.tune import write_tune  # noqa: E402
+from cpg_mj.studies.tune_config import TuneConfig, tune_config  # noqa: E402
 from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError  # noqa: E402
 from cpg_mj.util.version import VERSION as __version__  # noqa: E402
 
@@ -72,6 +76,8 @@ __all__ = [
     "EvalConfig", "SimConfig", "KEYS", "apply", "load_file", "parse_set",
     "TransitionsConfig", "transitions_config", "run_transitions", "write_transitions",
     "DriveConfig", "drive_config", "drive",
+    "tune", "TuneConfig", "tune_config", "write_tune", "Gait", "GaitTable", "read_gaits", "write_gaits",
+    "MatchedConfig", "run_matched", "write_matched",
     "CPGParams", "CPGNetwork", "run_network", "reproduce_paper", "dead_zone_study", "steady_state", "LegMapping", "Weights",
     "TransitionMatrix", "NAMED_MODES", "PAPER_MODES", "parse_mode", "Schedule", "parse_schedule",
     "Constraint", "Fixed", "SumZero", "SingleTarget", "DistinctTargets", "Linear", "AllOf",

@@ -19,12 +19,15 @@ from cpg_mj.network.schedule import Schedule, parse_schedule
 from cpg_mj.robots.legs import LegMapping
 from cpg_mj.selection import config as _config
 from cpg_mj.selection.config import EvalConfig
-from cpg_mj.selection.evaluation import Results
 from cpg_mj.selection.scoring import Weights
 from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.recording import Recording
 from cpg_mj.sim.simulation import simulate as _simulate
 from cpg_mj.studies.evaluate import run_evaluation
+from cpg_mj.studies.gaits import GaitTable, read_gaits
+from cpg_mj.studies.matched import MIN_SEEDS, MatchedConfig, run_matched
+from cpg_mj.studies.tune import run_tune
+from cpg_mj.studies.tune_config import TuneConfig, tune_config
 from cpg_mj.util.errors import ParameterError
 from cpg_mj.util.io import excerpt
 
@@ -93,8 +96,14 @@ def make_config(robot=None, *, modes=None, seeds=None, config: EvalConfig | None
 
 
 def evaluate(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = None,
-             nthread: int = 0, progress: bool = False, **overrides) -> Results:
+             nthread: int = 0, progress: bool = False, gaits=None, speeds=None, **overrides):
     """Run, measure, score and rank modes on a robot; writes nothing.
+
+    With ``gaits`` (a ``gaits.toml`` path or a :class:`~cpg_mj.studies.gaits.GaitTable`)
+    the modes are compared at matched speeds instead, each with its own gait
+    (:func:`cpg_mj.studies.matched.run_matched`; ``speeds``: the speeds, default every
+    speed of the gaits; ``seeds``: fresh seeds ``0 .. seeds - 1``, at least 5, default 5),
+    and the result is that function's dictionary (``write_matched`` writes its folder).
 
     Args:
         robot: a registry name (``"quadruped"``, ``"dmc-quadruped"``), a robot description
@@ -120,8 +129,43 @@ def evaluate(robot=None, *, modes=None, seeds=None, config: EvalConfig | None = 
         CpgMjError: a bad setting (one line naming it).
     """
     _check_nthread(nthread)
+    if gaits is not None:
+        return _matched(robot, modes, seeds, config, nthread, gaits, speeds, overrides)
+    if speeds is not None:
+        raise ParameterError("speeds compares modes at matched speeds: give gaits too (cpg_mj.tune makes them)")
     cfg = make_config(robot, modes=modes, seeds=seeds, config=config, **overrides)
     return run_evaluation(cfg, progress=progress, nthread=nthread)
+
+
+def _matched(robot, modes, seeds, config, nthread, gaits, speeds, overrides) -> dict:
+    cfg = make_config(robot, config=config, **overrides)
+    table = gaits if isinstance(gaits, GaitTable) else read_gaits(gaits, cfg.sim.robot.mapping)
+    mc = MatchedConfig(sim=cfg.sim, gaits=table, speeds=tuple(speeds or ()), modes=tuple(modes or ()),
+                       seeds=MIN_SEEDS if seeds is None else seeds)
+    return run_matched(mc, nthread=nthread)
+
+
+def tune(robot=None, *, config: TuneConfig | None = None, nthread: int = 0, **settings) -> dict:
+    """Search each mode's gait of least CoT at each target speed (``cpg-mj tune``).
+
+    Args:
+        robot: as for :func:`evaluate`.
+        config: a :class:`~cpg_mj.studies.tune_config.TuneConfig` to start from.
+        **settings: its fields by name (``speeds=(0.2, 0.4)``, ``modes=["walk"]``,
+            ``budget=96``, ``seeds=2``, ``params=("frequency_hz",)``) or any run setting
+            (``frequency_hz``, ``mapping={"shape": "sine"}``).
+
+    Returns:
+        :func:`cpg_mj.studies.tune.run_tune`'s dictionary: ``gaits`` (a GaitTable: write it
+        with :func:`cpg_mj.studies.gaits.write_gaits`), ``searches`` (every evaluation).
+    """
+    _check_config(config, TuneConfig)
+    _check_nthread(nthread)
+    own = {f.name for f in dataclasses.fields(TuneConfig)} - {"sim"}
+    flat = {} if robot is None else {"robot": robot}
+    for k, v in _settings(settings).items():
+        flat[f"tune.{k}" if k in own else k] = v
+    return run_tune(tune_config(flat, config), nthread=nthread)
 
 
 def simulate(robot=None, mode="trot", *, seeds: Sequence[int] | int = (0,), config: SimConfig | None = None,

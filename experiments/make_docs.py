@@ -562,6 +562,62 @@ def mapping_shapes_table(run: Run) -> str:
                                          f"{d['seeds']} seeds, every mode"))
 
 
+def tune_table(run: Run) -> str:
+    """The gaits ``cpg-mj tune`` found (measured on the tuning seeds)."""
+    d = run.json("tune.json")
+    c = d["config"]
+    rows = []
+    for s in sorted(d["searches"], key=lambda s: (s["speed_mps"], s["mode"])):
+        b, v = s["best"], s["best"]["values"]
+        rows.append([f"{s['speed_mps']:g}", s["mode"], "yes" if b["feasible"] else "no", fmt(b["cot"], ".3f"),
+                     fmt(b["speed_mps"]), fmt(b["slip_ratio"], ".3f"), fmt(v["frequency_hz"], ".2f"),
+                     fmt(v["hip_amplitude"], ".3f"), fmt(v["knee_lift"], ".3f"), fmt(v["duty_factor"], ".2f")])
+    text = table(["target m/s", "mode", "feasible", "CoT (tuning seeds)", "speed m/s", "slip ratio", "f Hz",
+                  "hip rad", "knee rad", "duty"], rows)
+    params = (f"{robot_name(c['sim']['robot'])}, CMA-ES, {c['budget']} evaluations per mode and speed x {c['seeds']} "
+              f"seeds ({c['seed_base']}..), {c['run_s']:g} s runs, searched: {', '.join(c['params'])}; "
+              f"{d['wall_s'] / 60:.1f} min")
+    return text + "\n\n" + provenance(run, params)
+
+
+def matched_table(run: Run) -> str:
+    """Each mode at its own gait, per matched speed: CoT with intervals, paired differences, selection."""
+    d = run.json("matched.json")
+    out = []
+    for sp in d["speeds"]:
+        sel = sp["selection"]
+        rows = []
+        for r in sp["rows"]:
+            mark = "**selected**" if r["mode"] == sel["selected"] else ("tie" if r["mode"] in sel["tie"] else "")
+            dd = r.get("diff_to_best") or [math.nan, math.nan]
+            diff = ("-" if r["mode"] == sel["selected"] or not r["eligible"] else
+                    f"{dd[0]:+.3f} +- {dd[1]:.3f}" + (" *" if r.get("excludes_zero") else ""))
+            rows.append([r["mode"], mark, ci(r["cot"]), ci(r["cot_positive"]), ci(r["cot_electrical"]),
+                         ci(r["speed_mps"]), diff, fmt(r["slip_ratio"][0], ".3f"), fmt(r["footfall_error"][0], ".3f"),
+                         "yes" if r["eligible"] else "no: " + r["ineligible_because"]])
+        out.append(f"**{sp['speed_mps']:g} m/s.** " + (sel["why"] + "." if sel["selected"] else "Nothing eligible.")
+                   + "\n\n" + table(["mode", "", "CoT", "positive CoT", "electrical CoT", "speed m/s",
+                                      "minus cheapest", "slip", "footfall error", "eligible"], rows))
+    seeds = d["seeds"]
+    params = (f"{d['robot']}, {d['sim']['seconds']:g} s runs, fresh seeds {seeds[0]}..{seeds[-1]} (tuned on "
+              f"{', '.join(map(str, d['tuning_seeds'])) or 'none'}), eligible within {d['speed_tol_mps']:g} m/s, "
+              f"heading <= {d['heading_max_deg']:g} deg; * = paired 95% interval excludes 0")
+    return "\n\n".join(out) + "\n\n" + provenance(run, params)
+
+
+def ci(pair) -> str:
+    """``mean +- half-width`` of a ``[mean, half_width]`` pair."""
+    if not pair or not isinstance(pair[0], (int, float)) or math.isnan(pair[0]):
+        return "-"
+    return f"{pair[0]:.3f} +- {pair[1]:.3f}"
+
+
+def fair_table(run: Run) -> str:
+    """Tuned gaits against the shared mapping, the speed envelope and the walk-trot crossing."""
+    text = (run.path / "comparison.md").read_text() if run.has("comparison.md") else ""
+    return text.rstrip() + "\n\n" + provenance(run, f"{run.json('comparison.json')['robot']}, fresh seeds")
+
+
 def cli_reference() -> str:
     """Every subcommand of ``cpg_mj.cli.build_parser()`` with its flags, as Markdown."""
     import argparse
@@ -751,6 +807,8 @@ EVALUATE = "cpg-mj evaluate --no-video --out DIR"
 SCENARIOS = "cpg-mj evaluate --scenario all --no-video --out DIR"
 PAPER = "cpg-mj paper --out DIR"
 ROBOT_RUNS = ("robot-quadruped", "robot-go1", "robot-mini-cheetah")
+MATCHED = "cpg-mj tune --out T && cpg-mj evaluate --gaits T/gaits.toml --out DIR"
+FAIR = "python experiments/fair_comparison.py --tuned MT MF --shared MS --out DIR (see docs/gaits.md)"
 
 BLOCKS: dict[str, Block] = {
     "headline": Block(headline, ("evaluate",), (EVALUATE,), ("scores.json",)),
@@ -786,6 +844,13 @@ BLOCKS: dict[str, Block] = {
     "mapping-shapes": Block(mapping_shapes_table, ("mapping-shapes",),
                             ("python experiments/mapping_shapes.py --json DIR/mapping_shapes.json",),
                             ("mapping_shapes.json",)),
+    "tune-quadruped": Block(tune_table, ("tune-quadruped",), ("cpg-mj tune --out DIR",), ("tune.json",)),
+    "matched-quadruped": Block(matched_table, ("matched-quadruped",), (MATCHED,), ("matched.json",)),
+    "fair-quadruped": Block(fair_table, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
+    "tune-go1": Block(tune_table, ("tune-go1",), ("cpg-mj tune --robot go1 --budget 96 --out DIR",), ("tune.json",)),
+    "matched-go1": Block(matched_table, ("matched-go1",), (MATCHED.replace("evaluate", "evaluate --robot go1"),),
+                         ("matched.json",)),
+    "fair-go1": Block(fair_table, ("fair-go1",), (FAIR,), ("comparison.json",)),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),
     "config-bounds": Block(config_bounds),

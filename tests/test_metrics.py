@@ -436,3 +436,19 @@ def test_legs_that_do_not_oscillate_give_nan_gait_but_no_fall():
     assert m.upright
     assert math.isnan(m.phase_lags[1]) and math.isnan(m.phase_error_cycles)
     assert m.phase_errors[2] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_one_speed_definition_path_and_moving_speed_follow_the_heading():
+    from cpg_mj.metrics.physics import along_heading, moving_speed, path_length
+
+    dt, n = 0.01, 401
+    t = np.arange(n) * dt
+    # 0.5 m/s along +x while swaying 2 cm sideways at 2 Hz, facing +x throughout
+    pos = np.stack([0.5 * t, 0.02 * np.sin(2 * np.pi * 2 * t), np.zeros(n)], axis=1)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    assert path_length(pos, quat, dt) == pytest.approx(0.5 * t[-1], rel=1e-12)  # the sway is not distance
+    v = moving_speed(pos, quat, dt)
+    assert np.nanmax(np.abs(v - 0.5)) < 1e-9 and np.isnan(v[0])
+    # facing +y while moving along +x: no progress along the heading
+    yaw90 = np.tile([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)], (n, 1))
+    assert abs(float(along_heading(pos, yaw90, np.array([0]), np.array([n - 1]))[0])) < 0.03

@@ -275,3 +275,18 @@ def test_a_scenario_keeps_the_evaluations_other_physics_settings():
     assert (s.friction, s.added_mass_kg, s.seconds) == (0.5, 1.0, 8.0)
     assert sc._scenario_sim(cfg, 8.0, "friction").friction is None
     assert sc._scenario_sim(cfg, 8.0, "payload").added_mass_kg == 0.0
+
+
+def test_with_videos_on_every_kept_failed_scenario_run_is_filmed_and_linked():
+    import types
+
+    from cpg_mj.studies import report
+    from cpg_mj.studies.scenarios import video_file
+
+    rec = {"t": np.arange(3) * 0.01, "qpos": np.zeros((3, 19))}
+    res = types.SimpleNamespace(recordings={}, modes=(), speed=None, scenarios={"x": 1},
+                                scenario_recordings={"payload": {("trot", "largest", "failed"): rec,
+                                                                 ("trot", "largest", "held"): rec}})
+    assert video_file("payload", "largest", "trot") in report.planned_files(res, video=True)
+    assert video_file("payload", "largest", "trot") not in report.planned_files(res, video=False)
+    assert [f for f, _, _ in report.failed_videos(res)] == [video_file("payload", "largest", "trot")]

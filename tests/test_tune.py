@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -221,3 +222,35 @@ def test_tune_then_evaluate_at_matched_speeds_from_the_command_line(tmp_path, ca
     assert rc == 2 and "criterion" in one_line_error(err)
     rc, _, err = run(capsys, "evaluate", "--gaits", tmp_path / "missing.toml", "--quiet")
     assert rc == 2 and "missing.toml" in one_line_error(err)
+
+
+def test_the_api_tunes_and_evaluates_at_matched_speeds_as_the_command_line_does(tmp_path, capsys):
+    from cli_helpers import run
+
+    import cpg_mj
+
+    res = cpg_mj.tune(modes=["trot"], speeds=(0.3,), budget=4, popsize=4, seeds=1, run_s=3.0, settle_s=1.0)
+    out = tmp_path / "t"
+    rc, _, _ = run(capsys, "tune", "--modes", "trot", "--speeds", "0.3", "--budget", "4", "--popsize", "4",
+                   "--seeds", "1", "--run-seconds", "3", "--set", "tune.settle_s=1", "--quiet", "--out", out)
+    assert rc == 0 and read_gaits(out / "gaits.toml") == res["gaits"]
+    m = cpg_mj.evaluate(gaits=res["gaits"], seconds=3.0)
+    assert [sp["speed_mps"] for sp in m["speeds"]] == [0.3] and m["speeds"][0]["rows"][0]["n"] == 5
+    with pytest.raises(ParameterError, match="give gaits"):
+        cpg_mj.evaluate(speeds=(0.3,))
+
+
+def test_a_hand_written_gaits_file_for_a_description_robot_runs_the_same_way(capsys, tmp_path):
+    from pathlib import Path
+
+    from cli_helpers import run
+
+    root = Path(__file__).resolve().parents[1]
+    gaits = root / "experiments" / "gaits" / "go1_by_hand.toml"
+    rc, so, _ = run(capsys, "evaluate", "--robot", root / "assets" / "robots" / "go1.toml", "--gaits", gaits,
+                    "--speeds", "0.3", "--seconds", "3", "--no-video", "--quiet", "--out", tmp_path / "m")
+    assert rc in (0, 1) and "### 0.3 m/s" in so
+    doc = json.loads((tmp_path / "m" / "matched.json").read_text())
+    rows = {r["mode"]: r for r in doc["speeds"][0]["rows"]}
+    assert set(rows) == {"trot", "walk"} and rows["walk"]["gait"]["duty_factor"] == 0.75
+    assert rows["walk"]["gait"]["knee_lift"] == 0.4  # the robot's own, left out of the file

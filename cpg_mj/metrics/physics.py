@@ -275,6 +275,54 @@ def planar_displacement(torso_pos, heading_rad: float) -> tuple[float, float]:
     return float(dp[0] * c + dp[1] * s), float(-dp[0] * s + dp[1] * c)
 
 
+SPEED_DEFINITION = ("the torso's displacement along its heading at the start of the window, per second of the "
+                    "window (a run's speed: one window after settling; a path's length: consecutive 0.5 s "
+                    "windows summed; a moving speed: a centred window)")
+"""The one definition of speed and distance every study uses (written into its results)."""
+
+PATH_WINDOW_S = 0.5
+"""Window of a path's length (s): long enough to average out the stride's sway."""
+
+
+def headings(torso_quat) -> np.ndarray:
+    """Yaw of each sample (rad)."""
+    return np.asarray(quat_to_rpy(np.asarray(torso_quat, dtype=float))[2], dtype=float).reshape(-1)
+
+
+def along_heading(torso_pos, torso_quat, k0, k1) -> np.ndarray:
+    """Displacement from sample ``k0`` to ``k1`` along the heading at ``k0`` (arrays of
+    indices), m."""
+    p = np.asarray(torso_pos, dtype=float)[:, :2]
+    k0, k1 = np.asarray(k0), np.asarray(k1)
+    yaw = headings(np.asarray(torso_quat)[k0].reshape(-1, 4)).reshape(k0.shape)
+    d = p[k1] - p[k0]
+    return d[..., 0] * np.cos(yaw) + d[..., 1] * np.sin(yaw)
+
+
+def path_length(torso_pos, torso_quat, dt: float, window_s: float = PATH_WINDOW_S) -> float:
+    """Distance travelled: the displacements along the heading of consecutive windows of
+    ``window_s`` (the last one shorter), summed, m (:data:`SPEED_DEFINITION`)."""
+    n = len(np.asarray(torso_pos))
+    if n < 2:
+        return 0.0
+    stride = max(1, int(round(window_s / dt)))
+    k0 = np.arange(0, n - 1, stride)
+    k1 = np.minimum(k0 + stride, n - 1)
+    return float(np.sum(along_heading(torso_pos, torso_quat, k0, k1)))
+
+
+def moving_speed(torso_pos, torso_quat, dt: float, window_s: float = 1.0) -> np.ndarray:
+    """Speed of a centred window of ``window_s`` at each sample (NaN near the ends), m/s:
+    the displacement along the heading at the window's start over its length."""
+    n = len(np.asarray(torso_pos))
+    h = int(round(window_s / dt / 2))
+    out = np.full(n, np.nan)
+    if n > 2 * h and h > 0:
+        k0 = np.arange(0, n - 2 * h)
+        out[h:n - h] = along_heading(torso_pos, torso_quat, k0, k0 + 2 * h) / (2 * h * dt)
+    return out
+
+
 def forward_speed(forward_m: float, duration_s: float) -> float:
     """Mean velocity along the start heading, ``forward displacement / duration``, m/s."""
     return float(forward_m / duration_s)

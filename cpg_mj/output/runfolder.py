@@ -28,7 +28,7 @@ from cpg_mj.util.errors import CpgMjError
 MANIFEST = "manifest.json"
 TOOL = "cpg-mj"
 """``manifest.json``'s ``tool``: how a run folder of this package is recognised."""
-SUBFOLDERS = ("recordings/scenarios", "recordings", "plots", "videos")
+SUBFOLDERS = ("recordings/scenarios", "recordings", "plots", "videos/scenarios", "videos")
 LOCK = ".cpg-mj.lock"
 """The lock file of a folder being written (hidden; never listed in a manifest)."""
 

@@ -31,9 +31,10 @@ selection follows a commanded speed:
   and a threshold switcher (walk below ``v1``, trot from ``v1``, gallop from ``v2``,
   switching instantly at the thresholds, as model-based controllers commonly do).
 * **Measures** (:func:`drive_metrics`, over ``t >= settle_s``): energy per metre (work
-  over the torso's path length in the plane, the path sampled every half second), speed
-  tracking error (RMS of the 1 s centred moving-average speed minus the command), falls
-  and number of switches.
+  over the distance travelled: the displacements along the heading of consecutive half
+  seconds, summed), speed tracking error (RMS of the 1 s centred moving-average speed
+  along the heading minus the command), falls and number of switches. Speed and distance
+  are defined once for every study (:data:`cpg_mj.metrics.physics.SPEED_DEFINITION`).
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ from typing import Sequence
 
 import numpy as np
 
-from cpg_mj.metrics.physics import detect_fall
+from cpg_mj.metrics.physics import SPEED_DEFINITION, detect_fall, path_length
+from cpg_mj.metrics.physics import moving_speed as physics_moving_speed
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.output import render
@@ -294,14 +296,10 @@ def plan_threshold(cmd: Command, table: SpeedTable, steps: int, dt: float, v1: f
 
 # ------------------------------------------------------------------------------ measures
 def moving_speed(rec, window_s: float = 1.0) -> np.ndarray:
-    """Planar torso speed, centred moving average over ``window_s`` (NaN near the ends)."""
-    p = np.asarray(rec["torso_pos"])[:, :2]
-    dt = float(rec["t"][1] - rec["t"][0])
-    h = int(round(window_s / dt / 2))
-    out = np.full(len(p), np.nan)
-    if len(p) > 2 * h:
-        out[h:len(p) - h] = np.linalg.norm(p[2 * h:] - p[:len(p) - 2 * h], axis=1) / (2 * h * dt)
-    return out
+    """Torso speed along its heading, centred moving average over ``window_s`` (NaN near the
+    ends; :data:`cpg_mj.metrics.physics.SPEED_DEFINITION`)."""
+    t = np.asarray(rec["t"])
+    return physics_moving_speed(rec["torso_pos"], rec["torso_quat"], float(t[1] - t[0]), window_s)
 
 
 def drive_metrics(rec, plan: Plan, cmd: Command, settle_s: float = 2.0) -> dict:
@@ -309,11 +307,8 @@ def drive_metrics(rec, plan: Plan, cmd: Command, settle_s: float = 2.0) -> dict:
     t = np.asarray(rec["t"])
     sel = t >= settle_s
     fell_at, reason = detect_fall(rec, rec["standing_height"])
-    p = np.asarray(rec["torso_pos"])[sel, :2]
     dt = float(t[1] - t[0])
-    stride = max(1, int(round(0.5 / dt)))
-    pts = np.vstack([p[::stride], p[-1:]])
-    path = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    path = path_length(np.asarray(rec["torso_pos"])[sel], np.asarray(rec["torso_quat"])[sel], dt)
     work = float(np.trapezoid(np.asarray(rec["power"])[sel], t[sel]))
     v = moving_speed(rec)
     err = (v - cmd.at(t - dt))[sel]  # sample k is the state after k + 1 steps
@@ -494,6 +489,7 @@ def write_drive(res: dict, cmd: Command, table: SpeedTable, sim: SimConfig, out_
         "runs": res["metrics"], "selector_switches": [
             {"t": k * sim.control_dt, "from": plan.modes[k - 1], "to": plan.modes[k]}
             for k in range(1, len(plan.modes)) if plan.modes[k] != plan.modes[k - 1]],
+        "speed_definition": SPEED_DEFINITION,
         "versions": versions(), "git_commit": git_commit(), "status": "complete",
     })
     return out

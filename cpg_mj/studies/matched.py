@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from cpg_mj.metrics.confidence import t_interval
-from cpg_mj.metrics.physics import G, footfall
+from cpg_mj.metrics.physics import SPEED_DEFINITION, G, footfall
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.output.plots import footfall_grid, plt, save_figure
 from cpg_mj.output.provenance import config_dict, git_commit, versions
@@ -337,10 +337,10 @@ def write_matched(res: dict, out_dir, video: bool = False):
     cfg = res["config"]
     out = io.ensure_dir(out_dir)
     io.ensure_dir(out / "plots")
-    doc = {"robot": cfg.sim.robot_name, "sim": config_dict(cfg.sim), "seeds": cfg.seed_list,
+    doc = {"robot": cfg.sim.robot_name, "hip_height_m": cfg.sim.robot.hip_height, "sim": config_dict(cfg.sim), "seeds": cfg.seed_list,
            "tuning_seeds": list(cfg.gaits.tuning_seeds), "speed_tol_mps": cfg.speed_tol,
            "heading_max_deg": cfg.heading_max_deg, "criterion": "cot (stability a constraint)",
-           "speed_definition": "displacement along the run's start heading over the window, per second",
+           "speed_definition": SPEED_DEFINITION,
            "versions": versions(), "git_commit": git_commit(),
            "speeds": [{"speed_mps": sp["speed_mps"], "selection": sp["selection"], "rows": sp["rows"]}
                       for sp in res["speeds"]], "walk_trot": crossing(res)}

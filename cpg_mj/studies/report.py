@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cpg_mj.metrics.physics import footfall
+from cpg_mj.metrics.physics import SPEED_DEFINITION, footfall
 from cpg_mj.output import plots, render, videos
 from cpg_mj.output.provenance import config_dict, config_hash, git_commit, model_hashes, versions
 from cpg_mj.output.runfolder import (
@@ -94,6 +94,8 @@ def planned_files(res, video: bool) -> list[str]:
         names += ["robustness.json", "robustness.md", "plots/scenario_heatmap.png"]
         names += [scenarios.recording_file(sc, k, m, w) for sc, by in res.scenario_recordings.items()
                   for (m, k, w) in by]
+        if video:
+            names += [f for f, _, _ in failed_videos(res)]
     if getattr(res, "speed", None):
         names += ["speed_range.json", "plots/cot_speed.png"]
     return names + ["scores.json", "scores.csv", "index.html"]
@@ -209,7 +211,8 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
         try:
             results = run.finish()
             video_stats = run.stats
-            render.contact_sheet({r.name: r.sheet for r in results}, out / "contact_sheet.png")
+            names = {m.name for m in res.modes}
+            render.contact_sheet({r.name: r.sheet for r in results if r.name in names}, out / "contact_sheet.png")
         except Exception as e:  # noqa: BLE001 - a failed video never loses the evaluation
             run.abort()
             why = " ".join(str(e).split()) if isinstance(e, CpgMjError) else f"{type(e).__name__}: {' '.join(str(e).split())}"
@@ -231,29 +234,12 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
         "weights": cfg.weights.as_dict(),
         "parameters": config_dict(cfg),
         "versions": versions(),
+        "speed_definition": SPEED_DEFINITION,
         "modes": res.rows,
         "seeds": cfg.seed_list,
         "video": video_note or ("rendered" if video else "disabled"),
     }
-    extra_html = ""
-    if res.scenarios or res.speed:
-        if res.scenarios:
-            summary["scenarios"] = res.scenarios
-            io.write_json(out / "robustness.json", res.scenarios)
-            io.write_text(out / "robustness.md", scenarios.robustness_table(res.scenarios) + "\n\n"
-                          + scenarios.selection_lines(res.scenarios) + "\n")
-            scenarios.heatmap(res.scenarios, out / "plots" / "scenario_heatmap.png")
-            if any(res.scenario_recordings.values()):
-                (out / "recordings" / "scenarios").mkdir(parents=True, exist_ok=True)
-            for sc, by in res.scenario_recordings.items():
-                for (m, k, w), rec in by.items():
-                    io.save_recording(out / scenarios.recording_file(sc, k, m, w), rec)
-        if res.speed:
-            summary["speed_range"] = res.speed
-            io.write_json(out / "speed_range.json", res.speed)
-            speedrange.plot(res.speed, out / "plots" / "cot_speed.png")
-        kept = {scenarios.recording_file(sc, k, m, w) for sc, by in res.scenario_recordings.items() for (m, k, w) in by}
-        extra_html = scenarios.html_section(res.scenarios, res.speed, kept) if res.scenarios else ""
+    extra_html = _write_scenarios(out, res, summary, run, video_stats)
     extra_html += _footfall_html(res.rows)
     io.write_json(out / "scores.json", summary)
     io.write_text(out / "scores.csv", _csv_text(res.rows))
@@ -263,6 +249,42 @@ def _write_files(out, cfg, res, say, run, video_note, video, planned, t_start, p
     _write_manifest(out, cfg, timing, planned, video_stats, video_note if video else None)
     if progress:
         print(time_line(timing, video_stats), file=sys.stderr)
+
+
+def _write_scenarios(out: Path, res, summary: dict, run, video_stats) -> str:
+    """The scenario suite's and speed range's files (and their entries in ``summary``);
+    returns their part of index.html."""
+    if not (res.scenarios or res.speed):
+        return ""
+    if res.scenarios:
+        summary["scenarios"] = res.scenarios
+        io.write_json(out / "robustness.json", res.scenarios)
+        io.write_text(out / "robustness.md", scenarios.robustness_table(res.scenarios) + "\n\n"
+                      + scenarios.selection_lines(res.scenarios) + "\n")
+        scenarios.heatmap(res.scenarios, out / "plots" / "scenario_heatmap.png")
+        if any(res.scenario_recordings.values()):
+            (out / "recordings" / "scenarios").mkdir(parents=True, exist_ok=True)
+        for sc, by in res.scenario_recordings.items():
+            for (m, k, w), rec in by.items():
+                io.save_recording(out / scenarios.recording_file(sc, k, m, w), rec)
+    if res.speed:
+        summary["speed_range"] = res.speed
+        io.write_json(out / "speed_range.json", res.speed)
+        speedrange.plot(res.speed, out / "plots" / "cot_speed.png")
+    kept = {scenarios.recording_file(sc, k, m, w) for sc, by in res.scenario_recordings.items() for (m, k, w) in by}
+    if run is not None and video_stats is not None:
+        kept |= {f for f, _, _ in failed_videos(res) if (out / f).is_file()}
+    return scenarios.html_section(res.scenarios, res.speed, kept) if res.scenarios else ""
+
+
+def failed_videos(res) -> list[tuple[str, str, object]]:
+    """``(file, label, recording)`` of every kept failed scenario run: filmed with videos on."""
+    out = []
+    for sc, by in (getattr(res, "scenario_recordings", None) or {}).items():
+        for (m, k, w), rec in by.items():
+            if w == "failed":
+                out.append((scenarios.video_file(sc, k, m), f"{m} {sc} {k} failed", rec))
+    return out
 
 
 def _start_videos(out: Path, cfg, res, say, jobs, video):
@@ -282,6 +304,11 @@ def _start_videos(out: Path, cfg, res, say, jobs, video):
     todo = [videos.VideoJob(cfg.sim.robot, m.name, np.asarray(res.recordings[m.name][seed]["t"]),
                             np.asarray(res.recordings[m.name][seed]["qpos"]), str(out / "videos" / f"{m.name}.mp4"),
                             settle_s=cfg.settle_s) for m in res.modes]
+    failed = failed_videos(res)
+    if failed:
+        (out / "videos" / "scenarios").mkdir(parents=True, exist_ok=True)
+    todo += [videos.VideoJob(cfg.sim.robot, label, np.asarray(rec["t"]), np.asarray(rec["qpos"]), str(out / f))
+             for f, label, rec in failed]
     run = videos.VideoRun(todo, jobs, say)
     if run.jobs > 1:
         say(f"rendering {len(todo)} videos in {run.jobs} worker processes")

@@ -459,6 +459,11 @@ def recording_file(scenario: str, key: str, mode: str, which: str) -> str:
     return f"recordings/scenarios/{scenario}_{k}_{mode}_{which}.npz"
 
 
+def video_file(scenario: str, key: str, mode: str) -> str:
+    """The run folder's video of a kept failed scenario run (with videos on)."""
+    return recording_file(scenario, key, mode, "failed").replace("recordings/", "videos/").replace(".npz", ".mp4")
+
+
 def threshold_text(scenario: str, t: dict) -> str:
     """One threshold as text: a push's ``dv50 [95% interval]``, else ``value [value, next)``."""
     def g(v):
@@ -529,10 +534,13 @@ def html_section(suite: dict, speed: dict | None, kept=()) -> str:
             for k in by:
                 files = [(w, recording_file(name, k, m, w)) for w in ("held", "failed")
                          if recording_file(name, k, m, w) in kept]
+                if video_file(name, k, m) in kept:
+                    files.append(("video of the failure", video_file(name, k, m)))
                 if files:
                     links.append(f"{e(name)} {e(k)} {e(m)}: " + ", ".join(
                         f'<a href="{e(f)}">{w}</a>' for w, f in files))
-    rec = ("<details><summary>Recordings of the hardest level that held and the easiest that failed"
+    rec = ("<details><summary>Recordings of the hardest level that held and the easiest that failed (and "
+           "videos of the failures)"
            "</summary>" + "<br>".join(links) + "</details>") if links else ""
     return (f'<h2>Robustness</h2><p>Thresholds per mode, [last level that held, first that failed); pushes: '
             f'dv50 (half the gait phases fail) [95% interval].</p>{table}{rec}'

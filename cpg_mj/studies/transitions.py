@@ -58,7 +58,7 @@ from typing import Sequence
 
 import numpy as np
 
-from cpg_mj.metrics.physics import FallRule, detect_fall, quat_to_rpy
+from cpg_mj.metrics.physics import SPEED_DEFINITION, FallRule, detect_fall, quat_to_rpy
 from cpg_mj.network import phase
 from cpg_mj.network.cpg import CPGNetwork
 from cpg_mj.network.modes import TransitionMatrix
@@ -557,6 +557,7 @@ def write_transitions(res: TransitionResults, out_dir) -> Path:
         "sim": config_dict(tc.style_config("instant")),
         "config": config_dict(tc),
         "safe_definition": summary_text(res).splitlines()[1],
+        "speed_definition": SPEED_DEFINITION + "; here the window starts at the switch",
         "versions": versions(), "git_commit": git_commit(), "wall_s": res.wall_s,
         "pairs": res.pairs, "runs": res.runs,
     }

@@ -333,7 +333,7 @@ def tune_meta(tc: TuneConfig) -> dict:
 
 
 # ------------------------------------------------------------------------------ files
-TUNE_FILES = ("gaits.toml", "tune.json", "tune.csv", "table.md", "convergence.png", "summary.txt")
+TUNE_FILES = ("gaits.toml", "tune.json", "tune.csv", "history.csv", "table.md", "convergence.png", "summary.txt")
 """The files :func:`write_tune` writes."""
 
 TABLE_COLUMNS = ("mode", "speed_mps", "feasible", "cot", "cot_positive", "cot_electrical", "speed_found_mps",
@@ -353,6 +353,23 @@ def table_rows(res: dict) -> list[dict]:
                      "frequency_hz": g.frequency_hz, "hip_amplitude": g.mapping.hip_amplitude,
                      "knee_lift": g.mapping.knee_lift, "duty_factor": g.mapping.duty_factor,
                      "stiffness_scale": g.stiffness_scale, "evaluations": f["evaluations"]})
+    return rows
+
+
+HISTORY_COLUMNS = ("mode", "speed_mps", "evaluation", "generation", *PARAM_BOUNDS, "objective", "feasible",
+                   "fell_fraction", "speed_found_mps", "cot", "slip_ratio", "heading_deg")
+
+
+def history_rows(res: dict) -> list[dict]:
+    """Every evaluation of every search, in order."""
+    rows = []
+    for s in res["searches"]:
+        for i, h in enumerate(s["history"]):
+            rows.append({"mode": s["mode"], "speed_mps": s["speed_mps"], "evaluation": i + 1,
+                         "generation": h["generation"], **h["values"], "objective": h["objective"],
+                         "feasible": h["feasible"], "fell_fraction": h["fell_fraction"],
+                         "speed_found_mps": h["speed_mps"], "cot": h["cot"], "slip_ratio": h["slip_ratio"],
+                         "heading_deg": h["heading_deg"]})
     return rows
 
 
@@ -406,8 +423,9 @@ def summary_text(res: dict) -> str:
 
 @run_folder("tune", lambda res, out_dir: TUNE_FILES)
 def write_tune(res: dict, out_dir):
-    """Write a search's run folder: gaits.toml, tune.json (settings, every evaluation),
-    tune.csv and table.md (the gaits found), convergence.png, summary.txt."""
+    """Write a search's run folder: gaits.toml, tune.json (settings, the best of each
+    search), tune.csv and table.md (the gaits found), history.csv (every evaluation),
+    convergence.png, summary.txt."""
     tc = res["config"]
     out = io.ensure_dir(out_dir)
     write_gaits(out / "gaits.toml", res["gaits"], header=f"gaits of {tc.sim.robot_name} found by cpg-mj tune "
@@ -418,8 +436,8 @@ def write_tune(res: dict, out_dir):
     convergence_figure(res, out / "convergence.png")
     doc = {"robot": tc.sim.robot_name, "config": config_dict(tc), "pilot_speed_mps": res["pilot"],
            "versions": versions(), "git_commit": git_commit(), "wall_s": res["wall_s"],
-           "searches": [{"mode": s["mode"], "speed_mps": s["speed_mps"],
-                         "best": {k: v for k, v in s["best"].items()},
-                         "history": s["history"]} for s in res["searches"]]}
+           "searches": [{"mode": s["mode"], "speed_mps": s["speed_mps"], "best": s["best"],
+                         "evaluations": len(s["history"])} for s in res["searches"]]}
     io.write_json(out / "tune.json", doc)
+    io.write_text(out / "history.csv", io.csv_text(HISTORY_COLUMNS, history_rows(res)))
     return out
