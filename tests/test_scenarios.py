@@ -290,3 +290,23 @@ def test_with_videos_on_every_kept_failed_scenario_run_is_filmed_and_linked():
     assert video_file("payload", "largest", "trot") in report.planned_files(res, video=True)
     assert video_file("payload", "largest", "trot") not in report.planned_files(res, video=False)
     assert [f for f, _, _ in report.failed_videos(res)] == [video_file("payload", "largest", "trot")]
+
+
+def test_the_suite_as_one_task_per_scenario_and_mode_gives_the_same_thresholds():
+    from cpg_mj.api import make_config
+    from cpg_mj.selection.evaluation import evaluate_modes
+    from cpg_mj.studies.scenarios import run_suite
+
+    cfg = make_config(modes=["trot", "walk"], seconds=4.0, seeds=1)
+    flat = evaluate_modes(cfg, progress=False)
+    calls = []
+
+    def map_tasks(fn, arg_list):  # what a cluster does: each task on its own, in any order
+        calls.extend(arg_list)
+        return [fn(*a) for a in reversed(arg_list)][::-1]
+
+    here = run_suite(flat, ["payload"])
+    there = run_suite(flat, ["payload"], map_tasks=map_tasks)
+    assert [a[0] for a in calls] == ["payload", "payload"] and [len(a[1].modes) for a in calls] == [1, 1]
+    assert here["scenarios"]["payload"]["thresholds"] == there["scenarios"]["payload"]["thresholds"]
+    assert here["scenarios"]["payload"]["runs"] == there["scenarios"]["payload"]["runs"]

@@ -160,3 +160,19 @@ def test_every_target_passes_its_own_relock_test_on_its_control_runs():
     bands = {r["band_physics_cycles"] for r in res.runs if r["to"] == "walk" and r["from"] == "trot"
              and r["style"] == "instant"}
     assert len(bands) == 1
+
+
+def test_transitions_as_tasks_give_the_same_runs():
+    tc = TransitionConfig(modes=(parse_mode("walk"), parse_mode("trot")), seeds=1, phases=1, before_s=2.5,
+                          after_s=4.0, batch=3)
+    seen = []
+
+    def map_tasks(fn, arg_list):
+        seen.append(len(arg_list))
+        return [fn(*a) for a in arg_list]
+
+    here, there = run_transitions(tc), run_transitions(tc, map_tasks=map_tasks)
+    assert seen == [4] and len(there.runs) == len(here.runs) == 8  # 4 pairs x 2 styles, 3 per batch
+    for a, b in zip(here.runs, there.runs):
+        assert {k: v for k, v in a.items() if not k.startswith("_")} == {k: v for k, v in b.items()
+                                                                         if not k.startswith("_")}

@@ -141,6 +141,7 @@ def _evaluate(sub) -> None:
     ev.add_argument("--quiet", action="store_true", help="no progress output")
     ev.add_argument("--jobs", type=at_most(positive_int("--jobs"), "--jobs", MAX_JOBS), default=None,
                     help="video worker processes (default: one per core)")
+    _cluster_flags(ev, "the scenario suite, one task per scenario and mode,")
     _sim_flags(ev)
     ev.set_defaults(func=cmd_evaluate)
 
@@ -197,6 +198,7 @@ def _transitions(sub) -> None:
     add_field_flags(tp, SimConfig, "", ["frequency_hz"])
     tp.add_argument("--out", type=out_path, default=None, help="output folder (default results/transitions-<robot>)")
     tp.add_argument("--quiet", action="store_true", help="no progress output")
+    _cluster_flags(tp, "each batch of runs")
     _sim_flags(tp)
     tp.set_defaults(func=cmd_transitions, config_keys=TRANSITIONS_KEYS)
 
@@ -220,13 +222,18 @@ def _tune(sub) -> None:
     add_field_flags(g, TuneConfig, "tune.")
     add_field_flags(tp, SimConfig, "", ["frequency_hz"], helps={"frequency_hz": "the pilot's gait frequency, Hz"})
     tp.add_argument("--out", type=out_path, default=None, help="output folder (default results/tune-<robot>)")
-    tp.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                    help="run each population as a task on this Dask scheduler (tcp://host:8786)")
-    tp.add_argument("--workers", type=at_most(positive_int("--workers"), "--workers", MAX_JOBS), default=None,
-                    help="run the populations on a local Dask cluster of this many worker processes")
     tp.add_argument("--quiet", action="store_true", help="no progress output")
+    _cluster_flags(tp, "each population")
     _sim_flags(tp)
     tp.set_defaults(func=cmd_tune, config_keys=TUNE_KEYS)
+
+
+def _cluster_flags(p, what: str) -> None:
+    g = p.add_argument_group("on a cluster (the results are the same as run here)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help=f"run {what} as tasks on this Dask scheduler (tcp://host:8786)")
+    g.add_argument("--workers", type=at_most(positive_int("--workers"), "--workers", MAX_JOBS), default=None,
+                   help=f"run {what} on a local Dask cluster of this many single-thread worker processes")
 
 
 def _paper(sub) -> None:

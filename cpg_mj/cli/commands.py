@@ -4,6 +4,7 @@ package, prints, and returns an exit code."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import sys
@@ -121,7 +122,10 @@ def cmd_evaluate(args) -> int:
     out = report.default_run_dir(cfg) if args.out is None else args.out
     io.check_dir_creatable(out)
     report.check_run_dir(out, "evaluate")  # a non-empty folder that is not a previous run: refused now
-    res = run_evaluation(cfg, progress=not args.quiet)
+    if (args.scheduler or args.workers) and not cfg.scenarios:
+        raise config.ConfigError("--scheduler and --workers run the scenario suite on a cluster: add --scenario")
+    with cluster(args) as map_tasks:
+        res = run_evaluation(cfg, progress=not args.quiet, map_tasks=map_tasks)
     folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
     print(report.ranking_table(res.table))
     sel = res.selection
@@ -188,11 +192,8 @@ def cmd_tune(args) -> int:
     say(f"tune: {len(tc.modes)} modes x {len(tc.speeds)} speeds, {tc.budget} evaluations each on {tc.seeds} "
         f"seeds: {tc.n_runs} runs of {tc.run_s:g} s")
     bar = Progress(f"tune: {tc.generations} generations", not args.quiet)
-    if args.scheduler or args.workers:
-        with sweep.task_mapper(args.scheduler, args.workers, say) as map_tasks:
-            res = tune.run_tune(tc, progress=bar, map_tasks=map_tasks)
-    else:
-        res = tune.run_tune(tc, progress=bar)
+    with cluster(args, say) as map_tasks:
+        res = tune.run_tune(tc, progress=bar, map_tasks=map_tasks)
     bar.close()
     tune.write_tune(res, out)
     print(tune.summary_text(res), end="")
@@ -292,6 +293,18 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def cluster(args, say=None):
+    """The ``map_tasks`` of ``--scheduler`` / ``--workers`` (a Dask cluster), or None."""
+    if not (getattr(args, "scheduler", None) or getattr(args, "workers", None)):
+        yield None
+        return
+    if say is None:
+        say = (lambda m: None) if getattr(args, "quiet", False) else (lambda m: print(m, file=sys.stderr))
+    with sweep.task_mapper(args.scheduler, args.workers, say) as map_tasks:
+        yield map_tasks
+
+
 def _out_folder(out: Path, kind: str) -> Path:
     if str(out) in ("", "."):
         raise io.OutputError("--out must name a folder, got an empty name")
@@ -308,7 +321,8 @@ def cmd_transitions(args) -> int:
     name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
     out = _out_folder(Path("results") / f"transitions-{name}" if args.out is None else args.out, "transitions")
     bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
-    res = tr.run_transitions(tc, progress=bar)
+    with cluster(args) as map_tasks:
+        res = tr.run_transitions(tc, progress=bar, map_tasks=map_tasks)
     bar.close()
     tr.write_transitions(res, out)
     print(tr.summary_text(res), end="")

@@ -410,18 +410,52 @@ ROBUSTNESS_COLUMNS = (
 )
 
 
+def scenario_task(name: str, cfg: EvalConfig, need: dict[str, float], nthread: int = 0) -> ScenarioResult:
+    """One scenario's search for the modes of ``cfg``: the unit of work sent to a worker
+    (one mode per task: a mode's thresholds do not depend on the other modes)."""
+    return RUNNERS[name](cfg, need, nthread=nthread)
+
+
+def merge_results(name: str, parts: list[ScenarioResult], modes) -> ScenarioResult:
+    """The per-mode results of one scenario as one, in the modes' order."""
+    th = {}
+    for p in parts:
+        th.update(p.thresholds)
+    rec = {}
+    for p in parts:
+        rec.update(p.recordings)
+    return ScenarioResult(name, {m.name: th[m.name] for m in modes}, sum(p.runs for p in parts),
+                          max((p.wall_s for p in parts), default=0.0), rec)
+
+
+def _distributed(cfg: EvalConfig, names, need: dict, map_tasks) -> dict[str, ScenarioResult]:
+    """Every scenario x mode as one task of ``map_tasks``, assembled per scenario."""
+    tasks = [(n, dataclasses.replace(cfg, modes=(m,)), {m.name: need[m.name]})
+             for n in names if n != "flat" for m in cfg.modes]
+    parts = map_tasks(scenario_task, tasks)
+    out = {}
+    for n in names:
+        if n != "flat":
+            out[n] = merge_results(n, [p for (tn, _, _), p in zip(tasks, parts) if tn == n], cfg.modes)
+    return out
+
+
 def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None, say=None,
-              recordings: dict | None = None) -> dict:
+              recordings: dict | None = None, map_tasks=None) -> dict:
     """Every scenario of ``scenarios`` for the modes of an evaluation ``results`` (the flat
     run). Returns plain data: per scenario its thresholds, scores per mode in [0, 1],
     selection (with ties) and wall time; ``overall``: the weighted mean of the scenario
     scores (``weights``: scenario -> weight, default 1 each) and its selection.
-    ``recordings``, if given, receives per scenario the held / failed recordings."""
+    ``recordings``, if given, receives per scenario the held / failed recordings.
+    ``map_tasks`` (``map_tasks(fn, argument tuples) -> results``, e.g. a Dask cluster's)
+    runs each scenario x mode as one task; the thresholds are the same as run here."""
     cfg = results.config
     names = parse_scenarios(scenarios)
     weights = {n: 1.0 for n in names} if weights is None else {n: float(weights.get(n, 0.0)) for n in names}
     out: dict = {"scenarios": {}, "weights": weights}
     flat_scores = {r["name"]: float(r["score"]) for r in results.table}
+    need = {r["name"]: required_speed(float(r["forward_speed_mps"])) for r in results.table}
+    done = _distributed(cfg, names, need, map_tasks) if map_tasks is not None else {}
     for name in names:
         t0 = time.time()
         if name == "flat":
@@ -432,10 +466,9 @@ def run_suite(results, scenarios, nthread: int = 0, weights: dict | None = None,
             out["scenarios"]["flat"] = {"scores": scores, "selection": sel, "thresholds": None,
                                         "runs": len(cfg.modes) * cfg.seeds, "wall_s": results.timing.get("simulate", 0.0)}
             continue
-        if say:
+        if say and name not in done:
             say(f"scenario {name} ...")
-        need = {r["name"]: required_speed(float(r["forward_speed_mps"])) for r in results.table}
-        res = RUNNERS[name](cfg, need, nthread=nthread)
+        res = done[name] if name in done else RUNNERS[name](cfg, need, nthread=nthread)
         scores = scenario_scores(name, res)
         if recordings is not None:
             recordings[name] = res.recordings

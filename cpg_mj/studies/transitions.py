@@ -291,13 +291,30 @@ class TransitionResults:
         raise KeyError((style, a, b))
 
 
-def run_transitions(tc: TransitionsConfig, progress=None, nthread: int = 0) -> TransitionResults:
+def transition_task(cfg: SimConfig, part: list, window_cycles: float, tol: float, style: str,
+                    nthread: int = 0) -> list[dict]:
+    """One batch of switched runs, measured: the unit of work sent to a worker. ``part``
+    holds ``(from, to, seed, phase, switch_step, switch_phase)`` per run."""
+    scheds = [Schedule(((0, a), (kk, b))) if kk > 0 else Schedule.constant(b) for a, b, _, _, kk, _ in part]
+    recs = simulate(cfg, scheds, [s for _, _, s, _, _, _ in part], nthread=nthread)
+    rows = []
+    for (a, b, s, ph, kk, got), rec in zip(part, recs):
+        row = {"style": style, "from": a.name, "to": b.name, "seed": s, "phase": ph, "switch_phase": got,
+               "switch_step": kk, "switch_t": kk * cfg.control_dt}
+        row.update(measure_run(rec, kk, b, cfg, window_cycles, tol))
+        rows.append(row)
+    return rows
+
+
+def run_transitions(tc: TransitionsConfig, progress=None, nthread: int = 0, map_tasks=None) -> TransitionResults:
     """Simulate and measure every pair of ``tc`` in both switch styles (writes nothing).
 
     Args:
         tc: the study.
         progress: optional ``progress(done_runs, total_runs)``.
         nthread: batch threads (0: all cores).
+        map_tasks: optional ``map_tasks(fn, argument tuples) -> results`` (a Dask
+            cluster's): each batch of runs is one task; the results are the same.
     """
     t_start = time.time()
     seeds = list(range(tc.seeds))
@@ -308,31 +325,25 @@ def run_transitions(tc: TransitionsConfig, progress=None, nthread: int = 0) -> T
     st, got = switch_steps(base, [m for m, _ in mseeds], [s for _, s in mseeds], phases, tc.before_s)
     where = {(m.name, s): j for j, (m, s) in enumerate(mseeds)}
     jobs = [(a, b, s, k) for a, b in tc.pairs for s in seeds for k in range(len(phases))]
-    runs: list[dict] = []
-    done, total = 0, len(jobs) * len(STYLES)
+    total = len(jobs) * len(STYLES)
     # recordings are kept per batch only: at most MAX_BATCH_SAMPLES samples (~0.5 kB each)
     size = max(1, min(tc.batch, MAX_BATCH_SAMPLES // base.steps))
+    tasks = []
     for style in STYLES:
         cfg = tc.style_config(style)
         for lo in range(0, len(jobs), size):
-            part = jobs[lo:lo + size]
-            scheds, sds, ks = [], [], []
-            for a, b, s, k in part:
-                kk = int(st[where[(a.name, s)], k])
-                scheds.append(Schedule(((0, a), (kk, b))) if kk > 0 else Schedule.constant(b))
-                sds.append(s)
-                ks.append(kk)
-            recs = simulate(cfg, scheds, sds, nthread=nthread)
-            for (a, b, s, k), kk, rec in zip(part, ks, recs):
-                row = {"style": style, "from": a.name, "to": b.name, "seed": s, "phase": phases[k],
-                       "switch_phase": float(got[where[(a.name, s)], k]), "switch_step": kk,
-                       "switch_t": kk * cfg.control_dt}
-                row.update(measure_run(rec, kk, b, cfg, tc.window_cycles, tc.tol))
-                runs.append(row)
-            del recs
-            done += len(part)
+            part = [(a, b, s, phases[k], int(st[where[(a.name, s)], k]), float(got[where[(a.name, s)], k]))
+                    for a, b, s, k in jobs[lo:lo + size]]
+            tasks.append((cfg, part, tc.window_cycles, tc.tol, style))
+    runs: list[dict] = []
+    if map_tasks is not None:
+        for rows in map_tasks(transition_task, tasks):
+            runs += rows
+    else:
+        for t in tasks:
+            runs += transition_task(*t, nthread=nthread)
             if progress is not None:
-                progress(done, total)
+                progress(len(runs), total)
     apply_relock(runs, tc)
     control = {(r["style"], r["to"], r["seed"], r["phase"]): r["work_j"] for r in runs if r["from"] == r["to"]}
     for r in runs:
