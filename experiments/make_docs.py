@@ -612,6 +612,15 @@ def ci(pair) -> str:
     return f"{pair[0]:.3f} +- {pair[1]:.3f}"
 
 
+def fair_headline(run: Run) -> str:
+    """The README's lines of the fair comparison: per speed the cheapest eligible mode, tuned
+    against the shared mapping."""
+    text = (run.path / "comparison.md").read_text() if run.has("comparison.md") else ""
+    first = text.split("\n\n")[0]
+    return first.rstrip() + "\n\n" + provenance(run, f"{run.json('comparison.json')['robot']}, fresh seeds; "
+                                                     "the full tables: docs/gaits.md")
+
+
 def fair_table(run: Run) -> str:
     """Tuned gaits against the shared mapping, the speed envelope and the walk-trot crossing."""
     text = (run.path / "comparison.md").read_text() if run.has("comparison.md") else ""
@@ -846,6 +855,7 @@ BLOCKS: dict[str, Block] = {
                             ("mapping_shapes.json",)),
     "tune-quadruped": Block(tune_table, ("tune-quadruped",), ("cpg-mj tune --out DIR",), ("tune.json",)),
     "matched-quadruped": Block(matched_table, ("matched-quadruped",), (MATCHED,), ("matched.json",)),
+    "fair-headline": Block(fair_headline, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
     "fair-quadruped": Block(fair_table, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
     "tune-go1": Block(tune_table, ("tune-go1",), ("cpg-mj tune --robot go1 --budget 96 --out DIR",), ("tune.json",)),
     "matched-go1": Block(matched_table, ("matched-go1",), (MATCHED.replace("evaluate", "evaluate --robot go1"),),

@@ -254,3 +254,44 @@ def test_a_hand_written_gaits_file_for_a_description_robot_runs_the_same_way(cap
     rows = {r["mode"]: r for r in doc["speeds"][0]["rows"]}
     assert set(rows) == {"trot", "walk"} and rows["walk"]["gait"]["duty_factor"] == 0.75
     assert rows["walk"]["gait"]["knee_lift"] == 0.4  # the robot's own, left out of the file
+
+
+def test_a_killed_search_on_a_cluster_resumes_without_losing_finished_tasks(tmp_path, capsys, monkeypatch):
+    """The populations that finished before the kill are read back, the rest run, and the
+    gaits are those of an uninterrupted run here."""
+    from cli_helpers import run
+
+    from cpg_mj.scale.cluster import TASKS
+    from cpg_mj.studies import tune as tune_module
+
+    argv = ["tune", "--modes", "trot", "--speeds", "0.3", "--budget", "8", "--popsize", "4", "--seeds", "1",
+            "--run-seconds", "3", "--set", "tune.settle_s=1", "--quiet"]
+    out = tmp_path / "c"
+
+    def killed(*a, **k):
+        raise KeyboardInterrupt  # killed after every task finished, before the files
+
+    monkeypatch.setattr(tune_module, "write_tune", killed)
+    rc, _, _ = run(capsys, *argv, "--workers", "1", "--out", out)
+    assert rc == 130 and len(list((out / TASKS).glob("*.pkl"))) == 2  # two generations, one task each
+    monkeypatch.undo()
+    rc, _, err = run(capsys, *argv[:-1], "--workers", "1", "--out", out)
+    assert rc == 0 and "resumed: 2 finished tasks reused, 0 run" in err
+    assert not (out / TASKS).exists()
+    rc, _, _ = run(capsys, *argv, "--out", tmp_path / "here")
+    assert (out / "gaits.toml").read_text() == (tmp_path / "here" / "gaits.toml").read_text()
+
+
+def test_a_one_parameter_search_is_a_line_search_that_closes_in_on_the_best():
+    from cpg_mj.studies.tune import LineSearch
+
+    ls = LineSearch(5)
+    for _ in range(6):
+        xs = ls.ask()
+        assert all(0.0 <= x[0] <= 1.0 for x in xs) and len(xs) == 5
+        ls.tell(xs, [(x[0] - 0.3141) ** 2 for x in xs])
+    assert abs(ls.best[1] - 0.3141) < 0.01
+    res = run_tune(_small(params=("frequency_hz",), budget=8))
+    assert res["gaits"].tune["optimiser"] == "line search" and len(res["searches"][0]["history"]) == 8
+    g = res["gaits"].get("trot", 0.3)
+    assert g.mapping == _small().sim.mapping  # only the frequency was searched

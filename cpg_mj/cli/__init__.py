@@ -153,6 +153,11 @@ def _bench(sub) -> None:
                     help="with --suite: run the suite on the Dask scheduler at this address")
     bp.add_argument("--suite", action="store_true",
                     help="also time the full suite (evaluate --scenario all --no-video; minutes)")
+    bp.add_argument("--scale", action="store_true",
+                    help="also run the scenario suite and transitions on local clusters of 1 and 2 workers: "
+                         "speed-up, tasks, busy share, same results (long)")
+    bp.add_argument("--scale-modes", default=None, metavar="MODES",
+                    help="with --scale: the modes of both studies (default: the paper's 8)")
     bp.add_argument("--json", action="store_true", help="print one JSON object")
     bp.add_argument("--steps", type=at_most(positive_int("--steps"), "--steps", MAX_BENCH_STEPS), default=1000,
                     help="control steps per run (1000 = 10 s)")

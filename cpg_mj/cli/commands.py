@@ -23,8 +23,11 @@ from cpg_mj.network.cpg import run_network
 from cpg_mj.network.modes import parse_mode
 from cpg_mj.network.schedule import Schedule, parse_schedule
 from cpg_mj.output import render
+from cpg_mj.output.provenance import config_hash
+from cpg_mj.output.runfolder import MANIFEST, TOOL
 from cpg_mj.robots.registry import REGISTRY, describe_robot, get_robot, model_status
-from cpg_mj.scale import bench, sweep
+from cpg_mj.scale import bench, scaling, sweep
+from cpg_mj.scale.cluster import task_mapper
 from cpg_mj.selection import config
 from cpg_mj.selection.config import EvalConfig
 from cpg_mj.selection.evaluation import SATURATION_WARNING, Progress, is_simulation_failure, nothing_selectable
@@ -124,9 +127,9 @@ def cmd_evaluate(args) -> int:
     report.check_run_dir(out, "evaluate")  # a non-empty folder that is not a previous run: refused now
     if (args.scheduler or args.workers) and not cfg.scenarios:
         raise config.ConfigError("--scheduler and --workers run the scenario suite on a cluster: add --scenario")
-    with cluster(args) as map_tasks:
+    with cluster(args, out=Path(out), kind="evaluate", study=cfg) as map_tasks:
         res = run_evaluation(cfg, progress=not args.quiet, map_tasks=map_tasks)
-    folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
+        folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
     print(report.ranking_table(res.table))
     sel = res.selection
     chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
@@ -192,10 +195,10 @@ def cmd_tune(args) -> int:
     say(f"tune: {len(tc.modes)} modes x {len(tc.speeds)} speeds, {tc.budget} evaluations each on {tc.seeds} "
         f"seeds: {tc.n_runs} runs of {tc.run_s:g} s")
     bar = Progress(f"tune: {tc.generations} generations", not args.quiet)
-    with cluster(args, say) as map_tasks:
+    with cluster(args, say, out=out, kind="tune", study=tc) as map_tasks:
         res = tune.run_tune(tc, progress=bar, map_tasks=map_tasks)
-    bar.close()
-    tune.write_tune(res, out)
+        bar.close()
+        tune.write_tune(res, out)
     print(tune.summary_text(res), end="")
     print(f"wrote {out}/: " + ", ".join(tune.TUNE_FILES))
     return 0
@@ -215,6 +218,10 @@ def cmd_bench(args) -> int:
         raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
                          f"got {args.commands!r}")
     robot = get_robot(args.robot)  # resolved once: an unknown robot is refused before any measurement
+    if args.scale_modes and not args.scale:
+        raise CpgMjError("--scale-modes chooses the modes of --scale: give --scale too")
+    if args.scale_modes:
+        config.resolve_modes([m.strip() for m in args.scale_modes.split(",")], "--scale-modes")
     if args.scheduler and not args.suite:
         raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
     if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
@@ -225,6 +232,9 @@ def cmd_bench(args) -> int:
                     commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
     if getattr(args, "suite", False):
         res.update(bench.suite_wall_time(robot, say=say, scheduler=args.scheduler))
+    if args.scale:
+        modes = [m.strip() for m in args.scale_modes.split(",")] if args.scale_modes else None
+        res.update(scaling.scale(robot, modes, say=say))
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
@@ -294,15 +304,27 @@ def cmd_sweep(args) -> int:
 
 
 @contextlib.contextmanager
-def cluster(args, say=None):
-    """The ``map_tasks`` of ``--scheduler`` / ``--workers`` (a Dask cluster), or None."""
+def cluster(args, say=None, out: Path | None = None, kind: str = "", study=None):
+    """The ``map_tasks`` of ``--scheduler`` / ``--workers`` (a Dask cluster), or None.
+
+    With ``out``, each finished task's result is kept in ``out`` until the study's files
+    are written, so that the same study started again into ``out`` after it was killed
+    runs only what had not finished (the folder is marked as this kind's run first)."""
     if not (getattr(args, "scheduler", None) or getattr(args, "workers", None)):
         yield None
         return
     if say is None:
         say = (lambda m: None) if getattr(args, "quiet", False) else (lambda m: print(m, file=sys.stderr))
-    with sweep.task_mapper(args.scheduler, args.workers, say) as map_tasks:
-        yield map_tasks
+    key = config_hash(study) if study is not None else ""
+    if out is not None and not (out / MANIFEST).is_file():
+        io.ensure_dir(out)
+        io.write_json(out / MANIFEST, {"tool": TOOL, "kind": kind, "status": "running"})
+    with task_mapper(args.scheduler, args.workers, say, store=out, key=key) as mapper:
+        yield mapper
+        if mapper.reused:
+            say(f"resumed: {mapper.reused} finished tasks reused, {mapper.tasks} run")
+    if out is not None:
+        mapper.forget()
 
 
 def _out_folder(out: Path, kind: str) -> Path:
@@ -321,10 +343,10 @@ def cmd_transitions(args) -> int:
     name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
     out = _out_folder(Path("results") / f"transitions-{name}" if args.out is None else args.out, "transitions")
     bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
-    with cluster(args) as map_tasks:
+    with cluster(args, out=out, kind="transitions", study=tc) as map_tasks:
         res = tr.run_transitions(tc, progress=bar, map_tasks=map_tasks)
-    bar.close()
-    tr.write_transitions(res, out)
+        bar.close()
+        tr.write_transitions(res, out)
     print(tr.summary_text(res), end="")
     print(f"wrote {out}/: transitions.json, transitions.csv, runs.csv, heatmap_relock.png, "
           "heatmap_tilt.png, heatmap_falls.png, summary.txt")

@@ -110,7 +110,6 @@ import copy
 import dataclasses
 import fcntl
 import json
-import logging
 import os
 import re
 import signal
@@ -123,6 +122,7 @@ from pathlib import Path
 
 from cpg_mj.output.provenance import versions
 from cpg_mj.robots.registry import robot_fingerprint
+from cpg_mj.scale.cluster import ClusterError, connect, quietly_close, task_threads
 from cpg_mj.scale.grid import (
     HASH_LEN,
     MAX_POINTS,
@@ -154,7 +154,7 @@ LOCK = ".sweep.lock"
 HEATMAP = "winners.png"
 
 
-class SweepError(CpgMjError, RuntimeError):
+class SweepError(ClusterError, RuntimeError):
     """A sweep cannot run (no scheduler, no workers, folder in use)."""
 
 
@@ -293,13 +293,6 @@ def _interrupt_guard():
         signal.signal(signal.SIGINT, old)
 
 
-def dask_setup(worker) -> None:
-    """Run in each local worker process as it starts (a Dask preload): ignore SIGINT, so
-    that Ctrl-C on the terminal's process group reaches only the sweep's own process."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class _Stop:
     """The event of :func:`_interrupt_guard`; arms the handler once the workers exist."""
 
@@ -311,53 +304,6 @@ class _Stop:
             signal.signal(signal.SIGINT, self.handler)
             self.armed = True
         return self.event.is_set()
-
-
-def _quietly_close(client, cluster) -> None:
-    _cl = contextlib
-    for name in ("distributed", "tornado", "asyncio"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)
-    with _cl.suppress(Exception):
-        client.close()
-    if cluster is not None:
-        with _cl.suppress(Exception):
-            cluster.close()
-
-
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover
-        return max(1, os.cpu_count() or 1)
-
-
-def connect(scheduler: str | None, workers: int | None, pending: int, log):
-    """A (client, cluster, description) triple; the cluster is None for an external scheduler."""
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SweepError(f"cannot connect to the scheduler at {scheduler}: {' '.join(str(e).split())}") from None
-        try:
-            client.wait_for_workers(1, timeout=60)
-        except (TimeoutError, OSError):
-            client.close()
-            raise SweepError(f"the scheduler at {scheduler} has no workers (waited 60 s)") from None
-        return client, None, f"scheduler {scheduler}"
-    n = min(workers or _cores(), max(pending, 1))
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           scheduler_kwargs={"dashboard": False}, preload=[__name__],
-                           silence_logs=logging.ERROR)
-    client = Client(cluster)
-    return client, cluster, f"a local cluster of {n} worker process{'es' if n != 1 else ''}"
-
-
-def _task_threads(client) -> int:
-    ws = client.scheduler_info().get("workers", {}).values()
-    several = len(ws) > 1 or any(w.get("nthreads", 1) > 1 for w in ws)
-    return 1 if several else 0
 
 
 @dataclasses.dataclass
@@ -432,12 +378,12 @@ def run_sweep(grid: Grid, out: str | os.PathLike | None = None, scheduler: str |
                 try:
                     client, cluster, where = connect(scheduler, workers, len(pending), log)
                     try:
-                        nthread = _task_threads(client)
+                        nthread = task_threads(client)
                         log(f"{head} on {where} (batch threads per task: {nthread or 'all cores'})")
                         _compute(client, pending, nthread, points_dir, records,
                                  Progress(f"sweep {len(pending)} points", progress), failures, stop)
                     finally:
-                        _quietly_close(client, cluster)
+                        quietly_close(client, cluster)
                 except KeyboardInterrupt:
                     finished = sum(p.hash in records for p in pending)
                     manifest.update(status="interrupted", computed=finished, skipped=skipped,
@@ -546,22 +492,3 @@ def _manifest(grid: Grid, status: str, scheduler) -> dict:
 
 
 
-
-@contextlib.contextmanager
-def task_mapper(scheduler: str | None, workers: int | None, log=lambda m: None):
-    """A ``map_tasks(fn, argument tuples) -> results`` (in order) that runs every call as one
-    Dask task: on the scheduler at ``scheduler``, or on a local cluster of ``workers``
-    single-thread processes. Each task gets ``nthread`` as its last argument (1 when the
-    cluster has more than one worker thread, else 0: all cores). The cluster closes on exit."""
-    client, cluster, desc = connect(scheduler, workers, workers or _cores(), log)
-    log(f"running on {desc}")
-    nthread = _task_threads(client)
-
-    def map_tasks(fn, arg_list):
-        futures = [client.submit(fn, *args, nthread, pure=False) for args in arg_list]
-        return client.gather(futures)
-
-    try:
-        yield map_tasks
-    finally:
-        _quietly_close(client, cluster)

@@ -14,6 +14,10 @@ is led back to the feasible set. The gait found is the feasible candidate of lea
 among all evaluated (or, when none is feasible, the least penalised, marked
 ``feasible = false``).
 
+A search of a single parameter (``--params frequency_hz``: a shared mapping whose
+frequency is set to reach each speed) is a deterministic line search instead
+(:class:`LineSearch`: CMA-ES needs two dimensions or more).
+
 One search per (mode, speed), each with its own random stream (``seed``, mode, speed):
 a mode's gait never depends on which other modes or speeds are in the study. The
 searches advance in lockstep, one generation at a time; a generation's candidates x seeds
@@ -213,8 +217,33 @@ class Search:
             self.best = {**entry, "_key": key}
 
 
+class LineSearch:
+    """The search of one parameter (CMA-ES needs two or more): ``popsize`` points evenly
+    over the box, then each generation ``popsize`` points evenly over a window around the
+    best so far, the window shrinking by ``2 / (popsize - 1)`` each time. The same
+    ``ask`` / ``tell`` as CMA-ES; deterministic."""
+
+    def __init__(self, popsize: int):
+        self.n, self.width, self.centre = popsize, 1.0, 0.5
+        self.best = (math.inf, 0.5)
+
+    def ask(self) -> list[np.ndarray]:
+        lo = min(max(self.centre - self.width / 2, 0.0), 1.0 - self.width)
+        return [np.array([x]) for x in np.linspace(lo, lo + self.width, self.n)]
+
+    def tell(self, xs, fs) -> None:
+        for x, f in zip(xs, fs):
+            if f < self.best[0]:
+                self.best = (float(f), float(np.asarray(x)[0]))
+        self.centre = self.best[1]
+        self.width = min(1.0, self.width * 2.0 / (self.n - 1))
+
+
 def _new_search(tc: TuneConfig, mode: TransitionMatrix, speed: float, start: dict) -> Search:
     import cma  # a dependency of the package, imported where it is used
+
+    if len(tc.params) == 1:
+        return Search(mode=mode, speed=speed, start=start, es=LineSearch(tc.popsize))
 
     rng = np.random.default_rng(stream_seed(tc, mode, speed))
     opts = {"popsize": tc.popsize, "bounds": [0.0, 1.0], "verbose": -9, "seed": int(rng.integers(1, 2**31 - 1)),
@@ -295,7 +324,7 @@ def run_tune(tc: TuneConfig, progress=None, nthread: int = 0, map_tasks=None) ->
         asked = []
         for s in searches:
             X = s.es.ask()
-            if gen == 0:  # the starting gait is always one of the candidates
+            if gen == 0 and not isinstance(s.es, LineSearch):  # the starting gait is one of the candidates
                 X[0] = np.asarray(to_unit(tc, s.start), dtype=float)
             asked.append([from_unit(tc, x, s.start) for x in X])
             s._X = X
@@ -325,7 +354,7 @@ def run_tune(tc: TuneConfig, progress=None, nthread: int = 0, map_tasks=None) ->
 
 def tune_meta(tc: TuneConfig) -> dict:
     """The ``[tune]`` table of gaits.toml: the settings a reader needs to judge the gaits."""
-    return {"optimiser": "CMA-ES (cma)", "budget": tc.budget, "popsize": tc.popsize,
+    return {"optimiser": "CMA-ES (cma)" if len(tc.params) > 1 else "line search", "budget": tc.budget, "popsize": tc.popsize,
             "generations": tc.generations, "seeds": tc.seed_list, "params": list(tc.params),
             "speed_tol_mps": tc.speed_tol, "heading_max_deg": tc.heading_max_deg, "slip_max": tc.slip_max,
             "run_s": tc.run_s, "settle_s": tc.settle_s, "sigma0": tc.sigma0, "seed": tc.seed,
@@ -407,7 +436,7 @@ def convergence_figure(res: dict, path) -> None:
         ax.set_xlabel("evaluations")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("best feasible CoT so far")
-    axes[0][-1].legend(fontsize=7, ncol=2)
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.suptitle(f"{tc.sim.robot_name}: gait search (CMA-ES, {tc.budget} evaluations per mode and speed)",
                  fontsize=10)
     fig.tight_layout()
