@@ -485,8 +485,17 @@ def transitions_table(run: Run) -> str:
     s = t["settings"]
     counts = "; ".join(f"{st}: {sum(len(v) for v in safe[st].values())} of {n_pairs} pairs safe, "
                        f"{falls[st]} runs fell" for st in ("instant", "blend"))
+    ff = {st: {p["to"]: p.get("false_fail_rate") for p in t["pairs"] if p.get("control") and p["style"] == st}
+          for st in ("instant", "blend")}
+    ctrl = ""
+    if any(ff.values()):
+        worst = max((v for d in ff.values() for v in d.values() if v is not None), default=float("nan"))
+        ctrl = ("\n\nControl runs (each mode switched to itself), judged against the other control runs' steady "
+                "band: the share that fails its own relock test, per mode (instant / blend): "
+                + ", ".join(f"{m} {fmt(ff['instant'].get(m), '.2f')} / {fmt(ff['blend'].get(m), '.2f')}" for m in modes)
+                + f"; at most {fmt(worst, '.2f')}.")
     return (table(["from", "safe to (instant)", f"safe to (blend over {s['blend_cycles']:g} cycles)"], rows)
-            + f"\n\n{counts}. {t.get('safe_definition', '')}\n\n"
+            + f"\n\n{counts}. {t.get('safe_definition', '')}{ctrl}\n\n"
             + provenance(run, f"{t['robot']}, {count(s['seeds'], 'seed')} x {count(s['phases'], 'switch phase')}, "
                               f"{s['before_s']:g} s before and {s['after_s']:g} s after the switch"))
 
@@ -605,11 +614,36 @@ def matched_table(run: Run) -> str:
     return "\n\n".join(out) + "\n\n" + provenance(run, params)
 
 
+def walk_table(run: Run) -> str:
+    """The tuned walk held to a walking duty factor: touchdowns per cycle and footfall error per speed."""
+    d = run.json("matched.json")
+    rows = []
+    for sp in d["speeds"]:
+        for r in sp["rows"]:
+            g = r["gait"]
+            rows.append([f"{sp['speed_mps']:g}", r["mode"], fmt(g["duty_factor"], ".2f"),
+                         " ".join(fmt(x, ".2f") for x in r["duty_factor"]),
+                         " ".join(fmt(x, ".2f") for x in r["touchdowns_per_cycle"]), ci(r["footfall_error"]),
+                         ci(r["cot"]), ci(r["speed_mps"]), "yes" if r["eligible"] else "no"])
+    seeds = d["seeds"]
+    return (table(["speed m/s", "mode", "duty (gait)", "duty measured LF RF LH RH", "touchdowns per cycle LF RF LH RH",
+                   "footfall error (cycles)", "CoT", "speed m/s", "eligible"], rows) + "\n\n"
+            + provenance(run, f"{d['robot']}, walk tuned with tune.duty_min = 0.75, fresh seeds {seeds[0]}..{seeds[-1]}"))
+
+
 def ci(pair) -> str:
     """``mean +- half-width`` of a ``[mean, half_width]`` pair."""
     if not pair or not isinstance(pair[0], (int, float)) or math.isnan(pair[0]):
         return "-"
     return f"{pair[0]:.3f} +- {pair[1]:.3f}"
+
+
+def remove_modes_line(run: Run) -> str:
+    """The remove-two-modes check of the scenario suite, in one sentence."""
+    d = run.json("remove_modes.json")
+    return (f"Removing {' and '.join(d['removed'])} from the study leaves {d['identical']} of the "
+            f"{d['thresholds_compared']} thresholds of the other {len(d['modes_fewer'])} modes identical.\n\n"
+            + provenance(run, "two full scenario suites of our quadruped compared by experiments/remove_modes.py"))
 
 
 def fair_headline(run: Run) -> str:
@@ -855,8 +889,14 @@ BLOCKS: dict[str, Block] = {
                             ("mapping_shapes.json",)),
     "tune-quadruped": Block(tune_table, ("tune-quadruped",), ("cpg-mj tune --out DIR",), ("tune.json",)),
     "matched-quadruped": Block(matched_table, ("matched-quadruped",), (MATCHED,), ("matched.json",)),
+    "scenarios-remove-modes": Block(remove_modes_line, ("remove-modes",),
+                                    ("python experiments/remove_modes.py A B --out DIR (see its docstring)",),
+                                    ("remove_modes.json",)),
     "fair-headline": Block(fair_headline, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
     "fair-quadruped": Block(fair_table, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
+    "matched-walk": Block(walk_table, ("matched-walk",),
+                          ("cpg-mj tune --modes walk --set tune.duty_min=0.75 --out T && "
+                           "cpg-mj evaluate --gaits T/gaits.toml --no-video --out DIR",), ("matched.json",)),
     "tune-go1": Block(tune_table, ("tune-go1",), ("cpg-mj tune --robot go1 --budget 96 --out DIR",), ("tune.json",)),
     "matched-go1": Block(matched_table, ("matched-go1",), (MATCHED.replace("evaluate", "evaluate --robot go1"),),
                          ("matched.json",)),

@@ -44,6 +44,9 @@ MIN_SEEDS = 5
 
 COT_KEYS = ("cot", "cot_positive", "cot_electrical")
 
+VIDEO_SECONDS = 4.0
+"""Each video shows the last this many seconds of its run (seed 0)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class MatchedConfig:
@@ -300,8 +303,9 @@ def cot_speed_figure(res: dict, path) -> None:
                            marker="o", ms=4, lw=1.2, label=name)
         bad = [(x, r) for x, (_, r) in zip(xs, ok) if not r["eligible"]]
         if bad:
-            ax.plot([x for x, _ in bad], [r["cot"][0] for _, r in bad], "o", mfc="white",
-                    mec=line[0].get_color(), ms=6)
+            c = line[0].get_color()
+            ax.plot([x for x, _ in bad], [r["cot"][0] for _, r in bad], "o", color=c, mfc="white", mec=c, ms=7,
+                    zorder=3)
     ax.set_xlabel("measured speed (m/s)")
     ax.set_ylabel("cost of transport (|P|)")
     ax.set_title(f"{res['config'].sim.robot_name}: CoT at matched speeds (open: not eligible)", fontsize=10)
@@ -333,7 +337,8 @@ def video_cells(res: dict) -> list[tuple[float, str]]:
 def write_matched(res: dict, out_dir, video: bool = False):
     """Write the evaluation's run folder: matched.json (settings, every row with per-seed
     values), matched.csv, matched.md (the tables), cot_speed.png, a footfall diagram per
-    speed, summary.txt; with ``video``, videos of the selected mode and of walk per speed."""
+    speed, summary.txt; with ``video``, short videos (the last :data:`VIDEO_SECONDS`) of the
+    selected mode and of walk per speed."""
     cfg = res["config"]
     out = io.ensure_dir(out_dir)
     io.ensure_dir(out / "plots")
@@ -360,8 +365,12 @@ def write_matched(res: dict, out_dir, video: bool = False):
                       f"{cfg.seed_list[0]})")
     if video:
         io.ensure_dir(out / "videos")
-        jobs = [VideoJob(cfg.sim.robot, f"{m} {v:g} m/s", np.asarray(res["recordings"][(v, m)]["t"]),
-                         np.asarray(res["recordings"][(v, m)]["qpos"]), str(out / "videos" / f"{m}_{v:g}.mp4"),
-                         settle_s=cfg.settle_s) for v, m in video_cells(res)]
+        jobs = []
+        for v, m in video_cells(res):
+            rec = res["recordings"][(v, m)]
+            t = np.asarray(rec["t"])
+            w = t >= max(cfg.settle_s, t[-1] - VIDEO_SECONDS)  # the last seconds: a short clip
+            jobs.append(VideoJob(cfg.sim.robot, f"{m} {v:g} m/s", t[w], np.asarray(rec["qpos"])[w],
+                                 str(out / "videos" / f"{m}_{v:g}.mp4"), settle_s=float(t[w][0])))
         make_videos(jobs)
     return out
