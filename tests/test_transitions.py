@@ -68,15 +68,15 @@ def test_switches_fall_at_the_wanted_phases_and_robot_stays_up(study):
     assert all(r["relock_network_cycles"] is not None for r in study.runs)
 
 
-def test_physics_relock_is_measured_from_the_recorded_hips():
+def test_physics_relock_is_measured_from_the_recorded_footfalls():
     cfg = SimConfig(seconds=9.0)
     ks = 300
     switched, stayed = simulate(cfg, [Schedule(((0, BOUND), (ks, TROT))), Schedule.constant(BOUND)], [0, 0])
     real = measure_run(switched, ks, TROT, cfg, 4.0)
     assert real["upright"] and real["relock_physics_cycles"] is not None
     assert 0 < real["relock_physics_cycles"] < 10
-    # the same run with the hips of a robot that kept bounding: its network relocks, its legs never do
-    legs_kept = switched.replace(hip_angle=stayed.hip_angle)
+    # the same run with the footfalls of a robot that kept bounding: its network relocks, its feet never do
+    legs_kept = switched.replace(foot_contact=stayed.foot_contact)
     m = measure_run(legs_kept, ks, TROT, cfg, 4.0)
     assert m["relock_physics_cycles"] is None
     assert m["relock_network_cycles"] == real["relock_network_cycles"]

@@ -199,6 +199,34 @@ def footfall_measures(t, foot_contact, period_s: float, intended_lags, dt: float
     return Footfall(lags, errs, tuple(per_cycle), worst, hind, limb, walking, name)
 
 
+def footfall_lag_series(t, foot_contact, period_s: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cycle by cycle, the lags of :func:`touchdown_lags` before they are averaged: per
+    main touchdown ``t0`` of LF, ``(t_i - t0) / T`` of each leg's first main touchdown in
+    ``[t0, t0 + T)`` (NaN when it has none). The same debounced main touchdowns as
+    :func:`footfall_measures`, so transitions, footfalls and the gait term read the same
+    footfalls.
+
+    Returns:
+        ``(times of the LF touchdowns (K,), lags (K, 4))``, LF's column 0.
+    """
+    c = np.asarray(foot_contact) != 0
+    t = np.asarray(t, dtype=float)
+    if c.shape[0] < 2:
+        return np.empty(0), np.empty((0, c.shape[1] if c.ndim == 2 else 4))
+    min_gap = max(1, int(round(BOUNCE_FRACTION * period_s / dt)))
+    td, _ = main_touchdowns(debounce(c, min_gap), t, period_s)
+    ref = td[0]
+    lags = np.full((ref.size, len(td)), np.nan)
+    lags[:, 0] = 0.0
+    for j in range(1, len(td)):
+        k = np.searchsorted(td[j], ref)
+        ok = k < td[j].size
+        later = np.where(ok, td[j][np.minimum(k, max(td[j].size - 1, 0))] if td[j].size else np.nan, np.nan)
+        within = ok & (later - ref < period_s)
+        lags[within, j] = (later[within] - ref[within]) / period_s
+    return ref, lags
+
+
 def intended_class(intended_lags, duty_factor: float) -> str:
     """The Hildebrand class a mode's intended lags would give at a given duty factor."""
     return classify(intended_lags, duty_factor)[2]

@@ -21,10 +21,11 @@ This module asks the same of a robot, for every ordered pair of the evaluated mo
   ``blend_cycles`` gait cycles (:attr:`cpg_mj.sim.config.SimConfig.switch_blend_cycles`).
 * **Per run** (:func:`measure_run`): upright from the switch to the end (the
   :class:`cpg_mj.metrics.measures.FallRule`; a fall before the switch is reported as such);
-  *relock time in physics*: the hip-angle phases are measured cycle by cycle from the
-  recording (:func:`cpg_mj.network.phase.lag_series` on the hip angles less their mean
-  after the switch, LF as reference; the largest circular error against the new mode's
-  intended lags), and the relock is the first cycle after which their trailing 3-cycle
+  *relock time in physics*: the footfalls are measured cycle by cycle from the recording
+  (:func:`cpg_mj.metrics.footfalls.footfall_lag_series`: per main touchdown of LF, each
+  foot's touchdown lag; the largest circular error against the new mode's intended lags;
+  the same footfalls the gait term and the footfall measures read), and the relock is
+  the first cycle after which their trailing 3-cycle
   median stays, up to the end, within the *target mode's own steady band*: the largest
   such median of its control runs ``b -> b`` (no switch) plus ``band_margin``
   (:func:`apply_relock`; a control run is judged against the other control runs' band,
@@ -58,6 +59,7 @@ from typing import Sequence
 
 import numpy as np
 
+from cpg_mj.metrics.footfalls import footfall_lag_series
 from cpg_mj.metrics.physics import SPEED_DEFINITION, FallRule, detect_fall, quat_to_rpy
 from cpg_mj.network import phase
 from cpg_mj.network.cpg import CPGNetwork
@@ -153,6 +155,28 @@ def error_series(signals: np.ndarray, t0: float, dt: float, switch_t: float, int
     return (times[sel] - switch_t) / period_s, err[sel]
 
 
+def footfall_error_series(t: np.ndarray, contact: np.ndarray, dt: float, switch_t: float, intended,
+                          period_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Cycle-by-cycle footfall error after ``switch_t``: ``(cycles since the switch, error)``.
+
+    One event per main touchdown of LF (:func:`cpg_mj.metrics.footfalls.footfall_lag_series`,
+    the footfalls the gait term and the footfall measures read) from the switch on, the
+    last cycle left out; each with the largest circular error of a leg's touchdown lag
+    against ``intended`` (``inf`` where a leg has no touchdown in that cycle); ``None`` for
+    a non-finite contact signal.
+    """
+    c = np.asarray(contact, dtype=float)
+    if not np.all(np.isfinite(c)):
+        return None
+    times, lags = footfall_lag_series(t, c, period_s, dt)
+    if not times.size:
+        return np.empty(0), np.empty(0)
+    err = phase.circular_error(np.where(np.isfinite(lags), lags, 0.0), np.asarray(intended, float))
+    err = np.where(np.isfinite(lags), err, np.inf).max(axis=1)
+    sel = (times >= switch_t) & (times < t[-1] - period_s)
+    return (times[sel] - switch_t) / period_s, err[sel]
+
+
 def median3(errors: np.ndarray) -> np.ndarray:
     """The trailing 3-cycle median of an error series (from its third event on): one slow
     cycle is noise, three in a row are not."""
@@ -231,16 +255,15 @@ def measure_run(rec, switch_step: int, to_mode: TransitionMatrix, cfg: SimConfig
         "fell_after_s": None if fell_at is None else float(fell_at - ts),
         "fall_reason": reason,
     }
-    # relock: hips from two cycles before the switch (so the first event after it has a
-    # period), mean removed over the part after the switch
+    # relock: from two cycles before the switch (so the first event after it has a period)
     k_lo = max(0, switch_step - int(round(2 * period / dt)))
-    hips = np.asarray(rec["hip_angle"])[k_lo:]
-    hips = hips - hips[switch_step - k_lo:].mean(axis=0)
     net = np.asarray(rec["cpg_x"])[k_lo:]
     intended = to_mode.intended_lags
-    # physics: the 3-cycle median rule, here against ``tol``; the study re-judges it against
-    # the target mode's own steady band (apply_relock)
-    out["_physics_errors"] = error_series(hips, t[k_lo], dt, ts, intended, period) if upright else None
+    # physics: the footfalls' 3-cycle median rule, here against ``tol``; the study re-judges
+    # it against the target mode's own steady band (apply_relock)
+    contact = np.asarray(rec["foot_contact"])[k_lo:]
+    out["_physics_errors"] = (footfall_error_series(t[k_lo:], contact, dt, ts, intended, period)
+                              if upright else None)
     out["relock_physics_cycles"] = relock_from_series(out["_physics_errors"], tol)
     # cpg_x[k] is the network output at the start of control step k, time k dt
     out["relock_network_cycles"] = relock_cycles(net, k_lo * dt, dt, ts, intended, period, tol)
