@@ -230,16 +230,27 @@ BAD = {
 
 
 @pytest.mark.parametrize("name", list(BAD))
-def test_bad_grid_is_refused_before_any_work(tmp_path, name):
+def test_bad_grid_is_refused_before_any_work(tmp_path, name, monkeypatch, capsys):
+    from cpg_mj.cli import main
+
     gfile = write(tmp_path / "bad.toml", BAD[name])
     out = tmp_path / "out"
+    monkeypatch.chdir(tmp_path)
     for extra in (["--out", str(out)], []):  # explicit folder, and the default one under cwd
-        res = cli("sweep", "--grid", str(gfile), *extra, cwd=tmp_path)
-        assert res.returncode == 2, (name, res.stdout, res.stderr)
-        lines = res.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("cpg-mj: error: grid file "), res.stderr
-        assert "Traceback" not in res.stderr and res.stdout == ""
+        rc = main(["sweep", "--grid", str(gfile), *extra])
+        res = capsys.readouterr()
+        assert rc == 2, (name, res.out, res.err)
+        lines = res.err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("cpg-mj: error: grid file "), res.err
+        assert "Traceback" not in res.err and res.out == ""
         assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]  # nothing written
+
+
+def test_a_bad_grid_is_refused_in_a_fresh_process_too(tmp_path):
+    gfile = write(tmp_path / "bad.toml", BAD["unknown parameter"])
+    res = cli("sweep", "--grid", str(gfile), cwd=tmp_path)
+    assert res.returncode == 2 and res.stderr.startswith("cpg-mj: error: grid file ") and res.stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
 
 
 def test_bad_grid_messages_name_the_problem(tmp_path):
