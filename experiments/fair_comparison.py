@@ -3,7 +3,7 @@ envelope and the walk-trot crossing, from ``cpg-mj evaluate --gaits`` run folder
 
     cpg-mj tune --out T && cpg-mj evaluate --gaits T/gaits.toml --out MT
     cpg-mj tune --speeds 0.8,1.0,1.2 --budget 120 --out F && cpg-mj evaluate --gaits F/gaits.toml --out MF
-    cpg-mj tune --params frequency_hz --budget 48 --set mapping.shape=sine --out S
+    cpg-mj tune --params frequency_hz --budget 48 --set mapping.shape=sine --set tune.slip_max=10 --out S
     cpg-mj evaluate --gaits S/gaits.toml --out MS
     python experiments/fair_comparison.py --tuned MT MF --shared MS --out DIR
 

@@ -411,7 +411,7 @@ def table_text(res: dict) -> str:
         lines.append(f"| {r['mode']} | {r['speed_mps']:g} | {r['cot']:.3f} | {r['speed_found_mps']:.3f} | "
                      f"{r['slip_ratio']:.3f} | {r['frequency_hz']:.2f} | {r['hip_amplitude']:.3f} | "
                      f"{r['knee_lift']:.3f} | {r['duty_factor']:.2f} | {'yes' if r['feasible'] else 'no'} |")
-    lines += ["", f"CMA-ES, {tc.budget} evaluations per mode and speed ({tc.generations} generations of "
+    lines += ["", f"{tune_meta(tc)['optimiser']}, {tc.budget} evaluations per mode and speed ({tc.generations} generations of "
               f"{tc.popsize}), each on seeds {', '.join(map(str, tc.seed_list))}, {tc.run_s:g} s runs; feasible: "
               f"upright in every seed, |speed - target| <= {tc.speed_tol:g} m/s, heading change <= "
               f"{tc.heading_max_deg:g} deg, slip ratio <= {tc.slip_max:g}."]
@@ -437,7 +437,8 @@ def convergence_figure(res: dict, path) -> None:
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("best feasible CoT so far")
     axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    fig.suptitle(f"{tc.sim.robot_name}: gait search (CMA-ES, {tc.budget} evaluations per mode and speed)",
+    fig.suptitle(f"{tc.sim.robot_name}: gait search ({tune_meta(tc)['optimiser']}, {tc.budget} evaluations per mode "
+                 "and speed)",
                  fontsize=10)
     fig.tight_layout()
     save_figure(fig, path)
