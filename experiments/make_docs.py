@@ -651,8 +651,7 @@ def fair_headline(run: Run) -> str:
     against the shared mapping."""
     text = (run.path / "comparison.md").read_text() if run.has("comparison.md") else ""
     first = text.split("\n\n")[0]
-    return first.rstrip() + "\n\n" + provenance(run, f"{run.json('comparison.json')['robot']}, fresh seeds; "
-                                                     "the full tables: docs/gaits.md")
+    return first.rstrip() + "\n\n" + provenance(run, f"{run.json('comparison.json')['robot']}, fresh seeds")
 
 
 def fair_table(run: Run) -> str:
@@ -894,6 +893,7 @@ BLOCKS: dict[str, Block] = {
                                     ("remove_modes.json",)),
     "fair-headline": Block(fair_headline, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
     "fair-quadruped": Block(fair_table, ("fair-quadruped",), (FAIR,), ("comparison.json",)),
+    "fair-quadruped-warped": Block(fair_headline, ("fair-quadruped-warped",), (FAIR,), ("comparison.json",)),
     "matched-walk": Block(walk_table, ("matched-walk",),
                           ("cpg-mj tune --modes walk --set tune.duty_min=0.75 --out T && "
                            "cpg-mj evaluate --gaits T/gaits.toml --no-video --out DIR",), ("matched.json",)),
