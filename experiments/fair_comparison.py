@@ -61,7 +61,8 @@ def merged(runs: list[dict]) -> dict:
 def cheapest(s: dict) -> dict | None:
     sel = s["selection"]
     r = next((r for r in s["rows"] if r["mode"] == sel["selected"]), None)
-    return None if r is None else {"mode": r["mode"], "cot": r["cot"], "tie": sel["tie"], "decided": sel["decided"]}
+    return None if r is None else {"mode": r["mode"], "cot": r["cot"], "tie": sel["tie"], "decided": sel["decided"],
+                                   "slip_ratio": r["slip_ratio"][0]}
 
 
 def per_speed(tuned: dict, shared: dict) -> list[dict]:
@@ -70,7 +71,7 @@ def per_speed(tuned: dict, shared: dict) -> list[dict]:
     for s in tuned["speeds"]:
         a = cheapest(s)
         b = cheapest(by[s["speed_mps"]]) if s["speed_mps"] in by else None
-        out.append({"speed_mps": s["speed_mps"], "tuned": a, "shared": b,
+        out.append({"speed_mps": s["speed_mps"], "tuned": a, "shared": b, "shared_run": s["speed_mps"] in by,
                     "change": a["cot"][0] / b["cot"][0] - 1.0 if a and b else math.nan,
                     "eligible_tuned": [r["mode"] for r in s["rows"] if r["eligible"]],
                     "eligible_shared": ([r["mode"] for r in by[s["speed_mps"]]["rows"] if r["eligible"]]
@@ -117,17 +118,21 @@ def crossing(tuned: dict, hip: float, a: str = "walk", b: str = "trot") -> dict:
 
 
 def text(c: dict) -> str:
-    def cell(x):
+    def cell(x, run=True):
+        if not run:
+            return "not run"
         if x is None:
             return "none eligible"
         tie = [t for t in x["tie"] if t != x["mode"]]
-        return f"{x['mode']}{' (tie: ' + ', '.join(tie) + ')' if tie else ''}, {x['cot'][0]:.3f} +- {x['cot'][1]:.3f}"
+        return (f"{x['mode']}{' (tie: ' + ', '.join(tie) + ')' if tie else ''}, {x['cot'][0]:.3f} +- "
+                f"{x['cot'][1]:.3f} (slip {x['slip_ratio']:.2f})")
 
     lines = ["| speed m/s | tuned gaits: cheapest, CoT | shared mapping: cheapest, CoT | change |", "|---|---|---|---|"]
     for r in c["speeds"]:
         ch = f"{100 * r['change']:+.1f}%" if math.isfinite(r["change"]) else "-"
-        lines.append(f"| {r['speed_mps']:g} | {cell(r['tuned'])} | {cell(r['shared'])} | {ch} |")
-    lines += ["", "| mode | fastest eligible m/s (measured) | Froude | next tried |", "|---|---|---|---|"]
+        lines.append(f"| {r['speed_mps']:g} | {cell(r['tuned'])} | {cell(r['shared'], r.get('shared_run', True))} | {ch} |")
+    lines += ["", "| mode | fastest eligible m/s (measured) | Froude | next speed tried, not eligible (- none tried) |",
+              "|---|---|---|---|"]
     for m, e in c["envelope"].items():
         nxt = "-" if e["next_tried_mps"] is None else f"{e['next_tried_mps']:g}"
         fast = "-" if not math.isfinite(e["fastest_target_mps"]) else \

@@ -650,7 +650,7 @@ def fair_headline(run: Run) -> str:
     """The README's lines of the fair comparison: per speed the cheapest eligible mode, tuned
     against the shared mapping."""
     text = (run.path / "comparison.md").read_text() if run.has("comparison.md") else ""
-    first = text.split("\n\n")[0]
+    first = "\n".join(line for line in text.split("\n\n")[0].splitlines() if "| not run |" not in line)
     return first.rstrip() + "\n\n" + provenance(run, f"{run.json('comparison.json')['robot']}, fresh seeds")
 
 
