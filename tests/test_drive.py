@@ -170,3 +170,24 @@ def test_python_drive_config_gives_the_cli_run(tmp_path):
     doc = json.loads((tmp_path / "run" / "drive.json").read_text())
     assert doc["settings"]["config"] == res["settings"]["config"]
     assert [r["work_j"] for r in doc["runs"]] == [r["work_j"] for r in res["metrics"]]  # bit for bit
+
+
+def test_the_selector_takes_any_safe_route_and_never_stays_where_it_cannot_reach():
+    from cpg_mj.studies.drive import next_mode, safe_route
+
+    t = _table()
+    among = list(t.modes)
+    assert safe_route({("walk", "gallop"), ("gallop", "trot")}, among, "walk", "trot") == ["walk", "gallop", "trot"]
+    assert safe_route({("trot", "walk")}, among, "walk", "trot") is None
+    # walk cannot reach 0.45; only trot can, two safe switches away: go there through gallop
+    assert t.reach("walk", 0.45) is None
+    assert next_mode(t, 0.45, "walk", among, {("walk", "gallop"), ("gallop", "trot")}, 0.0) == "gallop"
+    # the preferred mode has no safe route but another that reaches the command does: take it
+    t2 = SpeedTable(robot="toy", modes=("walk", "trot", "gallop"), frequencies=(1.0, 2.0, 3.0),
+                    speed=np.array([[0.1, 0.12, 0.14], [0.15, 0.3, 0.6], [0.2, 0.3, 0.5]]), cot=np.ones((3, 3)),
+                    criterion=np.array([[0.5, 0.5, 0.5], [0.9, 0.9, 0.9], [0.2, 0.2, 0.2]]),
+                    upright=np.ones((3, 3), dtype=bool))
+    assert next_mode(t2, 0.4, "walk", among, {("walk", "gallop")}, 0.0) == "gallop"
+    # a mode that reaches the command and is not beaten by more than the hysteresis is kept
+    assert next_mode(t2, 0.4, "gallop", among, {("gallop", "trot")}, 0.8) is None
+    assert next_mode(t2, 0.4, "gallop", among, {("gallop", "trot")}, 0.5) == "trot"

@@ -21,7 +21,8 @@ selection follows a commanded speed:
   It switches from the current mode only (a) after a minimum dwell since the last switch,
   (b) when the preferred mode's criterion beats the current one's by ``hysteresis`` (or
   the current mode cannot reach ``v``), and (c) along a transition measured safe by
-  ``cpg-mj transitions`` (directly, or through one intermediate mode that reaches ``v``).
+  ``cpg-mj transitions``: the first hop of the shortest safe route, any number of hops,
+  to the best mode that has one (:func:`next_mode`).
   The gait frequency is the current mode's frequency for ``v``, approached at most
   ``max_rate_hz_s``. The selector is feed-forward: it uses the command and the table,
   not the measured speed (the network is open loop as well), so its decisions are made
@@ -229,6 +230,50 @@ def _rate_limit(target: np.ndarray, dt: float, rate: float, f0: float) -> np.nda
     return out
 
 
+def safe_route(safe: set | None, among: Sequence[str], start: str, goal: str) -> list[str] | None:
+    """The shortest chain of safe switches from ``start`` to ``goal`` (breadth first, any
+    number of hops, ties by ``among``'s order), ``[start, ..., goal]``; None when there is
+    none. ``safe`` None: every switch is safe."""
+    if start == goal:
+        return [start]
+    if safe is None:
+        return [start, goal]
+    prev, frontier = {start: None}, [start]
+    while frontier:
+        nxt = []
+        for a in frontier:
+            for b in among:
+                if b not in prev and (a, b) in safe:
+                    prev[b] = a
+                    if b == goal:
+                        path = [b]
+                        while prev[path[-1]] is not None:
+                            path.append(prev[path[-1]])
+                        return path[::-1]
+                    nxt.append(b)
+        frontier = nxt
+    return None
+
+
+def next_mode(table: "SpeedTable", v: float, cur: str, among: Sequence[str], safe: set | None,
+              hysteresis: float) -> str | None:
+    """The mode to switch to now, or None to stay: the first hop of a safe route to the
+    best mode that reaches ``v`` and beats the current one by more than ``hysteresis``
+    (any mode that reaches ``v`` when the current one cannot), trying the modes best
+    first; a mode with no safe route is passed over for the next best, so the selector
+    never stays in a mode that cannot reach ``v`` while a safe route to one that can exists."""
+    here = table.reach(cur, v)
+    ranked = sorted(((r[1], -among.index(m), m) for m in among if m != cur
+                     for r in [table.reach(m, v)] if r is not None), reverse=True)
+    for crit, _, m in ranked:
+        if here is not None and crit - here[1] <= hysteresis:
+            return None
+        path = safe_route(safe, among, cur, m)
+        if path is not None:
+            return path[1]
+    return None
+
+
 def plan_selector(cmd: Command, table: SpeedTable, steps: int, dt: float, safe: set | None,
                   dwell_s: float = 3.0, hysteresis: float = 0.01, max_rate_hz_s: float = 1.0,
                   among: Sequence[str] | None = None) -> Plan:
@@ -244,19 +289,9 @@ def plan_selector(cmd: Command, table: SpeedTable, steps: int, dt: float, safe: 
         t, vk = k * dt, float(v[k])
         pref = table.best(vk, among)
         if pref is not None and pref[0] != cur and t - last >= dwell_s:
-            here = table.reach(cur, vk)
-            if here is None or pref[2] - here[1] > hysteresis:
-                nxt = None
-                if safe is None or (cur, pref[0]) in safe:
-                    nxt = pref[0]
-                else:
-                    hops = [(table.reach(m, vk), m) for m in among
-                            if (cur, m) in safe and (m, pref[0]) in safe and m != cur]
-                    hops = [(r[1], m) for r, m in hops if r is not None]
-                    if hops:
-                        nxt = max(hops)[1]
-                if nxt is not None:
-                    cur, last = nxt, t
+            nxt = next_mode(table, vk, cur, among, safe, hysteresis)
+            if nxt is not None:
+                cur, last = nxt, t
         r = table.reach(cur, vk)
         if r is None:
             unreached += 1
