@@ -173,7 +173,7 @@ def test_python_drive_config_gives_the_cli_run(tmp_path):
 
 
 def test_the_selector_takes_any_safe_route_and_never_stays_where_it_cannot_reach():
-    from cpg_mj.studies.drive import next_mode, safe_route
+    from cpg_mj.studies.routes import next_mode, safe_route
 
     t = _table()
     among = list(t.modes)
