@@ -589,6 +589,18 @@ def tune_table(run: Run) -> str:
     return text + "\n\n" + provenance(run, params)
 
 
+def tune_feasible_line(run: Run) -> str:
+    """How many searches found a feasible gait, and the slip ratios of the gaits found."""
+    d = run.json("tune.json")
+    best = [s["best"] for s in d["searches"]]
+    ok = sum(1 for b in best if b["feasible"])
+    slips = [b["slip_ratio"] for b in best if isinstance(b["slip_ratio"], float) and math.isfinite(b["slip_ratio"])]
+    c = d["config"]
+    return (f"{ok} of {len(best)} searches found a feasible gait with a slip bound of {c['slip_max']:g}; the slip "
+            f"ratios of the gaits found span {min(slips):.2f} to {max(slips):.2f}.\n\n"
+            + provenance(run, f"{robot_name(c['sim']['robot'])}, {c['budget']} evaluations per mode and speed"))
+
+
 def matched_table(run: Run) -> str:
     """Each mode at its own gait, per matched speed: CoT with intervals, paired differences, selection."""
     d = run.json("matched.json")
@@ -897,7 +909,10 @@ BLOCKS: dict[str, Block] = {
     "matched-walk": Block(walk_table, ("matched-walk",),
                           ("cpg-mj tune --modes walk --set tune.duty_min=0.75 --out T && "
                            "cpg-mj evaluate --gaits T/gaits.toml --no-video --out DIR",), ("matched.json",)),
-    "tune-go1": Block(tune_table, ("tune-go1",), ("cpg-mj tune --robot go1 --budget 96 --out DIR",), ("tune.json",)),
+    "tune-go1": Block(tune_table, ("tune-go1",), ("cpg-mj tune --robot go1 --budget 48 --set tune.slip_max=0.25 --out DIR",),
+                      ("tune.json",)),
+    "tune-go1-slip": Block(tune_feasible_line, ("tune-go1-slip01",), ("cpg-mj tune --robot go1 --budget 96 --out DIR",),
+                           ("tune.json",)),
     "matched-go1": Block(matched_table, ("matched-go1",), (MATCHED.replace("evaluate", "evaluate --robot go1"),),
                          ("matched.json",)),
     "fair-go1": Block(fair_table, ("fair-go1",), (FAIR,), ("comparison.json",)),
