@@ -27,7 +27,8 @@ This module asks the same of a robot, for every ordered pair of the evaluated mo
   the same footfalls the gait term and the footfall measures read), and the relock is
   the first cycle after which their trailing 3-cycle
   median stays, up to the end, within the *target mode's own steady band*: the largest
-  such median of its control runs ``b -> b`` (no switch) plus ``band_margin``
+  such median of its control runs ``b -> b`` (no switch) plus ``band_margin`` or one
+  control step of footfall timing, whichever is larger
   (:func:`apply_relock`; a control run is judged against the other control runs' band,
   so the controls measure the test's false-fail rate, reported per target). A fixed
   ``tol`` would sit at some modes' steady-state error and count their bias as never
@@ -273,16 +274,25 @@ def run_transitions(tc: TransitionsConfig, progress=None, nthread: int = 0, map_
     return TransitionResults(tc, runs, summarize(runs, tc), time.time() - t_start)
 
 
+def footfall_resolution(tc: TransitionsConfig) -> float:
+    """The footfall lags' resolution, cycles: a touchdown is known to one control step, so
+    a lag to ``control_dt x frequency_hz`` cycles, and two runs of the same phase can
+    differ by that much."""
+    return tc.sim.control_dt * tc.sim.frequency_hz
+
+
 def apply_relock(runs: list[dict], tc: TransitionsConfig) -> None:
     """Relock times of every run against the target mode's own steady band.
 
     The band of mode b (per switch style) is the largest 3-cycle median phase error of its
-    control runs ``b -> b`` (no switch) plus ``tc.band_margin``; a control run itself is
+    control runs ``b -> b`` (no switch) plus a margin: ``tc.band_margin`` or the footfalls'
+    resolution (:func:`footfall_resolution`, one control step), the larger; a control run itself is
     judged against the band of the *other* control runs (leave one out), so its relock
     test is a real check of the band, whose failures are the target's false-fail rate.
     With fewer than two control runs the fixed ``tc.tol`` is the band.
     """
     bands = steady_bands(runs, "_physics_errors")
+    margin = max(tc.band_margin, footfall_resolution(tc))
     seen: dict[tuple[str, str], int] = {}
     for r in runs:
         g = (r["style"], r["to"])
@@ -291,9 +301,9 @@ def apply_relock(runs: list[dict], tc: TransitionsConfig) -> None:
             i = seen.get(g, 0)
             seen[g] = i + 1
             others = vals[:i] + vals[i + 1:]
-            band = max(others) + tc.band_margin if others else tc.tol
+            band = max(others) + margin if others else tc.tol
         else:
-            band = max(vals) + tc.band_margin if len(vals) >= 2 else tc.tol
+            band = max(vals) + margin if len(vals) >= 2 else tc.tol
         r["relock_physics_cycles"] = relock_from_series(r.get("_physics_errors"), band)
         r["band_physics_cycles"] = float(band)
     for r in runs:
@@ -373,9 +383,10 @@ def summary_text(res: TransitionResults) -> str:
         f"Transitions on {tc.sim.robot_name}: {n_mode * (n_mode - 1)} ordered pairs of {n_mode} modes x "
         f"{tc.seeds} seeds x {tc.phases} switch phases, switched after {tc.before_s:g} s, observed "
         f"{tc.after_s:g} s; instant switch and a linear blend of c over {tc.blend_cycles:g} cycles.",
-        "safe = upright after the switch in every seed and phase AND the 3-cycle median hip phase error "
+        "safe = upright after the switch in every seed and phase AND the 3-cycle median footfall phase error "
         "back within the new mode's own steady band (its control runs' largest, plus "
-        f"{tc.band_margin:g} cycles), for good, within {tc.safe_cycles:g} cycles of the switch in every seed "
+        f"{max(tc.band_margin, footfall_resolution(tc)):g} cycles: the larger of the margin and one control step), "
+        f"for good, within {tc.safe_cycles:g} cycles of the switch in every seed "
         "and phase.",
     ]
     for style in STYLES:
