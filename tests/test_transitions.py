@@ -176,3 +176,17 @@ def test_transitions_as_tasks_give_the_same_runs():
     for a, b in zip(here.runs, there.runs):
         assert {k: v for k, v in a.items() if not k.startswith("_")} == {k: v for k, v in b.items()
                                                                          if not k.startswith("_")}
+
+
+def test_a_control_run_that_lost_its_footfalls_does_not_open_the_band():
+    from cpg_mj.studies.transitions import apply_relock
+
+    tc = TransitionConfig(modes=(parse_mode("walk"), parse_mode("trot")), seeds=1, phases=3)
+    steady = (np.arange(8.0), np.full(8, 0.05))
+    lost = (np.arange(8.0), np.array([0.05, np.inf, np.inf, np.inf, 0.05, 0.05, 0.05, 0.05]))
+    runs = [{"style": "instant", "from": "trot", "to": "trot", "_physics_errors": e} for e in (steady, steady, lost)]
+    runs.append({"style": "instant", "from": "walk", "to": "trot", "_physics_errors": (np.arange(8.0), np.full(8, 0.3))})
+    apply_relock(runs, tc)
+    assert all(np.isfinite(r["band_physics_cycles"]) for r in runs)
+    assert runs[0]["relock_physics_cycles"] is not None and runs[2]["relock_physics_cycles"] is not None
+    assert runs[3]["relock_physics_cycles"] is None  # a real miss is still a miss

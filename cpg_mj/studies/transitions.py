@@ -288,7 +288,9 @@ def apply_relock(runs: list[dict], tc: TransitionsConfig) -> None:
     control runs ``b -> b`` (no switch) plus a margin: ``tc.band_margin`` or the footfalls'
     resolution (:func:`footfall_resolution`, one control step), the larger; a control run itself is
     judged against the band of the *other* control runs (leave one out), so its relock
-    test is a real check of the band, whose failures are the target's false-fail rate.
+    test is a real check of the band, whose failures are the target's false-fail rate. A
+    control run that lost its footfalls for three cycles in a row (an infinite median) is
+    left out of the band: it fails its own test, it does not widen the band to infinity.
     With fewer than two control runs the fixed ``tc.tol`` is the band.
     """
     bands = steady_bands(runs, "_physics_errors")
@@ -300,10 +302,11 @@ def apply_relock(runs: list[dict], tc: TransitionsConfig) -> None:
         if r["from"] == r["to"]:
             i = seen.get(g, 0)
             seen[g] = i + 1
-            others = vals[:i] + vals[i + 1:]
+            others = [v for v in vals[:i] + vals[i + 1:] if math.isfinite(v)]
             band = max(others) + margin if others else tc.tol
         else:
-            band = max(vals) + margin if len(vals) >= 2 else tc.tol
+            finite = [v for v in vals if math.isfinite(v)]
+            band = max(finite) + margin if len(finite) >= 2 else tc.tol
         r["relock_physics_cycles"] = relock_from_series(r.get("_physics_errors"), band)
         r["band_physics_cycles"] = float(band)
     for r in runs:
