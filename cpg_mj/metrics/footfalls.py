@@ -200,9 +200,10 @@ def footfall_measures(t, foot_contact, period_s: float, intended_lags, dt: float
 
 
 def footfall_lag_series(t, foot_contact, period_s: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cycle by cycle, the lags of :func:`touchdown_lags` before they are averaged: per
-    main touchdown ``t0`` of LF, ``(t_i - t0) / T`` of each leg's first main touchdown in
-    ``[t0, t0 + T)`` (NaN when it has none). The same debounced main touchdowns as
+    """Cycle by cycle, the lags of the footfalls: per main touchdown ``t0`` of LF,
+    ``(t_i - t0) / T mod 1`` of each leg's first main touchdown in ``[t0 - b, t0 - b + T)``
+    with ``b`` a bounce's length (:data:`BOUNCE_FRACTION` of the period), NaN when it has
+    none. The same debounced main touchdowns as
     :func:`footfall_measures`, so transitions, footfalls and the gait term read the same
     footfalls.
 
@@ -218,12 +219,16 @@ def footfall_lag_series(t, foot_contact, period_s: float, dt: float) -> tuple[np
     ref = td[0]
     lags = np.full((ref.size, len(td)), np.nan)
     lags[:, 0] = 0.0
+    # the window starts a bounce's length before t0: a foot in phase with LF that lands
+    # just before it (lag -0.01, i.e. 0.99) is found in this cycle, not lost to the next
+    early = BOUNCE_FRACTION * period_s
     for j in range(1, len(td)):
-        k = np.searchsorted(td[j], ref)
+        start = ref - early
+        k = np.searchsorted(td[j], start)
         ok = k < td[j].size
         later = np.where(ok, td[j][np.minimum(k, max(td[j].size - 1, 0))] if td[j].size else np.nan, np.nan)
-        within = ok & (later - ref < period_s)
-        lags[within, j] = (later[within] - ref[within]) / period_s
+        within = ok & (later - start < period_s)
+        lags[within, j] = np.mod((later[within] - ref[within]) / period_s, 1.0)
     return ref, lags
 
 
