@@ -88,12 +88,14 @@ def touchdowns(contact: np.ndarray, t: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def main_touchdowns(contact: np.ndarray, t: np.ndarray, period_s: float) -> tuple[list[np.ndarray], list[float]]:
+def main_touchdowns(contact: np.ndarray, t: np.ndarray, period_s: float,
+                    origin: float | None = None) -> tuple[list[np.ndarray], list[float]]:
     """One touchdown per leg and gait cycle: the start of the cycle's longest contact.
 
     A foot may touch down more than once per cycle (our walk's front feet land, lift and
     land again); the touchdown that carries the weight is the one that starts the
-    longest contact. Cycles are consecutive windows of ``period_s`` from ``t[0]``.
+    longest contact. Cycles are consecutive windows of ``period_s`` from ``origin``
+    (default ``t[0]``): windows of one run cut at the same times are the same cycles.
 
     Returns:
         ``(touchdown times per leg, touchdowns per cycle per leg)``: the second is the
@@ -113,7 +115,7 @@ def main_touchdowns(contact: np.ndarray, t: np.ndarray, period_s: float) -> tupl
         per_cycle.append(float(starts.size / ncycles))
         best: dict[int, tuple[int, float]] = {}
         for a, b in zip(starts, ends):
-            k = int((t[a] - t[0]) // period_s)
+            k = int((t[a] - (t[0] if origin is None else origin)) // period_s)
             if k not in best or b - a > best[k][0]:
                 best[k] = (b - a, float(t[a]))
         out.append(np.array(sorted(v[1] for v in best.values())))
@@ -199,7 +201,8 @@ def footfall_measures(t, foot_contact, period_s: float, intended_lags, dt: float
     return Footfall(lags, errs, tuple(per_cycle), worst, hind, limb, walking, name)
 
 
-def footfall_lag_series(t, foot_contact, period_s: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def footfall_lag_series(t, foot_contact, period_s: float, dt: float,
+                        origin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Cycle by cycle, the lags of the footfalls: per main touchdown ``t0`` of LF,
     ``(t_i - t0) / T mod 1`` of each leg's first main touchdown in ``[t0 - b, t0 - b + T)``
     with ``b`` a bounce's length (:data:`BOUNCE_FRACTION` of the period), NaN when it has
@@ -215,7 +218,7 @@ def footfall_lag_series(t, foot_contact, period_s: float, dt: float) -> tuple[np
     if c.shape[0] < 2:
         return np.empty(0), np.empty((0, c.shape[1] if c.ndim == 2 else 4))
     min_gap = max(1, int(round(BOUNCE_FRACTION * period_s / dt)))
-    td, _ = main_touchdowns(debounce(c, min_gap), t, period_s)
+    td, _ = main_touchdowns(debounce(c, min_gap), t, period_s, origin)
     ref = td[0]
     lags = np.full((ref.size, len(td)), np.nan)
     lags[:, 0] = 0.0

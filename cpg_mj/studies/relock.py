@@ -61,7 +61,9 @@ def footfall_error_series(t: np.ndarray, contact: np.ndarray, dt: float, switch_
     c = np.asarray(contact, dtype=float)
     if not np.all(np.isfinite(c)):
         return None
-    times, lags = footfall_lag_series(t, c, period_s, dt)
+    # cycles counted from the run's start, not the window's: control runs that differ only
+    # in their switch time read the same footfalls
+    times, lags = footfall_lag_series(t, c, period_s, dt, origin=0.0)
     if not times.size:
         return np.empty(0), np.empty(0)
     err = phase.circular_error(np.where(np.isfinite(lags), lags, 0.0), np.asarray(intended, float))
