@@ -30,10 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if (ROOT / "cpg_mj").is_dir() and str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from cpg_mj.metrics.confidence import t_interval  # noqa: E402
 from cpg_mj.metrics.physics import G  # noqa: E402
 from cpg_mj.robots.registry import get_robot  # noqa: E402
-from cpg_mj.studies.speedrange import BIOLOGICAL_WALK_TROT_FROUDE  # noqa: E402
+from cpg_mj.studies.matched import crossing  # noqa: E402
 from cpg_mj.util import io  # noqa: E402
 
 
@@ -95,28 +94,6 @@ def envelope(tuned: dict, hip: float) -> dict:
     return out
 
 
-def crossing(tuned: dict, hip: float, a: str = "walk", b: str = "trot") -> dict:
-    pts = []
-    for s in tuned["speeds"]:
-        ra = next((r for r in s["rows"] if r["mode"] == a and r["eligible"]), None)
-        rb = next((r for r in s["rows"] if r["mode"] == b and r["eligible"]), None)
-        if ra and rb:
-            d = [x - y for x, y in zip(ra["per_seed"]["cot"], rb["per_seed"]["cot"])]
-            mean, hw = t_interval(d)
-            pts.append({"speed_mps": s["speed_mps"], "diff": [float(mean), float(hw)]})
-    cross = []
-    for p0, p1 in zip(pts, pts[1:]):
-        m0, m1 = p0["diff"][0], p1["diff"][0]
-        if m0 * m1 < 0:
-            v = p0["speed_mps"] + (p1["speed_mps"] - p0["speed_mps"]) * m0 / (m0 - m1)
-            cross.append({"speed_mps": v, "froude": v * v / (G * hip),
-                          "between_mps": [p0["speed_mps"], p1["speed_mps"]],
-                          "froude_between": [x * x / (G * hip) for x in (p0["speed_mps"], p1["speed_mps"])],
-                          "resolved": abs(m0) > p0["diff"][1] and abs(m1) > p1["diff"][1],
-                          "cheaper_below": a if m0 < 0 else b})
-    return {"modes": [a, b], "points": pts, "crossings": cross, "biological_froude": BIOLOGICAL_WALK_TROT_FROUDE}
-
-
 def text(c: dict) -> str:
     def cell(x, run=True):
         if not run:
@@ -166,7 +143,7 @@ def main(argv=None) -> int:
         raise SystemExit("fair_comparison: the tuned and shared runs are of different robots")
     hip = tuned["hip_height_m"] or get_robot(tuned["robot"]).hip_height
     c = {"robot": tuned["robot"], "seeds": tuned["seeds"], "hip_height_m": hip, "speeds": per_speed(tuned, shared),
-         "envelope": envelope(tuned, hip), "walk_trot": crossing(tuned, hip)}
+         "envelope": envelope(tuned, hip), "walk_trot": crossing(tuned["speeds"], hip)}
     print(text(c), end="")
     if a.out is not None:
         out = io.ensure_dir(a.out)

@@ -189,8 +189,8 @@ def cmd_matched(args) -> int:
 def cmd_tune(args) -> int:
     """``cpg-mj tune``: each mode's gait of least CoT at each target speed."""
     tc = tune_config(settings_from_args(args))
-    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
-    out = _out_folder(Path("results") / f"tune-{name}" if args.out is None else args.out, "tune")
+    default = Path("results") / f"tune-{io.file_name_part(tc.sim.robot_name)}"
+    out = _out_folder(default if args.out is None else args.out, "tune")
     say = (lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr))
     say(f"tune: {len(tc.modes)} modes x {len(tc.speeds)} speeds, {tc.budget} evaluations each on {tc.seeds} "
         f"seeds: {tc.n_runs} runs of {tc.run_s:g} s")
@@ -220,8 +220,8 @@ def cmd_bench(args) -> int:
     robot = get_robot(args.robot)  # resolved once: an unknown robot is refused before any measurement
     if args.scale_modes and not args.scale:
         raise CpgMjError("--scale-modes chooses the modes of --scale: give --scale too")
-    if args.scale_modes:
-        config.resolve_modes([m.strip() for m in args.scale_modes.split(",")], "--scale-modes")
+    scale_modes = (config.resolve_modes([m.strip() for m in args.scale_modes.split(",")], "--scale-modes")
+                   if args.scale_modes else None)
     if args.scheduler and not args.suite:
         raise CpgMjError("--scheduler runs the --suite on a Dask cluster: give --suite too")
     if (names or args.compare_jobs) and args.evaluate_seconds < DEFAULT_SETTLE_S + 1.0:
@@ -233,8 +233,7 @@ def cmd_bench(args) -> int:
     if getattr(args, "suite", False):
         res.update(bench.suite_wall_time(robot, say=say, scheduler=args.scheduler))
     if args.scale:
-        modes = [m.strip() for m in args.scale_modes.split(",")] if args.scale_modes else None
-        res.update(scaling.scale(robot, modes, say=say))
+        res.update(scaling.scale(robot, scale_modes, say=say))
     if args.json:
         print(json.dumps(res, indent=2))
     return 0
@@ -340,8 +339,8 @@ def _out_folder(out: Path, kind: str) -> Path:
 def cmd_transitions(args) -> int:
     """``cpg-mj transitions``: every ordered pair of modes switched in physics."""
     tc = tr.transitions_config(settings_from_args(args))
-    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in tc.sim.robot_name)
-    out = _out_folder(Path("results") / f"transitions-{name}" if args.out is None else args.out, "transitions")
+    default = Path("results") / f"transitions-{io.file_name_part(tc.sim.robot_name)}"
+    out = _out_folder(default if args.out is None else args.out, "transitions")
     bar = Progress(f"transitions: {tc.n_runs} runs", not args.quiet)
     with cluster(args, out=out, kind="transitions", study=tc) as map_tasks:
         res = tr.run_transitions(tc, progress=bar, map_tasks=map_tasks)

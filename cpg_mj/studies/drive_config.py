@@ -24,6 +24,7 @@ from cpg_mj.selection import config
 from cpg_mj.selection.config import MAX_SEEDS, parse_number, resolve_modes
 from cpg_mj.sim.config import MAX_FREQUENCY_HZ, SIM_BOUNDS, SimConfig
 from cpg_mj.studies.transitions_config import STYLES
+from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError, ParameterError
 from cpg_mj.util.validation import choice, excerpt, number
 
@@ -224,8 +225,7 @@ class DriveConfig:
         """The transitions file: :attr:`transitions`, else the robot's default one."""
         if self.transitions is not None:
             return Path(self.transitions)
-        name = "".join(c if c.isalnum() or c in "-_." else "_" for c in self.sim.robot_name)
-        return Path("results") / f"transitions-{name}" / "transitions.json"
+        return Path("results") / f"transitions-{io.file_name_part(self.sim.robot_name)}" / "transitions.json"
 
     def replace(self, **settings) -> "DriveConfig":
         """A copy with settings changed by dotted key (see :func:`drive_config`)."""

@@ -34,6 +34,7 @@ from cpg_mj.output.videos import VideoJob, make_videos
 from cpg_mj.selection.config import MAX_SEEDS, resolve_modes
 from cpg_mj.sim.config import SimConfig
 from cpg_mj.studies.gaits import GaitsError, GaitTable, check_robot
+from cpg_mj.studies.speedrange import BIOLOGICAL_WALK_TROT_FROUDE
 from cpg_mj.studies.tune import Run, measure_runs
 from cpg_mj.util import io
 from cpg_mj.util.errors import ParameterError
@@ -205,30 +206,36 @@ def run_matched(cfg: MatchedConfig, nthread: int = 0) -> dict:
     return {"config": cfg, "speeds": out, "recordings": recordings}
 
 
-def crossing(res: dict, a: str = "walk", b: str = "trot") -> dict:
-    """Where ``a``'s CoT(v) crosses ``b``'s: the paired difference ``a - b`` at each speed
-    both are eligible, with its interval; a crossing is a sign change of the mean between
-    neighbouring speeds (linear interpolation), and it is *resolved* when the intervals
-    on both sides exclude 0. ``{"speeds": [...], "diff": [[mean, hw], ...], "crossings":
-    [{"speed_mps", "froude", "resolved", "cheaper_below"}]}``."""
-    hip = res["config"].sim.robot.hip_height
+def crossing(speeds: list[dict], hip_height: float, a: str = "walk", b: str = "trot") -> dict:
+    """Where ``a``'s CoT(v) crosses ``b``'s, from the ``speeds`` entries of a matched
+    evaluation (``{"speed_mps", "rows"}``, in memory or read from ``matched.json``).
+
+    The paired difference ``a - b`` (seed by seed, with its 95% interval) at each speed
+    both are eligible; a crossing is a sign change of the mean between neighbouring speeds
+    (linear interpolation), *resolved* when the intervals on both sides exclude 0.
+    Returns ``{"modes", "points": [{"speed_mps", "diff": [mean, hw]}], "crossings":
+    [{"speed_mps", "froude", "between_mps", "froude_between", "resolved", "cheaper_below"}],
+    "biological_froude"}``.
+    """
     pts = []
-    for sp in res["speeds"]:
+    for sp in speeds:
         ra = next((r for r in sp["rows"] if r["mode"] == a and r["eligible"]), None)
         rb = next((r for r in sp["rows"] if r["mode"] == b and r["eligible"]), None)
         if ra and rb:
             d = np.array(ra["per_seed"]["cot"]) - np.array(rb["per_seed"]["cot"])
-            pts.append((sp["speed_mps"], *t_interval(d)))
-    out = {"modes": [a, b], "speeds": [p[0] for p in pts], "diff": [[float(p[1]), float(p[2])] for p in pts],
-           "crossings": []}
-    for (v0, m0, h0), (v1, m1, h1) in zip(pts, pts[1:]):
-        if m0 == 0 or m0 * m1 < 0:
-            v = v0 + (v1 - v0) * (m0 / (m0 - m1)) if m0 != m1 else v0
-            out["crossings"].append({"speed_mps": float(v), "froude": float(v * v / (G * hip)),
-                                     "between_mps": [v0, v1],
-                                     "resolved": bool(abs(m0) > h0 and abs(m1) > h1),
-                                     "cheaper_below": a if m0 < 0 else b})
-    return out
+            mean, hw = t_interval(d)
+            pts.append({"speed_mps": sp["speed_mps"], "diff": [float(mean), float(hw)]})
+    cross = []
+    for p0, p1 in zip(pts, pts[1:]):
+        m0, m1 = p0["diff"][0], p1["diff"][0]
+        if m0 * m1 < 0:
+            v = p0["speed_mps"] + (p1["speed_mps"] - p0["speed_mps"]) * m0 / (m0 - m1)
+            cross.append({"speed_mps": v, "froude": v * v / (G * hip_height),
+                          "between_mps": [p0["speed_mps"], p1["speed_mps"]],
+                          "froude_between": [x * x / (G * hip_height) for x in (p0["speed_mps"], p1["speed_mps"])],
+                          "resolved": abs(m0) > p0["diff"][1] and abs(m1) > p1["diff"][1],
+                          "cheaper_below": a if m0 < 0 else b})
+    return {"modes": [a, b], "points": pts, "crossings": cross, "biological_froude": BIOLOGICAL_WALK_TROT_FROUDE}
 
 
 # ------------------------------------------------------------------------------ files
@@ -348,7 +355,7 @@ def write_matched(res: dict, out_dir, video: bool = False):
            "speed_definition": SPEED_DEFINITION,
            "versions": versions(), "git_commit": git_commit(),
            "speeds": [{"speed_mps": sp["speed_mps"], "selection": sp["selection"], "rows": sp["rows"]}
-                      for sp in res["speeds"]], "walk_trot": crossing(res)}
+                      for sp in res["speeds"]], "walk_trot": crossing(res["speeds"], cfg.sim.robot.hip_height)}
     io.write_json(out / "matched.json", doc)
     io.write_text(out / "matched.csv", io.csv_text(CSV_COLUMNS, csv_rows(res)))
     io.write_text(out / "matched.md", table_text(res))

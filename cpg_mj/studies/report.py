@@ -56,8 +56,7 @@ CSV_COLUMNS = (
 def default_run_dir(cfg) -> Path:
     """``results/<time>-<robot>``."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in cfg.sim.robot_name)
-    return Path("results") / f"{stamp}-{name}"
+    return Path("results") / f"{stamp}-{io.file_name_part(cfg.sim.robot_name)}"
 
 
 def prepare_run_dir(out_dir, cfg, video: bool = True) -> Path:

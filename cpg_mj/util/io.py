@@ -46,6 +46,12 @@ class OutputError(CpgMjError, OSError):
     """A result file or folder cannot be written."""
 
 
+def file_name_part(text: str) -> str:
+    """``text`` with every character but letters, digits, ``-``, ``_`` and ``.`` made ``_``:
+    a robot's name as part of a default folder name."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(text))
+
+
 def ensure_dir(path: str | Path) -> Path:
     """Create ``path`` (and parents) or raise :class:`OutputError` saying why."""
     p = Path(path)
