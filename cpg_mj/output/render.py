@@ -135,8 +135,14 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
 
 
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
-    """Indices of the samples nearest to each video frame time ``0, 1/fps, ...``."""
-    times = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
+    """Indices of the samples nearest to each video frame time ``t0, t0 + 1/fps, ...``.
+
+    ``t0`` is the recording's own start: its samples are the states after each control
+    step, so its clock starts one sample before the first (0 for a whole run, the cut's
+    start for the end of a run).
+    """
+    t0 = float(t[0] - (t[1] - t[0])) if t.size > 1 else 0.0
+    times = t0 + np.arange(0.0, t[-1] - t0 + 1e-9, 1.0 / fps)
     return np.clip(np.searchsorted(t, times - 1e-9), 0, t.size - 1)
 
 
