@@ -502,16 +502,24 @@ def transitions_table(run: Run) -> str:
 
 def drive_table(run: Run) -> str:
     d = run.json("drive.json")
-    rows = [[c["controller"] + (f" ({', then '.join(c['modes_used'])})" if c["controller"] == "selector" else ""),
-             str(c["falls"]), fmt(c["switches"], "g"), fmt(c["energy_per_m_j"], ".1f"), fmt(c["tracking_rms_mps"]),
-             fmt(c["mean_speed_mps"]), fmt(c["unreached_s"], "g")] for c in d["controllers"]]
-    sw = ", ".join(f"{x['from']} -> {x['to']} at {x['t']:g} s" for x in d.get("selector_switches", [])) or "none"
+    rows = []
+    for c in d["controllers"]:
+        diff = c.get("minus_selector_j_per_m")
+        rows.append([c["controller"] + (f" ({', '.join(c['modes_used'])})" if c["controller"] == "selector" else ""),
+                     f"{c['falls']}/{c['seeds']}", f"{c['completed']}/{c['seeds']}", fmt(c["switches"], "g"),
+                     fmt(c["energy_per_m_j"], ".1f"), "-" if diff is None else ci(diff),
+                     c.get("verdict", "-"), fmt(c["tracking_rms_mps"]), fmt(c["unreached_s"], ".1f")])
+    sw = ", ".join(f"{x['from']} -> {x['to']} at {x['t']:.1f} s" for x in d.get("selector_switches", [])) or "none"
+    s = d["summary"]
     st = d.get("settings", {})
-    return (table(["controller", "falls", "switches", "energy per metre J/m", "tracking RMS m/s", "mean speed m/s",
-                   "command out of its range s"], rows)
-            + f"\n\nSelector switches (seed 0): {sw}.\n\n"
-            + provenance(run, f"command `{d.get('command')}`, {count(st.get('seeds', '?'), 'seed')}, "
-                              f"{st.get('style', '?')} switches"))
+    verdict = (f"The selector fell in {s['selector_falls']} of {s['seeds']} seeds and completed "
+               f"{s['selector_completed']}; it beats every fixed mode that completes: "
+               f"**{'yes' if s['beats_every_completing_fixed_mode'] else 'no'}**; against the best fixed mode "
+               f"({s['best_fixed']}): **{s['versus_best_fixed']}**.")
+    return (table(["controller", "falls", "completed", "switches", "energy per metre J/m",
+                   "minus selector J/m (paired 95%)", "verdict", "tracking RMS m/s", "unreached s"], rows)
+            + f"\n\n{verdict} Selector switches (seed 0): {sw}.\n\n"
+            + provenance(run, f"course `{d['course']['name']}`, {count(st.get('seeds', '?'), 'seed')}"))
 
 
 def _median(size: dict, key: str, spec: str) -> str:
@@ -889,9 +897,10 @@ BLOCKS: dict[str, Block] = {
     "sweep-example": Block(sweep_table, ("sweep-example",),
                            ("cpg-mj sweep --grid experiments/sweep_example.toml --out DIR",), ("summary.json", "sweep.json")),
     "transitions": Block(transitions_table, ("transitions",), ("cpg-mj transitions --out DIR",), ("transitions.json",)),
-    "drive": Block(drive_table, ("drive",),
-                   ("cpg-mj transitions --out T && cpg-mj drive --seeds 3 --transitions T/transitions.json --out DIR",),
-                   ("drive.json",)),
+    "drive-speed-step": Block(drive_table, ("drive-speed-step",), ("cpg-mj drive --course speed-step --out DIR",),
+                              ("drive.json",)),
+    "drive-climb": Block(drive_table, ("drive-climb",), ("cpg-mj drive --course climb --out DIR",), ("drive.json",)),
+    "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),
                          ("python experiments/convergence.py --json DIR/convergence.json",), ("convergence.json",)),

@@ -84,7 +84,7 @@ def test_the_flags_of_every_configuration_are_generated():
         assert {(command, "--frequency"), (command, "--A"), (command, "--tau"), (command, "--knee-lift")} <= flags
     assert {("evaluate", "--seconds"), ("evaluate", "--seeds"), ("transitions", "--phases"),
             ("transitions", "--blend"), ("transitions", "--safe-cycles"), ("drive", "--dwell"),
-            ("drive", "--max-rate"), ("drive", "--thresholds"), ("drive", "--frequencies"), ("drive", "--style"),
+            ("drive", "--max-rate"), ("drive", "--thresholds"), ("drive", "--course"), ("drive", "--kp"),
             ("drive", "--command"), ("drive", "--seconds"), ("signals", "--dead-zone")} <= flags
     # every field of the two study configurations that had a flag has one now
     for cls, command in ((tr.TransitionsConfig, "transitions"), (dr.DriveConfig, "drive"), (TuneConfig, "tune")):
@@ -137,11 +137,11 @@ def test_the_study_configurations_are_set_by_set_config_file_and_python(tmp_path
     dc = dr.drive_config(settings_from_args(p.parse_args(["drive", "--config", str(d), "--seeds", "2"])))
     assert (dc.command, dc.dwell_s, dc.thresholds, dc.seeds, dc.sim.seconds) == ("0:0.1,5:0.3", 1.5, (0.1, 0.3), 2, 20.0)
     assert dc == cpg_mj.DriveConfig(command="0:0.1,5:0.3", dwell_s=1.5, thresholds=(0.1, 0.3), seeds=2)
-    for bad, needle in (({"drive.hysteresis": 2}, "hysteresis must be <= 1"),
-                        ({"drive.frequencies": [2.0, 2.0]}, "at least two different"),
+    for bad, needle in (({"drive.kp": 20}, "kp must be <= 10"),
+                        ({"drive.command": "0:0.1,5:0"}, "must be > 0 m/s"),
                         ({"drive.thresholds": [0.5, 0.2]}, "v1 < v2"),
                         ({"drive.seconds": 20, "drive.command": "0:0.1,30:0.2"}, "not before the end"),
-                        ({"drive.style": "soft"}, "style must be one of")):
+                        ({"drive.course": ""}, "course must be a file path")):
         with pytest.raises(CpgMjError, match=needle):
             dr.drive_config(bad)
 

@@ -423,14 +423,16 @@ def test_nul_in_a_config_path_is_one_line(tmp_path, capsys):
     assert rc == 2 and "NUL" in one_line_error(err)
 
 
-@pytest.mark.parametrize("doc", ['{"pairs": 5}', "[1, 2]", '{"pairs": [], "settings": [1]}',
-                                 '{"pairs": [{"from": "walk"}]}', '{"pairs": [], "settings": {"blend_cycles": "x"}}'])
-def test_drive_blend_with_a_malformed_transitions_file_is_one_line(tmp_path, capsys, doc):
+@pytest.mark.parametrize("doc", ['{"pairs": 5}', "[1, 2]", '{"pairs": [{"from": "walk"}]}',
+                                 '{"pairs": [{"from": "walk", "to": "trot", "style": "instant", "safe": "no", '
+                                 '"control": false}]}'])
+def test_drive_with_a_malformed_transitions_file_is_one_line(tmp_path, capsys, doc):
     t = tmp_path / "t.json"
     t.write_text(doc)
-    rc, _, err = run(capsys, "drive", "--style", "blend", "--transitions", t, "--out", tmp_path / "d")
+    rc, _, err = run(capsys, "drive", "--transitions", t, "--out", tmp_path / "d")
     assert rc == 2
     one_line_error(err)
+    assert not (tmp_path / "d").exists()
 
 
 @pytest.mark.parametrize("call", [
@@ -462,29 +464,13 @@ def test_transitions_file_safe_must_be_a_boolean(tmp_path):
     pair = {"style": "instant", "from": "walk", "to": "trot", "control": False, "safe": "no"}
     t = tmp_path / "t.json"
     t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": True}}))
-    from cpg_mj.studies.drive import load_safe_pairs
     with pytest.raises(DriveError, match="safe must be true or false"):
-        load_safe_pairs(t)
+        drive_inputs.safe_pairs(t, "instant", DriveError)
     with pytest.raises(DriveError, match="blend_cycles"):
         drive_inputs.blend_cycles(t, DriveError)
     pair["safe"] = True
     t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": 0.5}}))
     assert drive_inputs.safe_pairs(t) == {("walk", "trot")} and drive_inputs.blend_cycles(t) == 0.5
-
-
-def test_speed_table_of_nan_criteria_refused(tmp_path):
-    import json
-
-    from cpg_mj.studies import drive_inputs
-    from cpg_mj.studies.drive import DriveError
-    st = tmp_path / "speed_table.json"
-    st.write_text(json.dumps({"robot": "quadruped", "modes": ["walk", "trot"], "frequencies": [1.0, 2.0],
-                              "speed_mps": [[0.1, 0.2], [0.15, 0.3]], "cost_of_transport": [[1, 1], [1, 1]],
-                              "criterion": [["nan", "nan"], ["nan", "nan"]], "upright": [[True, True], [True, True]]}))
-    from cpg_mj.studies.drive import SpeedTable
-    table = SpeedTable.from_dict(drive_inputs.read_speed_table(st, DriveError), str(st))
-    with pytest.raises(DriveError, match="criteria must be finite"):
-        drive_inputs.check_criteria(table, str(st), DriveError)
 
 
 @pytest.mark.parametrize("command", ["transitions", "drive"])

@@ -209,7 +209,7 @@ def _transitions(sub) -> None:
 
 
 def _drive(sub) -> None:
-    dp = sub.add_parser("drive", help="follow a commanded speed: criterion-driven mode selection vs baselines")
+    dp = sub.add_parser("drive", help="a course (speed and ground): the energy-per-metre selector vs fixed modes, closed loop")
     dp.add_argument("--robot", default=None, help=ROBOT_HELP)
     g = dp.add_argument_group("the drive (shorthands for --set drive.NAME=VALUE)")
     add_field_flags(g, DriveConfig, "drive.")

@@ -34,7 +34,7 @@ from cpg_mj.selection.evaluation import SATURATION_WARNING, Progress, is_simulat
 from cpg_mj.selection.scoring import load_scenario_weights, load_weights
 from cpg_mj.sim.simulation import simulate as sim_simulate
 from cpg_mj.studies import drive as dr
-from cpg_mj.studies import matched, report, tune
+from cpg_mj.studies import drive_report, matched, report, tune
 from cpg_mj.studies import transitions as tr
 from cpg_mj.studies.evaluate import run_evaluation
 from cpg_mj.studies.gaits import read_gaits
@@ -353,19 +353,24 @@ def cmd_transitions(args) -> int:
 
 
 def cmd_drive(args) -> int:
-    """``cpg-mj drive``: follow a commanded speed with the criterion-driven selector and baselines."""
+    """``cpg-mj drive``: the energy-per-metre selector and its baselines on a course, closed loop."""
     dc = dr.drive_config(settings_from_args(args))
-    if dc.transitions is None and not dc.transitions_path.exists():
-        dr.safe_pairs(dc)  # refused now, before any folder is made
+    dr.prepare(dc)  # every input checked before any folder is made
     default = report.default_run_dir(EvalConfig(sim=dc.sim))
     out = _out_folder(default.with_name("drive-" + default.name) if args.out is None else args.out, "drive")
     say = None if args.quiet else (lambda m: print(m, file=sys.stderr))
-    res = dr.drive(dc, say=say)
-    sim = res["sim"]
-    folder = dr.write_drive(res, dc.cmd, res["table"], sim, out, res["settings"], video=not args.no_video,
-                            say=lambda m: print(m, file=sys.stderr))
-    print(dr.controllers_text(dr.aggregate_metrics(res["metrics"])))
-    print(dr.selector_text(res, sim))
+    bar = Progress("drive", not args.quiet)
+    res = dr.drive(dc, say=say, progress=bar)
+    bar.close()
+    folder = drive_report.write_drive(res, out, res["settings"], video=not args.no_video,
+                                      say=lambda m: print(m, file=sys.stderr))
+    agg = dr.aggregate_metrics(res["metrics"])
+    print(drive_report.controllers_text(agg))
+    print(drive_report.selector_text(res))
+    s = dr.summary(agg)
+    print(f"selector: {s['selector_falls']} falls, {s['selector_completed']}/{s['seeds']} completed; "
+          f"beats every fixed mode that completes: {'yes' if s['beats_every_completing_fixed_mode'] else 'no'}; "
+          f"against the best fixed mode ({s['best_fixed']}): {s['versus_best_fixed']}")
     print(f"run folder: {folder}")
     return 0
 

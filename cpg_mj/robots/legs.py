@@ -161,6 +161,17 @@ class MappingBatch:
 
         return cls(col("hip_amplitude"), col("knee_lift"), col("duty_factor"), tuple(m.shape for m in mappings))
 
+    def with_row(self, i: int, mapping: LegMapping) -> "MappingBatch":
+        """A copy with simulation ``i``'s mapping replaced."""
+        cols = {}
+        for name in ("hip_amplitude", "knee_lift", "duty_factor"):
+            a = getattr(self, name).copy()
+            a[i, 0] = getattr(mapping, name)
+            cols[name] = a
+        shapes = list(self.shapes)
+        shapes[i] = mapping.shape
+        return MappingBatch(**cols, shapes=tuple(shapes))
+
 
 def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omega: float, ramp=1.0):
     """Hip and knee offsets (rad) of each leg from the CPG outputs.

@@ -33,7 +33,7 @@ import numpy as np
 from cpg_mj.network.cpg import CPGNetwork, NetworkState
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
-from cpg_mj.robots.legs import MappingBatch, leg_targets
+from cpg_mj.robots.legs import LegMapping, MappingBatch, leg_targets
 from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramp
 from cpg_mj.sim.config import (
     MAX_CPG_SUBSTEPS,
@@ -61,7 +61,7 @@ class Simulation:
     """
 
     def __init__(self, config: SimConfig, schedules, seeds, batched: bool = True, nthread: int = 0,
-                 frequencies=None, models=None, kicks=None, mappings=None):
+                 frequencies=None, models=None, kicks=None, mappings=None, max_frequency_hz=None):
         schedules = [Schedule.constant(s) if isinstance(s, TransitionMatrix) else s for s in schedules]
         seeds = list(seeds)
         if len(schedules) != len(seeds) or not schedules:
@@ -113,9 +113,9 @@ class Simulation:
         self.blend_to = np.zeros_like(self.net.coeffs)
         self.blend_k0 = np.full(self.n, -1, dtype=np.int64)
         self.cpg_substeps = plan.cpg_substeps
-        self._freq = self._frequency_plan(frequencies)
+        self._freq = self._frequency_plan(frequencies, max_frequency_hz)
 
-    def _frequency_plan(self, frequencies):
+    def _frequency_plan(self, frequencies, ceiling=None):
         """Per-simulation gait-frequency schedules: ``{control step: Hz}`` each, or None.
 
         Without one every simulation runs at ``config.frequency_hz`` exactly as before.
@@ -125,6 +125,8 @@ class Simulation:
         entry's control step on: the network's phase is continuous, only its rate changes.
         """
         if frequencies is None:
+            if ceiling is not None:
+                raise ParameterError("max_frequency_hz needs frequency schedules")
             return None
         freqs = list(frequencies)
         if len(freqs) != self.n:
@@ -142,6 +144,9 @@ class Simulation:
                 raise ParameterError(f"frequency schedule {i} must start at control step 0")
             fmax = max(fmax, *d.values())
             out.append(d)
+        if ceiling is not None:
+            fmax = max(fmax, number(ceiling, "max_frequency_hz", gt=0, le=MAX_FREQUENCY_HZ))
+        self.frequency_ceiling_hz = fmax
         per = self.config.control_dt * fmax * self.config.cpg.period
         self.cpg_substeps = max(self.cpg_substeps, math.ceil(per / self.config.cpg.dt - 1e-9))
         if self.cpg_substeps > MAX_CPG_SUBSTEPS:
@@ -153,6 +158,37 @@ class Simulation:
         self.net.dt = self.net.dt.copy()
         self.frequency = np.full(self.n, self.config.frequency_hz)
         return out
+
+    def steer(self, i: int, mode: TransitionMatrix | None = None, mode_index: int | None = None,
+              frequency_hz: float | None = None, mapping: LegMapping | None = None) -> None:
+        """Change simulation ``i``'s mode, gait frequency or leg mapping from the current
+        control step on: the closed-loop control of a caller that runs the simulation a few
+        steps at a time (:meth:`run` with ``until``) and reads the state in between.
+
+        A mode switches at once (or blends, with ``switch_blend_cycles``), ``mode_index`` is
+        what the recording's ``mode_index`` holds from now on; a frequency needs frequency
+        schedules (``frequencies``) and may not exceed the RK4 steps they fixed (raise
+        ``max_frequency_hz`` for a controller that will speed up); a mapping needs one
+        mapping per simulation (``mappings``).
+        """
+        if mode is not None:
+            if self.blend_steps and self.k > 0:
+                self.blend_from[i] = self.net.coeffs[i]
+                self.blend_to[i] = mode.array
+                self.blend_k0[i] = self.k
+            else:
+                self.net.set_modes(mode, ids=[i])
+        if mode_index is not None:
+            self.mode_index[i] = int(mode_index)
+        if frequency_hz is not None:
+            if self._freq is None:
+                raise ParameterError("steering the frequency needs frequency schedules (frequencies=...)")
+            hz = number(frequency_hz, "frequency_hz", gt=0, le=self.frequency_ceiling_hz)
+            self._freq[i][self.k] = hz
+        if mapping is not None:
+            if not isinstance(self.mapping, MappingBatch):
+                raise ParameterError("steering the leg mapping needs one mapping per simulation (mappings=...)")
+            self.mapping = self.mapping.with_row(i, mapping)
 
     def _set_frequency(self, k: int) -> None:
         for i, d in enumerate(self._freq):

@@ -14,7 +14,6 @@ import dataclasses
 import math
 import os
 import re
-from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -22,14 +21,11 @@ import numpy as np
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.selection import config
 from cpg_mj.selection.config import MAX_SEEDS, parse_number, resolve_modes
-from cpg_mj.sim.config import MAX_FREQUENCY_HZ, SIM_BOUNDS, SimConfig
-from cpg_mj.studies.transitions_config import STYLES
-from cpg_mj.util import io
+from cpg_mj.sim.config import SIM_BOUNDS, SimConfig
 from cpg_mj.util.errors import CpgMjError, ParameterError
-from cpg_mj.util.validation import choice, excerpt, number
+from cpg_mj.util.validation import excerpt, number
 
 DEFAULT_COMMAND = "0:0.1,15:0.3,30:0.5"
-DEFAULT_FREQUENCIES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5)
 MAX_COMMAND_ENTRIES = 1000
 MAX_SPEED_MPS = 100.0
 class DriveError(CpgMjError, ValueError):
@@ -107,18 +103,19 @@ MAX_SAMPLES = 5_000_000
 
 MAX_DWELL_S = 3600.0
 MAX_RATE_HZ_S = 100.0
+MAX_GAIN = 10.0
 
 DRIVE_BOUNDS = {
     "seconds": SIM_BOUNDS["seconds"],
     "seeds": {"ge": 1, "le": MAX_SEEDS, "integer": True},
     "dwell_s": {"ge": 0, "le": MAX_DWELL_S},
-    "hysteresis": {"ge": 0, "le": 1},
     "max_rate_hz_s": {"gt": 0, "le": MAX_RATE_HZ_S},
-    "frequencies": {"gt": 0, "le": MAX_FREQUENCY_HZ},
+    "kp": {"ge": 0, "le": MAX_GAIN},
+    "ki": {"ge": 0, "le": MAX_GAIN},
     "thresholds": {"ge": 0, "le": MAX_SPEED_MPS},
 }
-"""Bounds of DriveConfig's numeric fields (of each entry, for ``frequencies`` and
-``thresholds``); ``seconds`` is optional (None: from the command)."""
+"""Bounds of DriveConfig's numeric fields (of each entry, for ``thresholds``); ``seconds``
+is optional (None: from the command)."""
 
 
 def _field(default, text: str, **meta):
@@ -127,70 +124,65 @@ def _field(default, text: str, **meta):
 
 @dataclasses.dataclass(frozen=True)
 class DriveConfig:
-    """A drive: the criterion-driven selector and its baselines on one speed command.
+    """A drive: the energy-per-metre selector and its baselines on one course.
 
     Attributes:
-        sim: the physics settings; its ``seconds`` is set from :attr:`seconds`.
-        command: the speed command, ``"TIME:SPEED,..."`` (s:m/s, times increasing from 0).
-        seconds: run length (s); None: the command's last time + 15 s, at least 10 s.
+        sim: the physics settings; its ``seconds`` is set from the course.
+        course: a course file (TOML, :mod:`cpg_mj.studies.course`) or a shipped course's
+            name (``speed-step``, ``climb``); None: the flat course of :attr:`command`.
+        command: the speed command, ``"TIME:SPEED,..."`` (s:m/s, times increasing from 0),
+            the flat-ground shorthand of a course of duration segments.
+        seconds: run length with a command (s); None: the command's last time + 15 s.
         modes: the modes the selector may use (names, flat matrices or TransitionMatrix
             objects; empty: the paper's 8); the threshold baseline needs walk, trot, gallop.
         seeds: seeds 0 .. seeds - 1 per controller.
-        transitions: ``transitions.json`` of ``cpg-mj transitions`` (None:
-            ``results/transitions-<robot>/transitions.json``).
-        style: which switch style's safe pairs to use (instant: the switch the drive makes;
-            blend: switch the way those pairs were measured).
-        speed_table: a ``speed_table.json``, or the folder of an earlier drive holding one
-            (None: measure it at :attr:`frequencies`).
-        frequencies: the speed table's gait frequencies (Hz), at least two different.
-        dwell_s: minimum time between the selector's switches (s).
-        hysteresis: criterion margin a new mode must win by (score units, 0 to 1).
+        data: the robot's drive data (:mod:`cpg_mj.studies.drive_data`; None: the one
+            shipped for the robot).
+        transitions: a ``transitions.json`` whose safe pairs (style ``instant``: the drive
+            switches at once) replace the data's (None: the data's).
+        dwell_s: minimum time between the selector's switches for energy (s).
         max_rate_hz_s: fastest gait-frequency change (Hz/s).
+        kp, ki: the speed loop's gains, relative (Hz per m/s of error, times f / v; ki per s).
         thresholds: the threshold switcher's speeds ``(v1, v2)`` (m/s): walk < v1 <= trot
             < v2 <= gallop.
     """
 
     sim: SimConfig = SimConfig()
-    command: str = _field(DEFAULT_COMMAND, "speed schedule, s:m/s", flag="command")
-    seconds: float | None = _field(None, "run length, s", flag="seconds",
+    course: str | None = _field(None, "course file (TOML) or shipped course name (speed-step, climb)",
+                                flag="course", default_text="the flat course of --command")
+    command: str = _field(DEFAULT_COMMAND, "speed schedule on flat ground, s:m/s", flag="command")
+    seconds: float | None = _field(None, "run length with --command, s", flag="seconds",
                                    default_text="the command's last time + 15")
     modes: tuple[TransitionMatrix, ...] = _field((), "comma-separated modes", flag="modes",
                                                    default_text="the paper's 8")
-    seeds: int = _field(1, "seeds per controller", flag="seeds")
-    transitions: str | None = _field(None, "transitions.json of `cpg-mj transitions`", flag="transitions",
-                                     default_text="results/transitions-<robot>/transitions.json")
-    style: str = _field("instant", "which switch style's safe pairs to use (instant: the switch the drive makes)",
-                        flag="style", choices=STYLES)
-    speed_table: str | None = _field(None, "speed_table.json, or the folder of an earlier drive run holding one",
-                                     flag="speed-table", default_text="measured at --frequencies")
-    frequencies: tuple[float, ...] = _field(DEFAULT_FREQUENCIES, "speed table frequencies, Hz",
-                                            flag="frequencies")
-    dwell_s: float = _field(3.0, "minimum time between switches, s", flag="dwell")
-    hysteresis: float = _field(0.01, "criterion margin a new mode must win by", flag="hysteresis")
+    seeds: int = _field(3, "seeds per controller", flag="seeds")
+    data: str | None = _field(None, "drive data file (CoT curves, gaits, safe switches, ground limits)",
+                              flag="data", default_text="the robot's shipped one")
+    transitions: str | None = _field(None, "transitions.json whose safe pairs replace the data's", flag="transitions",
+                                     default_text="the data's")
+    dwell_s: float = _field(3.0, "minimum time between switches made for energy, s", flag="dwell")
     max_rate_hz_s: float = _field(1.0, "fastest gait-frequency change, Hz/s", flag="max-rate")
+    kp: float = _field(0.5, "speed loop proportional gain (relative)", flag="kp")
+    ki: float = _field(0.5, "speed loop integral gain (relative, per s)", flag="ki")
     thresholds: tuple[float, float] = _field((0.2, 0.45), "threshold switcher: walk < V1 <= trot < V2 <= gallop",
                                              flag="thresholds")
 
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
             raise ParameterError(f"sim must be a SimConfig, got {type(self.sim).__name__}")
-        if self.sim.mapping is None:  # record the mapping actually used
+        if self.sim.mapping is None:  # recorded; the drive's gaits are each mode's own (the data's)
             object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=self.sim.robot.mapping))
         cmd = parse_command(self.command)
         object.__setattr__(self, "command", str(cmd))
-        for name in ("seeds", "dwell_s", "hysteresis", "max_rate_hz_s"):
+        for name in ("seeds", "dwell_s", "max_rate_hz_s", "kp", "ki"):
             object.__setattr__(self, name, number(getattr(self, name), name, **DRIVE_BOUNDS[name]))
-        object.__setattr__(self, "frequencies", self._numbers("frequencies", self.frequencies))
-        if len(set(self.frequencies)) < 2:
-            raise DriveError("frequencies needs at least two different frequencies")
         thresholds = self._numbers("thresholds", self.thresholds)
         if len(thresholds) != 2:
             raise DriveError(f"thresholds needs two speeds V1,V2, got {excerpt(self.thresholds)}")
         if not thresholds[0] < thresholds[1]:
             raise ParameterError(f"thresholds must be v1 < v2, got {thresholds[0]:g}, {thresholds[1]:g}")
         object.__setattr__(self, "thresholds", thresholds)
-        choice(self.style, "style", STYLES)
-        for name in ("transitions", "speed_table"):
+        for name in ("transitions", "data", "course"):
             v = getattr(self, name)
             if v is not None:
                 if not isinstance(v, (str, os.PathLike)) or not os.fspath(v):
@@ -202,12 +194,11 @@ class DriveConfig:
         else:
             seconds = number(self.seconds, "seconds", **DRIVE_BOUNDS["seconds"])
             object.__setattr__(self, "seconds", seconds)
-        if self.sim.seconds != seconds:
-            object.__setattr__(self, "sim", dataclasses.replace(self.sim, seconds=seconds))
-        if cmd.times[-1] >= self.sim.seconds:
+        if cmd.times[-1] >= seconds:
             raise DriveError(f"the command's last entry ({cmd.times[-1]:g} s) is not before the end of the run "
-                             f"({self.sim.seconds:g} s)")
-        check_size((len(self.modes) + 2) * self.seeds, self.sim.steps)
+                             f"({seconds:g} s)")
+        if any(v <= 0 for v in cmd.speeds):
+            raise DriveError(f"command {cmd}: every commanded speed must be > 0 m/s (a course moves)")
 
     @staticmethod
     def _numbers(name: str, values) -> tuple[float, ...]:
@@ -216,16 +207,14 @@ class DriveConfig:
         return tuple(float(number(v, name, **DRIVE_BOUNDS[name])) for v in values)
 
     @property
+    def command_seconds(self) -> float:
+        """The length of the command's course: :attr:`seconds`, else its last time + 15 s."""
+        return self.seconds if self.seconds is not None else max(self.cmd.times[-1] + 15.0, 10.0)
+
+    @property
     def cmd(self) -> Command:
         """The speed command."""
         return parse_command(self.command)
-
-    @property
-    def transitions_path(self) -> Path:
-        """The transitions file: :attr:`transitions`, else the robot's default one."""
-        if self.transitions is not None:
-            return Path(self.transitions)
-        return Path("results") / f"transitions-{io.file_name_part(self.sim.robot_name)}" / "transitions.json"
 
     def replace(self, **settings) -> "DriveConfig":
         """A copy with settings changed by dotted key (see :func:`drive_config`)."""

@@ -1,14 +1,11 @@
-"""Strict readers of the files ``cpg-mj drive`` takes: a ``transitions.json`` and a
-speed table. Every value has the type the writer gives it; anything else (``"safe":
-"no"``, ``"blend_cycles": true``, criteria that are not numbers) is refused in one line,
+"""Strict readers of the ``transitions.json`` files ``cpg-mj drive`` takes. Every value has the type the writer gives it; anything else (``"safe":
+"no"``, ``"blend_cycles": true``) is refused in one line,
 never read as something else. (:mod:`cpg_mj.studies.drive` calls these with its
 ``DriveError``.)"""
 
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
@@ -46,18 +43,3 @@ def blend_cycles(path, error=CpgMjError) -> float:
     if isinstance(blend, bool) or not isinstance(blend, (int, float)) or not math.isfinite(blend) or not blend > 0:
         raise error(f"transitions file {path} holds no blend_cycles setting (a number > 0), got {io.excerpt(blend)}")
     return float(blend)
-
-
-def read_speed_table(path, error=CpgMjError) -> dict:
-    doc = io.read_json(path, f"speed table {path}", error)
-    if not isinstance(doc, dict):
-        raise error(f"speed table {path}: not a speed table (not an object)")
-    return doc
-
-
-def check_criteria(table, where: str, error=CpgMjError):
-    """A speed table's criteria must be finite numbers wherever a mode stood (and one did)."""
-    if not np.any(table.upright) or not np.all(np.isfinite(table.criterion[table.upright])):
-        raise error(f"{where}: criteria must be finite numbers where a mode stood upright "
-                    "(and some mode must stand)")
-    return table

@@ -42,7 +42,7 @@ from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.sim.config import MAX_FREQUENCY_HZ
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError, ParameterError
-from cpg_mj.util.validation import excerpt, number
+from cpg_mj.util.validation import check_table, excerpt, number
 
 MAX_STIFFNESS_SCALE = 4.0
 """Largest servo stiffness scale (4x the robot's gains)."""
@@ -146,11 +146,7 @@ class GaitTable:
 
 def _gait_from(d: dict, i: int, default: LegMapping) -> Gait:
     where = f"gaits: gait {i + 1}"
-    if not isinstance(d, dict):
-        raise GaitsError(f"{where} must be a table, got {excerpt(d)}")
-    unknown = [k for k in d if k not in GAIT_KEYS]
-    if unknown:
-        raise GaitsError(f"{where}: unknown key {unknown[0]!r}; known: {', '.join(GAIT_KEYS)}")
+    check_table(d, where, GAIT_KEYS, GaitsError)
     for k in ("mode", "speed_mps", "frequency_hz"):
         if k not in d:
             raise GaitsError(f"{where} needs {k!r}")

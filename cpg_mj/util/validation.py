@@ -88,3 +88,14 @@ def choice(value, name: str, options) -> str:
     if not isinstance(value, str) or value not in options:
         raise ParameterError(f"{name} must be one of {', '.join(options)}, got {excerpt(value)}")
     return value
+
+
+def check_table(d, where: str, keys, error=ParameterError) -> dict:
+    """``d`` must be a table (dict) whose keys are all among ``keys``; else ``error`` in one
+    line naming the first unknown key and the known ones."""
+    if not isinstance(d, dict):
+        raise error(f"{where} must be a table, got {excerpt(d)}")
+    unknown = [k for k in d if k not in keys]
+    if unknown:
+        raise error(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(keys)})")
+    return d

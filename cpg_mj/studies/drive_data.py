@@ -1,0 +1,263 @@
+"""What the selector knows of a robot: each mode's CoT(v) curve and gaits, the safe
+switches and their cost, and the ground each mode is safe on.
+
+One JSON file per robot (``cpg_mj/data/drive/<robot>.json``, made by
+``experiments/drive_data.py`` from stored runs, each source's command, commit and file
+hash kept under ``provenance``):
+
+``curves``
+    per mode, from ``cpg-mj evaluate --gaits`` (tuned gaits, fresh seeds): the target
+    speeds, whether the mode was eligible there (upright, on speed, on heading), its cost of
+    transport (mean and 95% half-width) and its tuned gait. A mode *reaches* ``v`` when
+    ``v`` lies between two neighbouring eligible speeds (or on one). Its CoT at ``v`` is
+    interpolated linearly in speed on log CoT (so monotone between measured speeds, and
+    positive), and so is the interval's relative width; its gait's parameters
+    (hip amplitude, knee lift, duty factor, frequency) linearly in speed.
+``switches``
+    per ordered pair, from ``cpg-mj transitions``: safe or not (``style`` instant) and the
+    measured excess energy of the switch (J).
+``ground``
+    per mode, from ``cpg-mj evaluate --scenario all``: the lowest friction, the steepest
+    slope up and down, the largest rough amplitude and the push dv50 per direction it
+    passed. A mode is safe on a segment when the segment's ground is within those limits
+    by :data:`MARGINS` (a flat segment at the floor's friction without pushes is safe for
+    every mode).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from cpg_mj.robots.legs import LegMapping
+from cpg_mj.studies.course import Course, Segment
+from cpg_mj.util import io
+from cpg_mj.util.errors import CpgMjError
+
+G = 9.81
+SHIPPED = Path(__file__).resolve().parent.parent / "data" / "drive"
+MARGINS = {"friction": 0.05, "slope_deg": 2.0, "rough_frac": 0.8, "push_frac": 0.8}
+"""How far inside a mode's measured limits a segment must be: friction at least 0.05
+above the lowest it passed, slopes 2 deg below, rough and pushes at most 80% of its
+limits."""
+
+
+class DriveDataError(CpgMjError, ValueError):
+    """A drive data file that cannot be used."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ModeCurve:
+    """One mode's measured speeds, CoT and gaits (see the module docstring)."""
+
+    mode: str
+    speeds: np.ndarray
+    eligible: np.ndarray
+    cot: np.ndarray
+    cot_ci: np.ndarray
+    gaits: tuple[dict, ...]
+
+    def _bracket(self, v: float):
+        s, ok = self.speeds, self.eligible
+        for j in range(len(s)):
+            if ok[j] and abs(v - s[j]) < 1e-9:
+                return j, j, 0.0
+        for j in range(len(s) - 1):
+            if ok[j] and ok[j + 1] and s[j] <= v <= s[j + 1]:
+                return j, j + 1, (v - s[j]) / (s[j + 1] - s[j])
+        return None
+
+    def reaches(self, v: float) -> bool:
+        return self._bracket(v) is not None
+
+    @property
+    def range(self) -> tuple[float, float] | None:
+        """Slowest and fastest eligible speed, or None."""
+        s = self.speeds[self.eligible]
+        return (float(s.min()), float(s.max())) if s.size else None
+
+    def cot_at(self, v: float) -> tuple[float, float] | None:
+        """``(CoT, 95% half-width)`` at ``v`` m/s, or None where the mode does not reach it."""
+        b = self._bracket(v)
+        if b is None:
+            return None
+        i, j, u = b
+        lc = (1 - u) * math.log(self.cot[i]) + u * math.log(self.cot[j])
+        rel = (1 - u) * self.cot_ci[i] / self.cot[i] + u * self.cot_ci[j] / self.cot[j]
+        c = math.exp(lc)
+        return c, c * rel
+
+    def gait_at(self, v: float) -> tuple[LegMapping, float]:
+        """The mode's gait for ``v``: mapping and feed-forward frequency (Hz). Parameters are
+        interpolated between the nearest eligible speeds (or all, if none is); outside
+        them the mapping is the nearest one's and the frequency scales with ``v``."""
+        idx = np.flatnonzero(self.eligible) if self.eligible.any() else np.arange(len(self.speeds))
+        s = self.speeds[idx]
+        gs = [self.gaits[k] for k in idx]
+        keys = ("hip_amplitude", "knee_lift", "duty_factor")
+        vals = {k: float(np.interp(v, s, [g[k] for g in gs])) for k in keys}
+        f = np.array([g["frequency_hz"] for g in gs])
+        if v < s[0]:
+            hz = f[0] * v / s[0]
+        elif v > s[-1]:
+            hz = f[-1] * v / s[-1]
+        else:
+            hz = float(np.interp(v, s, f))
+        return LegMapping(**vals, shape=gs[0].get("shape", "warped")), float(hz)
+
+
+@dataclasses.dataclass(frozen=True)
+class DriveData:
+    """Everything the selector knows of one robot (see the module docstring)."""
+
+    robot: str
+    mass_kg: float
+    curves: dict
+    switches: dict  # (from, to) -> {"safe": bool, "excess_j": float}
+    ground: dict  # mode -> limits
+    provenance: dict = dataclasses.field(default_factory=dict, compare=False)
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        return tuple(self.curves)
+
+    @property
+    def safe(self) -> set:
+        return {k for k, v in self.switches.items() if v["safe"]}
+
+    def switch_cost(self, route: list[str]) -> float:
+        """Measured excess energy of a chain of switches (J)."""
+        return float(sum(self.switches[(a, b)]["excess_j"] for a, b in zip(route, route[1:])))
+
+    def energy_per_m(self, mode: str, v: float) -> tuple[float, float] | None:
+        """Predicted ``(J/m, 95% half-width)`` of ``mode`` at ``v`` on flat ground, or None."""
+        c = self.curves[mode].cot_at(v)
+        return None if c is None else (c[0] * self.mass_kg * G, c[1] * self.mass_kg * G)
+
+    def safe_on(self, mode: str, seg: Segment, floor_mu: float | None = None) -> bool:
+        """Whether ``mode`` is within its measured limits on ``seg``'s ground."""
+        lim = self.ground.get(mode)
+        if lim is None:
+            return seg.flat and seg.friction is None and not seg.pushes
+        mu = seg.friction
+        if mu is not None and (floor_mu is None or mu < floor_mu):
+            if not (mu >= lim["friction_lowest"] + MARGINS["friction"]):
+                return False
+        if seg.slope_deg > 0 and not (seg.slope_deg <= lim["slope_up_deg"] - MARGINS["slope_deg"]):
+            return False
+        if seg.slope_deg < 0 and not (-seg.slope_deg <= lim["slope_down_deg"] - MARGINS["slope_deg"]):
+            return False
+        if seg.rough_m > 0 and not (seg.rough_m <= MARGINS["rough_frac"] * lim["rough_m"]):
+            return False
+        for p in seg.pushes:
+            if not (p.dv_mps <= MARGINS["push_frac"] * lim["push_dv50_mps"].get(p.direction, math.nan)):
+                return False
+        return True
+
+    def to_dict(self) -> dict:
+        return {
+            "robot": self.robot, "mass_kg": self.mass_kg,
+            "curves": {m: {"speeds_mps": c.speeds.tolist(), "eligible": c.eligible.tolist(), "cot": c.cot.tolist(),
+                           "cot_ci95": c.cot_ci.tolist(), "gaits": list(c.gaits)} for m, c in self.curves.items()},
+            "switches": [{"from": a, "to": b, **v} for (a, b), v in sorted(self.switches.items())],
+            "ground": io.json_safe(self.ground),
+            "margins": MARGINS, "provenance": self.provenance,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str) -> "DriveData":
+        try:
+            curves = {}
+            for m, c in d["curves"].items():
+                sp = np.array(c["speeds_mps"], dtype=float)
+                cur = ModeCurve(str(m), sp, np.array(c["eligible"], dtype=bool), np.array(c["cot"], dtype=float),
+                                np.array(c["cot_ci95"], dtype=float), tuple(dict(g) for g in c["gaits"]))
+                n = len(sp)
+                if not (n >= 1 and len(cur.eligible) == len(cur.cot) == len(cur.cot_ci) == len(cur.gaits) == n
+                        and np.all(np.diff(sp) > 0) and np.all(cur.cot[cur.eligible] > 0)):
+                    raise ValueError(f"mode {m}: speeds must increase and match cot, eligible and gaits")
+                curves[str(m)] = cur
+            switches = {(str(p["from"]), str(p["to"])): {"safe": bool(p["safe"]), "excess_j": float(p["excess_j"])}
+                        for p in d["switches"]}
+            ground = io.decode_non_finite(d["ground"])
+            mass = float(d["mass_kg"])
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise DriveDataError(f"{where}: not a drive data file ({e})") from None
+        if not curves or not mass > 0:
+            raise DriveDataError(f"{where}: no curves or no mass")
+        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}))
+
+
+def read_drive_data(path) -> DriveData:
+    doc = io.read_json(path, f"drive data {path}", DriveDataError)
+    if not isinstance(doc, dict):
+        raise DriveDataError(f"drive data {path}: not an object")
+    return DriveData.from_dict(doc, f"drive data {path}")
+
+
+def shipped_path(robot_name: str) -> Path:
+    return SHIPPED / f"{io.file_name_part(robot_name)}.json"
+
+
+def check_course(data: DriveData, course: Course, modes, floor_mu: float | None) -> None:
+    """Refuse a course with a segment no mode can traverse (before any simulation): none of
+    ``modes`` both reaches its speed and is safe on its ground."""
+    for j, seg in enumerate(course.segments):
+        ok = [m for m in modes if data.curves[m].reaches(seg.speed_mps) and data.safe_on(m, seg, floor_mu)]
+        if not ok:
+            reach = [m for m in modes if data.curves[m].reaches(seg.speed_mps)]
+            why = (f"no mode reaches {seg.speed_mps:g} m/s" if not reach else
+                   f"the modes reaching {seg.speed_mps:g} m/s ({', '.join(reach)}) are not safe on {seg.ground_text()}")
+            raise DriveDataError(f"course {course.name}: segment {j + 1} cannot be traversed: {why} "
+                                 f"(measured speeds and limits of {data.robot})")
+
+
+# ------------------------------------------------------------------------------ building
+def curves_from_matched(docs: list[dict]) -> tuple[dict, float]:
+    """Per mode curves from ``matched.json`` documents (any speeds; later files win a tie)."""
+    rows = {}
+    mass = math.nan
+    for doc in docs:
+        for sp in doc["speeds"]:
+            for r in sp["rows"]:
+                rows[(r["mode"], float(r["speed_target_mps"]))] = r
+        mass = float(doc.get("mass_kg", mass)) if "mass_kg" in doc else mass
+    curves = {}
+    for m in dict.fromkeys(k[0] for k in rows):
+        speeds = sorted(v for (mm, v) in rows if mm == m)
+        rs = [rows[(m, v)] for v in speeds]
+        elig = [bool(r["eligible"]) for r in rs]
+        cot = [float(r["cot"][0]) if r["upright"] else math.nan for r in rs]
+        ci = [float(r["cot"][1]) if r["upright"] else math.nan for r in rs]
+        gaits = [{k: r["gait"][k] for k in ("frequency_hz", "hip_amplitude", "knee_lift", "duty_factor", "shape")}
+                 for r in rs]
+        elig = [e and math.isfinite(c) and c > 0 for e, c in zip(elig, cot)]
+        curves[m] = ModeCurve(m, np.array(speeds), np.array(elig), np.nan_to_num(np.array(cot), nan=0.0),
+                              np.nan_to_num(np.array(ci), nan=0.0), tuple(gaits))
+    return curves, mass
+
+
+def switches_from_transitions(doc: dict, style: str = "instant") -> dict:
+    out = {}
+    for p in doc["pairs"]:
+        if p["style"] == style and not p["control"]:
+            out[(p["from"], p["to"])] = {"safe": bool(p["safe"]), "excess_j": float(p["excess_work_j_mean"])}
+    return out
+
+
+def ground_from_robustness(doc: dict) -> dict:
+    """Per mode limits from a suite's ``robustness.json`` (NaN: never passed the easiest level)."""
+    sc = doc["scenarios"]
+    out = {}
+    modes = list(sc["friction"]["thresholds"])
+    for m in modes:
+        def val(name, key, m=m):
+            v = sc[name]["thresholds"][m][key]["value"]
+            return math.nan if v in (None, "nan") else float(v)
+        out[m] = {"friction_lowest": val("friction", "lowest"), "slope_up_deg": val("slope", "up"),
+                  "slope_down_deg": val("slope", "down"), "rough_m": val("rough", "largest"),
+                  "push_dv50_mps": {d: val("push", d) for d in ("+x", "-x", "+y", "-y")}}
+    return out

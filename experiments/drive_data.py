@@ -1,0 +1,85 @@
+"""Make a robot's drive data (``cpg_mj/data/drive/<robot>.json``) from stored runs.
+
+    python experiments/drive_data.py --robot quadruped \\
+        --matched docs/results/matched-quadruped docs/results/matched-quadruped-fast ... \\
+        --transitions docs/results/transitions --scenarios docs/results/scenarios \\
+        --out cpg_mj/data/drive/quadruped.json
+
+* ``--matched``: folders of ``cpg-mj evaluate --gaits`` (tuned gaits on fresh seeds), any
+  speeds: each mode's CoT(v) curve and gaits;
+* ``--transitions``: a ``cpg-mj transitions`` folder: the safe switches and their energy;
+* ``--scenarios``: a ``cpg-mj evaluate --scenario all`` folder: each mode's ground limits.
+
+Each source's file hash, command and commit (from its manifest) go under ``provenance``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from cpg_mj.robots.registry import get_robot
+from cpg_mj.studies.drive_data import (
+    DriveData,
+    curves_from_matched,
+    ground_from_robustness,
+    switches_from_transitions,
+)
+from cpg_mj.util import io
+
+
+def source(folder: Path, name: str) -> tuple[dict, dict]:
+    path = folder / name
+    if not path.is_file():
+        sys.exit(f"drive_data: no {name} in {folder}")
+    raw = path.read_bytes()
+    man = {}
+    if (folder / "manifest.json").is_file():
+        man = json.loads((folder / "manifest.json").read_text())
+    cmd = man.get("command")
+    if isinstance(cmd, list):
+        cmd = " ".join(["cpg-mj"] + [str(c) for c in cmd[1:]])
+    return json.loads(raw), {"file": str(path), "sha256": hashlib.sha256(raw).hexdigest(), "command": cmd,
+                             "git_commit": man.get("git_commit"), "created": man.get("created")}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", required=True)
+    ap.add_argument("--matched", nargs="+", type=Path, required=True)
+    ap.add_argument("--transitions", type=Path, required=True)
+    ap.add_argument("--scenarios", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args(argv)
+    robot = get_robot(a.robot)
+    prov = {"matched": [], "made_by": "python experiments/drive_data.py " + " ".join(sys.argv[1:])}
+    docs = []
+    for f in a.matched:
+        d, p = source(f, "matched.json")
+        if d.get("robot") != robot.name:
+            sys.exit(f"drive_data: {f} is for robot {d.get('robot')}, not {robot.name}")
+        docs.append(d)
+        prov["matched"].append(p)
+    curves, _ = curves_from_matched(docs)
+    tr, prov["transitions"] = source(a.transitions, "transitions.json")
+    rb, prov["scenarios"] = source(a.scenarios, "robustness.json")
+    prov["notes"] = ("safe switches and ground limits were measured with the robot's shared leg mapping at "
+                     f"{tr['sim']['frequency_hz']:g} Hz; CoT curves and gaits with each mode's tuned gait")
+    mass = float(np.sum(robot.load_model().body_mass))
+    data = DriveData(robot.name, mass, curves, switches_from_transitions(tr), ground_from_robustness(rb), prov)
+    io.write_json(a.out, data.to_dict())
+    for m, c in curves.items():
+        r = c.range
+        print(f"{m:7s} reaches {'-' if r is None else f'{r[0]:.2f}-{r[1]:.2f} m/s'}  "
+              f"eligible at {[float(v) for v in c.speeds[c.eligible]]}")
+    print(f"{len(data.safe)} safe switches; wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
