@@ -463,14 +463,12 @@ def test_transitions_file_safe_must_be_a_boolean(tmp_path):
     from cpg_mj.studies.drive import DriveError
     pair = {"style": "instant", "from": "walk", "to": "trot", "control": False, "safe": "no"}
     t = tmp_path / "t.json"
-    t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": True}}))
+    t.write_text(__import__("json").dumps({"pairs": [pair]}))
     with pytest.raises(DriveError, match="safe must be true or false"):
         drive_inputs.safe_pairs(t, "instant", DriveError)
-    with pytest.raises(DriveError, match="blend_cycles"):
-        drive_inputs.blend_cycles(t, DriveError)
     pair["safe"] = True
-    t.write_text(__import__("json").dumps({"pairs": [pair], "settings": {"blend_cycles": 0.5}}))
-    assert drive_inputs.safe_pairs(t) == {("walk", "trot")} and drive_inputs.blend_cycles(t) == 0.5
+    t.write_text(__import__("json").dumps({"pairs": [pair]}))
+    assert drive_inputs.safe_pairs(t) == {("walk", "trot")}
 
 
 @pytest.mark.parametrize("command", ["transitions", "drive"])

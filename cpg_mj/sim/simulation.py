@@ -172,12 +172,7 @@ class Simulation:
         mapping per simulation (``mappings``).
         """
         if mode is not None:
-            if self.blend_steps and self.k > 0:
-                self.blend_from[i] = self.net.coeffs[i]
-                self.blend_to[i] = mode.array
-                self.blend_k0[i] = self.k
-            else:
-                self.net.set_modes(mode, ids=[i])
+            self._switch(i, mode, self.k)
         if mode_index is not None:
             self.mode_index[i] = int(mode_index)
         if frequency_hz is not None:
@@ -189,6 +184,16 @@ class Simulation:
             if not isinstance(self.mapping, MappingBatch):
                 raise ParameterError("steering the leg mapping needs one mapping per simulation (mappings=...)")
             self.mapping = self.mapping.with_row(i, mapping)
+
+    def _switch(self, i: int, mode: TransitionMatrix, k: int) -> None:
+        """Switch simulation ``i`` to ``mode`` at control step ``k``: at once, or a blend
+        starting there (``switch_blend_cycles``; never at step 0)."""
+        if self.blend_steps and k > 0:
+            self.blend_from[i] = self.net.coeffs[i]
+            self.blend_to[i] = mode.array
+            self.blend_k0[i] = k
+        else:
+            self.net.set_modes(mode, ids=[i])
 
     def _set_frequency(self, k: int) -> None:
         for i, d in enumerate(self._freq):
@@ -234,12 +239,7 @@ class Simulation:
             if k in self._switch_steps:
                 for i in range(n):
                     if k in self._switches[i]:
-                        if self.blend_steps and k > 0:
-                            self.blend_from[i] = net.coeffs[i]
-                            self.blend_to[i] = self._switches[i][k].array
-                            self.blend_k0[i] = k
-                        else:
-                            net.set_modes(self._switches[i][k], ids=[i])
+                        self._switch(i, self._switches[i][k], k)
                         self.mode_index[i] = self._entry_index[i][k]
             if self.blend_steps:
                 self._blend(k)

@@ -102,6 +102,9 @@ class Fixed:
         self.mode = mode
         self.name = f"fixed {mode}"
 
+    def first(self, s: Situation) -> str:
+        return self.mode
+
     def decide(self, s: Situation, cur: str, last_switch: float) -> str:
         return self.mode
 
@@ -110,6 +113,9 @@ class Threshold:
     def __init__(self, v1: float, v2: float):
         self.v1, self.v2 = v1, v2
         self.name = "threshold walk/trot/gallop"
+
+    def first(self, s: Situation) -> str:
+        return self.decide(s, "", -math.inf)
 
     def decide(self, s: Situation, cur: str, last_switch: float) -> str:
         return "walk" if s.speed < self.v1 else ("trot" if s.speed < self.v2 else "gallop")

@@ -35,7 +35,16 @@ from cpg_mj.network.schedule import Schedule
 from cpg_mj.output.provenance import config_dict
 from cpg_mj.sim.simulation import Simulation
 from cpg_mj.studies import drive_inputs
-from cpg_mj.studies.controllers import DECISION_S, Fixed, Selector, SpeedLoop, Threshold, one_cycle_speed, situation
+from cpg_mj.studies.controllers import (
+    DECISION_S,
+    F_MIN_HZ,
+    Fixed,
+    Selector,
+    SpeedLoop,
+    Threshold,
+    one_cycle_speed,
+    situation,
+)
 from cpg_mj.studies.course import Course, CourseError, command_course, course_path, read_course
 from cpg_mj.studies.drive_config import (  # noqa: F401 - the drive's configuration, re-exported
     DEFAULT_COMMAND,
@@ -51,7 +60,7 @@ from cpg_mj.studies.drive_config import (  # noqa: F401 - the drive's configurat
     parse_command,
 )
 from cpg_mj.studies.drive_data import DriveData, DriveDataError, check_course, read_drive_data, shipped_path
-from cpg_mj.studies.terrain import course_model
+from cpg_mj.studies.terrain import course_model, floor_friction
 
 SETTLE_S = 2.0
 FREQUENCY_CEILING_HZ = 5.0
@@ -88,14 +97,6 @@ def drive_data(dc: DriveConfig) -> DriveData:
     return data
 
 
-def floor_friction(sim) -> float:
-    m = sim.robot.load_model()
-    import mujoco
-
-    planes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
-    return float(m.geom_friction[planes[0], 0]) if planes else 1.0
-
-
 def prepare(dc: DriveConfig) -> tuple[Course, DriveData, list]:
     """Course, data and controllers, every check made before any simulation."""
     try:
@@ -110,7 +111,7 @@ def prepare(dc: DriveConfig) -> tuple[Course, DriveData, list]:
     for need in ("walk", "trot", "gallop"):
         if need not in names:
             raise DriveError(f"the threshold baseline needs mode {need!r} in the modes")
-    mu = floor_friction(dc.sim)
+    mu = floor_friction(dc.sim.robot.load_model())
     try:
         check_course(data, course, names, mu)
     except DriveDataError as e:
@@ -135,11 +136,11 @@ class Log:
     speed: np.ndarray  # one-cycle measured speed (NaN before a cycle)
 
 
-def _start(course: Course, data: DriveData, ctrl, among):
+def _start(course: Course, data: DriveData, ctrl):
     s0 = situation(course, 0.0, 0.0)
-    m0 = ctrl.first(s0) if isinstance(ctrl, Selector) else ctrl.decide(s0, "", -math.inf)
+    m0 = ctrl.first(s0)
     mapping, f = data.curves[m0].gait_at(s0.speed)
-    return m0, mapping, min(max(f, 0.3), FREQUENCY_CEILING_HZ)
+    return m0, mapping, min(max(f, F_MIN_HZ), FREQUENCY_CEILING_HZ)
 
 
 def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nthread: int = 0,
@@ -155,7 +156,7 @@ def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nt
     jobs = [(c, s) for c in ctrls for s in seeds]
     modes = {m.name: m for m in dc.modes}
     names = list(data.modes)
-    starts = [_start(course, data, c, list(modes)) for c, _ in jobs]
+    starts = [_start(course, data, c) for c, _ in jobs]
     kicks = [(int(round(t / dt)), dv) for t, dv in course.kicks() if 0 < round(t / dt) < steps]
     S = Simulation(sim, [Schedule.constant(modes[m0]) for m0, _, _ in starts], [s for _, s in jobs],
                    nthread=nthread, frequencies=[[(0, f0)] for _, _, f0 in starts], models=[model] * len(jobs),

@@ -1,11 +1,9 @@
-"""Strict readers of the ``transitions.json`` files ``cpg-mj drive`` takes. Every value has the type the writer gives it; anything else (``"safe":
-"no"``, ``"blend_cycles": true``) is refused in one line,
-never read as something else. (:mod:`cpg_mj.studies.drive` calls these with its
+"""The strict reader of the ``transitions.json`` files ``cpg-mj drive`` takes: every value
+has the type the writer gives it; anything else (``"safe": "no"``) is refused in one line,
+never read as something else. (:mod:`cpg_mj.studies.drive` calls it with its
 ``DriveError``.)"""
 
 from __future__ import annotations
-
-import math
 
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
@@ -34,12 +32,3 @@ def safe_pairs(path, style: str = "instant", error=CpgMjError) -> set:
         if p["style"] == style and p["safe"] and not p["control"]:
             out.add((p["from"], p["to"]))
     return out
-
-
-def blend_cycles(path, error=CpgMjError) -> float:
-    """The ``settings.blend_cycles`` a ``transitions.json`` was measured with (> 0)."""
-    settings = _transitions(path, error).get("settings")
-    blend = settings.get("blend_cycles") if isinstance(settings, dict) else None
-    if isinstance(blend, bool) or not isinstance(blend, (int, float)) or not math.isfinite(blend) or not blend > 0:
-        raise error(f"transitions file {path} holds no blend_cycles setting (a number > 0), got {io.excerpt(blend)}")
-    return float(blend)

@@ -90,6 +90,13 @@ def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORIT
                          rgba=rgba), a, top, quat
 
 
+def floor_friction(model: mujoco.MjModel) -> float:
+    """Sliding friction of the model's first floor plane (1 without one): the ground of a
+    segment that names no friction."""
+    planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    return float(model.geom_friction[planes[0], 0]) if planes.size else 1.0
+
+
 def rough_heights(j: int, nrow: int, ncol: int) -> np.ndarray:
     """Heights in [0, 1] of rough segment ``j`` (0.5 = the surface), its first and last
     cells flat so the field meets its neighbours at the surface."""
@@ -109,12 +116,11 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
     mujoco.mj_forward(base, data)
     torso = data.xpos[robot.layout.torso_id]
     x0, y0 = float(torso[0]) + LEAD_IN_M, float(torso[1])
-    floor_mu = 1.0
+    floor_mu = floor_friction(base)
     starts, ends, z0, z1 = _profile(course)
     depth = float(min(0.0, z0.min(), z1.min()))
     for g in spec.worldbody.geoms:
         if g.type == mujoco.mjtGeom.mjGEOM_PLANE:
-            floor_mu = float(g.friction[0])
             g.pos = [g.pos[0], g.pos[1], depth - 2.0]
     prio = int(base.geom_priority.max()) + PRIORITY_ABOVE if base.ngeom else PRIORITY_ABOVE
     mus = np.array([s.friction if s.friction is not None else floor_mu for s in course.segments])
