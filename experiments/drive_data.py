@@ -8,7 +8,11 @@
 * ``--matched``: folders of ``cpg-mj evaluate --gaits`` (tuned gaits on fresh seeds), any
   speeds: each mode's CoT(v) curve and gaits;
 * ``--transitions``: a ``cpg-mj transitions`` folder: the safe switches and their energy;
-* ``--scenarios``: a ``cpg-mj evaluate --scenario all`` folder: each mode's ground limits.
+* ``--scenarios``: a ``cpg-mj evaluate --scenario all`` folder: each mode's ground limits
+  (the push limits, and the rest where no drive study is given);
+* ``--study`` (optional): an ``experiments/drive_study.py`` folder: the switches and the
+  ground measured closed loop with the tuned gaits on real terrain; they replace the
+  transitions' switches and the scenarios' slope, friction and rough limits.
 
 Each source's file hash, command and commit (from its manifest) go under ``provenance``.
 """
@@ -28,7 +32,9 @@ from cpg_mj.studies.drive_data import (
     DriveData,
     curves_from_matched,
     ground_from_robustness,
+    switches_from_study,
     switches_from_transitions,
+    terrain_from_study,
 )
 from cpg_mj.util import io
 
@@ -52,8 +58,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", required=True)
     ap.add_argument("--matched", nargs="+", type=Path, required=True)
-    ap.add_argument("--transitions", type=Path, required=True)
-    ap.add_argument("--scenarios", type=Path, required=True)
+    ap.add_argument("--transitions", type=Path, default=None)
+    ap.add_argument("--scenarios", type=Path, default=None)
+    ap.add_argument("--study", type=Path, default=None)
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     robot = get_robot(a.robot)
@@ -66,12 +73,31 @@ def main(argv=None) -> int:
         docs.append(d)
         prov["matched"].append(p)
     curves, _ = curves_from_matched(docs)
-    tr, prov["transitions"] = source(a.transitions, "transitions.json")
-    rb, prov["scenarios"] = source(a.scenarios, "robustness.json")
-    prov["notes"] = ("safe switches and ground limits were measured with the robot's shared leg mapping at "
-                     f"{tr['sim']['frequency_hz']:g} Hz; CoT curves and gaits with each mode's tuned gait")
+    notes = ["CoT curves and gaits: each mode's tuned gait on fresh seeds"]
+    switches, terrain, ground = {}, {}, {}
+    if a.transitions is not None:
+        tr, prov["transitions"] = source(a.transitions, "transitions.json")
+        switches = switches_from_transitions(tr)
+        notes.append(f"switches: cpg-mj transitions (the shared leg mapping at {tr['sim']['frequency_hz']:g} Hz)")
+    if a.scenarios is not None:
+        rb, prov["scenarios"] = source(a.scenarios, "robustness.json")
+        ground = ground_from_robustness(rb)
+        notes.append(f"push limits{'' if a.study else ' and ground limits'}: the scenario suite (the shared leg "
+                     "mapping)")
+    else:
+        notes.append("no push limits: a segment with a push is safe for no mode")
+    if a.study is not None:
+        st, prov["study"] = source(a.study, "drive_study.json")
+        if st.get("robot") != robot.name:
+            sys.exit(f"drive_data: {a.study} is for robot {st.get('robot')}, not {robot.name}")
+        switches, terrain = switches_from_study(st, list(curves)), terrain_from_study(st)
+        notes.append("switches and the ground (slopes, friction, rough): the drive study, closed loop with each "
+                     "mode's tuned gait on real terrain (replacing the transitions' and the scenarios')")
+    if a.study is None and a.transitions is None:
+        notes.append("no switches measured: no switch is safe (curves only, e.g. to run the drive study)")
+    prov["notes"] = "; ".join(notes)
     mass = float(np.sum(robot.load_model().body_mass))
-    data = DriveData(robot.name, mass, curves, switches_from_transitions(tr), ground_from_robustness(rb), prov)
+    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain)
     io.write_json(a.out, data.to_dict())
     for m, c in curves.items():
         r = c.range

@@ -522,6 +522,39 @@ def drive_table(run: Run) -> str:
             + provenance(run, f"course `{d['course']['name']}`, {count(st.get('seeds', '?'), 'seed')}"))
 
 
+def drive_study_table(run: Run) -> str:
+    d = run.json("drive_study.json")
+    g, sw = d["ground"], d["switches"]
+    names = {"slope_up": "up to (deg)", "slope_down": "down to (deg)", "friction": "mu down to",
+             "rough": "rough to (cm)"}
+    rows = []
+    for m, by in g["modes"].items():
+        cells = [m]
+        for k in names:
+            run_ = []
+            for q, ok, r in sorted(by[k], key=lambda x: -x[0] if k == "friction" else x[0]):
+                if not ok:
+                    break
+                run_.append((q, r))
+            if not run_:
+                cells.append("none")
+                continue
+            q, r = run_[-1]
+            cells.append(f"{q * 100 if k == 'rough' else q:g} (x{r:.2f})")
+        rows.append(cells)
+    pairs = sw["pairs"]
+    unsafe = [f"{p['from']} -> {p['to']}" for p in pairs if not p["safe"]]
+    ex = [p["excess_j"] for p in pairs if p["safe"]]
+    speeds = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
+    return (table(["mode"] + list(names.values()), rows)
+            + f"\n\nEach cell: the hardest level crossed by every seed with every easier level, and the "
+              f"energy per metre there over flat ground (x ratio), at {g['speed_mps']:g} m/s, seeds "
+              f"{', '.join(str(s) for s in g['seeds'])}. Switches: {sum(p['safe'] for p in pairs)} of {len(pairs)} "
+              f"safe at every speed of {speeds} m/s both modes reach (unsafe: {', '.join(unsafe) or 'none'}); "
+              f"excess energy {min(ex):.0f} to {max(ex):.0f} J. The study took {d['wall_s']:.0f} s.\n\n"
+            + provenance(run, f"{d['robot']}, modes {', '.join(d['modes'])}"))
+
+
 def _median(size: dict, key: str, spec: str) -> str:
     """A bench median with its min-max over the rounds."""
     q = size.get("spread", {}).get(key, {})
@@ -900,6 +933,8 @@ BLOCKS: dict[str, Block] = {
     "drive-speed-step": Block(drive_table, ("drive-speed-step",), ("cpg-mj drive --course speed-step --out DIR",),
                               ("drive.json",)),
     "drive-climb": Block(drive_table, ("drive-climb",), ("cpg-mj drive --course climb --out DIR",), ("drive.json",)),
+    "drive-study": Block(drive_study_table, ("drive-study",),
+                         ("python experiments/drive_study.py --robot quadruped --out DIR",), ("drive_study.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),

@@ -8,7 +8,7 @@ import pytest
 
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.studies.course import SHIPPED, CourseError, course_from_dict, read_course
-from cpg_mj.studies.terrain import check_course, course_model
+from cpg_mj.studies.terrain import check_course, course_model, terrain_width
 
 MIXED = {"segment": [{"duration_s": 4.0, "speed_mps": 0.25},
                      {"length_m": 2.0, "speed_mps": 0.4, "slope_deg": 10.0, "friction": 0.4},
@@ -59,6 +59,14 @@ def test_the_ground_is_where_the_course_says():
         h.append(5.0 - d - float(ground.height(x)))
         assert model.geom(int(gid[0])).name == "course_rough_3"
     assert 0.01 < max(h) <= 0.02 + 1e-9 and -0.02 - 1e-9 <= min(h) < -0.01
+    # a robot whose heading drifts finds the ground far to the side too: the terrain is
+    # twice as wide as the course is long (the ramp is at its height 0.45 widths across)
+    side = 0.45 * terrain_width(course)
+    x = ground.x0 + 1.0
+    for dy in (side, -side):
+        d = mujoco.mj_ray(model, data, np.array([x, ground.y0 + dy, 5.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, gid)
+        assert 5.0 - d == pytest.approx(float(ground.height(x)), abs=1e-9)
+    assert side > course.length_m
     # the original floor is out of the way, below the lowest ground
     planes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
     assert all(model.geom_pos[g, 2] < min(ground.z_start.min(), ground.z_end.min()) - 1.0 for g in planes)

@@ -1,5 +1,6 @@
 """Automatic selection on a course (cpg_mj.studies.drive): controllers, closed loop, the CLI."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -17,6 +18,7 @@ from cpg_mj.studies.course import command_course
 from cpg_mj.studies.drive import DriveError, parse_command
 from cpg_mj.studies.drive_data import DriveData, ModeCurve, read_drive_data, shipped_path
 from cpg_mj.studies.routes import safe_route
+from cpg_mj.util import io
 from cpg_mj.util.errors import ParameterError
 
 GAIT = {"frequency_hz": 2.0, "hip_amplitude": 0.2, "knee_lift": 0.4, "duty_factor": 0.7, "shape": "warped"}
@@ -107,6 +109,75 @@ def test_on_the_speed_step_the_selector_is_never_unreached_while_a_safe_reaching
                 data.curves[g].reaches(s.speed) and safe_route(data.safe, among, cur, g) for g in among), (t, cur)
 
 
+def test_the_plan_avoids_a_dead_end_mode():
+    # trot is cheapest now, but from trot there is no way to the only mode that reaches
+    # the next segment's speed; walk costs a little more now and can go on to gallop
+    curves = {"walk": _curve("walk", [0.1, 0.3], [1.0, 0.8]), "trot": _curve("trot", [0.1, 0.3], [0.9, 0.7]),
+              "gallop": _curve("gallop", [0.5, 0.9], [0.9, 0.5])}
+    sw = {(a, b): {"safe": (a, b) in {("walk", "gallop")}, "excess_j": 1.0} for a in curves for b in curves if a != b}
+    data = DriveData("toy", 10.0, curves, sw, {})
+    course = command_course((0.0, 10.0), (0.2, 0.8), 20.0)
+    among = ["walk", "trot", "gallop"]
+    assert Selector(data, command_course((0.0,), (0.2,), 20.0), among).first(situation(course, 0.0, 0.0)) == "trot"
+    sel = Selector(data, course, among)
+    assert sel.first(situation(course, 0.0, 0.0)) == "walk"
+    assert sel.decide(situation(course, 10.5, 2.0), "walk", 0.0) == "gallop"
+
+
+def test_a_route_under_way_goes_on_to_its_next_hop_without_waiting_a_dwell():
+    data = _toy(safe={("walk", "trot"), ("trot", "gallop")})
+    course = command_course((0.0, 5.0), (0.2, 0.8), 20.0)
+    sel = Selector(data, course, ["walk", "trot", "gallop"], dwell_s=3.0, hop_s=1.0)
+    memo = {}
+    assert sel.decide(situation(course, 6.0, 2.0), "walk", 0.0, memo) == "trot"
+    assert memo["route"] == ["trot", "gallop"]
+    assert sel.decide(situation(course, 6.5, 2.1), "trot", 6.0, memo) == "trot"  # a hop waits hop_s
+    assert sel.decide(situation(course, 7.1, 2.3), "trot", 6.0, memo) == "gallop"  # not the 3 s dwell
+
+
+def test_no_switch_for_energy_while_the_hind_feet_are_still_on_the_last_segments_ground():
+    from cpg_mj.studies.course import Course, Segment
+    data = _toy(safe={("trot", "walk")})
+    course = Course("two", (Segment(0.2, length_m=3.0), Segment(0.25, length_m=3.0)))
+    sel = Selector(data, course, ["walk", "trot", "gallop"], dwell_s=0.0)
+    on_both = situation(course, 20.0, 3.1)
+    assert on_both.straddling and sel.decide(on_both, "trot", 0.0) == "trot"
+    assert not situation(course, 21.0, 3.4).straddling
+    assert sel.decide(situation(course, 21.0, 3.4), "trot", 0.0) == "walk"
+
+
+def test_measured_terrain_sets_safety_and_the_energy_ratio():
+    from cpg_mj.studies.course import Segment
+    data = dataclasses.replace(_toy(), terrain={"walk": {
+        "slope_up": [[4.0, True, 1.5], [8.0, True, 2.0], [12.0, False, float("nan")], [16.0, True, 3.0]],
+        "friction": [[0.6, True, 1.1], [0.4, False, float("nan")], [0.25, True, 1.3]]}})
+    up = lambda d: Segment(0.2, length_m=1.0, slope_deg=d)  # noqa: E731
+    assert data.safe_on("walk", up(8.0)) and not data.safe_on("walk", up(9.0))
+    assert not data.safe_on("walk", up(16.0))  # a pass beyond a failure does not count
+    assert data.ground_ratio("walk", up(6.0)) == pytest.approx(1.75)
+    assert data.ground_ratio("walk", up(2.0)) == pytest.approx(1.25)  # 1 on flat ground
+    assert data.energy_per_m("walk", 0.2, up(4.0))[0] == pytest.approx(1.5 * data.energy_per_m("walk", 0.2)[0])
+    slick = lambda mu: Segment(0.2, length_m=1.0, friction=mu)  # noqa: E731
+    assert data.safe_on("walk", slick(0.6), floor_mu=1.0) and not data.safe_on("walk", slick(0.5), floor_mu=1.0)
+    assert data.safe_on("walk", slick(1.2), floor_mu=1.0)  # above the floor's friction
+    assert data.ground_ratio("walk", slick(0.8)) == pytest.approx(1.05)
+    cheap = dataclasses.replace(data, terrain={"walk": {"friction": [[0.5, True, 0.7]]}})
+    assert cheap.ground_ratio("walk", slick(0.5)) == 1.0  # no saving counted on slippery ground
+    assert not data.safe_on("trot", up(4.0))  # no measured ground and no limits: flat only
+    back = DriveData.from_dict(json.loads(json.dumps(io.json_safe(data.to_dict()))), "x")
+    assert back.terrain["walk"]["slope_up"][1] == [8.0, True, 2.0]
+
+
+def test_the_switch_study_reads_a_switch_as_safe_only_when_every_speed_says_so():
+    from cpg_mj.studies.course_study import combine_switches
+    per = [{"pairs": [{"from": "a", "to": "b", "safe": True, "excess_j": 10.0},
+                      {"from": "b", "to": "a", "safe": True, "excess_j": 4.0}]},
+           {"pairs": [{"from": "a", "to": "b", "safe": False, "excess_j": 30.0}]}]
+    got = {(p["from"], p["to"]): p for p in combine_switches(per)}
+    assert not got[("a", "b")]["safe"] and got[("a", "b")]["excess_j"] == 20.0 and got[("a", "b")]["speeds"] == 2
+    assert got[("b", "a")]["safe"]
+
+
 def test_steering_a_simulation_equals_the_same_plan_made_in_advance():
     cfg = SimConfig(seconds=2.0)
     walk, trot = parse_mode("walk"), parse_mode("trot")
@@ -123,6 +194,27 @@ def test_steering_a_simulation_equals_the_same_plan_made_in_advance():
         Simulation(cfg, [walk], [0]).steer(0, frequency_hz=2.0)
     with pytest.raises(ParameterError):
         Simulation(cfg, [walk], [0], frequencies=[[(0, 2.0)]]).steer(0, frequency_hz=4.0)  # above its RK4 steps
+
+
+def test_a_turn_yaws_the_robot_its_way_and_no_turn_changes_nothing():
+    from cpg_mj.metrics.physics import headings
+    from cpg_mj.studies.controllers import heading_turn
+    cfg = SimConfig(seconds=4.0)
+    trot = parse_mode("trot")
+    yaw = {}
+    for u in (None, 0.0, 0.3, -0.3):
+        s = Simulation(cfg, [trot], [0], frequencies=[[(0, 2.0)]]).run(until=100)
+        if u is not None:
+            s.steer(0, turn=u)
+        r = s.run().recordings()[0]
+        yaw[u] = r
+    assert np.array_equal(yaw[None].qpos, yaw[0.0].qpos)  # a zero turn leaves the run bit for bit
+    turned = {u: float(headings(yaw[u].torso_quat)[-1] - headings(yaw[u].torso_quat)[100]) for u in (0.0, 0.3, -0.3)}
+    assert turned[0.3] > turned[0.0] + 0.2 and turned[-0.3] < turned[0.0] - 0.2  # left, right (> 11 deg)
+    with pytest.raises(ParameterError):
+        Simulation(cfg, [trot], [0]).steer(0, turn=0.9)
+    # the heading loop turns toward the centre line and along it
+    assert heading_turn(0.0, 1.0) < 0 < heading_turn(0.0, -1.0) and heading_turn(0.2, 0.0) < 0
 
 
 def test_steering_the_mapping_changes_the_motion():
@@ -192,3 +284,21 @@ def test_drive_without_data_for_the_robot_says_how_to_make_it(tmp_path, capsys):
     rc = cli.main(["drive", "--robot", str(desc), "--out", str(tmp_path / "run"), "--no-video"])
     err = capsys.readouterr().err
     assert rc == 2 and "no drive data for robot" in err and "experiments/drive_data.py" in err
+
+
+def test_the_ground_study_reads_work_and_distance_over_the_feature_stretch_only():
+    from types import SimpleNamespace
+
+    from cpg_mj.studies.course_study import ground_course, stretch_energy
+    t = np.arange(0.0, 20.0, 0.01)
+    x = 0.5 + 0.4 * t  # 0.4 m/s from 0.5 m past x0 = 0.5
+    pos = np.stack([x, np.zeros_like(x), np.full_like(x, 0.3)], 1)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    power = np.where(t < 5.0, 10.0, 30.0)  # the stretch [1.5, 4.5] m is crossed from 3.75 s to 11.25 s
+    rec = SimpleNamespace(t=t, torso_pos=pos, torso_quat=quat, power=power)
+    work, d = stretch_energy(rec, 0.5, 1.5, 4.5)
+    assert d == pytest.approx(3.0, abs=0.01)
+    assert work == pytest.approx(10.0 * 1.25 + 30.0 * 6.25, abs=0.3)
+    assert stretch_energy(rec, 0.5, 1.5, 99.0) is None  # never got past the end: no reading
+    c = ground_course("slope_down", 8.0)
+    assert [s.slope_deg for s in c.segments] == [0.0, -8.0, 0.0] and c.length_m == pytest.approx(6.0)

@@ -34,6 +34,7 @@ from cpg_mj.network.cpg import CPGNetwork, NetworkState
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.robots.legs import LegMapping, MappingBatch, leg_targets
+from cpg_mj.robots.spec import LEGS
 from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramp
 from cpg_mj.sim.config import (
     MAX_CPG_SUBSTEPS,
@@ -47,6 +48,11 @@ from cpg_mj.sim.recording import Recording
 from cpg_mj.util import io
 from cpg_mj.util.errors import ParameterError
 from cpg_mj.util.validation import number
+
+MAX_TURN = 0.5
+"""The largest turn :meth:`Simulation.steer` takes: half the hip swing more on one side."""
+TURN_SIDE = np.array([-1.0 if leg[0] == "L" else 1.0 for leg in LEGS])
+"""Per leg (:data:`~cpg_mj.robots.spec.LEGS`), how a turn scales its hip swing."""
 
 
 class Simulation:
@@ -103,6 +109,7 @@ class Simulation:
         self.k = 0
         self.mode_index = np.zeros(self.n, dtype=np.int64)
         self.alive = np.ones(self.n, dtype=bool)
+        self.turn = np.zeros(self.n)
         self.failure = [""] * self.n
         self.failure_time = np.full(self.n, np.nan)
         self.prev_time = np.zeros(self.n)
@@ -160,10 +167,17 @@ class Simulation:
         return out
 
     def steer(self, i: int, mode: TransitionMatrix | None = None, mode_index: int | None = None,
-              frequency_hz: float | None = None, mapping: LegMapping | None = None) -> None:
-        """Change simulation ``i``'s mode, gait frequency or leg mapping from the current
-        control step on: the closed-loop control of a caller that runs the simulation a few
-        steps at a time (:meth:`run` with ``until``) and reads the state in between.
+              frequency_hz: float | None = None, mapping: LegMapping | None = None,
+              turn: float | None = None) -> None:
+        """Change simulation ``i``'s mode, gait frequency, leg mapping or turn from the
+        current control step on: the closed-loop control of a caller that runs the
+        simulation a few steps at a time (:meth:`run` with ``until``) and reads the state in
+        between.
+
+        ``turn`` in [-:data:`MAX_TURN`, :data:`MAX_TURN`] scales the hip swing of the left
+        legs by ``1 - turn`` and of the right legs by ``1 + turn`` (a positive turn yaws the
+        robot to its left, as a differential stride does); 0 (the default) leaves the
+        motion exactly as it was.
 
         A mode switches at once (or blends, with ``switch_blend_cycles``), ``mode_index`` is
         what the recording's ``mode_index`` holds from now on; a frequency needs frequency
@@ -184,6 +198,8 @@ class Simulation:
             if not isinstance(self.mapping, MappingBatch):
                 raise ParameterError("steering the leg mapping needs one mapping per simulation (mappings=...)")
             self.mapping = self.mapping.with_row(i, mapping)
+        if turn is not None:
+            self.turn[i] = number(turn, "turn", ge=-MAX_TURN, le=MAX_TURN)
 
     def _switch(self, i: int, mode: TransitionMatrix, k: int) -> None:
         """Switch simulation ``i`` to ``mode`` at control step ``k``: at once, or a blend
@@ -246,6 +262,8 @@ class Simulation:
             if self._freq is not None:
                 self._set_frequency(k)
             hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, ramp(k * dt, self.config.ramp_s))
+            if self.turn.any():
+                hip = hip * (1.0 + self.turn[:, None] * TURN_SIDE)
             c = self.robot.ctrl(hip, knee)
             # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
             # so does the ctrlrange clip in robot.ctrl): refuse both, before clipping.

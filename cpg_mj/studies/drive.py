@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from cpg_mj.metrics.confidence import t_interval
-from cpg_mj.metrics.physics import along_heading, detect_fall, path_length
+from cpg_mj.metrics.physics import along_heading, detect_fall, headings, path_length
 from cpg_mj.metrics.physics import moving_speed as physics_moving_speed
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.output.provenance import config_dict
@@ -42,6 +42,7 @@ from cpg_mj.studies.controllers import (
     Selector,
     SpeedLoop,
     Threshold,
+    heading_turn,
     one_cycle_speed,
     situation,
 )
@@ -144,15 +145,16 @@ def _start(course: Course, data: DriveData, ctrl):
 
 
 def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nthread: int = 0,
-               progress=None) -> dict:
-    """Run every controller on every seed, closed loop, in one batch (see the module docstring)."""
+               progress=None, seeds=None) -> dict:
+    """Run every controller on every seed (``seeds``, default 0 .. ``dc.seeds`` - 1), closed
+    loop, in one batch (see the module docstring)."""
     robot = dc.sim.robot
     model, ground = course_model(robot, course)
     dt = dc.sim.control_dt
     every = max(1, int(round(DECISION_S / dt)))
     steps = int(math.ceil(course.time_limit_s() / dt / every)) * every
     sim = dataclasses.replace(dc.sim, seconds=steps * dt, switch_blend_cycles=0.0)
-    seeds = list(range(dc.seeds))
+    seeds = list(range(dc.seeds)) if seeds is None else [int(x) for x in seeds]
     jobs = [(c, s) for c in ctrls for s in seeds]
     modes = {m.name: m for m in dc.modes}
     names = list(data.modes)
@@ -166,6 +168,7 @@ def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nt
               command=np.full((n, nd), np.nan), segment=np.zeros((n, nd), dtype=np.int64), speed=np.full((n, nd), np.nan))
     cur = [m0 for m0, _, _ in starts]
     last = [0.0] * n
+    memos = [{} for _ in range(n)]
     loops = [SpeedLoop(dc.kp, dc.ki, FREQUENCY_CEILING_HZ, dc.max_rate_hz_s, f=f0) for _, _, f0 in starts]
     for i, (m0, _, _) in enumerate(starts):
         S.steer(i, mode_index=names.index(m0))
@@ -183,14 +186,15 @@ def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nt
             if not S.alive[i]:
                 log.mode[i, d], log.frequency[i, d] = names.index(cur[i]), loops[i].f
                 continue
-            m = ctrl.decide(s, cur[i], last[i])
+            m = ctrl.decide(s, cur[i], last[i], memos[i])
             if m != cur[i]:
                 cur[i], last[i] = m, t
                 loops[i].reset()
                 S.steer(i, mode=modes[m], mode_index=names.index(m))
             mapping, f_ff = data.curves[m].gait_at(s.speed)
             f = loops[i].update(f_ff, s.speed, v, every * dt)
-            S.steer(i, frequency_hz=f, mapping=mapping)
+            yaw = float(headings(quat[i, k][None])[0])
+            S.steer(i, frequency_hz=f, mapping=mapping, turn=heading_turn(yaw, float(pos[i, k, 1] - ground.y0)))
             log.mode[i, d], log.frequency[i, d] = names.index(m), f
         if progress is not None:
             progress(S.k, steps)
@@ -280,7 +284,8 @@ def summary(agg: list[dict]) -> dict:
     best = min(done, key=lambda r: r["energy_per_m_j"]) if done else None
     return {"selector_falls": sel["falls"], "selector_completed": sel["completed"], "seeds": sel["seeds"],
             "fixed_completing": [r["controller"] for r in done],
-            "beats_every_completing_fixed_mode": bool(done) and all(r["verdict"] == "selector cheaper" for r in done),
+            "beats_every_completing_fixed_mode": bool(done) and sel["falls"] == 0 and sel["completed"] == sel["seeds"]
+            and all(r["verdict"] == "selector cheaper" for r in done),
             "best_fixed": best["controller"] if best else None,
             "versus_best_fixed": best["verdict"] if best else None}
 

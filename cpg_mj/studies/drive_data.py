@@ -22,6 +22,16 @@ hash kept under ``provenance``):
     passed. A mode is safe on a segment when the segment's ground is within those limits
     by :data:`MARGINS` (a flat segment at the floor's friction without pushes is safe for
     every mode).
+``terrain`` (optional; replaces ``ground`` for slopes, friction and rough ground)
+    per mode, from ``experiments/drive_study.py`` (:func:`cpg_mj.studies.course_study.ground_study`:
+    the mode's tuned gait and speed loop on short courses of real terrain): per kind
+    (``slope_up``, ``slope_down``, ``friction``, ``rough``) the levels tried, whether every
+    seed crossed without a fall, and the energy per metre on the feature over the same
+    stretch of flat ground. A mode is safe up to the last level of an unbroken run of
+    passes from the easiest; its energy there is the flat curve's times the ratio,
+    interpolated linearly in the level (1 on flat ground). On low friction a ratio below 1
+    (measured for some modes: a trot crosses ice at a lower frequency and power) is not
+    counted as a saving: it is read as 1 until it is explained.
 """
 
 from __future__ import annotations
@@ -43,6 +53,38 @@ MARGINS = {"friction": 0.05, "slope_deg": 2.0, "rough_frac": 0.8, "push_frac": 0
 """How far inside a mode's measured limits a segment must be: friction at least 0.05
 above the lowest it passed, slopes 2 deg below, rough and pushes at most 80% of its
 limits."""
+
+TERRAIN_KINDS = ("slope_up", "slope_down", "friction", "rough")
+
+
+def _run(t: dict, kind: str) -> list:
+    """The unbroken run of passed levels of ``kind`` from the easiest, easiest first."""
+    levels = sorted(t.get(kind, []), key=lambda r: -r[0] if kind == "friction" else r[0])
+    out = []
+    for q, ok, r in levels:
+        if not ok:
+            break
+        out.append((q, r))
+    return out
+
+
+def _limit(t: dict, kind: str) -> float:
+    """The hardest level of ``kind`` passed with every easier one (friction: the lowest)."""
+    run = _run(t, kind)
+    if kind == "friction":
+        return run[-1][0] if run else math.inf
+    return run[-1][0] if run else 0.0
+
+
+def _ratio(t: dict, kind: str, q: float) -> float:
+    run = _run(t, kind)
+    if not run:
+        return 1.0
+    if kind == "friction":  # 1 at mu 1 (or just above the easiest level), the levels below
+        xs = sorted(q_ for q_, _ in run)
+        ys = [dict(run)[x] for x in xs]
+        return float(np.interp(q, xs + [max(1.0, xs[-1] + 0.05)], ys + [1.0]))
+    return float(np.interp(q, [0.0] + [q_ for q_, _ in run], [1.0] + [r for _, r in run]))
 
 
 class DriveDataError(CpgMjError, ValueError):
@@ -119,6 +161,7 @@ class DriveData:
     switches: dict  # (from, to) -> {"safe": bool, "excess_j": float}
     ground: dict  # mode -> limits
     provenance: dict = dataclasses.field(default_factory=dict, compare=False)
+    terrain: dict = dataclasses.field(default_factory=dict)  # mode -> kind -> [[level, passed, ratio], ...]
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -129,29 +172,60 @@ class DriveData:
         return {k for k, v in self.switches.items() if v["safe"]}
 
     def switch_cost(self, route: list[str]) -> float:
-        """Measured excess energy of a chain of switches (J)."""
-        return float(sum(self.switches[(a, b)]["excess_j"] for a, b in zip(route, route[1:])))
+        """Measured excess energy of a chain of switches (J; a switch measured to save energy
+        counts as free: no saving is counted on a switch)."""
+        return float(sum(max(0.0, self.switches[(a, b)]["excess_j"]) for a, b in zip(route, route[1:])))
 
-    def energy_per_m(self, mode: str, v: float) -> tuple[float, float] | None:
-        """Predicted ``(J/m, 95% half-width)`` of ``mode`` at ``v`` on flat ground, or None."""
+    def energy_per_m(self, mode: str, v: float, seg: Segment | None = None) -> tuple[float, float] | None:
+        """Predicted ``(J/m, 95% half-width)`` of ``mode`` at ``v`` on ``seg``'s ground (flat
+        when None; the terrain ratio applied where measured), or None."""
         c = self.curves[mode].cot_at(v)
-        return None if c is None else (c[0] * self.mass_kg * G, c[1] * self.mass_kg * G)
+        if c is None:
+            return None
+        r = 1.0 if seg is None else self.ground_ratio(mode, seg)
+        return c[0] * self.mass_kg * G * r, c[1] * self.mass_kg * G * r
+
+    def ground_ratio(self, mode: str, seg: Segment, floor_mu: float | None = None) -> float:
+        """Measured energy on ``seg``'s ground over flat ground (1 where not measured)."""
+        t = self.terrain.get(mode)
+        if not t:
+            return 1.0
+        r = 1.0
+        if seg.slope_deg:
+            r *= _ratio(t, "slope_up" if seg.slope_deg > 0 else "slope_down", abs(seg.slope_deg))
+        if seg.rough_m:
+            r *= _ratio(t, "rough", seg.rough_m)
+        if seg.friction is not None and (floor_mu is None or seg.friction < floor_mu):
+            r *= max(1.0, _ratio(t, "friction", seg.friction))  # no saving counted on slippery ground
+        return r
 
     def safe_on(self, mode: str, seg: Segment, floor_mu: float | None = None) -> bool:
         """Whether ``mode`` is within its measured limits on ``seg``'s ground."""
         lim = self.ground.get(mode)
-        if lim is None:
-            return seg.flat and seg.friction is None and not seg.pushes
-        mu = seg.friction
-        if mu is not None and (floor_mu is None or mu < floor_mu):
-            if not (mu >= lim["friction_lowest"] + MARGINS["friction"]):
+        t = self.terrain.get(mode)
+        low_mu = seg.friction is not None and (floor_mu is None or seg.friction < floor_mu)
+        if t:
+            if seg.slope_deg > 0 and not seg.slope_deg <= _limit(t, "slope_up"):
                 return False
-        if seg.slope_deg > 0 and not (seg.slope_deg <= lim["slope_up_deg"] - MARGINS["slope_deg"]):
-            return False
-        if seg.slope_deg < 0 and not (-seg.slope_deg <= lim["slope_down_deg"] - MARGINS["slope_deg"]):
-            return False
-        if seg.rough_m > 0 and not (seg.rough_m <= MARGINS["rough_frac"] * lim["rough_m"]):
-            return False
+            if seg.slope_deg < 0 and not -seg.slope_deg <= _limit(t, "slope_down"):
+                return False
+            if seg.rough_m > 0 and not seg.rough_m <= _limit(t, "rough"):
+                return False
+            if low_mu and not seg.friction >= _limit(t, "friction"):
+                return False
+            if not seg.pushes:
+                return True
+        if lim is None:
+            return seg.flat and not low_mu and not seg.pushes
+        if not t:
+            if low_mu and not (seg.friction >= lim["friction_lowest"] + MARGINS["friction"]):
+                return False
+            if seg.slope_deg > 0 and not (seg.slope_deg <= lim["slope_up_deg"] - MARGINS["slope_deg"]):
+                return False
+            if seg.slope_deg < 0 and not (-seg.slope_deg <= lim["slope_down_deg"] - MARGINS["slope_deg"]):
+                return False
+            if seg.rough_m > 0 and not (seg.rough_m <= MARGINS["rough_frac"] * lim["rough_m"]):
+                return False
         for p in seg.pushes:
             if not (p.dv_mps <= MARGINS["push_frac"] * lim["push_dv50_mps"].get(p.direction, math.nan)):
                 return False
@@ -164,7 +238,7 @@ class DriveData:
                            "cot_ci95": c.cot_ci.tolist(), "gaits": list(c.gaits)} for m, c in self.curves.items()},
             "switches": [{"from": a, "to": b, **v} for (a, b), v in sorted(self.switches.items())],
             "ground": io.json_safe(self.ground),
-            "margins": MARGINS, "provenance": self.provenance,
+            "margins": MARGINS, "terrain": io.json_safe(self.terrain), "provenance": self.provenance,
         }
 
     @classmethod
@@ -183,12 +257,15 @@ class DriveData:
             switches = {(str(p["from"]), str(p["to"])): {"safe": bool(p["safe"]), "excess_j": float(p["excess_j"])}
                         for p in d["switches"]}
             ground = io.decode_non_finite(d["ground"])
+            terrain = {str(m): {str(k): [[float(q), bool(ok), float(r)] for q, ok, r in levels]
+                                for k, levels in kinds.items() if k in TERRAIN_KINDS}
+                       for m, kinds in io.decode_non_finite(d.get("terrain", {})).items()}
             mass = float(d["mass_kg"])
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise DriveDataError(f"{where}: not a drive data file ({e})") from None
         if not curves or not mass > 0:
             raise DriveDataError(f"{where}: no curves or no mass")
-        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}))
+        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}), terrain)
 
 
 def read_drive_data(path) -> DriveData:
@@ -261,3 +338,23 @@ def ground_from_robustness(doc: dict) -> dict:
                   "slope_down_deg": val("slope", "down"), "rough_m": val("rough", "largest"),
                   "push_dv50_mps": {d: val("push", d) for d in ("+x", "-x", "+y", "-y")}}
     return out
+
+
+def switches_from_study(doc: dict, modes) -> dict:
+    """Every ordered pair of ``modes`` from a drive study's switches (``drive_study.json``):
+    safe and its excess energy where measured, unsafe where not."""
+    got = {(p["from"], p["to"]): p for p in doc["switches"]["pairs"]}
+    out = {}
+    for a in modes:
+        for b in modes:
+            if a != b:
+                p = got.get((a, b))
+                ex = float(p["excess_j"]) if p is not None and math.isfinite(p["excess_j"]) else 0.0
+                out[(a, b)] = {"safe": bool(p is not None and p["safe"]), "excess_j": ex}
+    return out
+
+
+def terrain_from_study(doc: dict) -> dict:
+    """Per mode and kind of ground, ``[[level, passed, ratio], ...]`` from a drive study."""
+    g = doc["ground"]
+    return {m: {k: [list(r) for r in rows[k]] for k in TERRAIN_KINDS if k in rows} for m, rows in g["modes"].items()}

@@ -33,6 +33,10 @@ PRIORITY_ABOVE = 1
 geoms (a foot may carry a priority of its own)."""
 
 WIDTH_M = 8.0
+"""The narrowest terrain (m across). A course's terrain is as wide as twice its length with
+the lead-in and run-out, so a robot whose heading drifts reaches the end before an edge."""
+HFIELD_WIDTH_M = 16.0
+"""Rough segments' heightfields are at most this wide (m); beyond, the box under them."""
 THICKNESS_M = 0.3
 CELL_M = 0.05
 TERRAIN_SEED = 0x7E44A1
@@ -77,7 +81,12 @@ def _profile(course: Course):
     return starts, ends, np.array(z0), np.array(z1)
 
 
-def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORITY_ABOVE):
+def terrain_width(course: Course) -> float:
+    """How wide (m) the terrain of ``course`` is (:data:`WIDTH_M`)."""
+    return max(WIDTH_M, 2.0 * (course.length_m + LEAD_IN_M + RUN_OUT_M))
+
+
+def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORITY_ABOVE, width=WIDTH_M):
     """A box whose top face runs from (xa, za) to (xb, zb) (lowered by ``lower``)."""
     a = math.atan2(zb - za, xb - xa)
     half_len = 0.5 * math.hypot(xb - xa, zb - za)
@@ -85,7 +94,7 @@ def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORIT
     top = np.array([0.5 * (xa + xb), 0.0, 0.5 * (za + zb)]) - lower * n
     centre = top - 0.5 * THICKNESS_M * n
     quat = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
-    return body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_len, 0.5 * WIDTH_M, 0.5 * THICKNESS_M],
+    return body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_len, 0.5 * width, 0.5 * THICKNESS_M],
                          pos=centre.tolist(), quat=quat, friction=[friction, 0.005, 0.0001], priority=priority,
                          rgba=rgba), a, top, quat
 
@@ -125,21 +134,25 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
     prio = int(base.geom_priority.max()) + PRIORITY_ABOVE if base.ngeom else PRIORITY_ABOVE
     mus = np.array([s.friction if s.friction is not None else floor_mu for s in course.segments])
     wb = spec.worldbody
+    width = terrain_width(course)
+    hf_width = min(width, HFIELD_WIDTH_M)
     # lead-in (under the start) and run-out pads, flat
-    _box(wb, "course_lead_in", x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, mus[0], [0.5, 0.5, 0.5, 1], priority=prio)
+    _box(wb, "course_lead_in", x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, mus[0], [0.5, 0.5, 0.5, 1], priority=prio,
+         width=width)
     names = []
     for j, s in enumerate(course.segments):
         xa, xb = x0 + starts[j], x0 + ends[j]
         shade = 0.42 + 0.12 * (j % 2)
         rgba = [shade, shade + 0.05 * (s.slope_deg != 0), shade + 0.25 * (mus[j] < 0.5 * floor_mu), 1]
         lower = s.rough_m + (0.001 if s.rough_m else 0.0)  # the box just under the field's lowest cell
-        geom, a, top, quat = _box(wb, f"course_{j}", xa, z0[j], xb, z1[j], mus[j], rgba, lower=lower, priority=prio)
+        geom, a, top, quat = _box(wb, f"course_{j}", xa, z0[j], xb, z1[j], mus[j], rgba, lower=lower, priority=prio,
+                                  width=width)
         names.append(f"course_{j}")
         if s.rough_m > 0:
             half_len = 0.5 * math.hypot(xb - xa, z1[j] - z0[j])
             ncol = int(round(2 * half_len / CELL_M)) + 1
-            nrow = int(round(WIDTH_M / CELL_M)) + 1
-            spec.add_hfield(name=f"course_rough_{j}", size=[half_len, 0.5 * WIDTH_M, 2 * s.rough_m, 0.1],
+            nrow = int(round(hf_width / CELL_M)) + 1
+            spec.add_hfield(name=f"course_rough_{j}", size=[half_len, 0.5 * hf_width, 2 * s.rough_m, 0.1],
                             nrow=nrow, ncol=ncol, userdata=rough_heights(j, nrow, ncol).ravel().tolist())
             # the field's 0 height at surface - rough_m, 0.5 at the surface
             wb.add_geom(name=f"course_rough_{j}", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=f"course_rough_{j}",
@@ -147,7 +160,7 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
                         quat=quat,
                         friction=[mus[j], 0.005, 0.0001], priority=prio, rgba=[0.45, 0.4, 0.35, 1])
     _box(wb, "course_run_out", x0 + ends[-1], z1[-1], x0 + ends[-1] + RUN_OUT_M, z1[-1], mus[-1],
-         [0.5, 0.5, 0.5, 1], priority=prio)
+         [0.5, 0.5, 0.5, 1], priority=prio, width=width)
     for g in spec.worldbody.geoms:
         if g.name.startswith("course_") and g.type == mujoco.mjtGeom.mjGEOM_BOX:
             g.pos = [g.pos[0], g.pos[1] + y0, g.pos[2]]

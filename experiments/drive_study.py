@@ -1,0 +1,153 @@
+"""Measure what the selector needs, the way it drives: each mode's ground and each switch.
+
+Closed loop, each mode's tuned gait (from the robot's drive data) and the drive's speed
+loop, on real ground (:mod:`cpg_mj.studies.course_study`). Writes ``drive_study.json``,
+``ground.png`` (energy ratio per mode and level, failed levels crossed out) and
+``switches.png`` (safe switches and their excess energy) into ``--out``:
+
+    python experiments/drive_study.py --robot quadruped --out DIR
+    python experiments/drive_data.py ... --study DIR --out cpg_mj/data/drive/quadruped.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if (ROOT / "cpg_mj").is_dir() and str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from cpg_mj.output.runfolder import finish_run, writing_run  # noqa: E402
+from cpg_mj.studies import course_study as cs  # noqa: E402
+from cpg_mj.studies import drive as dr  # noqa: E402
+from cpg_mj.util import io  # noqa: E402
+from cpg_mj.util.errors import CpgMjError  # noqa: E402
+
+
+def ground_plot(doc: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    modes = list(doc["modes"])
+    cols = [(k, q) for k, qs in doc["levels"].items() for q in qs]
+    r = np.full((len(modes), len(cols)), np.nan)
+    failed = np.zeros_like(r, dtype=bool)
+    for i, m in enumerate(modes):
+        for j, (k, q) in enumerate(cols):
+            row = next(x for x in doc["modes"][m][k] if x[0] == q)
+            failed[i, j] = not row[1]
+            r[i, j] = row[2] if row[1] else np.nan
+    fig, ax = plt.subplots(figsize=(1.0 + 0.55 * len(cols), 1.2 + 0.45 * len(modes)))
+    im = ax.imshow(r, cmap="viridis_r", aspect="auto", vmin=np.nanmin(r) if np.isfinite(r).any() else 0.5,
+                   vmax=np.nanmax(r) if np.isfinite(r).any() else 2.0)
+    for i in range(len(modes)):
+        for j in range(len(cols)):
+            txt = "fell/stuck" if failed[i, j] else f"{r[i, j]:.2f}"
+            ax.text(j, i, "X" if failed[i, j] else txt, ha="center", va="center", fontsize=7,
+                    color="red" if failed[i, j] else "white")
+    names = {"slope_up": "up", "slope_down": "down", "friction": "mu", "rough": "rough"}
+    ax.set_xticks(range(len(cols)), [f"{names[k]} {q:g}{'°' if 'slope' in k else ''}" for k, q in cols],
+                  rotation=60, fontsize=8)
+    ax.set_yticks(range(len(modes)), modes)
+    ax.set_title(f"energy per metre on the feature / on flat ground at {doc['speed_mps']:g} m/s "
+                 f"(X: a seed fell or did not cross)", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.03)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def switch_plot(doc: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    modes = list(dict.fromkeys([p["from"] for p in doc["pairs"]] + [p["to"] for p in doc["pairs"]]))
+    e = np.full((len(modes), len(modes)), np.nan)
+    safe = np.zeros_like(e, dtype=bool)
+    for p in doc["pairs"]:
+        i, j = modes.index(p["from"]), modes.index(p["to"])
+        e[i, j], safe[i, j] = p["excess_j"], p["safe"]
+    fig, ax = plt.subplots(figsize=(1.5 + 0.7 * len(modes), 1.2 + 0.6 * len(modes)))
+    shown = np.where(safe, e, np.nan)
+    im = ax.imshow(shown, cmap="magma_r", aspect="auto")
+    mid = np.nanmean(shown) if np.isfinite(shown).any() else 0.0
+    for i in range(len(modes)):
+        for j in range(len(modes)):
+            if i != j and np.isfinite(e[i, j]):
+                color = ("white" if e[i, j] > mid else "black") if safe[i, j] else "red"
+                ax.text(j, i, f"{e[i, j]:.0f}" if safe[i, j] else "unsafe", ha="center", va="center", fontsize=7,
+                        color=color)
+    ax.set_xticks(range(len(modes)), modes, rotation=45)
+    ax.set_yticks(range(len(modes)), modes)
+    ax.set_xlabel("to")
+    ax.set_ylabel("from")
+    speeds = ", ".join(f"{s['speed_mps']:g}" for s in doc["speeds"])
+    ax.set_title(f"switch excess energy (J), safe at every speed of {speeds} m/s both reach", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.04)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="quadruped")
+    ap.add_argument("--modes", default="walk,trot,bound,mode1,mode2,mode3",
+                    help="modes to measure (default: those eligible at some speed on our robot)")
+    ap.add_argument("--data", default=None, help="drive data with the curves and gaits (default: the shipped one)")
+    ap.add_argument("--only", choices=("ground", "switches"), default=None)
+    ap.add_argument("--out", type=Path, required=True)
+    a = ap.parse_args(argv)
+    try:
+        settings = {"robot": a.robot, "drive.modes": a.modes.split(",")}
+        if a.data:
+            settings["drive.data"] = a.data
+        dc = dr.drive_config(settings)
+        data = dr.drive_data(dc)
+        modes = [m.name for m in dc.modes]
+        missing = [m for m in modes if m not in data.curves]
+        if missing:
+            raise CpgMjError(f"drive data {data.robot} has no curve for mode {missing[0]}")
+    except CpgMjError as e:
+        print(f"drive_study: {e}", file=sys.stderr)
+        return 2
+    say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    planned = ["drive_study.json"] + (["ground.png"] if a.only != "switches" else []) + (
+        ["switches.png"] if a.only != "ground" else [])
+    try:
+        return _run(a, argv, dc, data, modes, planned, say)
+    except CpgMjError as e:
+        print(f"drive_study: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(a, argv, dc, data, modes, planned, say) -> int:
+    with writing_run(a.out, "drive-study", planned) as out:
+        t0 = time.time()
+        doc = {"robot": data.robot, "modes": modes, "command": "python experiments/drive_study.py "
+               + " ".join(sys.argv[1:] if argv is None else argv)}
+        if a.only != "switches":
+            doc["ground"] = cs.ground_study(dc, data, modes, say=say)
+        doc["ground_s"] = round(time.time() - t0, 1)
+        if a.only != "ground":
+            doc["switches"] = cs.switch_study(dc, data, modes, say=say)
+        doc["wall_s"] = round(time.time() - t0, 1)
+        io.write_json(out / "drive_study.json", io.json_safe(doc))
+        if "ground" in doc:
+            ground_plot(doc["ground"], out / "ground.png")
+        if "switches" in doc:
+            switch_plot(doc["switches"], out / "switches.png")
+        finish_run(out, "drive-study", planned)
+    print(f"wrote {a.out}/ in {doc['wall_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
