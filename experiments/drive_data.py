@@ -30,6 +30,7 @@ import numpy as np
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.studies.drive_data import (
     DriveData,
+    closed_loop_from_study,
     curves_from_matched,
     ground_from_robustness,
     switches_from_study,
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
         prov["matched"].append(p)
     curves, _ = curves_from_matched(docs)
     notes = ["CoT curves and gaits: each mode's tuned gait on fresh seeds"]
-    switches, terrain, ground = {}, {}, {}
+    switches, terrain, ground, closed = {}, {}, {}, {}
     if a.transitions is not None:
         tr, prov["transitions"] = source(a.transitions, "transitions.json")
         switches = switches_from_transitions(tr)
@@ -91,13 +92,15 @@ def main(argv=None) -> int:
         if st.get("robot") != robot.name:
             sys.exit(f"drive_data: {a.study} is for robot {st.get('robot')}, not {robot.name}")
         switches, terrain = switches_from_study(st, list(curves)), terrain_from_study(st)
-        notes.append("switches and the ground (slopes, friction, rough): the drive study, closed loop with each "
-                     "mode's tuned gait on real terrain (replacing the transitions' and the scenarios')")
+        closed = closed_loop_from_study(st)
+        notes.append("switches, the ground (slopes, friction, rough) and each mode's closed-loop energy on flat "
+                     "ground: the drive study, with each mode's tuned gait and the drive's loops on real terrain "
+                     "(replacing the transitions' and the scenarios')")
     if a.study is None and a.transitions is None:
         notes.append("no switches measured: no switch is safe (curves only, e.g. to run the drive study)")
     prov["notes"] = "; ".join(notes)
     mass = float(np.sum(robot.load_model().body_mass))
-    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain)
+    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed)
     io.write_json(a.out, data.to_dict())
     for m, c in curves.items():
         r = c.range

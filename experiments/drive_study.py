@@ -29,11 +29,24 @@ from cpg_mj.util import io  # noqa: E402
 from cpg_mj.util.errors import CpgMjError  # noqa: E402
 
 
-def ground_plot(doc: dict, path: Path) -> None:
+def ground_plot(docs: list, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    n = len(docs)
+    doc0 = docs[0]
+    cols0 = [(k, q) for k, qs in doc0["levels"].items() for q in qs]
+    fig, axes = plt.subplots(n, 1, figsize=(1.0 + 0.55 * len(cols0), n * (1.2 + 0.45 * len(doc0["modes"]))),
+                             squeeze=False)
+    for ax, doc in zip(axes[:, 0], docs):
+        _ground_axes(fig, ax, doc)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _ground_axes(fig, ax, doc: dict) -> None:
     modes = list(doc["modes"])
     cols = [(k, q) for k, qs in doc["levels"].items() for q in qs]
     r = np.full((len(modes), len(cols)), np.nan)
@@ -43,7 +56,6 @@ def ground_plot(doc: dict, path: Path) -> None:
             row = next(x for x in doc["modes"][m][k] if x[0] == q)
             failed[i, j] = not row[1]
             r[i, j] = row[2] if row[1] else np.nan
-    fig, ax = plt.subplots(figsize=(1.0 + 0.55 * len(cols), 1.2 + 0.45 * len(modes)))
     im = ax.imshow(r, cmap="viridis_r", aspect="auto", vmin=np.nanmin(r) if np.isfinite(r).any() else 0.5,
                    vmax=np.nanmax(r) if np.isfinite(r).any() else 2.0)
     for i in range(len(modes)):
@@ -58,9 +70,6 @@ def ground_plot(doc: dict, path: Path) -> None:
     ax.set_title(f"energy per metre on the feature / on flat ground at {doc['speed_mps']:g} m/s "
                  f"(X: a seed fell or did not cross)", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.03)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def switch_plot(doc: dict, path: Path) -> None:
@@ -134,7 +143,8 @@ def _run(a, argv, dc, data, modes, planned, say) -> int:
         doc = {"robot": data.robot, "modes": modes, "command": "python experiments/drive_study.py "
                + " ".join(sys.argv[1:] if argv is None else argv)}
         if a.only != "switches":
-            doc["ground"] = cs.ground_study(dc, data, modes, say=say)
+            doc["ground"] = [cs.ground_study(dc, data, modes, speed=v, say=lambda m, v=v: say(f"{m} at {v:g} m/s"))
+                             for v in cs.GROUND_SPEEDS]
         doc["ground_s"] = round(time.time() - t0, 1)
         if a.only != "ground":
             doc["switches"] = cs.switch_study(dc, data, modes, say=say)

@@ -523,35 +523,36 @@ def drive_table(run: Run) -> str:
 
 
 def drive_study_table(run: Run) -> str:
+    from cpg_mj.studies.drive_data import terrain_from_study, terrain_limit, terrain_ratio
+
     d = run.json("drive_study.json")
-    g, sw = d["ground"], d["switches"]
+    grounds = d["ground"] if isinstance(d["ground"], list) else [d["ground"]]
+    speeds = [g["speed_mps"] for g in grounds]
+    terrain, sw = terrain_from_study(d), d["switches"]
     names = {"slope_up": "up to (deg)", "slope_down": "down to (deg)", "friction": "mu down to",
              "rough": "rough to (cm)"}
     rows = []
-    for m, by in g["modes"].items():
+    for m, t in terrain.items():
         cells = [m]
         for k in names:
-            run_ = []
-            for q, ok, r in sorted(by[k], key=lambda x: -x[0] if k == "friction" else x[0]):
-                if not ok:
-                    break
-                run_.append((q, r))
-            if not run_:
+            q = terrain_limit(t, k)
+            if q in (0.0, math.inf):
                 cells.append("none")
                 continue
-            q, r = run_[-1]
-            cells.append(f"{q * 100 if k == 'rough' else q:g} (x{r:.2f})")
+            ratios = " / ".join(f"{terrain_ratio(t, k, q, v):.2f}" for v in speeds)
+            cells.append(f"{q * 100 if k == 'rough' else q:g} (x {ratios})")
         rows.append(cells)
     pairs = sw["pairs"]
     unsafe = [f"{p['from']} -> {p['to']}" for p in pairs if not p["safe"]]
-    ex = [p["excess_j"] for p in pairs if p["safe"]]
-    speeds = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
+    ex = [p["excess_j"] for p in pairs if p["safe"]] or [math.nan]
+    sp = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
     return (table(["mode"] + list(names.values()), rows)
-            + f"\n\nEach cell: the hardest level crossed by every seed with every easier level, and the "
-              f"energy per metre there over flat ground (x ratio), at {g['speed_mps']:g} m/s, seeds "
-              f"{', '.join(str(s) for s in g['seeds'])}. Switches: {sum(p['safe'] for p in pairs)} of {len(pairs)} "
-              f"safe at every speed of {speeds} m/s both modes reach (unsafe: {', '.join(unsafe) or 'none'}); "
-              f"excess energy {min(ex):.0f} to {max(ex):.0f} J. The study took {d['wall_s']:.0f} s.\n\n"
+            + f"\n\nEach cell: the hardest level crossed by every seed, with every easier level, at every speed "
+              f"({', '.join(f'{v:g}' for v in speeds)} m/s), and the energy per metre there over flat ground at each "
+              f"speed (x ratios), seeds {', '.join(str(s) for s in grounds[0]['seeds'])}. Switches: "
+              f"{sum(p['safe'] for p in pairs)} of {len(pairs)} safe at every speed of {sp} m/s both modes reach "
+              f"(unsafe: {', '.join(unsafe) or 'none'}); excess energy {min(ex):.0f} to {max(ex):.0f} J. "
+              f"The study took {d['wall_s']:.0f} s.\n\n"
             + provenance(run, f"{d['robot']}, modes {', '.join(d['modes'])}"))
 
 
@@ -935,6 +936,13 @@ BLOCKS: dict[str, Block] = {
     "drive-climb": Block(drive_table, ("drive-climb",), ("cpg-mj drive --course climb --out DIR",), ("drive.json",)),
     "drive-study": Block(drive_study_table, ("drive-study",),
                          ("python experiments/drive_study.py --robot quadruped --out DIR",), ("drive_study.json",)),
+    "drive-study-go1": Block(drive_study_table, ("drive-study-go1",),
+                             ("python experiments/drive_study.py --robot go1 --data D --out DIR",),
+                             ("drive_study.json",)),
+    "drive-go1-climb": Block(drive_table, ("drive-go1-climb",), ("cpg-mj drive --robot go1 --course climb --out DIR",),
+                             ("drive.json",)),
+    "drive-go1-speed-step": Block(drive_table, ("drive-go1-speed-step",),
+                                  ("cpg-mj drive --robot go1 --course speed-step --out DIR",), ("drive.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),

@@ -166,6 +166,30 @@ def test_measured_terrain_sets_safety_and_the_energy_ratio():
     assert not data.safe_on("trot", up(4.0))  # no measured ground and no limits: flat only
     back = DriveData.from_dict(json.loads(json.dumps(io.json_safe(data.to_dict()))), "x")
     assert back.terrain["walk"]["slope_up"][1] == [8.0, True, 2.0]
+    # measured at two speeds: the ratio is interpolated in speed, a level counts only when
+    # passed at both
+    two = dataclasses.replace(_toy(), terrain={"walk": {"slope_up": [
+        [8.0, True, 2.0, 0.2], [12.0, True, 3.0, 0.2], [8.0, True, 4.0, 0.4], [12.0, False, float("nan"), 0.4]]}})
+    at = lambda v, d: Segment(v, length_m=1.0, slope_deg=d)  # noqa: E731
+    assert two.ground_ratio("walk", at(0.3, 8.0)) == pytest.approx(3.0)
+    assert two.ground_ratio("walk", at(0.1, 8.0)) == pytest.approx(2.0)  # held below the slowest
+    assert two.safe_on("walk", at(0.2, 8.0)) and not two.safe_on("walk", at(0.2, 10.0))
+
+
+def test_closed_loop_runs_set_the_level_of_a_curve_and_the_study_feeds_them():
+    from cpg_mj.studies.drive_data import closed_loop_from_study
+    base = _toy()
+    flat = base.energy_per_m("trot", 0.5)[0]
+    at_01, at_09 = base.energy_per_m("trot", 0.1)[0], base.energy_per_m("trot", 0.9)[0]
+    data = dataclasses.replace(base, closed_loop={"trot": [[0.1, 1.5 * at_01], [0.9, 0.5 * at_09]]})
+    assert data.energy_per_m("trot", 0.1)[0] == pytest.approx(1.5 * at_01)
+    assert data.energy_per_m("trot", 0.5)[0] == pytest.approx(1.0 * flat)  # halfway between the factors
+    assert data.energy_per_m("walk", 0.2) == base.energy_per_m("walk", 0.2)  # not measured: unchanged
+    doc = {"ground": [{"speed_mps": 0.4, "modes": {"trot": {"flat_passed": True, "flat_j_per_m": [10.0, 12.0]},
+                                                   "walk": {"flat_passed": False, "flat_j_per_m": [9.0]}}}],
+           "switches": {"speeds": [{"speed_mps": 0.4, "alone": {"trot": {"upright": True, "steady": True,
+                                                                         "j_per_m": 14.0}}}]}}
+    assert closed_loop_from_study(doc) == {"trot": [[0.4, 12.5]]}  # mean of 11 and 14; a fall is left out
 
 
 def test_the_switch_study_reads_a_switch_as_safe_only_when_every_speed_says_so():

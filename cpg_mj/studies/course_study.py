@@ -6,8 +6,8 @@ drives do not use (:data:`STUDY_SEEDS`):
 
 * :func:`ground_study`: per mode and per level of each kind of ground
   (:data:`GROUND_LEVELS`: slopes up and down, low friction, rough ground), a short course
-  of :data:`FLAT_M` flat, :data:`FEATURE_M` of the feature, :data:`FLAT_M` flat, at
-  :data:`GROUND_SPEED`. A level is *passed* when every seed crosses the whole course
+  of :data:`FLAT_M` flat, :data:`FEATURE_M` of the feature, :data:`FLAT_M` flat, at one
+  speed (each of :data:`GROUND_SPEEDS` in the drive study). A level is *passed* when every seed crosses the whole course
   without a fall by its time limit; the *ratio* is the energy per metre over the
   feature's stretch over the same mode's on the same stretch of an all-flat course (same
   seed), averaged over seeds.
@@ -41,6 +41,10 @@ GROUND_LEVELS = {"slope_up": (4.0, 8.0, 12.0, 16.0), "slope_down": (4.0, 8.0, 12
                  "friction": (0.6, 0.4, 0.25, 0.15), "rough": (0.01, 0.02, 0.03)}
 FLAT_M, FEATURE_M = 1.5, 3.0
 GROUND_SPEED = 0.4
+GROUND_SPEEDS = (0.2, 0.4)
+"""The speeds of the ground study (``experiments/drive_study.py``): a mode's cost on a
+slope changes with speed differently than on flat ground, so the ratio is measured at
+two and interpolated in between."""
 SWITCH_SPEEDS = (0.15, 0.4, 0.7)
 SWITCH_AT_S, SWITCH_RUN_S, SWITCH_WINDOW_S = 8.0, 16.0, 6.0
 STUDY_SEEDS = (100, 101, 102)
@@ -148,11 +152,18 @@ def switch_study(dc, data, modes, speeds=SWITCH_SPEEDS, seeds=STUDY_SEEDS, nthre
             pairs.append({"from": c.a, "to": c.b, "safe": bool(all(got)), "passed": int(sum(got)),
                           "excess_j": float(np.mean(excess)) if excess else math.nan})
         per_speed.append({"speed_mps": float(v), "modes": reach, "pairs": pairs,
-                          "alone": {m: {"upright": all(runs[(f"fixed {m}", s)]["upright"] for s in seeds),
-                                        "steady": all(runs[(f"fixed {m}", s)]["steady"] for s in seeds)}
-                                    for m in reach}})
+                          "alone": {m: _alone(runs, m, seeds) for m in reach}})
     return {"seeds": list(seeds), "switch_at_s": t_sw, "window_s": w, "speeds": per_speed,
             "pairs": combine_switches(per_speed)}
+
+
+def _alone(runs: dict, m: str, seeds) -> dict:
+    """A mode run alone at a speed: upright and steady in every seed, and its energy per
+    metre over the switch window (mean over seeds)."""
+    rs = [runs[(f"fixed {m}", s)] for s in seeds]
+    e = [r["work"] / r["d"] for r in rs if r["d"] > 0.05]
+    return {"upright": all(r["upright"] for r in rs), "steady": all(r["steady"] for r in rs),
+            "j_per_m": float(np.mean(e)) if e and all(r["upright"] for r in rs) else math.nan}
 
 
 def combine_switches(per_speed: list[dict]) -> list[dict]:

@@ -22,14 +22,20 @@ hash kept under ``provenance``):
     passed. A mode is safe on a segment when the segment's ground is within those limits
     by :data:`MARGINS` (a flat segment at the floor's friction without pushes is safe for
     every mode).
+``closed_loop`` (optional)
+    per mode, its energy per metre on flat ground at some speeds, measured in the drive
+    study the way the selector drives (speed and heading loops). The curve's prediction
+    is scaled by the measured over the predicted, interpolated in speed (the curve gives
+    the shape, the closed-loop runs the level).
 ``terrain`` (optional; replaces ``ground`` for slopes, friction and rough ground)
     per mode, from ``experiments/drive_study.py`` (:func:`cpg_mj.studies.course_study.ground_study`:
     the mode's tuned gait and speed loop on short courses of real terrain): per kind
     (``slope_up``, ``slope_down``, ``friction``, ``rough``) the levels tried, whether every
     seed crossed without a fall, and the energy per metre on the feature over the same
-    stretch of flat ground. A mode is safe up to the last level of an unbroken run of
-    passes from the easiest; its energy there is the flat curve's times the ratio,
-    interpolated linearly in the level (1 on flat ground). On low friction a ratio below 1
+    stretch of flat ground, at each speed of the study. A mode is safe up to the last
+    level of an unbroken run of levels passed at every speed, from the easiest; its energy
+    there is the flat curve's times the ratio, interpolated linearly in the level (1 on
+    flat ground) and then in speed (held beyond the speeds measured). On low friction a ratio below 1
     (measured for some modes: a trot crosses ice at a lower frequency and power) is not
     counted as a saving: it is read as 1 until it is explained.
 """
@@ -57,34 +63,59 @@ limits."""
 TERRAIN_KINDS = ("slope_up", "slope_down", "friction", "rough")
 
 
-def _run(t: dict, kind: str) -> list:
-    """The unbroken run of passed levels of ``kind`` from the easiest, easiest first."""
-    levels = sorted(t.get(kind, []), key=lambda r: -r[0] if kind == "friction" else r[0])
-    out = []
-    for q, ok, r in levels:
-        if not ok:
-            break
-        out.append((q, r))
+def _by_speed(t: dict, kind: str) -> dict:
+    """``{speed: {level: (passed, ratio)}}`` of ``kind`` (rows ``[level, passed, ratio,
+    speed]``; a row without a speed is of speed NaN)."""
+    out: dict = {}
+    for row in t.get(kind, []):
+        v = float(row[3]) if len(row) > 3 else math.nan
+        out.setdefault(v, {})[float(row[0])] = (bool(row[1]), float(row[2]))
     return out
 
 
-def _limit(t: dict, kind: str) -> float:
-    """The hardest level of ``kind`` passed with every easier one (friction: the lowest)."""
+def _run(t: dict, kind: str) -> list:
+    """The unbroken run of levels of ``kind`` passed at every measured speed, from the
+    easiest, easiest first."""
+    by = _by_speed(t, kind)
+    if not by:
+        return []
+    levels = sorted(set.intersection(*(set(d) for d in by.values())), key=lambda q: -q if kind == "friction" else q)
+    out = []
+    for q in levels:
+        if not all(d[q][0] for d in by.values()):
+            break
+        out.append(q)
+    return out
+
+
+def terrain_limit(t: dict, kind: str) -> float:
+    """The hardest level of ``kind`` passed with every easier one at every speed measured
+    (friction: the lowest)."""
     run = _run(t, kind)
     if kind == "friction":
-        return run[-1][0] if run else math.inf
-    return run[-1][0] if run else 0.0
+        return run[-1] if run else math.inf
+    return run[-1] if run else 0.0
 
 
-def _ratio(t: dict, kind: str, q: float) -> float:
+def terrain_ratio(t: dict, kind: str, q: float, v: float | None = None) -> float:
+    """The energy ratio at level ``q``, interpolated in the level at each measured speed,
+    then linearly in speed (``v``; held beyond the slowest and fastest)."""
     run = _run(t, kind)
     if not run:
         return 1.0
-    if kind == "friction":  # 1 at mu 1 (or just above the easiest level), the levels below
-        xs = sorted(q_ for q_, _ in run)
-        ys = [dict(run)[x] for x in xs]
-        return float(np.interp(q, xs + [max(1.0, xs[-1] + 0.05)], ys + [1.0]))
-    return float(np.interp(q, [0.0] + [q_ for q_, _ in run], [1.0] + [r for _, r in run]))
+    by = _by_speed(t, kind)
+    speeds = sorted(by)
+    at = []
+    for sp in speeds:
+        rs = [by[sp][x][1] for x in run]
+        if kind == "friction":  # 1 at mu 1 (or just above the easiest level), the levels below
+            xs, ys = run[::-1], rs[::-1]
+            at.append(float(np.interp(q, xs + [max(1.0, xs[-1] + 0.05)], ys + [1.0])))
+        else:
+            at.append(float(np.interp(q, [0.0] + run, [1.0] + rs)))
+    if len(at) == 1 or v is None or any(math.isnan(sp) for sp in speeds):
+        return at[0]
+    return float(np.interp(v, speeds, at))
 
 
 class DriveDataError(CpgMjError, ValueError):
@@ -162,6 +193,7 @@ class DriveData:
     ground: dict  # mode -> limits
     provenance: dict = dataclasses.field(default_factory=dict, compare=False)
     terrain: dict = dataclasses.field(default_factory=dict)  # mode -> kind -> [[level, passed, ratio], ...]
+    closed_loop: dict = dataclasses.field(default_factory=dict)  # mode -> [[speed, J/m], ...] on flat ground
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -178,25 +210,41 @@ class DriveData:
 
     def energy_per_m(self, mode: str, v: float, seg: Segment | None = None) -> tuple[float, float] | None:
         """Predicted ``(J/m, 95% half-width)`` of ``mode`` at ``v`` on ``seg``'s ground (flat
-        when None; the terrain ratio applied where measured), or None."""
+        when None), or None: the curve's, times its closed-loop factor and the terrain ratio
+        where measured."""
         c = self.curves[mode].cot_at(v)
         if c is None:
             return None
-        r = 1.0 if seg is None else self.ground_ratio(mode, seg)
+        r = self.closed_loop_factor(mode, v) * (1.0 if seg is None else self.ground_ratio(mode, seg))
         return c[0] * self.mass_kg * G * r, c[1] * self.mass_kg * G * r
 
+    def closed_loop_factor(self, mode: str, v: float) -> float:
+        """Measured closed-loop energy per metre on flat ground over the curve's, at the
+        speeds measured (where the curve reaches them), interpolated linearly in speed and
+        held beyond (1 where not measured)."""
+        pts = []
+        for sp, e in sorted(self.closed_loop.get(mode, [])):
+            c = self.curves[mode].cot_at(sp)
+            if c is not None and math.isfinite(e) and e > 0:
+                pts.append((sp, e / (c[0] * self.mass_kg * G)))
+        if not pts:
+            return 1.0
+        return float(np.interp(v, [p[0] for p in pts], [p[1] for p in pts]))
+
     def ground_ratio(self, mode: str, seg: Segment, floor_mu: float | None = None) -> float:
-        """Measured energy on ``seg``'s ground over flat ground (1 where not measured)."""
+        """Measured energy on ``seg``'s ground over flat ground at its speed (1 where not
+        measured)."""
+        v = seg.speed_mps
         t = self.terrain.get(mode)
         if not t:
             return 1.0
         r = 1.0
         if seg.slope_deg:
-            r *= _ratio(t, "slope_up" if seg.slope_deg > 0 else "slope_down", abs(seg.slope_deg))
+            r *= terrain_ratio(t, "slope_up" if seg.slope_deg > 0 else "slope_down", abs(seg.slope_deg), v)
         if seg.rough_m:
-            r *= _ratio(t, "rough", seg.rough_m)
+            r *= terrain_ratio(t, "rough", seg.rough_m, v)
         if seg.friction is not None and (floor_mu is None or seg.friction < floor_mu):
-            r *= max(1.0, _ratio(t, "friction", seg.friction))  # no saving counted on slippery ground
+            r *= max(1.0, terrain_ratio(t, "friction", seg.friction, v))  # no saving counted on slippery ground
         return r
 
     def safe_on(self, mode: str, seg: Segment, floor_mu: float | None = None) -> bool:
@@ -205,13 +253,13 @@ class DriveData:
         t = self.terrain.get(mode)
         low_mu = seg.friction is not None and (floor_mu is None or seg.friction < floor_mu)
         if t:
-            if seg.slope_deg > 0 and not seg.slope_deg <= _limit(t, "slope_up"):
+            if seg.slope_deg > 0 and not seg.slope_deg <= terrain_limit(t, "slope_up"):
                 return False
-            if seg.slope_deg < 0 and not -seg.slope_deg <= _limit(t, "slope_down"):
+            if seg.slope_deg < 0 and not -seg.slope_deg <= terrain_limit(t, "slope_down"):
                 return False
-            if seg.rough_m > 0 and not seg.rough_m <= _limit(t, "rough"):
+            if seg.rough_m > 0 and not seg.rough_m <= terrain_limit(t, "rough"):
                 return False
-            if low_mu and not seg.friction >= _limit(t, "friction"):
+            if low_mu and not seg.friction >= terrain_limit(t, "friction"):
                 return False
             if not seg.pushes:
                 return True
@@ -238,7 +286,8 @@ class DriveData:
                            "cot_ci95": c.cot_ci.tolist(), "gaits": list(c.gaits)} for m, c in self.curves.items()},
             "switches": [{"from": a, "to": b, **v} for (a, b), v in sorted(self.switches.items())],
             "ground": io.json_safe(self.ground),
-            "margins": MARGINS, "terrain": io.json_safe(self.terrain), "provenance": self.provenance,
+            "margins": MARGINS, "terrain": io.json_safe(self.terrain),
+            "closed_loop": io.json_safe(self.closed_loop), "provenance": self.provenance,
         }
 
     @classmethod
@@ -257,15 +306,18 @@ class DriveData:
             switches = {(str(p["from"]), str(p["to"])): {"safe": bool(p["safe"]), "excess_j": float(p["excess_j"])}
                         for p in d["switches"]}
             ground = io.decode_non_finite(d["ground"])
-            terrain = {str(m): {str(k): [[float(q), bool(ok), float(r)] for q, ok, r in levels]
+            terrain = {str(m): {str(k): [[float(x[0]), bool(x[1]), float(x[2])] + [float(y) for y in x[3:4]]
+                                         for x in levels]
                                 for k, levels in kinds.items() if k in TERRAIN_KINDS}
                        for m, kinds in io.decode_non_finite(d.get("terrain", {})).items()}
+            closed = {str(m): [[float(a), float(b)] for a, b in pts]
+                      for m, pts in io.decode_non_finite(d.get("closed_loop", {})).items()}
             mass = float(d["mass_kg"])
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise DriveDataError(f"{where}: not a drive data file ({e})") from None
         if not curves or not mass > 0:
             raise DriveDataError(f"{where}: no curves or no mass")
-        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}), terrain)
+        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}), terrain, closed)
 
 
 def read_drive_data(path) -> DriveData:
@@ -354,7 +406,32 @@ def switches_from_study(doc: dict, modes) -> dict:
     return out
 
 
+def closed_loop_from_study(doc: dict) -> dict:
+    """Per mode, ``[[speed, J/m], ...]``: its closed-loop energy per metre on flat ground
+    in a drive study (the ground study's flat courses and the switch study's runs alone,
+    averaged where both measured a speed)."""
+    got: dict = {}
+    grounds = doc.get("ground", [])
+    for g in grounds if isinstance(grounds, list) else [grounds]:
+        for m, rows in g["modes"].items():
+            e = [x for x in rows["flat_j_per_m"] if x is not None]
+            if rows["flat_passed"] and e:
+                got.setdefault(m, {}).setdefault(float(g["speed_mps"]), []).append(float(np.mean(e)))
+    for sp in doc.get("switches", {}).get("speeds", []):
+        for m, a in sp["alone"].items():
+            e = a.get("j_per_m", math.nan)
+            if a["upright"] and a["steady"] and e is not None and math.isfinite(e):
+                got.setdefault(m, {}).setdefault(float(sp["speed_mps"]), []).append(float(e))
+    return {m: [[v, float(np.mean(es))] for v, es in sorted(by.items())] for m, by in got.items()}
+
+
 def terrain_from_study(doc: dict) -> dict:
-    """Per mode and kind of ground, ``[[level, passed, ratio], ...]`` from a drive study."""
-    g = doc["ground"]
-    return {m: {k: [list(r) for r in rows[k]] for k in TERRAIN_KINDS if k in rows} for m, rows in g["modes"].items()}
+    """Per mode and kind of ground, ``[[level, passed, ratio, speed], ...]`` from a drive
+    study (its ground at one or more speeds)."""
+    out: dict = {}
+    for g in doc["ground"] if isinstance(doc["ground"], list) else [doc["ground"]]:
+        for m, rows in g["modes"].items():
+            for k in TERRAIN_KINDS:
+                for r in rows.get(k, []):
+                    out.setdefault(m, {}).setdefault(k, []).append(list(r[:3]) + [float(g["speed_mps"])])
+    return out
