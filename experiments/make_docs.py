@@ -941,8 +941,6 @@ BLOCKS: dict[str, Block] = {
                              ("drive_study.json",)),
     "drive-go1-climb": Block(drive_table, ("drive-go1-climb",), ("cpg-mj drive --robot go1 --course climb --out DIR",),
                              ("drive.json",)),
-    "drive-go1-speed-step": Block(drive_table, ("drive-go1-speed-step",),
-                                  ("cpg-mj drive --robot go1 --course speed-step --out DIR",), ("drive.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),
