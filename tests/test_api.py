@@ -63,8 +63,10 @@ def test_readme_from_python_snippets_run(tmp_path, monkeypatch):
 def api_and_cli(tmp_path_factory):
     """The API's results and the scores.json of the same evaluation from the CLI."""
     out = tmp_path_factory.mktemp("cli") / "run"
-    assert main(["evaluate", "--seconds", "5", "--seeds", "1", "--no-video", "--quiet", "--out", str(out)]) == 0
-    r = cpg_mj.evaluate(seconds=5, seeds=1)
+    # three modes (a ranking to compare) and the shortest run: the same evaluation both ways is the point
+    assert main(["evaluate", "--seconds", "3", "--seeds", "1", "--set", 'modes=["walk", "trot", "bound"]',
+                 "--no-video", "--quiet", "--out", str(out)]) == 0
+    r = cpg_mj.evaluate(seconds=3, seeds=1, modes=["walk", "trot", "bound"])
     return r, json.loads((out / "scores.json").read_text()), out
 
 

@@ -152,9 +152,16 @@ def test_temporaries_never_look_like_results(tmp_path):
 # ------------------------------------------------------------------- killed writers
 WRITER = r"""
 import sys
+import types
 from pathlib import Path
 import numpy as np
+# cpg_mj.util.io itself, without the package's __init__ (which imports MuJoCo, SciPy,
+# Matplotlib and the whole API, seconds per process, none of it used by io.py)
+pkg = types.ModuleType("cpg_mj")
+pkg.__path__ = [sys.argv[5]]
+sys.modules["cpg_mj"] = pkg
 from cpg_mj.util import io
+assert io.__file__.startswith(sys.argv[5])
 
 kind, dest, n = sys.argv[1], Path(sys.argv[2]), int(sys.argv[3])
 k = int(sys.argv[4])
@@ -202,7 +209,8 @@ def test_sigkill_at_random_moments_leaves_old_or_new_complete(tmp_path, kind):
         if trial % 3 != 2:  # most trials replace an existing version 0; some start from nothing
             io.save_npz(dest, version=np.int64(0), data=payload(kind, 0)) if kind == "npz" else \
                 io.write_json(dest, {"version": 0, "data": payload(kind, 0)})
-        proc = subprocess.Popen([sys.executable, "-c", WRITER, kind, str(dest), str(SIZES[kind]), str(start)],
+        proc = subprocess.Popen([sys.executable, "-c", WRITER, kind, str(dest), str(SIZES[kind]), str(start),
+                                 str(PACKAGE)],
                                 stdout=subprocess.PIPE, text=True)
         try:
             assert proc.stdout.readline().strip() == "ready"

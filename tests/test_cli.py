@@ -100,27 +100,27 @@ def test_signals_parameter_flags_take_effect(tmp_path, capsys):
         ["frobnicate"],
     ],
 )
-def test_bad_input_one_line_error_and_no_file(tmp_path, args):
+def test_bad_input_one_line_error_and_no_file(tmp_path, args, forked_cli):
     out = tmp_path / "s.npz"
     full = args + (["--out", str(out)] if args[0] == "signals" else [])
-    res = run(*full)
+    res = forked_cli.run(*full)  # a process per case (forked: the fresh-process path is tested above)
     assert_one_line_error(res)
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
 
 
-def test_unwritable_output(tmp_path):
-    res = run("signals", "--schedule", "0:bound", "--steps", "10", "--out", str(tmp_path / "no" / "s.npz"))
+def test_unwritable_output(tmp_path, forked_cli):
+    res = forked_cli.run("signals", "--schedule", "0:bound", "--steps", "10", "--out", str(tmp_path / "no" / "s.npz"))
     assert_one_line_error(res)
-    res = run("signals", "--schedule", "0:bound", "--steps", "10", "--out", str(tmp_path))
+    res = forked_cli.run("signals", "--schedule", "0:bound", "--steps", "10", "--out", str(tmp_path))
     assert_one_line_error(res)
 
 
-def test_bad_constraints_file_cli(tmp_path):
+def test_bad_constraints_file_cli(tmp_path, forked_cli):
     f = tmp_path / "c.toml"
     f.write_text("n = 4\n[[constraint]]\nkind = 'fixed'\n")
-    assert_one_line_error(run("modes", "--constraints", str(f)))
-    assert_one_line_error(run("modes", "--constraints", str(tmp_path / "missing.toml")))
+    assert_one_line_error(forked_cli.run("modes", "--constraints", str(f)))
+    assert_one_line_error(forked_cli.run("modes", "--constraints", str(tmp_path / "missing.toml")))
 
 
 def test_paper_reproduction_writes_figures(tmp_path):

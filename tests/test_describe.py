@@ -294,6 +294,7 @@ def test_cli_robots_lists_every_robot_with_gains_and_origin(capsys):
     assert 1 < rows["go1"]["hip_hz"][0] < 30
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_sweep_over_two_description_files_runs_on_workers_without_the_files(tmp_path):
     from cpg_mj.scale.sweep import load_grid, run_sweep
 
@@ -333,7 +334,7 @@ def test_sweep_runs_on_a_real_dask_cluster_started_elsewhere_without_the_descrip
     robot = src / "aliengo-copy.toml"
     shutil.copy(DATA / "aliengo.toml", robot)
     grid_file = tmp_path / "grid.toml"
-    grid_file.write_text(f'[fixed]\nrobot = "{robot}"\nseconds = 3\nseeds = 1\nmodes = ["walk", "trot"]\n'
+    grid_file.write_text(f'[fixed]\nrobot = "{robot}"\nseconds = 3\nseeds = 1\nmodes = ["trot"]\n'
                          'scenarios = ["rough"]\n[sweep]\nmapping.knee_lift = [0.6, 0.7]\n')
     grid = load_grid(grid_file)
     shutil.rmtree(src)  # gone before any worker starts
@@ -370,10 +371,10 @@ def test_sweep_runs_on_a_real_dask_cluster_started_elsewhere_without_the_descrip
         recs = [json.loads(f.read_text()) for f in sorted((tmp_path / "out" / POINTS).glob("*.json"))]
         assert len(recs) == 2 and all("error" not in r for r in recs), recs
         assert {int(r["worker"].rsplit(":", 1)[1]) for r in recs} <= worker_pids  # run there, not here
-        assert all(len(r["rows"]) == 2 and r["rows"][0]["name"] in ("walk", "trot") for r in recs)
+        assert all(len(r["rows"]) == 1 and r["rows"][0]["name"] == "trot" for r in recs)  # the point's one mode
         for r in recs:  # the rough-ground scenario ran there too, on the spec's own MJCF
             th = r["scenarios"]["scenarios"]["rough"]["thresholds"]
-            assert set(th) == {"walk", "trot"} and all(t["largest"]["next"] is not None for t in th.values())
+            assert set(th) == {"trot"} and all(t["largest"]["next"] is not None for t in th.values())
         assert res.computed == 2
     finally:
         for p in procs[::-1]:

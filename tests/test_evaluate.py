@@ -18,7 +18,7 @@ from cpg_mj.sim.config import SimConfig
 from cpg_mj.studies.evaluate import run_evaluation
 from cpg_mj.studies.report import read_run
 
-SECONDS = 4.0
+SECONDS = 3.0  # the shortest run evaluate accepts: the settle time (2 s) + 1 s
 NAMES = [m.name for m in PAPER_MODES]
 
 
@@ -136,19 +136,18 @@ def test_selection_follows_the_weights():
     [["--robot", "nope"], ["--seconds", "0"], ["--seconds", "2"], ["--seeds", "0"], ["--weights", "/nope.toml"],
      ["--frequency", "-1"]],
 )
-def test_evaluate_bad_input(tmp_path, args):
+def test_evaluate_bad_input(tmp_path, args, forked_cli):
     out = tmp_path / "run"
-    res = subprocess.run([sys.executable, "-m", "cpg_mj", "evaluate", *args, "--no-video", "--out", str(out)],
-                         capture_output=True, text=True, timeout=300)
+    # a process per case, forked from one that imported cpg_mj (the fixture above runs a fresh one)
+    res = forked_cli.run("evaluate", *args, "--no-video", "--out", str(out), timeout=300)
     assert res.returncode == 2, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
     assert not (out / "manifest.json").exists() and not (out / "scores.json").exists()
 
 
-def test_bad_weights_file(tmp_path):
+def test_bad_weights_file(tmp_path, forked_cli):
     w = tmp_path / "w.toml"
     w.write_text("speed = -1\n")
-    res = subprocess.run([sys.executable, "-m", "cpg_mj", "evaluate", "--weights", str(w), "--no-video",
-                          "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300)
+    res = forked_cli.run("evaluate", "--weights", str(w), "--no-video", "--out", str(tmp_path / "run"), timeout=300)
     assert res.returncode == 2 and "speed" in res.stderr
     assert not (tmp_path / "run" / "scores.json").exists()

@@ -118,6 +118,13 @@ def test_outputs_stay_finite_and_bounded(A, B, eps, k, mode, reading, start):
     assert peak < 10.0
 
 
+RG_ONLY_TAU = 1.0
+"""tau for the tests that read only the rhythm generator's state: eq. (4), the rhythm
+generator's own equation, has no tau and no input from the CPGs (tau scales dx_R/dt in the
+CPGs' targets, eq. 5), so its trajectory is the same bit for bit whatever tau is; giving it
+skips measuring tau for every (A, B, eps) drawn (0.1-0.3 s each, pure Python)."""
+
+
 def amplitude_horizon(A, B, eps, r0, tol):
     """Network time for the rhythm generator to reach amplitude 2A within ``tol``.
 
@@ -146,7 +153,8 @@ def test_rhythm_generator_amplitude_tends_to_2A(nets):
     logarithmic in 1/r0; (0, 0) itself is refused, see above).
     """
     mode = TransitionMatrix(((1, 0),))
-    params = [CPGParams(A=A, B=B, eps=eps, cpg_init=((0.1, 0.1),)) for A, B, eps, _, _ in nets]
+    # tau given (RG_ONLY_TAU): only the rhythm generator is read, which tau does not reach
+    params = [CPGParams(A=A, B=B, eps=eps, cpg_init=((0.1, 0.1),), tau=RG_ONLY_TAU) for A, B, eps, _, _ in nets]
     x0 = np.array([[x, 0.1] for *_, x, _ in nets])
     v0 = np.array([[v, 0.1] for *_, v in nets])
     horizon = max(amplitude_horizon(A, B, eps, math.hypot(x, v / B), 0.005) for A, B, eps, x, v in nets)
@@ -183,7 +191,7 @@ def test_halving_dt_rhythm_generator(A, B, eps, x0, v0):
     """
     if abs(x0) + abs(v0) < 1e-3:
         x0 = 0.1
-    p = CPGParams(A=A, B=B, eps=eps, k=0.0, cpg_init=((0.1, 0.1),))
+    p = CPGParams(A=A, B=B, eps=eps, k=0.0, cpg_init=((0.1, 0.1),), tau=RG_ONLY_TAU)  # only the RG is read
     mode = TransitionMatrix(((1, 0),))
     xs, vs = np.array([x0, 0.1]), np.array([v0, 0.1])
     horizon = 3 * 2 * math.pi / B

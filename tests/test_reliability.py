@@ -25,7 +25,10 @@ from cpg_mj.studies import report
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 
-SHORT = ["--seconds", "3", "--seeds", "1", "--no-video", "--quiet"]
+TWO_MODES = ["--set", 'modes=["walk", "trot"]']
+"""Two modes instead of the paper's 8: these tests are about run folders, files and
+messages, which every mode gets the same way (the 8-mode contract: tests/test_evaluate.py)."""
+SHORT = ["--seconds", "3", "--seeds", "1", "--no-video", "--quiet", *TWO_MODES]
 
 
 def cli(*args, timeout=300, **kw):
@@ -84,6 +87,7 @@ def failing_sweep(tmp_path_factory):
     return out, res, before, before_points
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_sweep_deletes_only_its_own_temporaries(failing_sweep):
     out, _, before, before_points = failing_sweep
     assert_foreign_untouched(out, before)
@@ -92,6 +96,7 @@ def test_sweep_deletes_only_its_own_temporaries(failing_sweep):
     assert not (out / "points" / ".0123456789abcdef.json.abcdefgh.tmp").exists()
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_failing_sweep_point_is_a_recorded_result(failing_sweep):
     out, res, _, _ = failing_sweep
     assert res.returncode == 1, res.stderr[-3000:]
@@ -316,10 +321,13 @@ def test_rerun_replaces_the_previous_run_as_a_whole(tmp_path, capsys, monkeypatc
 
     monkeypatch.setattr(render, "gl_problem", lambda: None)
     monkeypatch.setattr(render, "Camera", _StubCamera)
-    monkeypatch.setattr(render, "write_video", lambda cam, rec, path, name: io.write_text(path, name))
+    monkeypatch.setattr(render, "write_video", lambda cam, rec, path, name, **kw: io.write_text(path, name))
     monkeypatch.setattr(render, "contact_sheet", lambda frames, path: io.write_text(path, "sheet"))
     out = tmp_path / "R"
-    rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "2", "--quiet", "--out", out)
+    # --jobs 1: the videos are made in this process, so the stubs above stand in for them
+    # (with worker processes the real renderer would run there)
+    rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "2", "--quiet", "--jobs", "1", *TWO_MODES,
+                     "--out", out)
     assert rc == 0, err
     assert (out / "recordings" / "trot_seed1.npz").is_file() and (out / "videos" / "trot.mp4").is_file()
     (out / "notes.txt").write_text("my notes")  # the user's own file in the run folder
@@ -346,12 +354,28 @@ def test_non_empty_folder_that_is_not_a_run_is_refused(tmp_path, capsys):
         assert snapshot(out) == before
 
 
-def test_paper_rerun_replaces_its_files(tmp_path, capsys):
-    out = tmp_path / "P"
-    assert run(capsys, "paper", "--out", out)[0] == 0
-    first = files_in(out)
-    assert run(capsys, "paper", "--out", out)[0] == 0
-    assert files_in(out) == first == manifest_files(out)
+@pytest.fixture(scope="module")
+def paper_rerun(tmp_path_factory):
+    """``cpg-mj paper`` into a fresh folder, the user's files added, ``paper`` again into it:
+    (folder, files of the first run, the user's files as added). Shared by the two tests
+    below, which only read it."""
+    import contextlib
+    import io as stdio
+
+    out = tmp_path_factory.mktemp("paper") / "P"
+    with contextlib.redirect_stdout(stdio.StringIO()), contextlib.redirect_stderr(stdio.StringIO()):
+        from cpg_mj.cli import main
+
+        assert main(["paper", "--out", str(out)]) == 0  # a fresh run folder ...
+        first = files_in(out)
+        mine = put_foreign(out)  # ... the user adds files to it, then reruns into it
+        assert main(["paper", "--out", str(out)]) == 0
+    return out, first, mine
+
+
+def test_paper_rerun_replaces_its_files(paper_rerun):
+    out, first, _ = paper_rerun
+    assert files_in(out) - set(FOREIGN) == first == manifest_files(out)
 
 
 @pytest.mark.parametrize("command", [["evaluate", *SHORT], ["paper"], ["simulate", "--mode", "trot"],
@@ -374,6 +398,7 @@ frequency_hz = [1.5, 1.75, 2.0, 2.25, 2.5, 2.75]
 """
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 @pytest.mark.parametrize("target", ["main process", "process group"])
 def test_interrupted_sweep_stops_with_one_line_and_keeps_points(tmp_path, target):
     grid = tmp_path / "g.toml"
@@ -467,19 +492,21 @@ def test_empty_mujoco_gl_means_unset():
 
 
 # ---------------------------------------------------------------- no command touches files it did not write
-def test_no_command_changes_a_file_it_did_not_write(tmp_path, capsys):
+def test_no_command_changes_a_file_it_did_not_write(tmp_path, capsys, paper_rerun):
     d = tmp_path / "o"
     before = put_foreign(d)
     assert run(capsys, "signals", "--schedule", "0:walk", "--steps", "20", "--out", d / "s.npz")[0] == 0
     assert run(capsys, "simulate", "--mode", "trot", "--seconds", "1", "--out", d / "r.npz")[0] in (0, 1)
     assert_foreign_untouched(d, before)
-    for command in (["evaluate", *SHORT], ["paper"]):
-        out = tmp_path / command[0]
-        assert run(capsys, *command, "--out", out)[0] == 0  # a fresh run folder ...
-        mine = put_foreign(out)  # ... the user adds files to it, then reruns into it
-        assert run(capsys, *command, "--out", out)[0] == 0
-        assert_foreign_untouched(out, mine)
-        assert not set(FOREIGN) & manifest_files(out)
+    out = tmp_path / "evaluate"
+    assert run(capsys, "evaluate", *SHORT, "--out", out)[0] == 0  # a fresh run folder ...
+    mine = put_foreign(out)  # ... the user adds files to it, then reruns into it
+    assert run(capsys, "evaluate", *SHORT, "--out", out)[0] == 0
+    assert_foreign_untouched(out, mine)
+    assert not set(FOREIGN) & manifest_files(out)
+    out, _, mine = paper_rerun  # the same for paper (the run shared with test_paper_rerun_replaces_its_files)
+    assert_foreign_untouched(out, mine)
+    assert not set(FOREIGN) & manifest_files(out)
 
 
 def test_command_saturation_is_a_metric_and_a_warning(tmp_path, capsys):

@@ -25,6 +25,9 @@ from cpg_mj.util.errors import CpgMjError, ModelError, ParameterError
 
 REPO = Path(__file__).resolve().parents[1]
 QUAD_TOML = ASSETS / "robots" / "quadruped.toml"
+TWO_MODES = ["--set", 'modes=["walk", "trot"]']
+"""Two modes for the evaluations that only have to run through (the run folder of all 8:
+tests/test_evaluate.py)."""
 
 
 def cli(*args, timeout=300, **kw):
@@ -166,8 +169,8 @@ def test_model_with_unnamed_actuators_evaluates(tmp_path, capsys):
     assert n == 12
     (folder / "robot.xml").write_text(stripped)
     desc = quad_description(tmp_path, "unnamed-motors", model=str(folder / "scene.xml"))
-    rc, out, err = run(capsys, "evaluate", "--robot", desc, "--seconds", "3", "--seeds", "1", "--no-video",
-                       "--quiet", "--out", tmp_path / "run")
+    rc, out, err = run(capsys, "evaluate", "--robot", desc, "--seconds", "3", "--seeds", "1", *TWO_MODES,
+                       "--no-video", "--quiet", "--out", tmp_path / "run")
     assert rc == 0, err
     assert "selected:" in out
     robot = registry.get_robot(desc)
@@ -276,7 +279,8 @@ def test_second_run_into_a_locked_folder_is_refused(tmp_path, capsys):
             with RunLock(out):
                 pass
     assert not (out / ".cpg-mj.lock").exists()
-    rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "1", "--no-video", "--quiet", "--out", out)
+    rc, _, err = run(capsys, "evaluate", "--seconds", "3", "--seeds", "1", *TWO_MODES, "--no-video", "--quiet",
+                     "--out", out)
     assert rc == 0, err
 
 
@@ -302,6 +306,7 @@ def test_manifest_missing_a_planned_file_is_not_complete(tmp_path):
 
 
 # ----------------------------------------------------- 7. SIGINT while the cluster starts
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_sigint_while_the_sweep_cluster_starts_stops_it(tmp_path):
     import json
     grid = tmp_path / "g.toml"
@@ -371,18 +376,19 @@ def _fifo(tmp_path, name):
 
 @pytest.mark.parametrize("flag,name", [("--config", "c.toml"), ("--robot", "r.toml"),
                                        ("--constraints", "k.toml"), ("--weights", "w.toml")])
-def test_fifo_input_refused_at_once(tmp_path, flag, name):
+def test_fifo_input_refused_at_once(tmp_path, flag, name, forked_cli):
     fifo = _fifo(tmp_path, name)
-    r = cli("evaluate", flag, fifo, "--seconds", "3", "--seeds", "1", "--no-video", "--quiet",
-            "--out", tmp_path / "run", timeout=60)
+    # a process per case (forked from one that imported cpg_mj, see conftest.py): a hang is its own
+    r = forked_cli.run("evaluate", flag, fifo, "--seconds", "3", "--seeds", "1", "--no-video", "--quiet",
+                       "--out", tmp_path / "run", timeout=60)
     assert r.returncode == 2, r
     assert "not a regular file" in one_line_error(r.stderr)
 
 
-def test_fifo_grid_and_transitions_refused_at_once(tmp_path):
-    r = cli("sweep", "--grid", _fifo(tmp_path, "g.toml"), "--out", tmp_path / "sw", timeout=60)
+def test_fifo_grid_and_transitions_refused_at_once(tmp_path, forked_cli):
+    r = forked_cli.run("sweep", "--grid", _fifo(tmp_path, "g.toml"), "--out", tmp_path / "sw", timeout=60)
     assert r.returncode == 2 and "not a regular file" in one_line_error(r.stderr)
-    r = cli("drive", "--transitions", _fifo(tmp_path, "t.json"), "--out", tmp_path / "dr", timeout=60)
+    r = forked_cli.run("drive", "--transitions", _fifo(tmp_path, "t.json"), "--out", tmp_path / "dr", timeout=60)
     assert r.returncode == 2 and "not a regular file" in one_line_error(r.stderr)
 
 

@@ -30,6 +30,7 @@ from cpg_mj.sim.simulation import simulate
 from cpg_mj.studies import report
 
 BROKEN = ["osmesa", "glx", "bogus"]
+MODES = ["walk", "trot"]
 
 
 def env_for(backend):
@@ -102,7 +103,10 @@ def test_import_cpg_mj_and_physics_work(backend):
 def fallback_run(request, tmp_path_factory):
     backend = request.param
     d = tmp_path_factory.mktemp(f"gl_{backend}")
-    args = ["evaluate", "--seconds", "3", "--seeds", "1", "--out", str(d / "run")]
+    # two modes: what is missing without GL is the same for every mode (the 8-mode run
+    # folder with videos: tests/test_evaluate.py)
+    args = ["evaluate", "--seconds", "3", "--seeds", "1", "--set", f"modes={json.dumps(MODES)}",
+            "--out", str(d / "run")]
     if backend == "bogus":
         args.append("--quiet")  # the line is said even when progress is off
     return backend, d / "run", cli(args, backend, d)
@@ -129,7 +133,7 @@ def test_evaluate_finishes_everything_but_videos(fallback_run):
     scores = report.read_run(out)  # every score, recording and plot is there
     assert scores["video"].startswith("offscreen rendering unavailable")
     names = [m["name"] for m in scores["modes"]]
-    assert sorted(names) == sorted(["walk", "trot", "bound", "gallop", "mode1", "mode2", "mode3", "mode4"])
+    assert sorted(names) == sorted(MODES)
     assert (out / "scores.csv").is_file() and (out / "index.html").is_file()
     for n in names:
         for f in (f"plots/gait_{n}.png", f"plots/signals_{n}.png", f"recordings/{n}_seed0.npz"):

@@ -70,8 +70,10 @@ def test_same_command_twice_gives_identical_scores(tmp_path):
     outs = []
     for name in ("a", "b"):
         out = tmp_path / name
+        # two modes: the same command in two processes is the point, not the number of modes
         res = subprocess.run([sys.executable, "-m", "cpg_mj", "evaluate", "--seconds", "3.5", "--seeds", "1",
-                              "--no-video", "--quiet", "--out", str(out)], capture_output=True, text=True, timeout=600)
+                              "--set", 'modes=["mode3", "trot"]', "--no-video", "--quiet", "--out", str(out)],
+                             capture_output=True, text=True, timeout=600)
         assert res.returncode == 0, res.stderr
         outs.append(json.loads((out / "scores.json").read_text()))
     assert outs[0] == outs[1]

@@ -100,15 +100,17 @@ def test_a_scenario_runs_on_a_description_robot_whose_file_is_gone(tmp_path):
 
 
 # ------------------------------------------------------------------------- videos
-def test_aliengo_from_the_command_line_writes_scores_and_eight_videos(tmp_path):
+def test_aliengo_from_the_command_line_writes_scores_and_a_video_per_mode(tmp_path):
+    # two modes, so two videos: still one per worker process (--jobs 2), each rendering the
+    # spec it was sent (the 8-mode video contract: tests/test_evaluate.py)
     out = tmp_path / "al"
     res = cli("evaluate", "--robot", str(DATA / "aliengo.toml"), "--seconds", "3", "--seeds", "1",
-              "--jobs", "2", "--quiet", "--out", str(out), cwd=tmp_path)
+              "--set", 'modes=["walk", "trot"]', "--jobs", "2", "--quiet", "--out", str(out), cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     man = json.loads((out / report.MANIFEST).read_text())
     assert man["status"] == "complete" and man["missing"] == {}
     vids = sorted(f for f in man["files"] if f.startswith("videos/"))
-    assert len(vids) == 8 and all((out / f).stat().st_size > 1000 for f in vids)
+    assert vids == ["videos/trot.mp4", "videos/walk.mp4"] and all((out / f).stat().st_size > 1000 for f in vids)
     assert "contact_sheet.png" in man["files"]
     assert report.read_run(out)["video"] == "rendered"
     assert man["config"]["sim"]["robot"]["name"] == "aliengo"

@@ -174,17 +174,18 @@ def test_pushes_are_the_same_kicks_for_every_mode_and_separated_by_direction(mon
 
     monkeypatch.setattr(sc, "simulate", spy)
     cfg = EvalConfig(seeds=1, modes=("trot", "walk"))
-    res = sc.run_push(cfg, {"trot": 0.1, "walk": 0.1}, directions=("+x", "-y"))
+    # two directions (the sideways ones: their searches end in the fewest rounds)
+    res = sc.run_push(cfg, {"trot": 0.1, "walk": 0.1}, directions=("-y", "+y"))
     mass = float(np.sum(get_robot("quadruped").load_model().body_mass))
-    first = calls[0]  # the first round: both modes at 0.5 m/s, +x
+    first = calls[0]  # the first round: both modes at 0.5 m/s, -y
     by_mode = {}
     for name, seed, step, dv in first:
         by_mode.setdefault(name, []).append((seed, step, dv))
     assert by_mode["trot"] == by_mode["walk"]  # common random numbers
     assert len({step for _, step, _ in by_mode["trot"]}) == 8  # 8 gait phases
-    assert all(dv == (0.5, 0.0, 0.0) for _, _, dv in by_mode["trot"])
+    assert all(dv == (0.0, -0.5, 0.0) for _, _, dv in by_mode["trot"])
     for m in ("trot", "walk"):
-        for d in ("+x", "-y"):
+        for d in ("-y", "+y"):
             t = res.thresholds[m][d].to_dict()
             assert t["next"] is not None and t["value"] < t["next"]
             assert t["ci95"][0] <= t["value"] < t["next"] <= t["ci95"][1]  # the interval holds the bracket
@@ -192,11 +193,11 @@ def test_pushes_are_the_same_kicks_for_every_mode_and_separated_by_direction(mon
             assert t["momentum_kgmps"] == pytest.approx(t["dv50_mps"] * mass)
             assert 0 <= t["worst_phase"] < 8
     # a mode's thresholds do not change when another mode leaves the study
-    alone = sc.run_push(EvalConfig(seeds=1, modes=("trot",)), {"trot": 0.1}, directions=("+x",))
-    assert alone.thresholds["trot"]["+x"].to_dict() == res.thresholds["trot"]["+x"].to_dict()
+    alone = sc.run_push(EvalConfig(seeds=1, modes=("trot",)), {"trot": 0.1}, directions=("-y",))
+    assert alone.thresholds["trot"]["-y"].to_dict() == res.thresholds["trot"]["-y"].to_dict()
     kept = {k for k in res.recordings}
-    assert ("trot", "+x", "held") in kept and ("trot", "+x", "failed") in kept
-    rec = res.recordings[("trot", "+x", "failed")]
+    assert ("trot", "-y", "held") in kept and ("trot", "-y", "failed") in kept
+    rec = res.recordings[("trot", "-y", "failed")]
     assert float(np.max(np.abs(rec["push_dv_mps"]))) > 0
 
 
@@ -218,11 +219,23 @@ def test_dv50_is_the_logistic_midpoint_of_the_phases_outcomes():
     assert 1.25 <= r.dv50_mps <= 1.375 and r.ci95 == (1.25, 1.375) and r.worst_phase == 0
 
 
-def test_the_pass_rule_needs_the_mode_to_keep_walking():
-    cfg = EvalConfig(seeds=1, modes=("trot",))
-    fast = sc.run_payload(cfg, {"trot": 0.1})
-    never = sc.run_payload(cfg, {"trot": 10.0})  # a speed it cannot reach: nothing passes
-    assert fast.thresholds["trot"]["largest"].value > 0.25
+@pytest.fixture(scope="module")
+def payload_eval():
+    """An evaluation of trot with the payload scenario (its own pass rule: half the mode's
+    flat-ground speed), shared by the two tests below, which only read it."""
+    import cpg_mj
+
+    return cpg_mj.evaluate("quadruped", modes=["trot"], seeds=1, seconds=4, scenarios=["payload"])
+
+
+def test_the_pass_rule_needs_the_mode_to_keep_walking(payload_eval):
+    # a speed it can reach (half its own flat-ground speed, the evaluation's rule): the
+    # search gets past its first level; a speed it cannot reach: nothing passes
+    need = payload_eval.table[0]["forward_speed_mps"] * sc.PASS_SPEED_FRACTION
+    assert 0 < need < 10.0
+    fast = payload_eval.scenarios["scenarios"]["payload"]["thresholds"]["trot"]["largest"]
+    never = sc.run_payload(EvalConfig(seeds=1, modes=("trot",)), {"trot": 10.0})
+    assert fast["value"] > 0.25
     assert math.isnan(never.thresholds["trot"]["largest"].value)
     assert sc.required_speed(-0.05) == math.inf  # a mode that does not walk on flat ground passes nothing
 
@@ -250,12 +263,12 @@ def test_speed_range_gives_curves_minimum_cot_fastest_and_crossings(tmp_path):
     assert (tmp_path / "c.png").stat().st_size > 1000
 
 
-def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_path):
+def test_evaluate_with_a_scenario_reports_it_in_scores_and_the_run_folder(tmp_path, payload_eval):
     import json
 
     import cpg_mj
 
-    res = cpg_mj.evaluate("quadruped", modes=["trot"], seeds=1, seconds=4, scenarios=["payload"])
+    res = payload_eval
     assert set(res.scenarios["scenarios"]) == {"payload"}
     th = res.scenarios["scenarios"]["payload"]["thresholds"]["trot"]["largest"]
     assert th["next"] is not None and th["value"] < th["next"] and len(th["held"]) >= 3
@@ -305,8 +318,10 @@ def test_the_suite_as_one_task_per_scenario_and_mode_gives_the_same_thresholds()
         calls.extend(arg_list)
         return [fn(*a) for a in reversed(arg_list)][::-1]
 
-    here = run_suite(flat, ["payload"])
-    there = run_suite(flat, ["payload"], map_tasks=map_tasks)
-    assert [a[0] for a in calls] == ["payload", "payload"] and [len(a[1].modes) for a in calls] == [1, 1]
-    assert here["scenarios"]["payload"]["thresholds"] == there["scenarios"]["payload"]["thresholds"]
-    assert here["scenarios"]["payload"]["runs"] == there["scenarios"]["payload"]["runs"]
+    # friction: the cheapest search of the graded scenarios here (6 rounds of one shared
+    # model; payload takes 9 rounds, rough ground compiles a model per level)
+    here = run_suite(flat, ["friction"])
+    there = run_suite(flat, ["friction"], map_tasks=map_tasks)
+    assert [a[0] for a in calls] == ["friction", "friction"] and [len(a[1].modes) for a in calls] == [1, 1]
+    assert here["scenarios"]["friction"]["thresholds"] == there["scenarios"]["friction"]["thresholds"]
+    assert here["scenarios"]["friction"]["runs"] == there["scenarios"]["friction"]["runs"]

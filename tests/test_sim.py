@@ -222,14 +222,14 @@ def test_simulate_cli_writes_the_contract(tmp_path):
         [],
     ],
 )
-def test_simulate_bad_input(tmp_path, args):
+def test_simulate_bad_input(tmp_path, args, forked_cli):
     out = tmp_path / "run.npz"
-    res = _cli("simulate", *args, "--out", str(out))
+    res = forked_cli.run("simulate", *args, "--out", str(out))  # a process per case, forked (see conftest.py)
     assert res.returncode == 2, (res.stdout, res.stderr)
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
     assert not out.exists()
 
 
-def test_simulate_unwritable_output(tmp_path):
-    res = _cli("simulate", "--mode", "walk", "--seconds", "1", "--out", str(tmp_path / "missing" / "r.npz"))
+def test_simulate_unwritable_output(tmp_path, forked_cli):
+    res = forked_cli.run("simulate", "--mode", "walk", "--seconds", "1", "--out", str(tmp_path / "missing" / "r.npz"))
     assert res.returncode == 2 and "cannot write" in res.stderr

@@ -71,6 +71,7 @@ def tiny(tmp_path_factory):
     return grid, res
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_scores_are_those_of_evaluate_bit_for_bit(tiny):
     grid, res = tiny
     rows = table(res.out)
@@ -104,6 +105,7 @@ def test_scores_are_those_of_evaluate_bit_for_bit(tiny):
         assert sum(m["winner"] for m in mine.values()) == 1
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_output_folder_holds_summary_and_heat_map(tiny):
     grid, res = tiny
     out = res.out
@@ -119,6 +121,7 @@ def test_output_folder_holds_summary_and_heat_map(tiny):
     assert not no_temp_files(out)
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_changed_parameter_gives_new_hashes_and_never_mixes_rows(tiny, tmp_path):
     grid, res = tiny
     old = {p.hash for p in grid.points}
@@ -152,14 +155,17 @@ def test_hash_covers_the_resolved_config_and_versions(tmp_path):
     assert point_hash(p.config_json, {**env, "cpg_mj": "0.0.0-other"}) != p.hash
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_killed_sweep_resumes_with_every_point_once(tmp_path):
     grid_text = f"""
 [fixed]
 seconds = {SECONDS}
 seeds = 1
 [sweep]
-frequency_hz = [1.5, 1.75, 2.0, 2.25, 2.5]
+frequency_hz = [1.5, 2.0, 2.5]
 """
+    # three points: killed once the first is written; the resume runs the rest, one of them
+    # over a truncated file
     gfile = write(tmp_path / "kill.toml", grid_text)
     grid = load_grid(gfile)
     hashes = {p.hash for p in grid.points}
@@ -303,6 +309,7 @@ def test_summary_and_heat_map_aggregate_extra_parameters_by_majority(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_build_table_uses_only_the_grid_points(tiny):
     grid, res = tiny
     records = {p.hash: json.loads((res.out / "points" / f"{p.hash}.json").read_text()) for p in grid.points}

@@ -117,8 +117,14 @@ def _small(**kw):
     return TuneConfig(**base)
 
 
-def test_a_search_is_repeatable_and_does_not_depend_on_the_other_searches():
-    alone = run_tune(_small())
+@pytest.fixture(scope="module")
+def small_tune():
+    """``run_tune(_small())``, shared by the tests that only read it."""
+    return run_tune(_small())
+
+
+def test_a_search_is_repeatable_and_does_not_depend_on_the_other_searches(small_tune):
+    alone = small_tune
     again = run_tune(_small())
     with_others = run_tune(_small(modes=("walk", "trot"), speeds=(0.3, 0.5)))
     g = alone["gaits"].get("trot", 0.3)
@@ -132,8 +138,8 @@ def test_a_search_is_repeatable_and_does_not_depend_on_the_other_searches():
                                                                                    m.duty_factor)
 
 
-def test_the_gait_found_is_the_cheapest_feasible_candidate_evaluated():
-    res = run_tune(_small())
+def test_the_gait_found_is_the_cheapest_feasible_candidate_evaluated(small_tune):
+    res = small_tune
     h = res["searches"][0]["history"]
     feas = [e for e in h if e["feasible"]]
     best = res["searches"][0]["best"]
@@ -256,6 +262,7 @@ def test_a_hand_written_gaits_file_for_a_description_robot_runs_the_same_way(cap
     assert rows["walk"]["gait"]["knee_lift"] == 0.4  # the robot's own, left out of the file
 
 
+@pytest.mark.xdist_group("local-dask-cluster")  # one local Dask cluster at a time (see conftest.py)
 def test_a_killed_search_on_a_cluster_resumes_without_losing_finished_tasks(tmp_path, capsys, monkeypatch):
     """The populations that finished before the kill are read back, the rest run, and the
     gaits are those of an uninterrupted run here."""

@@ -1,6 +1,6 @@
 """Videos on every core (cpg_mj.output.videos): worker processes write the same bytes as one job.
 
-Short recordings (1.5 s, 31 frames per video) keep this fast; nothing is timed.
+Short recordings (1 s, 21 frames per video) keep this fast; nothing is timed.
 """
 
 import copy
@@ -22,7 +22,7 @@ NAMES = ["walk", "trot", "bound"]
 
 @pytest.fixture(scope="module")
 def recs():
-    return simulate(SimConfig(seconds=1.5), [NAMED_MODES[n] for n in NAMES], [0] * len(NAMES))
+    return simulate(SimConfig(seconds=1.0), [NAMED_MODES[n] for n in NAMES], [0] * len(NAMES))
 
 
 def jobs_for(recs, folder):
@@ -55,7 +55,7 @@ def test_contact_sheet_frames_are_the_same_from_workers(both, tmp_path):
     _, _, (one, _), (two, _) = both
     assert [r.name for r in one] == [r.name for r in two] == NAMES
     for a, b in zip(one, two):
-        assert a.frames == b.frames == 31
+        assert a.frames == b.frames == 21
         assert len(a.sheet) == len(b.sheet) == videos.SHEET_FRAMES
         for fa, fb in zip(a.sheet, b.sheet):
             assert fa.shape == (render.HEIGHT, render.WIDTH, 3) and fa.std() > 1
@@ -76,7 +76,7 @@ def test_workers_leave_the_recordings_untouched(both, recs):
 def test_cpu_use_is_measured_over_the_phase(both):
     _, _, (_, s1), (_, s2) = both
     for s in (s1, s2):
-        assert s["videos"] == 3 and s["frames"] == 93
+        assert s["videos"] == 3 and s["frames"] == 63
         assert s["wall_s"] > 0 and s["cpu_s"] > 0 and s["cores"] >= 1
         # children (workers, ffmpeg) are counted: some CPU, at most every core all the time (+ rounding)
         assert 0 < s["cores_busy"] <= 1.05
