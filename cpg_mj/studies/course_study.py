@@ -59,6 +59,12 @@ def ground_course(kind: str | None, level: float = 0.0, speed: float = GROUND_SP
                          Segment(speed, length_m=FLAT_M)))
 
 
+def _work(rec, k0: int, k1: int) -> float:
+    """Actuator work (J) from sample ``k0`` to ``k1``, both included."""
+    t = np.asarray(rec.t)
+    return float(np.trapezoid(np.asarray(rec.power)[k0:k1 + 1], t[k0:k1 + 1]))
+
+
 def stretch_energy(rec, x0: float, a: float, b: float) -> tuple[float, float] | None:
     """``(work J, distance m)`` while the torso is between ``a`` and ``b`` m of the course
     (None if it never got past ``b``)."""
@@ -67,16 +73,14 @@ def stretch_energy(rec, x0: float, a: float, b: float) -> tuple[float, float] | 
     if not ka.size or not kb.size:
         return None
     k0, k1 = int(ka[0]), int(kb[0])
-    t = np.asarray(rec.t)
-    dt = float(t[1] - t[0])
-    work = float(np.trapezoid(np.asarray(rec.power)[k0:k1 + 1], t[k0:k1 + 1]))
-    return work, path_length(np.asarray(rec.torso_pos)[k0:k1 + 1], np.asarray(rec.torso_quat)[k0:k1 + 1], dt)
+    dt = float(rec.t[1] - rec.t[0])
+    return _work(rec, k0, k1), path_length(np.asarray(rec.torso_pos)[k0:k1 + 1], np.asarray(rec.torso_quat)[k0:k1 + 1], dt)
 
 
-def _per_mode(res: dict, modes, seeds) -> dict:
+def _per_mode(res: dict, modes) -> dict:
     """``{mode: [(metrics row, recording), ...]}`` in seed order."""
     out = {m: [] for m in modes}
-    for (name, seed), row, rec in zip(res["jobs"], res["metrics"], res["recordings"]):
+    for (name, _), row, rec in zip(res["jobs"], res["metrics"], res["recordings"]):
         out[name.removeprefix("fixed ")].append((row, rec))
     return out
 
@@ -93,7 +97,7 @@ def ground_study(dc, data, modes, levels=None, speed: float = GROUND_SPEED, seed
         res = run_course(dc, course, data, ctrls, nthread=nthread, seeds=seeds)
         x0 = res["ground"].x0
         return {m: [(r["upright"] and r["completed"], stretch_energy(rec, x0, a, b)) for r, rec in rows]
-                for m, rows in _per_mode(res, modes, seeds).items()}
+                for m, rows in _per_mode(res, modes).items()}
 
     flat = run(None, 0.0)
     out = {m: {"flat_j_per_m": [None if e is None else e[0] / e[1] for _, e in flat[m]],
@@ -117,9 +121,8 @@ def _window(rec, t0: float, t1: float) -> tuple[float, float]:
     """``(work J, distance m along the heading)`` over ``[t0, t1]`` s."""
     t = np.asarray(rec.t)
     k0, k1 = int(np.searchsorted(t, t0)), min(int(np.searchsorted(t, t1)), len(t) - 1)
-    work = float(np.trapezoid(np.asarray(rec.power)[k0:k1 + 1], t[k0:k1 + 1]))
     d = float(along_heading(rec.torso_pos, rec.torso_quat, np.array([k0]), np.array([k1]))[0])
-    return work, d
+    return _work(rec, k0, k1), d
 
 
 def switch_study(dc, data, modes, speeds=SWITCH_SPEEDS, seeds=STUDY_SEEDS, nthread: int = 0, say=None) -> dict:
