@@ -570,6 +570,11 @@ def bench_table(run: Run) -> str:
         ratio = _median(s, "ratio", ".2f") if s.get("ratio") is not None \
             else f"fault: {s.get('fault', 'no valid ratio')}"
         rows.append([n, _median(s, "limit_steps_per_s", ",.0f"), _median(s, "pipeline_steps_per_s", ",.0f"), ratio])
+    c = b.get("closed_loop")
+    if c:
+        ratio = _median(c, "ratio", ".2f") if c.get("ratio") is not None else f"fault: {c.get('fault')}"
+        rows.append([f"{b.get('closed_loop_sims', '32')}, closed loop", _median(c, "limit_steps_per_s", ",.0f"),
+                     _median(c, "pipeline_steps_per_s", ",.0f"), ratio])
     v = b.get("video_per_frame") or {}
     load = b.get("load_before"), b.get("load_after")
     extra = (f"pipeline / limit (best at >= 32 simulations): {fmt(b.get('pipeline_over_limit'), '.2f')}; "
@@ -579,6 +584,45 @@ def bench_table(run: Run) -> str:
     return (table(["simulations", "physics limit steps/s", "pipeline steps/s", "pipeline / limit"], rows)
             + f"\n\nMedians over {b.get('rounds', '?')} alternating rounds (min-max). {extra}\n\n"
             + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
+
+
+def study_times_table(run: Run) -> str:
+    """Each study's wall time as a user waits for it (``bench --commands all``), beside the
+    15-minute target scaled to this machine's physics limit."""
+    b = run.json("bench.json")
+    limit = b.get("limit_steps_per_s")
+    ratio = limit / 130e3 if limit else None
+    target = 15.0 / ratio if ratio else None
+    rows = []
+    for name, r in b["commands"].items():
+        if "error" in r:
+            rows.append([name, "-", "-", "-", f"failed: {r['error']}"])
+            continue
+        mins = r["wall_s"] / 60
+        verdict = "-" if target is None else ("yes" if mins <= target else "NO")
+        rows.append([name, fmt(mins, ".1f"), f"{100 * r['cores_busy']:.0f}%", verdict,
+                     "`cpg-mj " + " ".join(r.get("shown_argv") or r["argv"]) + "`"])
+    return (table(["study (defaults)", "wall time, min", "cores busy", f"within {fmt(target, '.1f')} min", "command"],
+                  rows)
+            + "\n\nEach in a fresh process, one after the other, with nothing else running (load average before "
+            f"{lags(b.get('load_before'), '.1f')}, after {lags(b.get('load_after'), '.1f')}). This machine's physics "
+            f"limit (32 simulations) is {fmt(limit, ',.0f')} steps/s, {fmt(ratio, '.2f')} of the 130,000 steps/s the "
+            f"time targets assume, so the 15-minute target is {fmt(target, '.1f')} minutes here.\n\n"
+            + provenance(run, f"{b.get('robot')}"))
+
+
+def scale_table(run: Run) -> str:
+    """``bench --scale``: the suite and transitions on 1 and 2 single-thread workers."""
+    sc = run.json("bench.json")["scale"]
+    rows = []
+    for name in ("suite", "transitions"):
+        d = sc[name]
+        w1, w2 = d["workers_1"], d["workers_2"]
+        rows.append([name, str(d["tasks"]), fmt(w1["wall_s"], ".0f"), fmt(w2["wall_s"], ".0f"),
+                     f"{d['speedup']:.2f}x", f"{100 * d['busy']:.0f}%", "yes" if d["same_results"] else "NO"])
+    return (table(["study", "tasks", "1 worker, s", "2 workers, s", "speed-up", "busy (2 workers)", "same results"],
+                  rows)
+            + "\n\n" + provenance(run, f"{sc.get('robot')}, modes {', '.join(sc.get('modes', []))}"))
 
 
 # ----------------------------------------------------------------------------- package blocks
@@ -943,6 +987,10 @@ BLOCKS: dict[str, Block] = {
                              ("drive.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
+    "study-times": Block(study_times_table, ("bench-studies",),
+                         ("cpg-mj bench --json --sizes 32 --commands all > DIR/bench.json",), ("bench.json",)),
+    "bench-scale": Block(scale_table, ("bench-scale",), ("cpg-mj bench --json --scale > DIR/bench.json",),
+                         ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),
                          ("python experiments/convergence.py --json DIR/convergence.json",), ("convergence.json",)),
     "mapping-shapes": Block(mapping_shapes_table, ("mapping-shapes",),

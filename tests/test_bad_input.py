@@ -213,6 +213,8 @@ FLAG_CASES = [
     ("bench", "--evaluate-seconds", "2", "--evaluate-seconds must be >= 3"),
     ("bench", "--evaluate-seconds", "nan", "--evaluate-seconds must be finite"),
     ("bench", "--compare-jobs", "-1", "--compare-jobs must be >= 0"),
+    ("bench", "--closed-loop-sims", "-1", "--closed-loop-sims must be >= 0"),
+    ("bench", "--closed-loop-sims", "2000", "--closed-loop-sims must be <="),
     ("bench", "--compare-jobs", "51", "--compare-jobs must be <="),
 ]
 

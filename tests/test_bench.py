@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from cpg_mj.scale import bench
@@ -60,7 +61,7 @@ def test_run_never_reports_a_faulty_ratio_as_pipeline_over_limit(monkeypatch):
     # size 32 honest (0.75), size 128 faulty (1.5)
     fake_runners(monkeypatch, [100.0] * 3 + [40.0] * 3, [75.0] * 3 + [60.0] * 3, calls)
     stub_rest(monkeypatch)
-    out = bench.run(sizes=(32, 128), rounds=3, commands=(), say=lambda s: None)
+    out = bench.run(sizes=(32, 128), rounds=3, commands=(), say=lambda s: None, closed_loop_sims=0)
     assert out["pipeline_over_limit"] == pytest.approx(0.75) and out["best_batch"] == 32
     assert out["sizes"]["128"]["ratio"] is None and "128" in out["faults"]
     json.dumps(out)
@@ -68,7 +69,7 @@ def test_run_never_reports_a_faulty_ratio_as_pipeline_over_limit(monkeypatch):
     calls.clear()
     fake_runners(monkeypatch, [40.0] * 6, [60.0] * 6, calls)
     said = []
-    out = bench.run(sizes=(32, 128), rounds=3, commands=(), say=said.append)
+    out = bench.run(sizes=(32, 128), rounds=3, commands=(), say=said.append, closed_loop_sims=0)
     assert out["pipeline_over_limit"] is None and out["best_batch"] is None
     assert "measurement fault" in out["pipeline_over_limit_fault"]
     assert any("MEASUREMENT FAULT" in s for s in said) and any("no valid measurement" in s for s in said)
@@ -81,7 +82,7 @@ def test_tiny_real_bench_json_keeps_its_keys():
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout)
     for k in ("robot", "control_steps", "machine", "sizes", "best_batch", "pipeline_over_limit", "limit_steps_per_s",
-              "pipeline_steps_per_s", "cpg_us_per_network_step", "video_wall_s_per_s"):
+              "pipeline_steps_per_s", "cpg_us_per_network_step", "video_wall_s_per_s", "closed_loop_over_limit"):
         assert k in out, k
     for n in ("1", "2"):
         m = out["sizes"][n]
@@ -91,3 +92,25 @@ def test_tiny_real_bench_json_keeps_its_keys():
     assert out["pipeline_over_limit"] is None or out["pipeline_over_limit"] <= bench.FAULT_RATIO
     assert out["video_per_frame"]["render_ms_per_frame"] > 0 and out["video_per_frame"]["encode_ms_per_frame"] > 0
     assert out["commands"] == {}
+
+
+def test_the_closed_loop_steers_every_step_and_its_replay_check_can_fail():
+    """The closed loop changes the frequency as it goes (it is not the open-loop run), the
+    replay of its controls gives its motion, and a changed control is caught."""
+    S = bench.closed_loop_run("quadruped", 2, 120)
+    assert np.unique(np.round(S.net.dt[:, 0], 12)).size == 2 and not np.allclose(S.net.dt, S.net.dt[0])
+    assert bench.replay_matches(S)
+    S.rec.a["ctrl"][1, 80, 0] += 1e-3
+    assert not bench.replay_matches(S)
+
+
+def test_closed_loop_bookkeeping_uses_the_same_alternation(monkeypatch):
+    calls = []
+    fake_runners(monkeypatch, [100.0, 100.0, 100.0], [1.0] * 3, calls)
+    it = iter([70.0, 90.0, 80.0])
+    monkeypatch.setattr(bench, "_closed_loop_runner", lambda *a, **k: (lambda: (calls.append("C"), next(it))[1]))
+    monkeypatch.setattr(bench, "closed_loop_run", lambda *a, **k: None)
+    monkeypatch.setattr(bench, "replay_matches", lambda sim: True)
+    m = bench.closed_loop("quadruped", 32, 10, rounds=3)
+    assert calls == ["L", "C", "C", "L", "L", "C"]
+    assert m["ratio"] == pytest.approx(0.8) and m["same_physics"] is True

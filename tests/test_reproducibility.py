@@ -89,14 +89,16 @@ def test_same_command_twice_gives_identical_scores(tmp_path):
 def test_non_finite_control_is_a_failed_run_never_a_result(monkeypatch, bad, batched):
     """MuJoCo zeroes all controls on NaN and clamps inf silently; we refuse both."""
     real = sim_mod.leg_targets
-    calls = {"n": 0}
+    calls = {"k": 0}
 
     def poisoned(mapping, x, v, amplitude, omega, ramp=1.0):
+        # called once per chunk of control steps: x is (steps, simulations, 4)
         hip, knee = real(mapping, x, v, amplitude, omega, ramp)
-        calls["n"] += 1
-        if calls["n"] > 40:
-            hip = hip.copy()
-            hip[1, 2] = bad
+        k0, calls["k"] = calls["k"], calls["k"] + hip.shape[0]
+        hip = hip.copy()
+        for j in range(hip.shape[0]):
+            if k0 + j >= 40:  # control step 41 on: simulation 1's third hip
+                hip[j, 1, 2] = bad
         return hip, knee
 
     monkeypatch.setattr(sim_mod, "leg_targets", poisoned)

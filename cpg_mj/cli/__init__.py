@@ -34,6 +34,7 @@ from cpg_mj.cli.commands import (
 from cpg_mj.cli.options import (
     EXIT_USAGE,
     MAX_BENCH_ROUNDS,
+    MAX_BENCH_SIZE,
     MAX_BENCH_STEPS,
     MAX_JOBS,
     MAX_SEED,
@@ -164,10 +165,15 @@ def _bench(sub) -> None:
     bp.add_argument("--sizes", default=None, help="simulations at once, e.g. 1,8,32,128")
     bp.add_argument("--video-seconds", type=at_most(finite_float("--video-seconds"), "--video-seconds", MAX_SECONDS),
                     default=10.0)
+    bp.add_argument("--closed-loop-sims", type=at_most(nonneg_int("--closed-loop-sims"), "--closed-loop-sims",
+                                                       MAX_BENCH_SIZE), default=32,
+                    help="simulations of the closed-loop measurement (a speed loop reading the state every "
+                         "control step; 0: off)")
     bp.add_argument("--rounds", type=at_most(positive_int("--rounds"), "--rounds", MAX_BENCH_ROUNDS), default=5,
                     help="rounds of the alternating limit / pipeline measurement (5)")
     bp.add_argument("--commands", default="evaluate",
-                    help="commands to time as a user waits for them, comma-separated, or none (evaluate)")
+                    help="studies to time as a user waits for them, each at its defaults in a fresh process: "
+                         "comma-separated of evaluate, suite, transitions, tune, drive; all; or none (evaluate)")
     bp.add_argument("--evaluate-seconds",
                     type=at_most(finite_float("--evaluate-seconds"), "--evaluate-seconds", MAX_SECONDS),
                     default=20.0, help="simulated seconds of the timed evaluate runs (20, its default)")
@@ -216,6 +222,7 @@ def _drive(sub) -> None:
     dp.add_argument("--no-video", action="store_true", help="skip the video")
     dp.add_argument("--out", type=out_path, default=None, help="run folder (default results/drive-<time>-<robot>)")
     dp.add_argument("--quiet", action="store_true", help="no progress output")
+    _cluster_flags(dp, "each controller with all its seeds")
     _sim_flags(dp)
     dp.set_defaults(func=cmd_drive, config_keys=DRIVE_KEYS)
 

@@ -212,10 +212,11 @@ def cmd_bench(args) -> int:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
         raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
-    names = [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else []
+    names = (list(bench.STUDY_COMMANDS) if args.commands == "all" else
+             [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else [])
     unknown = [c for c in names if c not in bench.COMMANDS]
     if unknown or (not names and args.commands != "none"):
-        raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, or none; "
+        raise CpgMjError(f"--commands must be a comma-separated list of {', '.join(bench.COMMANDS)}, all, or none; "
                          f"got {args.commands!r}")
     robot = get_robot(args.robot)  # resolved once: an unknown robot is refused before any measurement
     if args.scale_modes and not args.scale:
@@ -229,7 +230,8 @@ def cmd_bench(args) -> int:
                          f"got {args.evaluate_seconds:g}")
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
     res = bench.run(robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
-                    commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs)
+                    commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs,
+                    closed_loop_sims=args.closed_loop_sims)
     if getattr(args, "suite", False):
         res.update(bench.suite_wall_time(robot, say=say, scheduler=args.scheduler))
     if args.scale:
@@ -355,15 +357,20 @@ def cmd_transitions(args) -> int:
 def cmd_drive(args) -> int:
     """``cpg-mj drive``: the energy-per-metre selector and its baselines on a course, closed loop."""
     dc = dr.drive_config(settings_from_args(args))
-    dr.prepare(dc)  # every input checked before any folder is made
+    course, data, ctrls = dr.prepare(dc)  # every input checked before any folder is made
     default = report.default_run_dir(EvalConfig(sim=dc.sim))
     out = _out_folder(default.with_name("drive-" + default.name) if args.out is None else args.out, "drive")
     say = None if args.quiet else (lambda m: print(m, file=sys.stderr))
-    bar = Progress("drive", not args.quiet)
-    res = dr.drive(dc, say=say, progress=bar)
-    bar.close()
-    folder = drive_report.write_drive(res, out, res["settings"], video=not args.no_video,
-                                      say=lambda m: print(m, file=sys.stderr))
+    on_cluster = bool(args.scheduler or args.workers)
+    bar = Progress(f"drive: {len(ctrls)} controllers" if on_cluster else "drive", not args.quiet,
+                   unit="task" if on_cluster else "step")
+    # the tasks' key: the configuration and what its course and data files held
+    study = (dc, course.as_dict(), data.to_dict())
+    with cluster(args, out=out, kind="drive", study=study) as map_tasks:
+        res = dr.drive(dc, say=say, progress=bar, map_tasks=map_tasks)
+        bar.close()
+        folder = drive_report.write_drive(res, out, res["settings"], video=not args.no_video,
+                                          say=lambda m: print(m, file=sys.stderr))
     agg = dr.aggregate_metrics(res["metrics"])
     print(drive_report.controllers_text(agg))
     print(drive_report.selector_text(res))

@@ -102,15 +102,98 @@ def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0
     return once
 
 
-def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
+CLOSED_LOOP_SPEED_MPS = 0.3
+"""The speed the closed-loop benchmark's loop holds (m/s)."""
+CLOSED_LOOP_GAINS = (0.5, 1.0)
+"""Its proportional and integral gains (the drive's defaults' order of magnitude)."""
+
+
+def closed_loop_run(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """One closed-loop run: every control step, every simulation's measured speed (the
+    torso's forward displacement over the last gait cycle, from the recording) sets its
+    gait frequency through a PI loop (the drive's speed-loop law, vectorised over the
+    simulations) before the next step is computed. Returns the finished
+    :class:`~cpg_mj.sim.simulation.Simulation`."""
+    from cpg_mj.network.modes import PAPER_MODES
+    from cpg_mj.sim.config import SimConfig
+    from cpg_mj.sim.simulation import Simulation
+
+    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
+    f0, dt = cfg.frequency_hz, cfg.control_dt
+    modes = [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)]
+    S = Simulation(cfg, modes, list(range(nsim)), nthread=nthread, frequencies=[[(0, f0)]] * nsim,
+                   max_frequency_hz=2 * f0)
+    kp, ki = CLOSED_LOOP_GAINS
+    gain = f0 / CLOSED_LOOP_SPEED_MPS
+    lag = max(1, int(round(1.0 / (f0 * dt))))
+    integral = np.zeros(nsim)
+    pos = S.rec.a["torso_pos"]
+    for k in range(control_steps):
+        S.run(until=k + 1)
+        if k >= lag:
+            e = CLOSED_LOOP_SPEED_MPS - (pos[:, k, 0] - pos[:, k - lag, 0]) / (lag * dt)
+            integral += ki * gain * e * dt
+            f = np.clip(f0 + kp * gain * e + integral, 0.3 * f0, 2 * f0)
+            S.steer_frequencies(f)
+    return S
+
+
+def _closed_loop_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """A function timing one :func:`closed_loop_run` (physics steps/s)."""
+    from cpg_mj.robots.registry import get_robot
+    from cpg_mj.sim.config import SimConfig
+
+    nstep = control_steps * round(SimConfig().control_dt / get_robot(robot).load_model().opt.timestep)
+
+    def once() -> float:
+        t = time.perf_counter()
+        closed_loop_run(robot, nsim, control_steps, nthread)
+        return nsim * nstep / (time.perf_counter() - t)
+
+    return once
+
+
+def replay_matches(sim) -> bool:
+    """Whether MuJoCo alone, given the controls a finished simulation recorded (one
+    rollout from its initial state), steps the same motion: the check that the pipeline's
+    physics is nothing but MuJoCo's stepping of its controls."""
+    import mujoco
+    import mujoco.batch
+
+    plan = sim.plan
+    ctrl = np.repeat(sim.rec.a["ctrl"], plan.substeps, axis=1)
+    b = mujoco.batch.Batch(plan.model, sim.n)
+    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+    b.bind("qpos")[:] = plan.qpos0
+    b.bind("qvel")[:] = plan.qvel0
+    b.bind("ctrl")[:] = plan.ctrl0
+    b.forward()
+    q = b.rollout(ctrl.shape[1], ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=("qpos",))["qpos"]
+    alive = sim.alive
+    return bool(np.array_equal(q[alive, plan.substeps - 1::plan.substeps], sim.rec.a["qpos"][alive]))
+
+
+def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
+    """The closed-loop pipeline against the physics limit, alternately (as
+    :func:`limit_and_pipeline`), and whether replaying its controls gives its motion."""
+    out = limit_and_pipeline(robot, nsim, control_steps, rounds, nthread,
+                             pipeline=_closed_loop_runner(robot, nsim, control_steps, nthread))
+    out["same_physics"] = replay_matches(closed_loop_run(robot, nsim, min(control_steps, 300), nthread))
+    return out
+
+
+def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0,
+                       pipeline=None) -> dict:
     """The physics limit and the pipeline, measured alternately for ``rounds`` rounds.
 
     Round ``r`` times the limit then the pipeline (odd rounds: the other way round) on
     ``nsim`` simulations of ``control_steps`` control steps. Returns the medians, the
     median of the per-round ratios, their spreads and every round; ``ratio`` is None and
-    ``fault`` says why when the median ratio exceeds :data:`FAULT_RATIO`.
+    ``fault`` says why when the median ratio exceeds :data:`FAULT_RATIO`. ``pipeline``:
+    another timing function in the pipeline's place (the closed loop).
     """
-    lim, pipe = _limit_runner(robot, nsim, control_steps, nthread), _pipeline_runner(robot, nsim, control_steps, nthread)
+    lim = _limit_runner(robot, nsim, control_steps, nthread)
+    pipe = pipeline or _pipeline_runner(robot, nsim, control_steps, nthread)
     L, P = [], []
     for r in range(rounds):
         if r % 2 == 0:
@@ -204,8 +287,8 @@ def _cpu_children() -> float:
 def timed_command(argv: list[str], folder: Path) -> dict:
     """Run ``cpg-mj ARGV`` in a fresh process (as a user would); wall and CPU time, and its manifest.
 
-    The command must write ``folder/manifest.json`` whose ``wall_seconds`` has a
-    ``simulate`` entry (the physics); the physics share is that over the wall time.
+    The command writes ``folder/manifest.json``; when its ``wall_seconds`` has a
+    ``simulate`` entry (the physics), the physics share is that over the wall time.
     """
     c0, t0 = _cpu_children(), time.perf_counter()
     res = subprocess.run([sys.executable, "-m", "cpg_mj", *argv], capture_output=True, text=True, check=False)
@@ -214,9 +297,9 @@ def timed_command(argv: list[str], folder: Path) -> dict:
         tail = " ".join(res.stderr.strip().splitlines()[-1:]) or f"exit status {res.returncode}"
         raise RuntimeError(f"cpg-mj {' '.join(argv)} failed: {tail}")
     man = json.loads((folder / "manifest.json").read_text())
-    ws = man.get("wall_seconds", {})
+    ws = man.get("wall_seconds") or {}
     physics = ws.get("simulate")
-    return {"argv": list(argv), "wall_s": wall, "cores_busy": cpu / (wall * (os.cpu_count() or 1)),
+    return {"argv": list(argv), "shown_argv": shown_argv(argv), "wall_s": wall, "cores_busy": cpu / (wall * (os.cpu_count() or 1)),
             "physics_s": physics, "physics_share": physics / wall if physics is not None else None,
             "wall_seconds": ws, "video_work": man.get("video_work"), "files": man.get("files", {})}
 
@@ -229,18 +312,52 @@ def command_evaluate(robot: str, seconds: float, folder: Path, jobs: int | None 
     return timed_command(argv, folder)
 
 
-COMMANDS = {"evaluate": command_evaluate}
-"""The commands ``bench`` times, a line each: name -> fn(robot, seconds, folder). New
-commands that make users wait (the scenario suite, transitions) add themselves here."""
+def _at_defaults(*argv: str):
+    """A command timed at its defaults (``seconds`` is evaluate's only)."""
+    def run(robot: str, seconds: float, folder: Path) -> dict:
+        return timed_command([argv[0], "--robot", robot, *argv[1:], "--quiet", "--out", str(folder)], folder)
+    return run
+
+
+COMMANDS = {
+    "evaluate": command_evaluate,
+    "suite": _at_defaults("evaluate", "--scenario", "all", "--no-video"),
+    "transitions": _at_defaults("transitions"),
+    "tune": _at_defaults("tune"),
+    "drive": _at_defaults("drive", "--course", "climb"),
+}
+"""The studies users wait for, each timed as a fresh process at its defaults, a line each:
+name -> fn(robot, seconds, folder): ``evaluate`` (``--evaluate-seconds``, videos), the
+scenario suite (``evaluate --scenario all --no-video``), ``transitions``, ``tune``, and
+``drive`` on the climbing course (with its video)."""
+
+STUDY_COMMANDS = ("evaluate", "suite", "transitions", "tune", "drive")
+"""``--commands all``: every study of the time-to-answer table."""
 
 
 def _command_line(name: str, r: dict) -> str:
-    ws = r["wall_seconds"]
+    ws = r["wall_seconds"] or {}
     parts = ", ".join(f"{k} {ws[k]:.1f} s" for k in ("metrics", "plots", "video", "writing") if k in ws)
     vw = r.get("video_work") or {}
     jobs = f", {vw['jobs']} video jobs ({100 * vw['cores_busy']:.0f}% of cores busy making videos)" if vw else ""
-    return (f"{name}: {r['wall_s']:.1f} s wall, physics {r['physics_s']:.1f} s = {100 * r['physics_share']:.0f}% "
-            f"of it ({parts}{jobs})")
+    physics = (f", physics {r['physics_s']:.1f} s = {100 * r['physics_share']:.0f}% of it"
+               if r.get("physics_s") is not None else "")
+    detail = f" ({parts}{jobs})" if parts or jobs else ""
+    return (f"{name}: {r['wall_s']:.1f} s wall ({r['wall_s'] / 60:.1f} min), {100 * r['cores_busy']:.0f}% of the "
+            f"cores busy{physics}{detail}: cpg-mj {' '.join(r['shown_argv'])}")
+
+
+def shown_argv(argv) -> list[str]:
+    """A timed command's arguments as a user would type them (no ``--quiet``, no ``--out``)."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--out":
+            skip = True
+        elif a != "--quiet":
+            out.append(a)
+    return out
 
 
 def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
@@ -277,7 +394,7 @@ def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
 
 def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 1000,
         video_seconds: float = 10.0, say=print, rounds: int = 5, commands=("evaluate",),
-        evaluate_seconds: float = 20.0, compare_pairs: int = 0) -> dict:
+        evaluate_seconds: float = 20.0, compare_pairs: int = 0, closed_loop_sims: int = 32) -> dict:
     """Measure everything; returns the numbers (also printed line by line through ``say``)."""
     from cpg_mj.robots.registry import get_robot
     from cpg_mj.selection.config import robot_setting
@@ -294,6 +411,8 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         f"limit and pipeline alternate, {rounds} rounds each")
     _measure_sizes(out, spec, sizes, control_steps, rounds, say)
     _best_batch(out)
+    if closed_loop_sims:
+        _measure_closed_loop(out, spec, closed_loop_sims, control_steps, rounds, say)
     faults = {k: v["fault"] for k, v in out["sizes"].items() if v.get("fault")}
     if faults:
         out["faults"] = faults
@@ -311,7 +430,7 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
     else:
         sp = out["pipeline_over_limit_spread"]
         say(f"best batch >= 32: {out['best_batch']} sims, pipeline / limit = {out['pipeline_over_limit']:.2f} "
-            f"({sp['min']:.2f}-{sp['max']:.2f} over {rounds} rounds; target >= 0.7); video target <= 0.5 s per s; "
+            f"({sp['min']:.2f}-{sp['max']:.2f} over {rounds} rounds; target >= 0.9); video target <= 0.5 s per s; "
             f"load average {out['load_after'][0]:.2f}")
     return out
 
@@ -330,6 +449,20 @@ def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say
             say(line + f"MEASUREMENT FAULT: {m['fault']}")
         else:
             say(line + f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f})")
+
+
+def _measure_closed_loop(out: dict, robot, nsim: int, control_steps: int, rounds: int, say) -> None:
+    """The closed-loop pipeline at ``nsim`` simulations, into ``out["closed_loop"]``."""
+    m = closed_loop(robot, nsim, control_steps, rounds)
+    out["closed_loop"] = m
+    out["closed_loop_over_limit"] = m["ratio"]
+    sp = m["spread"]
+    line = (f"closed loop ({nsim} sims, the speed loop reads the state every control step): limit "
+            f"{m['limit_steps_per_s']:.0f} steps/s, pipeline {m['pipeline_steps_per_s']:.0f} "
+            f"({sp['pipeline_steps_per_s']['min']:.0f}-{sp['pipeline_steps_per_s']['max']:.0f}), ")
+    line += (f"MEASUREMENT FAULT: {m['fault']}" if m["ratio"] is None else
+             f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f}; target >= 0.8)")
+    say(line + f"; its controls replayed by MuJoCo alone give its motion: {'yes' if m['same_physics'] else 'NO'}")
 
 
 def _best_batch(out: dict) -> None:

@@ -2,7 +2,7 @@
 
 A study that can run on many machines takes a ``map_tasks(fn, argument tuples) ->
 results`` (in order): the scenario suite (one task per scenario and mode), transitions
-(one per batch of runs), tune (one per population). :func:`task_mapper` gives one that
+(one per batch of runs), tune (one per population), the drive (one per controller). :func:`task_mapper` gives one that
 runs each call as a Dask task, on the scheduler at an address or on a local cluster of
 single-thread worker processes. Workers receive the task's arguments (configurations
 carrying their robot spec and model), never names or paths, so they may start in any
@@ -136,7 +136,12 @@ class TaskMapper:
         except Exception:  # noqa: BLE001 - a torn or foreign file is recomputed, never trusted
             return None
 
-    def __call__(self, fn, arg_list):
+    takes_progress = True
+    """:meth:`__call__` takes ``progress``: a study may count finished tasks with it."""
+
+    def __call__(self, fn, arg_list, progress=None):
+        """``[fn(*args, nthread) for args in arg_list]``, as tasks; ``progress(finished,
+        tasks)``, when given, after the reused results are read and as each task finishes."""
         from distributed import as_completed
 
         call = self.calls
@@ -153,6 +158,9 @@ class TaskMapper:
                 todo[self.client.submit(timed, fn, *args, self.nthread, pure=False)] = i
         if todo and self.store is not None:
             io.ensure_dir(self.store)
+        done = len(arg_list) - len(todo)
+        if progress is not None:
+            progress(done, len(arg_list))
         for fut in as_completed(list(todo)):
             res, seconds = fut.result()
             i = todo[fut]
@@ -163,6 +171,9 @@ class TaskMapper:
             if path is not None:
                 with io.atomic_path(path) as tmp:
                     tmp.write_bytes(pickle.dumps(res, protocol=pickle.HIGHEST_PROTOCOL))
+            done += 1
+            if progress is not None:
+                progress(done, len(arg_list))
         return out
 
     def forget(self) -> None:
@@ -174,13 +185,16 @@ class TaskMapper:
 
 
 @contextlib.contextmanager
-def task_mapper(scheduler: str | None, workers: int | None, log=lambda m: None, store=None, key: str = ""):
+def task_mapper(scheduler: str | None, workers: int | None, log=lambda m: None, store=None, key: str = "",
+                nthread: int | None = None):
     """A :class:`TaskMapper` on the scheduler at ``scheduler``, or on a local cluster of
     ``workers`` single-thread processes; closed on exit. ``store`` and ``key``: keep each
-    finished task's result (see the module docstring)."""
+    finished task's result (see the module docstring). ``nthread``: the threads of each
+    task's batch (default :func:`task_threads`; the scaling measurement gives 1, so that
+    one worker is one core)."""
     client, cluster, desc = connect(scheduler, workers, workers or cores(), log)
     log(f"running on {desc}")
     try:
-        yield TaskMapper(client, task_threads(client), store, key)
+        yield TaskMapper(client, task_threads(client) if nthread is None else nthread, store, key)
     finally:
         quietly_close(client, cluster)

@@ -1,7 +1,7 @@
 """``cpg-mj bench --scale``: the scenario suite and transitions on 1 and on 2 workers.
 
 Each study runs twice, on a local Dask cluster of one single-thread worker process and on
-one of two, side by side in one run (the flat evaluation the suite needs runs once,
+one of two (every task's batch on one thread, so that a worker is one core), side by side in one run (the flat evaluation the suite needs runs once,
 here). Per study: the wall time on each cluster (from the first task submitted to the
 last result), the speed-up, the number of tasks, the share of the time the workers were
 busy in tasks (``busy = task seconds / (workers x wall)``), and whether both clusters gave
@@ -34,7 +34,7 @@ def _on_clusters(run, same, say, label: str) -> dict:
     walls, out = {}, {}
     results = []
     for n in WORKERS:
-        with task_mapper(None, n) as mapper:
+        with task_mapper(None, n, nthread=1) as mapper:  # single-thread workers: a worker is a core
             t0 = time.perf_counter()
             results.append(run(mapper))
             wall = time.perf_counter() - t0

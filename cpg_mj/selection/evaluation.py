@@ -92,8 +92,8 @@ class Progress:
     logs hold results rather than carriage returns.
     """
 
-    def __init__(self, label: str, enabled: bool = True):
-        self.label = label
+    def __init__(self, label: str, enabled: bool = True, unit: str = "step"):
+        self.label, self.unit = label, unit
         self.enabled = enabled and sys.stderr.isatty()
         self.bar = None
 
@@ -101,7 +101,7 @@ class Progress:
         if not self.enabled:
             return
         if self.bar is None:
-            self.bar = tqdm(total=total, desc=self.label, unit="step", file=sys.stderr, leave=True)
+            self.bar = tqdm(total=total, desc=self.label, unit=self.unit, file=sys.stderr, leave=True)
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:

@@ -171,9 +171,12 @@ class Recorder:
               act_power=None, act_force_sq=None):
         """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...))."""
         a, f = self.a, self.f
-        a["actuator_power"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_power[:, :n]
-        a["actuator_force_sq"][ids[:, None], np.arange(k0, k0 + n)[None, :]] = act_force_sq[:, :n]
-        sl = (ids[:, None], np.arange(k0, k0 + n)[None, :])
+        if len(ids) == len(self.p.schedules):  # every simulation (ids is sorted, unique): a slice
+            sl = (slice(None), slice(k0, k0 + n))
+        else:
+            sl = (ids[:, None], np.arange(k0, k0 + n)[None, :])
+        a["actuator_power"][sl] = act_power[:, :n]
+        a["actuator_force_sq"][sl] = act_force_sq[:, :n]
         a["torso_pos"][sl] = qpos[:, :n, f:f + 3]
         quat = qpos[:, :n, f + 3:f + 7]
         a["torso_quat"][sl] = quat

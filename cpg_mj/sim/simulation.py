@@ -23,6 +23,7 @@ Schedules in physics count control steps: ``"0:bound,1500:mode4,2000:trot"`` swi
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
 from typing import Sequence
 
@@ -164,7 +165,11 @@ class Simulation:
                                  f"{self.cpg_substeps * self.T:.3g} RK4 network steps, at most {MAX_NETWORK_STEPS:.0e}")
         self.net.dt = self.net.dt.copy()
         self.frequency = np.full(self.n, self.config.frequency_hz)
-        return out
+        by_step = {}
+        for i, d in enumerate(out):
+            for step, hz in d.items():
+                by_step.setdefault(step, {})[i] = hz
+        return by_step  # {control step: {simulation: Hz}}
 
     def steer(self, i: int, mode: TransitionMatrix | None = None, mode_index: int | None = None,
               frequency_hz: float | None = None, mapping: LegMapping | None = None,
@@ -193,7 +198,7 @@ class Simulation:
             if self._freq is None:
                 raise ParameterError("steering the frequency needs frequency schedules (frequencies=...)")
             hz = number(frequency_hz, "frequency_hz", gt=0, le=self.frequency_ceiling_hz)
-            self._freq[i][self.k] = hz
+            self._freq.setdefault(self.k, {})[i] = hz
         if mapping is not None:
             if not isinstance(self.mapping, MappingBatch):
                 raise ParameterError("steering the leg mapping needs one mapping per simulation (mappings=...)")
@@ -211,12 +216,23 @@ class Simulation:
         else:
             self.net.set_modes(mode, ids=[i])
 
+    def steer_frequencies(self, hz) -> None:
+        """Every simulation's gait frequency from the current control step on, at once
+        (:meth:`steer`'s ``frequency_hz`` for all of them): ``hz`` one value per simulation."""
+        if self._freq is None:
+            raise ParameterError("steering the frequency needs frequency schedules (frequencies=...)")
+        a = np.asarray(hz, dtype=float)
+        if a.shape != (self.n,) or not (np.isfinite(a).all() and (a > 0).all() and (a <= self.frequency_ceiling_hz).all()):
+            raise ParameterError(f"frequencies must be {self.n} numbers in (0, {self.frequency_ceiling_hz:g}] Hz")
+        self._freq.setdefault(self.k, {}).update(enumerate(a.tolist()))
+
     def _set_frequency(self, k: int) -> None:
-        for i, d in enumerate(self._freq):
-            hz = d.get(k)
-            if hz is not None:
+        d = self._freq.pop(k, None)
+        if d:
+            per = self.config.control_dt
+            for i, hz in d.items():
                 self.frequency[i] = hz
-                self.net.dt[i, 0] = self.config.control_dt * hz * self.config.cpg.period / self.cpg_substeps
+                self.net.dt[i, 0] = per * hz * self.config.cpg.period / self.cpg_substeps
 
     def _blend(self, k: int) -> None:
         """Coefficients of the networks inside a blend, for control step ``k``."""
@@ -235,23 +251,28 @@ class Simulation:
         self.failure_time[i] = t
         self.alive[i] = False
 
-    def _controls(self, nsteps: int):
-        """Network and leg mapping for the next ``nsteps`` control steps (open loop).
+    def _controls(self, k0: int, nsteps: int):
+        """Network and leg mapping for control steps ``k0 .. k0 + nsteps - 1`` (open loop).
+
+        The network advances step by step; the leg mapping and the controls are computed
+        for the whole chunk at once (they are elementwise in the step). Touches only the
+        network's side of the simulation (network, switches, blends, frequencies,
+        ``mode_index``), so it may run in another thread while the physics runs the
+        previous chunk.
 
         Returns ``(ctrl, cpg_x, mode_index, bad_ctrl, bad_net)``: arrays over
         (simulation, step); ``bad_ctrl`` marks non-finite targets, ``bad_net`` a network
         that is not finite after the step.
         """
-        n, nu, dt = self.n, self.plan.model.nu, self.config.control_dt
+        n, dt = self.n, self.config.control_dt
         net = self.net
         amp, omega = 2 * self.plan.net_params.A, self.plan.net_params.B
-        ctrl = np.empty((n, nsteps, nu))
-        cpg_x = np.empty((n, nsteps, 4))
+        xs = np.empty((nsteps, n, 4))
+        vs = np.empty((nsteps, n, 4))
         mode = np.empty((n, nsteps), dtype=np.int64)
-        bad_ctrl = np.zeros((n, nsteps), dtype=bool)
         bad_net = np.zeros((n, nsteps), dtype=bool)
         for j in range(nsteps):
-            k = self.k + j
+            k = k0 + j
             if k in self._switch_steps:
                 for i in range(n):
                     if k in self._switches[i]:
@@ -261,27 +282,29 @@ class Simulation:
                 self._blend(k)
             if self._freq is not None:
                 self._set_frequency(k)
-            hip, knee = leg_targets(self.mapping, net.outputs, net.velocities, amp, omega, ramp(k * dt, self.config.ramp_s))
-            if self.turn.any():
-                hip = hip * (1.0 + self.turn[:, None] * TURN_SIDE)
-            c = self.robot.ctrl(hip, knee)
-            # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
-            # so does the ctrlrange clip in robot.ctrl): refuse both, before clipping.
-            bad = ~(np.isfinite(hip).all(axis=1) & np.isfinite(knee).all(axis=1) & np.isfinite(c).all(axis=1))
-            if bad.any():
-                c[bad] = self.robot.neutral_ctrl()  # never handed to MuJoCo; the run has failed
-            ctrl[:, j] = c
-            bad_ctrl[:, j] = bad
-            cpg_x[:, j] = net.outputs
+            xs[j] = net.outputs
+            vs[j] = net.velocities
             mode[:, j] = self.mode_index
             net.step(self.cpg_substeps)
             bad_net[:, j] = ~net.check_finite()
-        return ctrl, cpg_x, mode, bad_ctrl, bad_net
+        ramps = np.array([ramp(k * dt, self.config.ramp_s) for k in range(k0, k0 + nsteps)]).reshape(-1, 1, 1)
+        hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, ramps)
+        if self.turn.any():
+            hip = hip * (1.0 + self.turn[:, None] * TURN_SIDE)
+        c = self.robot.ctrl(hip, knee)
+        # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
+        # so does the ctrlrange clip in robot.ctrl): refuse both, before clipping.
+        bad = ~(np.isfinite(hip).all(axis=-1) & np.isfinite(knee).all(axis=-1) & np.isfinite(c).all(axis=-1))
+        if bad.any():
+            c[bad] = self.robot.neutral_ctrl()  # never handed to MuJoCo; the run has failed
+        return (np.ascontiguousarray(c.transpose(1, 0, 2)), np.ascontiguousarray(xs.transpose(1, 0, 2)), mode,
+                np.ascontiguousarray(bad.T), bad_net)
 
-    def _advance(self, nsteps: int) -> None:
-        """``nsteps`` control steps: controls, one physics call, checks of every step, record."""
+    def _advance(self, nsteps: int, controls) -> None:
+        """``nsteps`` control steps of ``controls`` (:meth:`_controls`): one physics call,
+        checks of every step, record."""
         k0, dt, sub = self.k, self.config.control_dt, self.plan.substeps
-        ctrl, cpg_x, mode, bad_ctrl, bad_net = self._controls(nsteps)
+        ctrl, cpg_x, mode, bad_ctrl, bad_net = controls
         self.rec.a["t"][k0:k0 + nsteps] = (np.arange(k0, k0 + nsteps) + 1) * dt
         dead_before = np.flatnonzero(~self.alive)
         ids = np.flatnonzero(self.alive)
@@ -304,7 +327,11 @@ class Simulation:
             bad_from = np.minimum.reduce([j_ctrl, j_warn, j_phys, j_net])
             keep = np.minimum(bad_from, nsteps)
             full = keep == nsteps
-            if full.any():
+            if full.all() and ids.size == self.n:  # the common case: no copies
+                self.rec.store(k0, ids, nsteps, c.qpos, c.sensordata, c.power, cpg_x, ctrl, mode, c.act_power,
+                               c.act_force_sq)
+                self.prev_time[:] = c.time[:, -1]
+            elif full.any():
                 f = np.flatnonzero(full)
                 self.rec.store(k0, ids[f], nsteps, c.qpos[f], c.sensordata[f], c.power[f], cpg_x[ids[f]],
                                ctrl[ids[f]], mode[ids[f]], c.act_power[f], c.act_force_sq[f])
@@ -330,20 +357,42 @@ class Simulation:
         self.k += nsteps
 
     def run(self, until: int | None = None, progress=None) -> "Simulation":
-        """Advance to control step ``until`` (default: the end of the run)."""
+        """Advance to control step ``until`` (default: the end of the run).
+
+        The run goes in chunks of at most :data:`CHUNK_STEPS` control steps (shorter before
+        a kick). Nothing outside the network can change the controls until ``run``
+        returns, so while MuJoCo steps one chunk (releasing the GIL) a second thread
+        computes the next chunk's controls; the numbers are the same as computed in turn.
+        """
         until = self.T if until is None else int(until)
         if not self.k <= until <= self.T:
             raise ParameterError(f"cannot run from step {self.k} to step {until} (run has {self.T})")
         kick_steps = sorted({k for ks in self._kicks for k, _ in ks})
-        while self.k < until:
-            nxt = next((k for k in kick_steps if k > self.k), None)
+        chunks, k = [], self.k
+        while k < until:
+            nxt = next((kk for kk in kick_steps if kk > k), None)
             stop = until if nxt is None else min(until, nxt)
-            self._advance(min(CHUNK_STEPS, stop - self.k))
-            if self.k in kick_steps:
-                self._apply_kicks(self.k)
-            if progress is not None:
-                progress(self.k, self.T)
+            chunks.append((k, min(CHUNK_STEPS, stop - k)))
+            k += chunks[-1][1]
+        if len(chunks) < 2:
+            for k0, n in chunks:
+                self._chunk(n, self._controls(k0, n), kick_steps, progress)
+            return self
+        with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="cpg-mj-controls") as pool:
+            ahead = pool.submit(self._controls, *chunks[0])
+            for j, (_, n) in enumerate(chunks):
+                controls = ahead.result()
+                if j + 1 < len(chunks):
+                    ahead = pool.submit(self._controls, *chunks[j + 1])
+                self._chunk(n, controls, kick_steps, progress)
         return self
+
+    def _chunk(self, n: int, controls, kick_steps, progress) -> None:
+        self._advance(n, controls)
+        if self.k in kick_steps:
+            self._apply_kicks(self.k)
+        if progress is not None:
+            progress(self.k, self.T)
 
     def _apply_kicks(self, k: int) -> None:
         """The velocity kicks due after control step ``k``: free-joint linear velocity += dv."""

@@ -26,6 +26,7 @@ import dataclasses
 import math
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from cpg_mj.metrics.confidence import t_interval
@@ -33,6 +34,7 @@ from cpg_mj.metrics.physics import along_heading, detect_fall, headings, path_le
 from cpg_mj.metrics.physics import moving_speed as physics_moving_speed
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.output.provenance import config_dict
+from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.simulation import Simulation
 from cpg_mj.studies import drive_inputs
 from cpg_mj.studies.controllers import (
@@ -61,7 +63,7 @@ from cpg_mj.studies.drive_config import (  # noqa: F401 - the drive's configurat
     parse_command,
 )
 from cpg_mj.studies.drive_data import DriveData, DriveDataError, check_course, read_drive_data, shipped_path
-from cpg_mj.studies.terrain import course_model, floor_friction
+from cpg_mj.studies.terrain import CourseGround, course_model, floor_friction
 
 SETTLE_S = 2.0
 FREQUENCY_CEILING_HZ = 5.0
@@ -136,6 +138,41 @@ class Log:
     segment: np.ndarray
     speed: np.ndarray  # one-cycle measured speed (NaN before a cycle)
 
+    @classmethod
+    def empty(cls, n: int, nd: int) -> "Log":
+        return cls(t=np.full((n, nd), np.nan), mode=np.zeros((n, nd), dtype=np.int64),
+                   frequency=np.full((n, nd), np.nan), command=np.full((n, nd), np.nan),
+                   segment=np.zeros((n, nd), dtype=np.int64), speed=np.full((n, nd), np.nan))
+
+    @classmethod
+    def concatenate(cls, logs: list["Log"]) -> "Log":
+        """The rows of ``logs`` one after another (simulations in that order)."""
+        return cls(**{f.name: np.concatenate([getattr(g, f.name) for g in logs])
+                      for f in dataclasses.fields(cls)})
+
+
+@dataclasses.dataclass(frozen=True)
+class CourseRun:
+    """What every batch of a drive shares: the course's model and ground, the run's
+    SimConfig, the control steps per decision and in all (none depends on which
+    controllers or seeds a batch holds)."""
+
+    model: mujoco.MjModel
+    ground: CourseGround
+    sim: SimConfig
+    every: int
+    steps: int
+
+
+def course_run(dc: DriveConfig, course: Course) -> CourseRun:
+    """The :class:`CourseRun` of ``dc`` on ``course`` (the same in every process)."""
+    model, ground = course_model(dc.sim.robot, course)
+    dt = dc.sim.control_dt
+    every = max(1, int(round(DECISION_S / dt)))
+    steps = int(math.ceil(course.time_limit_s() / dt / every)) * every
+    sim = dataclasses.replace(dc.sim, seconds=steps * dt, switch_blend_cycles=0.0)
+    return CourseRun(model, ground, sim, every, steps)
+
 
 def _start(course: Course, data: DriveData, ctrl):
     s0 = situation(course, 0.0, 0.0)
@@ -144,34 +181,39 @@ def _start(course: Course, data: DriveData, ctrl):
     return m0, mapping, min(max(f, F_MIN_HZ), FREQUENCY_CEILING_HZ)
 
 
-def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nthread: int = 0,
-               progress=None, seeds=None) -> dict:
-    """Run every controller on every seed (``seeds``, default 0 .. ``dc.seeds`` - 1), closed
-    loop, in one batch (see the module docstring)."""
-    robot = dc.sim.robot
-    model, ground = course_model(robot, course)
+def _simulation(dc: DriveConfig, course: Course, data: DriveData, jobs: list, cr: CourseRun,
+                nthread: int) -> tuple[Simulation, list]:
+    """The batch of ``jobs`` (controller, seed), each in its first mode and gait; the RK4
+    steps per control step are fixed by :data:`FREQUENCY_CEILING_HZ`, not by the batch."""
     dt = dc.sim.control_dt
-    every = max(1, int(round(DECISION_S / dt)))
-    steps = int(math.ceil(course.time_limit_s() / dt / every)) * every
-    sim = dataclasses.replace(dc.sim, seconds=steps * dt, switch_blend_cycles=0.0)
-    seeds = list(range(dc.seeds)) if seeds is None else [int(x) for x in seeds]
-    jobs = [(c, s) for c in ctrls for s in seeds]
+    modes = {m.name: m for m in dc.modes}
+    starts = [_start(course, data, c) for c, _ in jobs]
+    kicks = [(int(round(t / dt)), dv) for t, dv in course.kicks() if 0 < round(t / dt) < cr.steps]
+    S = Simulation(cr.sim, [Schedule.constant(modes[m0]) for m0, _, _ in starts], [s for _, s in jobs],
+                   nthread=nthread, frequencies=[[(0, f0)] for _, _, f0 in starts], models=[cr.model] * len(jobs),
+                   kicks=[kicks] * len(jobs), mappings=[mp for _, mp, _ in starts],
+                   max_frequency_hz=FREQUENCY_CEILING_HZ)
+    for i, (m0, _, _) in enumerate(starts):
+        S.steer(i, mode_index=list(data.modes).index(m0))
+    return S, starts
+
+
+def run_jobs(dc: DriveConfig, course: Course, data: DriveData, jobs: list, cr: CourseRun, nthread: int = 0,
+             progress=None) -> tuple[list, Log, list[dict]]:
+    """Run ``jobs`` (controller, seed) closed loop in one batch: ``(recordings, log,
+    metrics rows)``, one per job in order. Every simulation is stepped, read and steered
+    on its own, so a job's results do not depend on the other jobs of the batch."""
+    dt = dc.sim.control_dt
+    every, steps, ground = cr.every, cr.steps, cr.ground
     modes = {m.name: m for m in dc.modes}
     names = list(data.modes)
-    starts = [_start(course, data, c) for c, _ in jobs]
-    kicks = [(int(round(t / dt)), dv) for t, dv in course.kicks() if 0 < round(t / dt) < steps]
-    S = Simulation(sim, [Schedule.constant(modes[m0]) for m0, _, _ in starts], [s for _, s in jobs],
-                   nthread=nthread, frequencies=[[(0, f0)] for _, _, f0 in starts], models=[model] * len(jobs),
-                   kicks=[kicks] * len(jobs), mappings=[mp for _, mp, _ in starts], max_frequency_hz=FREQUENCY_CEILING_HZ)
+    S, starts = _simulation(dc, course, data, jobs, cr, nthread)
     n, nd = len(jobs), steps // every
-    log = Log(t=np.full((n, nd), np.nan), mode=np.zeros((n, nd), dtype=np.int64), frequency=np.full((n, nd), np.nan),
-              command=np.full((n, nd), np.nan), segment=np.zeros((n, nd), dtype=np.int64), speed=np.full((n, nd), np.nan))
+    log = Log.empty(n, nd)
     cur = [m0 for m0, _, _ in starts]
     last = [0.0] * n
     memos = [{} for _ in range(n)]
     loops = [SpeedLoop(dc.kp, dc.ki, FREQUENCY_CEILING_HZ, dc.max_rate_hz_s, f=f0) for _, _, f0 in starts]
-    for i, (m0, _, _) in enumerate(starts):
-        S.steer(i, mode_index=names.index(m0))
     pos, quat = S.rec.a["torso_pos"], S.rec.a["torso_quat"]
     for d in range(nd):
         S.run(until=(d + 1) * every)
@@ -180,7 +222,7 @@ def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nt
         for i, (ctrl, _) in enumerate(jobs):
             x = float(pos[i, k, 0] - ground.x0)
             s = situation(course, t, x)
-            v = one_cycle_speed(pos[i], quat[i], k, loops[i].f, dt, along_heading) if t > sim.ramp_s + 0.5 else None
+            v = one_cycle_speed(pos[i], quat[i], k, loops[i].f, dt, along_heading) if t > cr.sim.ramp_s + 0.5 else None
             log.t[i, d], log.command[i, d], log.segment[i, d] = t, s.speed, s.segment
             log.speed[i, d] = np.nan if v is None else v
             if not S.alive[i]:
@@ -204,8 +246,55 @@ def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nt
         row = course_metrics(rec, log, i, course, ground, data, names)
         row.update(controller=ctrl.name, seed=seed)
         rows.append(row)
+    return recs, log, rows
+
+
+def drive_task(dc: DriveConfig, course: Course, data: DriveData, ctrl, seeds: list[int], nthread: int = 0) -> dict:
+    """One controller on all its seeds, in one batch: the unit of work sent to a worker.
+    It receives the configuration (with the robot's spec and model), the course, the data
+    and the controller themselves, never a name or a path to resolve; returns the jobs'
+    ``jobs``, ``recordings``, ``log`` and ``metrics``."""
+    jobs = [(ctrl, int(s)) for s in seeds]
+    recs, log, rows = run_jobs(dc, course, data, jobs, course_run(dc, course), nthread=nthread)
+    return {"jobs": [(ctrl.name, s) for _, s in jobs], "recordings": recs, "log": log, "metrics": rows}
+
+
+def _map(map_tasks, tasks: list, progress):
+    """``map_tasks`` over the drive's tasks; ``progress(finished tasks, tasks)`` as each
+    finishes when the mapper reports it (:class:`cpg_mj.scale.cluster.TaskMapper`), else
+    once at the end."""
+    if progress is not None and getattr(map_tasks, "takes_progress", False):
+        return map_tasks(drive_task, tasks, progress=progress)
+    parts = list(map_tasks(drive_task, tasks))
+    if progress is not None:
+        progress(len(parts), len(tasks))
+    return parts
+
+
+def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nthread: int = 0,
+               progress=None, seeds=None, map_tasks=None) -> dict:
+    """Run every controller on every seed (``seeds``, default 0 .. ``dc.seeds`` - 1), closed
+    loop, in one batch (see the module docstring).
+
+    With ``map_tasks`` (``map_tasks(fn, argument tuples) -> results``, a Dask cluster's),
+    each controller with all its seeds is one task (:func:`drive_task`) and ``progress``
+    counts finished tasks; the results are assembled in the same job order and are the
+    same, bit for bit, as in one batch here."""
+    cr = course_run(dc, course)
+    seeds = list(range(dc.seeds)) if seeds is None else [int(x) for x in seeds]
+    jobs = [(c, s) for c in ctrls for s in seeds]
+    if map_tasks is None:
+        recs, log, rows = run_jobs(dc, course, data, jobs, cr, nthread=nthread, progress=progress)
+    else:
+        parts = _map(map_tasks, [(dc, course, data, c, seeds) for c in ctrls], progress)
+        if [j for p in parts for j in p["jobs"]] != [(c.name, s) for c, s in jobs]:
+            raise RuntimeError("drive tasks returned their jobs out of order")
+        recs = [r for p in parts for r in p["recordings"]]
+        log = Log.concatenate([p["log"] for p in parts])
+        rows = [r for p in parts for r in p["metrics"]]
     return {"jobs": [(c.name, s) for c, s in jobs], "recordings": recs, "log": log, "metrics": rows,
-            "course": course, "ground": ground, "model": model, "data": data, "sim": sim, "names": names}
+            "course": course, "ground": cr.ground, "model": cr.model, "data": data, "sim": cr.sim,
+            "names": list(data.modes)}
 
 
 def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveData, names) -> dict:
@@ -291,8 +380,9 @@ def summary(agg: list[dict]) -> dict:
 
 
 # ------------------------------------------------------------------------------ the study
-def drive(dc: DriveConfig, say=None, nthread: int = 0, progress=None) -> dict:
-    """The whole drive of ``dc`` (writes nothing): inputs checked, then :func:`run_course`.
+def drive(dc: DriveConfig, say=None, nthread: int = 0, progress=None, map_tasks=None) -> dict:
+    """The whole drive of ``dc`` (writes nothing): inputs checked, then :func:`run_course`
+    (with ``map_tasks``: one task per controller, the same results).
 
     Returns:
         :func:`run_course`'s dict, plus ``settings`` (what ``drive.json`` records).
@@ -300,8 +390,9 @@ def drive(dc: DriveConfig, say=None, nthread: int = 0, progress=None) -> dict:
     course, data, ctrls = prepare(dc)
     if say is not None:
         say(f"drive: {len(ctrls)} controllers x {dc.seeds} seeds on {course.name} "
-            f"({course.length_m:.1f} m, up to {course.time_limit_s():.0f} s)")
-    res = run_course(dc, course, data, ctrls, nthread=nthread, progress=progress)
+            f"({course.length_m:.1f} m, up to {course.time_limit_s():.0f} s)"
+            + (f", {len(ctrls)} tasks (one per controller)" if map_tasks is not None else ""))
+    res = run_course(dc, course, data, ctrls, nthread=nthread, progress=progress, map_tasks=map_tasks)
     res["settings"] = {"course": course.name, "data": str(dc.data or shipped_path(dc.sim.robot_name)),
                        "transitions": dc.transitions, "dwell_s": dc.dwell_s,
                        "max_rate_hz_s": dc.max_rate_hz_s, "kp": dc.kp, "ki": dc.ki,

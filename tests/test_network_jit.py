@@ -1,0 +1,75 @@
+"""The compiled RK4 loop gives the numpy loop's numbers bit for bit, and the pipeline's
+chunked, threaded controls give the numbers computed one step at a time."""
+
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import pytest
+
+from cpg_mj.network import jit
+from cpg_mj.network.cpg import CPGNetwork
+from cpg_mj.network.modes import PAPER_MODES
+from cpg_mj.network.params import CPGParams
+
+
+def _pair(params, modes, rng):
+    n = len(modes)
+    x0 = rng.normal(0.0, 0.6, (n, 5))
+    v0 = rng.normal(0.0, 1.0, (n, 5))
+    return CPGNetwork(params, modes, x0=x0, v0=v0), CPGNetwork(params, modes, x0=x0, v0=v0)
+
+
+@pytest.mark.parametrize("dead_zone", ["upper", "none"])
+def test_the_compiled_loop_equals_numpy_bit_for_bit(dead_zone):
+    rng = np.random.default_rng(7)
+    params = [CPGParams(dead_zone=dead_zone, k=float(k), eps=float(e), dt=float(d))
+              for k, e, d in zip(rng.uniform(0.2, 2, 12), rng.uniform(0.1, 1, 12), rng.uniform(0.02, 0.1, 12))]
+    modes = [PAPER_MODES[i % 8] for i in range(12)]
+    a, b = _pair(params, modes, rng)
+    a.dt = a.dt * rng.uniform(0.5, 1.5, a.dt.shape)  # every network its own step, as a speed loop gives
+    b.dt = a.dt.copy()
+    fast = jit.kernel(dead_zone)
+    for nsteps in (1, 3, 250):
+        x, v = a.x.copy(), a.v.copy()
+        fast(x, v, np.ascontiguousarray(a.dt), nsteps, a._c1, a._c2tau, *a._columns(), jit.ZONES[dead_zone])
+        a.x, a.v = x, v
+        b.x, b.v = b._rk4(b.x, b.v, b.dt, nsteps)
+        assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
+    assert np.isfinite(a.x).all() and np.abs(a.x).max() > 0.1  # it moved, and stayed finite
+
+
+def test_a_blow_up_is_the_same_in_both_loops():
+    """A network driven far off its cycle overflows the same way (inf and NaN where numpy has them)."""
+    p = CPGParams(dt=0.5, eps=5.0)
+    a = CPGNetwork(p, [PAPER_MODES[0]], x0=np.full((1, 5), 40.0), v0=np.full((1, 5), 90.0))
+    b = CPGNetwork(p, [PAPER_MODES[0]], x0=np.full((1, 5), 40.0), v0=np.full((1, 5), 90.0))
+    a.step(40)
+    with np.errstate(all="ignore"):
+        b.x, b.v = b._rk4(b.x, b.v, b.dt, 40)
+    assert not np.isfinite(a.x).all()
+    assert np.array_equal(a.x, b.x, equal_nan=True) and np.array_equal(a.v, b.v, equal_nan=True)
+
+
+def test_other_dead_zone_readings_use_numpy():
+    assert jit.kernel("symmetric") is None and jit.kernel("soft") is None
+
+
+def test_a_simulation_without_the_compiled_loop_gives_the_same_recording():
+    """The same short run with Numba turned off (``CPG_MJ_JIT=0``, a fresh process) and on."""
+    assert jit.kernel("upper") is not None  # Numba is a dependency: the fast path is the one under test
+    code = ("import sys, numpy as np\n"
+            "from cpg_mj.network.modes import PAPER_MODES\n"
+            "from cpg_mj.sim.config import SimConfig\n"
+            "from cpg_mj.sim.simulation import simulate\n"
+            "r = simulate(SimConfig(seconds=0.6), PAPER_MODES[:3], [0, 1, 2])\n"
+            "np.save(sys.argv[1], np.stack([x.qpos for x in r]))\n")
+    with tempfile.TemporaryDirectory() as d:
+        out = {}
+        for flag in ("0", "1"):
+            path = f"{d}/q{flag}.npy"
+            subprocess.run([sys.executable, "-c", code, path], check=True, env={**os.environ, "CPG_MJ_JIT": flag})
+            out[flag] = np.load(path)
+    assert out["0"].shape[0] == 3 and np.array_equal(out["0"], out["1"])
