@@ -565,23 +565,27 @@ def _median(size: dict, key: str, spec: str) -> str:
 
 def bench_table(run: Run) -> str:
     b = run.json("bench.json")
-    rows = []
-    for n, s in b["sizes"].items():
+
+    def row(label, s):
         ratio = _median(s, "ratio", ".2f") if s.get("ratio") is not None \
             else f"fault: {s.get('fault', 'no valid ratio')}"
-        rows.append([n, _median(s, "limit_steps_per_s", ",.0f"), _median(s, "pipeline_steps_per_s", ",.0f"), ratio])
-    c = b.get("closed_loop")
-    if c:
-        ratio = _median(c, "ratio", ".2f") if c.get("ratio") is not None else f"fault: {c.get('fault')}"
-        rows.append([f"{b.get('closed_loop_sims', '32')}, closed loop", _median(c, "limit_steps_per_s", ",.0f"),
-                     _median(c, "pipeline_steps_per_s", ",.0f"), ratio])
+        replay = _median(s, "replay_steps_per_s", ",.0f") if "replay_steps_per_s" in s else "-"
+        to_replay = _median(s, "ratio_to_replay", ".2f") if "ratio_to_replay" in s else "-"
+        return [label, _median(s, "limit_steps_per_s", ",.0f"), _median(s, "pipeline_steps_per_s", ",.0f"), ratio,
+                replay, to_replay]
+
+    rows = [row(n, s) for n, s in b["sizes"].items()]
+    if b.get("closed_loop"):
+        rows.append(row(f"{b['closed_loop'].get('sims', 32)}, closed loop", b["closed_loop"]))
     v = b.get("video_per_frame") or {}
     load = b.get("load_before"), b.get("load_after")
     extra = (f"pipeline / limit (best at >= 32 simulations): {fmt(b.get('pipeline_over_limit'), '.2f')}; "
+             f"closed loop / limit: {fmt(b.get('closed_loop_over_limit'), '.2f')}; "
              f"video {fmt(v.get('wall_s_per_s'), '.2f')} s of wall time per second of 640x480 video "
              f"(render {fmt(v.get('render_ms_per_frame'), '.1f')} ms, encode {fmt(v.get('encode_ms_per_frame'), '.1f')} "
              f"ms per frame); load average before {lags(load[0], '.1f')}, after {lags(load[1], '.1f')}.")
-    return (table(["simulations", "physics limit steps/s", "pipeline steps/s", "pipeline / limit"], rows)
+    return (table(["simulations", "physics limit steps/s", "pipeline steps/s", "pipeline / limit",
+                   "its motion replayed, steps/s", "pipeline / replay"], rows)
             + f"\n\nMedians over {b.get('rounds', '?')} alternating rounds (min-max). {extra}\n\n"
             + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
 

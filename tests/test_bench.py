@@ -25,6 +25,9 @@ def fake_runners(monkeypatch, limits, pipes, calls):
 
     monkeypatch.setattr(bench, "_limit_runner", runner("L", limits))
     monkeypatch.setattr(bench, "_pipeline_runner", runner("P", pipes))
+    monkeypatch.setattr(bench, "_open_loop_sim", lambda *a, **k: None)
+    monkeypatch.setattr(bench, "_replay_runner", lambda sim: None)  # no replay: the order above is L and P only
+    monkeypatch.setattr(bench, "replay_matches", lambda sim: True)
 
 
 def test_rounds_alternate_and_the_ratio_is_the_median_of_per_round_ratios(monkeypatch):
@@ -82,7 +85,8 @@ def test_tiny_real_bench_json_keeps_its_keys():
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout)
     for k in ("robot", "control_steps", "machine", "sizes", "best_batch", "pipeline_over_limit", "limit_steps_per_s",
-              "pipeline_steps_per_s", "cpg_us_per_network_step", "video_wall_s_per_s", "closed_loop_over_limit"):
+              "pipeline_steps_per_s", "cpg_us_per_network_step", "video_wall_s_per_s", "closed_loop_over_limit",
+              "pipeline_over_replay", "closed_loop_over_replay"):
         assert k in out, k
     for n in ("1", "2"):
         m = out["sizes"][n]
@@ -114,3 +118,28 @@ def test_closed_loop_bookkeeping_uses_the_same_alternation(monkeypatch):
     m = bench.closed_loop("quadruped", 32, 10, rounds=3)
     assert calls == ["L", "C", "C", "L", "L", "C"]
     assert m["ratio"] == pytest.approx(0.8) and m["same_physics"] is True
+
+
+def test_the_replay_is_timed_every_round_and_gives_the_ratio_to_the_same_motion(monkeypatch):
+    calls = []
+    fake_runners(monkeypatch, [100.0] * 3, [60.0, 80.0, 70.0], calls)
+    it = iter([80.0, 100.0, 100.0])
+    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, replay=lambda: (calls.append("Q"), next(it))[1])
+    assert calls == ["L", "Q", "P", "P", "Q", "L", "L", "Q", "P"]
+    assert m["ratio_to_replay"] == pytest.approx(0.75) and m["replay_steps_per_s"] == 100.0
+    assert m["ratio"] == pytest.approx(0.7)
+
+
+def test_the_open_loop_replay_steps_the_same_motion():
+    S = bench._open_loop_sim("quadruped", 3, 60)
+    assert bench.replay_matches(S) and bench._replay_runner(S)() > 0
+
+
+def test_the_scaling_comparison_counts_nan_as_equal_and_any_other_bit_as_different():
+    from cpg_mj.scale.scaling import same
+
+    a = {"walk": {"forward": {"value": float("nan"), "held": {0.1: 1.0}}}, "trot": {"forward": {"value": 0.3}}}
+    b = {"trot": {"forward": {"value": 0.3}}, "walk": {"forward": {"value": float("nan"), "held": {0.1: 1.0}}}}
+    assert a != b and same(a, b)  # == says NaN differs from itself; the thresholds are the same
+    c = {**b, "trot": {"forward": {"value": 0.3 + 1e-16 * 0.3 * 4}}}
+    assert not same(a, c)

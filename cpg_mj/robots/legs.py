@@ -31,6 +31,7 @@ Two shapes (``LegMapping.shape``):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -161,6 +162,11 @@ class MappingBatch:
 
         return cls(col("hip_amplitude"), col("knee_lift"), col("duty_factor"), tuple(m.shape for m in mappings))
 
+    @functools.cached_property
+    def warped_mask(self) -> np.ndarray:
+        """(n, 1): which simulations' mapping has the warped shape."""
+        return np.array([s == "warped" for s in self.shapes]).reshape(-1, 1)
+
     def with_row(self, i: int, mapping: LegMapping) -> "MappingBatch":
         """A copy with simulation ``i``'s mapping replaced."""
         cols = {}
@@ -211,8 +217,7 @@ def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omeg
     v = np.asarray(v, dtype=float)
     ramp = np.asarray(ramp, dtype=float)
     phase = oscillator_phase(x, v, omega)
-    shapes = (mapping.shapes if isinstance(mapping, MappingBatch) else (mapping.shape,))
-    warped = np.array([s == "warped" for s in shapes]).reshape(-1, 1)
+    warped = mapping.warped_mask if isinstance(mapping, MappingBatch) else np.array([[mapping.shape == "warped"]])
     hip = knee = None
     if warped.any():
         psi = warped_phase(phase, mapping.duty_factor)

@@ -25,16 +25,15 @@ Numbers are printed; nothing is asserted (tests do not time anything).
 
 from __future__ import annotations
 
-import json
 import os
 import platform
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from cpg_mj.scale.study_times import COMMANDS, STUDY_COMMANDS, command_line, compare_jobs, median, spread  # noqa: F401
 
 FAULT_RATIO = 1.05
 """A pipeline / limit ratio above this is a measurement fault, not a result."""
@@ -45,17 +44,6 @@ def _machine() -> dict:
 
     return {"cpus": os.cpu_count(), "machine": platform.machine(), "python": platform.python_version(),
             "mujoco": mujoco.__version__, "numpy": np.__version__, "processor": platform.processor() or ""}
-
-
-def _median(xs) -> float:
-    return float(np.median(np.asarray(xs, dtype=float)))
-
-
-def spread(xs) -> dict:
-    """Min, quartiles and max of ``xs`` (the spread reported beside each median)."""
-    a = np.asarray(xs, dtype=float)
-    q1, med, q3 = np.percentile(a, [25, 50, 75])
-    return {"min": float(a.min()), "q1": float(q1), "median": float(med), "q3": float(q3), "max": float(a.max())}
 
 
 def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
@@ -176,37 +164,87 @@ def replay_matches(sim) -> bool:
 def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
     """The closed-loop pipeline against the physics limit, alternately (as
     :func:`limit_and_pipeline`), and whether replaying its controls gives its motion."""
+    sim = closed_loop_run(robot, nsim, control_steps, nthread)
     out = limit_and_pipeline(robot, nsim, control_steps, rounds, nthread,
-                             pipeline=_closed_loop_runner(robot, nsim, control_steps, nthread))
-    out["same_physics"] = replay_matches(closed_loop_run(robot, nsim, min(control_steps, 300), nthread))
+                             pipeline=_closed_loop_runner(robot, nsim, control_steps, nthread),
+                             replay=_replay_runner(sim))
+    out["same_physics"] = replay_matches(sim)
     return out
 
 
+def _replay_runner(sim):
+    """A function timing MuJoCo alone stepping the controls ``sim`` (a finished
+    :class:`~cpg_mj.sim.simulation.Simulation`) recorded, in one rollout from its initial
+    state: the physics of the very motion the pipeline made (steps/s)."""
+    import mujoco
+    import mujoco.batch
+
+    plan = sim.plan
+    ctrl = np.repeat(sim.rec.a["ctrl"], plan.substeps, axis=1)
+
+    def once() -> float:
+        b = mujoco.batch.Batch(plan.model, sim.n)
+        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+        b.bind("qpos")[:] = plan.qpos0
+        b.bind("qvel")[:] = plan.qvel0
+        b.bind("ctrl")[:] = plan.ctrl0
+        b.forward()
+        t = time.perf_counter()
+        b.rollout(ctrl.shape[1], ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=("qpos",))
+        return sim.n * ctrl.shape[1] / (time.perf_counter() - t)
+
+    return once
+
+
+def _open_loop_sim(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """The open-loop run the pipeline measurement times, kept (for its replay)."""
+    from cpg_mj.network.modes import PAPER_MODES
+    from cpg_mj.sim.config import SimConfig
+    from cpg_mj.sim.simulation import Simulation
+
+    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
+    return Simulation(cfg, [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)], list(range(nsim)),
+                      nthread=nthread).run()
+
+
 def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0,
-                       pipeline=None) -> dict:
+                       pipeline=None, replay=None) -> dict:
     """The physics limit and the pipeline, measured alternately for ``rounds`` rounds.
 
     Round ``r`` times the limit then the pipeline (odd rounds: the other way round) on
     ``nsim`` simulations of ``control_steps`` control steps. Returns the medians, the
     median of the per-round ratios, their spreads and every round; ``ratio`` is None and
     ``fault`` says why when the median ratio exceeds :data:`FAULT_RATIO`. ``pipeline``:
-    another timing function in the pipeline's place (the closed loop).
+    another timing function in the pipeline's place (the closed loop). ``replay``: a
+    timing function of MuJoCo alone stepping the pipeline's own controls
+    (:func:`_replay_runner`), timed in every round after the limit: ``replay_steps_per_s``
+    and ``ratio_to_replay`` (pipeline over replay, the cost of everything but the physics
+    of that motion) are added.
     """
     lim = _limit_runner(robot, nsim, control_steps, nthread)
     pipe = pipeline or _pipeline_runner(robot, nsim, control_steps, nthread)
-    L, P = [], []
+    L, P, Q = [], [], []
     for r in range(rounds):
         if r % 2 == 0:
             L.append(lim())
+            if replay is not None:
+                Q.append(replay())
             P.append(pipe())
         else:
             P.append(pipe())
+            if replay is not None:
+                Q.append(replay())
             L.append(lim())
     R = [p / ll for p, ll in zip(P, L)]
-    ratio = _median(R)
-    out = {"limit_steps_per_s": _median(L), "pipeline_steps_per_s": _median(P), "ratio": ratio, "rounds": rounds,
+    ratio = median(R)
+    out = {"limit_steps_per_s": median(L), "pipeline_steps_per_s": median(P), "ratio": ratio, "rounds": rounds,
            "spread": {"limit_steps_per_s": spread(L), "pipeline_steps_per_s": spread(P), "ratio": spread(R)},
            "per_round": {"limit_steps_per_s": L, "pipeline_steps_per_s": P, "ratio": R}}
+    if Q:
+        RQ = [p / q for p, q in zip(P, Q)]
+        out.update(replay_steps_per_s=median(Q), ratio_to_replay=median(RQ))
+        out["spread"].update(replay_steps_per_s=spread(Q), ratio_to_replay=spread(RQ))
+        out["per_round"].update(replay_steps_per_s=Q, ratio_to_replay=RQ)
     if ratio > FAULT_RATIO:
         sp = out["spread"]["ratio"]
         out["ratio"] = None
@@ -278,120 +316,6 @@ def video_cost(robot: str, seconds: float) -> dict:
             "frames_timed": n, "lp_num_threads": os.environ.get("LP_NUM_THREADS")}
 
 
-# ----------------------------------------------------------------- user-facing commands
-def _cpu_children() -> float:
-    t = os.times()
-    return t.children_user + t.children_system
-
-
-def timed_command(argv: list[str], folder: Path) -> dict:
-    """Run ``cpg-mj ARGV`` in a fresh process (as a user would); wall and CPU time, and its manifest.
-
-    The command writes ``folder/manifest.json``; when its ``wall_seconds`` has a
-    ``simulate`` entry (the physics), the physics share is that over the wall time.
-    """
-    c0, t0 = _cpu_children(), time.perf_counter()
-    res = subprocess.run([sys.executable, "-m", "cpg_mj", *argv], capture_output=True, text=True, check=False)
-    wall, cpu = time.perf_counter() - t0, _cpu_children() - c0
-    if res.returncode != 0:
-        tail = " ".join(res.stderr.strip().splitlines()[-1:]) or f"exit status {res.returncode}"
-        raise RuntimeError(f"cpg-mj {' '.join(argv)} failed: {tail}")
-    man = json.loads((folder / "manifest.json").read_text())
-    ws = man.get("wall_seconds") or {}
-    physics = ws.get("simulate")
-    return {"argv": list(argv), "shown_argv": shown_argv(argv), "wall_s": wall, "cores_busy": cpu / (wall * (os.cpu_count() or 1)),
-            "physics_s": physics, "physics_share": physics / wall if physics is not None else None,
-            "wall_seconds": ws, "video_work": man.get("video_work"), "files": man.get("files", {})}
-
-
-def command_evaluate(robot: str, seconds: float, folder: Path, jobs: int | None = None) -> dict:
-    """``cpg-mj evaluate`` (3 seeds, videos) into ``folder``: see :func:`timed_command`."""
-    argv = ["evaluate", "--robot", robot, "--seconds", f"{seconds:g}", "--quiet", "--out", str(folder)]
-    if jobs is not None:
-        argv += ["--jobs", str(jobs)]
-    return timed_command(argv, folder)
-
-
-def _at_defaults(*argv: str):
-    """A command timed at its defaults (``seconds`` is evaluate's only)."""
-    def run(robot: str, seconds: float, folder: Path) -> dict:
-        return timed_command([argv[0], "--robot", robot, *argv[1:], "--quiet", "--out", str(folder)], folder)
-    return run
-
-
-COMMANDS = {
-    "evaluate": command_evaluate,
-    "suite": _at_defaults("evaluate", "--scenario", "all", "--no-video"),
-    "transitions": _at_defaults("transitions"),
-    "tune": _at_defaults("tune"),
-    "drive": _at_defaults("drive", "--course", "climb"),
-}
-"""The studies users wait for, each timed as a fresh process at its defaults, a line each:
-name -> fn(robot, seconds, folder): ``evaluate`` (``--evaluate-seconds``, videos), the
-scenario suite (``evaluate --scenario all --no-video``), ``transitions``, ``tune``, and
-``drive`` on the climbing course (with its video)."""
-
-STUDY_COMMANDS = ("evaluate", "suite", "transitions", "tune", "drive")
-"""``--commands all``: every study of the time-to-answer table."""
-
-
-def _command_line(name: str, r: dict) -> str:
-    ws = r["wall_seconds"] or {}
-    parts = ", ".join(f"{k} {ws[k]:.1f} s" for k in ("metrics", "plots", "video", "writing") if k in ws)
-    vw = r.get("video_work") or {}
-    jobs = f", {vw['jobs']} video jobs ({100 * vw['cores_busy']:.0f}% of cores busy making videos)" if vw else ""
-    physics = (f", physics {r['physics_s']:.1f} s = {100 * r['physics_share']:.0f}% of it"
-               if r.get("physics_s") is not None else "")
-    detail = f" ({parts}{jobs})" if parts or jobs else ""
-    return (f"{name}: {r['wall_s']:.1f} s wall ({r['wall_s'] / 60:.1f} min), {100 * r['cores_busy']:.0f}% of the "
-            f"cores busy{physics}{detail}: cpg-mj {' '.join(r['shown_argv'])}")
-
-
-def shown_argv(argv) -> list[str]:
-    """A timed command's arguments as a user would type them (no ``--quiet``, no ``--out``)."""
-    out, skip = [], False
-    for a in argv:
-        if skip:
-            skip = False
-        elif a == "--out":
-            skip = True
-        elif a != "--quiet":
-            out.append(a)
-    return out
-
-
-def compare_jobs(robot: str, seconds: float, pairs: int, say=print) -> dict:
-    """``evaluate`` with ``--jobs 1`` against the default jobs, ``pairs`` times side by side.
-
-    The order alternates every pair. Also checks that both wrote the same videos and
-    contact sheet (the manifests' SHA-256).
-    """
-    one, many, ratios, same = [], [], [], True
-    busy, cpu = [], {"jobs_1": [], "default": []}
-    with tempfile.TemporaryDirectory() as d:
-        for i in range(pairs):
-            runs = {}
-            for jobs in ((1, None) if i % 2 == 0 else (None, 1)):
-                folder = Path(d) / f"run{i}_{jobs or 'default'}"
-                runs[jobs] = command_evaluate(robot, seconds, folder, jobs)
-            a, b = runs[1], runs[None]
-            one.append(a["wall_s"])
-            many.append(b["wall_s"])
-            ratios.append(b["wall_s"] / a["wall_s"])
-            if b.get("video_work"):
-                busy.append(b["video_work"]["cores_busy"])
-            for key, r in (("jobs_1", a), ("default", b)):
-                cpu[key].append((r.get("video_work") or {}).get("cpu_s"))
-            va = {k: v for k, v in a["files"].items() if k.startswith("videos/") or k == "contact_sheet.png"}
-            vb = {k: v for k, v in b["files"].items() if k.startswith("videos/") or k == "contact_sheet.png"}
-            same = same and bool(va) and va == vb
-            say(f"  pair {i + 1}: --jobs 1 {a['wall_s']:.1f} s, default ({(b.get('video_work') or {}).get('jobs')} "
-                f"jobs) {b['wall_s']:.1f} s, ratio {ratios[-1]:.2f}")
-    return {"pairs": pairs, "jobs_1_wall_s": spread(one), "default_wall_s": spread(many),
-            "ratio": _median(ratios), "ratio_spread": spread(ratios), "per_pair_ratio": ratios,
-            "video_cores_busy": spread(busy) if busy else None, "video_cpu_s": cpu, "same_videos": same}
-
-
 def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 1000,
         video_seconds: float = 10.0, say=print, rounds: int = 5, commands=("evaluate",),
         evaluate_seconds: float = 20.0, compare_pairs: int = 0, closed_loop_sims: int = 32) -> dict:
@@ -438,7 +362,9 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
 def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say) -> None:
     """The physics limit and the pipeline at each batch size, into ``out["sizes"]``."""
     for n in sizes:
-        m = limit_and_pipeline(robot, n, control_steps, rounds)
+        sim = _open_loop_sim(robot, n, control_steps)
+        m = limit_and_pipeline(robot, n, control_steps, rounds, replay=_replay_runner(sim))
+        m["same_physics"] = replay_matches(sim)
         out["sizes"][str(n)] = m
         sp = m["spread"]
         line = (f"{n:4d} sims: physics limit {m['limit_steps_per_s']:9.0f} steps/s "
@@ -446,9 +372,19 @@ def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say
                 f"{m['pipeline_steps_per_s']:9.0f} ({sp['pipeline_steps_per_s']['min']:.0f}-"
                 f"{sp['pipeline_steps_per_s']['max']:.0f}), ")
         if m["ratio"] is None:
-            say(line + f"MEASUREMENT FAULT: {m['fault']}")
+            line += f"MEASUREMENT FAULT: {m['fault']}"
         else:
-            say(line + f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f})")
+            line += f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f})"
+        say(line + _replay_text(m))
+
+
+def _replay_text(m: dict) -> str:
+    if "replay_steps_per_s" not in m:
+        return ""
+    sp = m["spread"]["ratio_to_replay"]
+    return (f"; the same motion replayed by MuJoCo alone {m['replay_steps_per_s']:.0f} steps/s "
+            f"({'the same motion' if m.get('same_physics') else 'NOT THE SAME MOTION'}), pipeline / replay "
+            f"{m['ratio_to_replay']:.2f} ({sp['min']:.2f}-{sp['max']:.2f})")
 
 
 def _measure_closed_loop(out: dict, robot, nsim: int, control_steps: int, rounds: int, say) -> None:
@@ -456,13 +392,15 @@ def _measure_closed_loop(out: dict, robot, nsim: int, control_steps: int, rounds
     m = closed_loop(robot, nsim, control_steps, rounds)
     out["closed_loop"] = m
     out["closed_loop_over_limit"] = m["ratio"]
+    out["closed_loop_over_replay"] = m.get("ratio_to_replay")
+    m["sims"] = nsim
     sp = m["spread"]
     line = (f"closed loop ({nsim} sims, the speed loop reads the state every control step): limit "
             f"{m['limit_steps_per_s']:.0f} steps/s, pipeline {m['pipeline_steps_per_s']:.0f} "
             f"({sp['pipeline_steps_per_s']['min']:.0f}-{sp['pipeline_steps_per_s']['max']:.0f}), ")
     line += (f"MEASUREMENT FAULT: {m['fault']}" if m["ratio"] is None else
              f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f}; target >= 0.8)")
-    say(line + f"; its controls replayed by MuJoCo alone give its motion: {'yes' if m['same_physics'] else 'NO'}")
+    say(line + _replay_text(m))
 
 
 def _best_batch(out: dict) -> None:
@@ -474,6 +412,7 @@ def _best_batch(out: dict) -> None:
         best_n = max(valid, key=lambda k: valid[k]["ratio"])
         out["best_batch"] = best_n
         out["pipeline_over_limit"] = valid[best_n]["ratio"]
+        out["pipeline_over_replay"] = valid[best_n].get("ratio_to_replay")
         out["pipeline_over_limit_spread"] = valid[best_n]["spread"]["ratio"]
         out["limit_steps_per_s"] = valid[best_n]["limit_steps_per_s"]
         out["pipeline_steps_per_s"] = valid[best_n]["pipeline_steps_per_s"]
@@ -506,7 +445,7 @@ def _measure_commands(out: dict, robot, commands, evaluate_seconds: float, say) 
                 r = COMMANDS[name](robot, evaluate_seconds, Path(d) / "run")
             r.pop("files", None)
             out["commands"][name] = r
-            say(_command_line(name, r))
+            say(command_line(name, r))
         except Exception as e:  # noqa: BLE001 - reported, not fatal
             out["commands"][name] = {"error": " ".join(str(e).split())}
             say(f"{name}: not measured ({out['commands'][name]['error']})")

@@ -10,6 +10,7 @@ the same results (the suite's thresholds; every transitions run's measures).
 
 from __future__ import annotations
 
+import json
 import time
 
 from cpg_mj.scale.cluster import task_mapper
@@ -27,6 +28,14 @@ TRANSITION_BATCH = 48
 
 def _plain_runs(res) -> list[dict]:
     return [{k: v for k, v in r.items() if not k.startswith("_")} for r in res.runs]
+
+
+def same(a, b) -> bool:
+    """Equal to the last bit, NaN equal to NaN (a threshold nothing held is NaN): the two
+    as JSON text, whose floats are written exactly (shortest round-trip repr)."""
+    def text(x):
+        return json.dumps(x, sort_keys=True, default=repr)
+    return text(a) == text(b)
 
 
 def _on_clusters(run, same, say, label: str) -> dict:
@@ -66,10 +75,10 @@ def scale(robot, modes=None, seeds: int = 3, say=print) -> dict:
     say(f"flat evaluation for the suite: {time.perf_counter() - t0:.1f} s (here)")
     names = [s for s in SCENARIOS if s != "flat"]
     suite = _on_clusters(lambda m: run_suite(flat, names, map_tasks=m), lambda a, b: all(
-        a["scenarios"][n]["thresholds"] == b["scenarios"][n]["thresholds"] for n in names), say, "suite")
+        same(a["scenarios"][n]["thresholds"], b["scenarios"][n]["thresholds"]) for n in names), say, "suite")
     tc = TransitionsConfig(sim=cfg.sim, modes=modes, batch=TRANSITION_BATCH)
     trans = _on_clusters(lambda m: run_transitions(tc, map_tasks=m),
-                         lambda a, b: _plain_runs(a) == _plain_runs(b), say, "transitions")
+                         lambda a, b: same(_plain_runs(a), _plain_runs(b)), say, "transitions")
     return {"scale": {"suite": suite, "transitions": trans, "modes": [m.name for m in modes],
                       "robot": cfg.sim.robot_name, "workers": list(WORKERS),
                       "transitions_runs": tc.n_runs, "transition_batch": TRANSITION_BATCH}}

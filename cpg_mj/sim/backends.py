@@ -354,24 +354,21 @@ class BatchBackend:
         kw = {} if out is None else {"out": out}
         out = self.b.rollout(nsteps * sub, control, control_spec=CTRL_SPEC, record=self.rec, ids=sel, **kw)
         self._out[key] = out
-        c = Chunk.empty(n, nsteps, m)
+        # views of the rollout's buffers: valid until the next call, after the chunk is stored
         last = slice(sub - 1, None, sub)
-        c.qpos[:] = out["qpos"][:, last]
-        c.qvel[:] = out["qvel"][:, last]
-        c.sensordata[:] = out["sensordata"][:, last]
         t = out[TIME_SPEC][..., 0]
-        c.time[:] = t[:, last]
-        c.power[:] = joint_power(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
-                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
-        c.act_power[:], c.act_force_sq[:] = actuator_stats(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
-                                                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
-        c.warn[:] = self.b.warning[ids, :, 1]
+        force = out["actuator_force"].reshape(n, nsteps, sub, m.nu)
+        fv = force * out["actuator_velocity"].reshape(n, nsteps, sub, m.nu)
+        c = Chunk(out["qpos"][:, last], out["qvel"][:, last], out["sensordata"][:, last], t[:, last],
+                  np.abs(fv).sum(axis=-1).mean(axis=-1), fv.mean(axis=-2), (force * force).mean(axis=-2),
+                  self.b.warning[ids, :, 1], np.full(n, -1, dtype=np.int64))
         # A simulation whose warnings rise stops stepping and repeats its last record: its
         # failing substep is the one before its time stops advancing (or the chunk's last).
         warned = c.warn.sum(axis=1) > 0
-        stall = np.diff(t, axis=1) <= 0
-        first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
-        c.fail_substep[:] = np.where(warned, first, -1)
+        if warned.any():
+            stall = np.diff(t, axis=1) <= 0
+            first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
+            c.fail_substep[:] = np.where(warned, first, -1)
         return c
 
     def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:

@@ -88,6 +88,7 @@ class Simulation:
                                                           plan.model.nsensordata):
                     raise ParameterError("every per-simulation model needs the layout of the robot's model")
         self.models = models
+        self.nthread = nthread
         self.backend = BatchBackend(plan, nthread, models) if batched else SingleBackend(plan, models)
         self._kicks = _check_kicks(kicks, self.n, self.T)
         jnt = plan.model.body_jntadr[plan.robot.layout.torso_id]
@@ -229,10 +230,10 @@ class Simulation:
     def _set_frequency(self, k: int) -> None:
         d = self._freq.pop(k, None)
         if d:
-            per = self.config.control_dt
-            for i, hz in d.items():
-                self.frequency[i] = hz
-                self.net.dt[i, 0] = per * hz * self.config.cpg.period / self.cpg_substeps
+            ids = np.fromiter(d.keys(), dtype=np.int64, count=len(d))
+            hz = np.fromiter(d.values(), dtype=float, count=len(d))
+            self.frequency[ids] = hz
+            self.net.dt[ids, 0] = self.config.control_dt * hz * self.config.cpg.period / self.cpg_substeps
 
     def _blend(self, k: int) -> None:
         """Coefficients of the networks inside a blend, for control step ``k``."""
@@ -309,11 +310,18 @@ class Simulation:
         dead_before = np.flatnonzero(~self.alive)
         ids = np.flatnonzero(self.alive)
         if ids.size:
-            c = self.backend.run(ids, ctrl[ids])
+            c = self.backend.run(ids, ctrl if ids.size == self.n else ctrl[ids])
             finite = (np.isfinite(c.qpos).all(axis=2) & np.isfinite(c.qvel).all(axis=2)
                       & np.isfinite(c.sensordata).all(axis=2) & np.isfinite(c.power))
             prev = np.concatenate([self.prev_time[ids, None], c.time[:, :-1]], axis=1)
             stalled = ~(c.time > prev)
+            if not (bad_ctrl.any() or bad_net.any() or (c.fail_substep >= 0).any() or stalled.any()
+                    or not finite.all()) and ids.size == self.n:  # the common case: every step good
+                self.rec.store(k0, ids, nsteps, c.qpos, c.sensordata, c.power, cpg_x, ctrl, mode, c.act_power,
+                               c.act_force_sq)
+                self.prev_time[:] = c.time[:, -1]
+                self.k += nsteps
+                return
             INF = nsteps + 1
             # first bad sample of each simulation, by cause, in the order they are checked
             def first(mask):
@@ -327,11 +335,7 @@ class Simulation:
             bad_from = np.minimum.reduce([j_ctrl, j_warn, j_phys, j_net])
             keep = np.minimum(bad_from, nsteps)
             full = keep == nsteps
-            if full.all() and ids.size == self.n:  # the common case: no copies
-                self.rec.store(k0, ids, nsteps, c.qpos, c.sensordata, c.power, cpg_x, ctrl, mode, c.act_power,
-                               c.act_force_sq)
-                self.prev_time[:] = c.time[:, -1]
-            elif full.any():
+            if full.any():
                 f = np.flatnonzero(full)
                 self.rec.store(k0, ids[f], nsteps, c.qpos[f], c.sensordata[f], c.power[f], cpg_x[ids[f]],
                                ctrl[ids[f]], mode[ids[f]], c.act_power[f], c.act_force_sq[f])
@@ -363,6 +367,8 @@ class Simulation:
         a kick). Nothing outside the network can change the controls until ``run``
         returns, so while MuJoCo steps one chunk (releasing the GIL) a second thread
         computes the next chunk's controls; the numbers are the same as computed in turn.
+        With ``nthread=1`` (a worker that is one core of a cluster) everything runs in
+        turn on the calling thread.
         """
         until = self.T if until is None else int(until)
         if not self.k <= until <= self.T:
@@ -374,7 +380,7 @@ class Simulation:
             stop = until if nxt is None else min(until, nxt)
             chunks.append((k, min(CHUNK_STEPS, stop - k)))
             k += chunks[-1][1]
-        if len(chunks) < 2:
+        if len(chunks) < 2 or self.nthread == 1:  # one thread: this process has one core
             for k0, n in chunks:
                 self._chunk(n, self._controls(k0, n), kick_steps, progress)
             return self
