@@ -148,7 +148,8 @@ def _evaluate(sub) -> None:
 
 
 def _bench(sub) -> None:
-    bp = sub.add_parser("bench", help="measure the pipeline against the physics limit, and video cost")
+    bp = sub.add_parser("bench", help="measure the pipeline against the physics limit (open and closed loop), video "
+                                         "cost, and what each study costs")
     bp.add_argument("--robot", default="quadruped")
     bp.add_argument("--scheduler", default=None,
                     help="with --suite: run the suite on the Dask scheduler at this address")
