@@ -34,7 +34,7 @@ def test_the_compiled_loop_equals_numpy_bit_for_bit(dead_zone):
     fast = jit.kernel(dead_zone)
     for nsteps in (1, 3, 250):
         x, v = a.x.copy(), a.v.copy()
-        fast(x, v, np.ascontiguousarray(a.dt), nsteps, a._c1, a._c2tau, *a._columns(), jit.ZONES[dead_zone])
+        fast(x, v, np.ascontiguousarray(a.dt), nsteps, a._c1, a._c2tau, *a._columns, jit.ZONES[dead_zone])
         a.x, a.v = x, v
         b.x, b.v = b._rk4(b.x, b.v, b.dt, nsteps)
         assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)

@@ -179,6 +179,9 @@ class CPGNetwork:
             self._A2 = self.A**2
             self._B2 = self.B**2
             self._2eps = 2 * self.eps
+        # the per-network columns the compiled loop reads (jit.kernel), contiguous
+        self._columns = tuple(np.ascontiguousarray(c, dtype=float) for c in
+                              (self.k, self.width, self._A2, self._2eps, self._B2, self.B))
         self._sync_coeffs()
 
         if x0 is None or v0 is None:
@@ -220,44 +223,21 @@ class CPGNetwork:
         b = self.k * (x[:, 1:] - self.targets(x, v))
         return dead_zone(b, self.dead_zone, self.width)
 
-    def _accel(self, x: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """The acceleration of every oscillator into ``a`` (shape of ``x``); ``b`` and ``t``
-        are scratch arrays (batch, n). The hot path of every step: the same algebra as
-        :meth:`targets` and :meth:`phase_control`, with tau folded into the coefficients
-        (kept in sync by :meth:`set_modes`), each operation written into a buffer."""
+    def _accel(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        # The hot path of every step: the same algebra as targets() and phase_control(),
+        # with tau folded into the coefficients (kept in sync by set_modes).
         xr = x[:, :1]
         xc = x[:, 1:]
-        mul, sub = np.multiply, np.subtract
-        mul(self._c1, xr, out=b)
-        mul(self._c2tau, v[:, :1], out=t)
-        np.add(b, t, out=b)
-        sub(xc, b, out=b)
-        mul(self.k, b, out=b)  # b_i = k (x_i - X_i)
+        b = self.k * (xc - (self._c1 * xr + self._c2tau * v[:, :1]))
         if self.dead_zone == "upper":
-            mul(b, np.greater(b, self.width), out=b)
+            b *= b > self.width
         elif self.dead_zone != "none":
-            b[...] = dead_zone(b, self.dead_zone, self.width)
-        mul(x, x, out=a)
-        sub(self._A2, a, out=a)
-        mul(self._2eps, a, out=a)
-        mul(a, v, out=a)  # 2 eps (A^2 - x^2) x'
-        a0 = a[:, :1]
-        sub(a0, mul(self._B2, xr, out=t[:, :1]), out=a0)  # - B^2 x_R
-        np.add(self.B, b, out=b)
-        mul(b, b, out=t)
-        mul(t, xc, out=t)
-        a1 = a[:, 1:]
-        sub(a1, t, out=a1)  # - (B + b_i)^2 x_i
+            b = dead_zone(b, self.dead_zone, self.width)
+        a = self._2eps * (self._A2 - x * x) * v
+        a[:, :1] -= self._B2 * xr
+        f = self.B + b
+        a[:, 1:] -= f * f * xc
         return a
-
-    def _columns(self) -> tuple:
-        """The per-network columns the compiled loop reads, contiguous float arrays."""
-        cols = self.__dict__.get("_cols")
-        if cols is None:
-            cols = tuple(np.ascontiguousarray(c, dtype=float) for c in
-                         (self.k, self.width, self._A2, self._2eps, self._B2, self.B))
-            self._cols = cols
-        return cols
 
     def _sync_coeffs(self) -> None:
         self._c1 = np.ascontiguousarray(self.coeffs[..., 0])
@@ -270,7 +250,7 @@ class CPGNetwork:
         fast = jit.kernel(self.dead_zone)
         if fast is not None:
             x, v = np.array(x, dtype=float), np.array(v, dtype=float)
-            fast(x, v, np.ascontiguousarray(h, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns(),
+            fast(x, v, np.ascontiguousarray(h, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns,
                  jit.ZONES[self.dead_zone])
         else:
             with np.errstate(over="ignore", invalid="ignore"):
@@ -279,33 +259,16 @@ class CPGNetwork:
         self.steps += nsteps
 
     def _rk4(self, x, v, h, nsteps):
-        bufs = self.__dict__.get("_buffers")
-        if bufs is None or bufs[0].shape != x.shape:
-            bufs = [np.empty(x.shape) for _ in range(11)] + [np.empty((x.shape[0], self.n)) for _ in range(2)]
-            self._buffers = bufs
-        a1, a2, a3, a4, x2, v2, x3, v3, x4, v4, s, b, t = bufs
-        hh, h6 = 0.5 * h, h / 6
-        mul, add, accel = np.multiply, np.add, self._accel
         for _ in range(nsteps):
-            accel(x, v, a1, b, t)
-            add(x, mul(hh, v, out=x2), out=x2)
-            add(v, mul(hh, a1, out=v2), out=v2)
-            accel(x2, v2, a2, b, t)
-            add(x, mul(hh, v2, out=x3), out=x3)
-            add(v, mul(hh, a2, out=v3), out=v3)
-            accel(x3, v3, a3, b, t)
-            add(x, mul(h, v3, out=x4), out=x4)
-            add(v, mul(h, a3, out=v4), out=v4)
-            accel(x4, v4, a4, b, t)
-            # x + h/6 (v + 2 v2 + 2 v3 + v4), summed left to right
-            add(v, mul(2, v2, out=s), out=s)
-            add(s, mul(2, v3, out=x2), out=s)
-            add(s, v4, out=s)
-            x = x + mul(h6, s, out=s)
-            add(a1, mul(2, a2, out=s), out=s)
-            add(s, mul(2, a3, out=v2), out=s)
-            add(s, a4, out=s)
-            v = v + mul(h6, s, out=s)
+            a1 = self._accel(x, v)
+            x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
+            a2 = self._accel(x2, v2)
+            x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
+            a3 = self._accel(x3, v3)
+            x4, v4 = x + h * v3, v + h * a3
+            a4 = self._accel(x4, v4)
+            x = x + (h / 6) * (v + 2 * v2 + 2 * v3 + v4)
+            v = v + (h / 6) * (a1 + 2 * a2 + 2 * a3 + a4)
         return x, v
 
     def set_modes(self, modes: ModesLike, ids: Iterable[int] | None = None) -> None:

@@ -70,17 +70,23 @@ def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     return once
 
 
-def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
-    """A function timing one batched :func:`cpg_mj.sim.simulation.simulate` (physics steps/s)."""
+def _runs(robot: str, nsim: int, control_steps: int):
+    """What every timed run shares: its SimConfig, the paper's modes in turn over ``nsim``
+    simulations, and the physics steps of ``control_steps`` control steps."""
     from cpg_mj.network.modes import PAPER_MODES
     from cpg_mj.robots.registry import get_robot
     from cpg_mj.sim.config import SimConfig
+
+    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
+    nstep = control_steps * round(cfg.control_dt / get_robot(robot).load_model().opt.timestep)
+    return cfg, [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)], nstep
+
+
+def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """A function timing one batched :func:`cpg_mj.sim.simulation.simulate` (physics steps/s)."""
     from cpg_mj.sim.simulation import simulate
 
-    model = get_robot(robot).load_model()
-    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
-    nstep = control_steps * round(cfg.control_dt / model.opt.timestep)
-    modes = [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)]
+    cfg, modes, nstep = _runs(robot, nsim, control_steps)
 
     def once() -> float:
         t = time.perf_counter()
@@ -102,13 +108,10 @@ def closed_loop_run(robot: str, nsim: int, control_steps: int, nthread: int = 0)
     gait frequency through a PI loop (the drive's speed-loop law, vectorised over the
     simulations) before the next step is computed. Returns the finished
     :class:`~cpg_mj.sim.simulation.Simulation`."""
-    from cpg_mj.network.modes import PAPER_MODES
-    from cpg_mj.sim.config import SimConfig
     from cpg_mj.sim.simulation import Simulation
 
-    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
+    cfg, modes, _ = _runs(robot, nsim, control_steps)
     f0, dt = cfg.frequency_hz, cfg.control_dt
-    modes = [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)]
     S = Simulation(cfg, modes, list(range(nsim)), nthread=nthread, frequencies=[[(0, f0)]] * nsim,
                    max_frequency_hz=2 * f0)
     kp, ki = CLOSED_LOOP_GAINS
@@ -128,10 +131,7 @@ def closed_loop_run(robot: str, nsim: int, control_steps: int, nthread: int = 0)
 
 def _closed_loop_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     """A function timing one :func:`closed_loop_run` (physics steps/s)."""
-    from cpg_mj.robots.registry import get_robot
-    from cpg_mj.sim.config import SimConfig
-
-    nstep = control_steps * round(SimConfig().control_dt / get_robot(robot).load_model().opt.timestep)
+    nstep = _runs(robot, nsim, control_steps)[2]
 
     def once() -> float:
         t = time.perf_counter()
@@ -145,18 +145,11 @@ def replay_matches(sim) -> bool:
     """Whether MuJoCo alone, given the controls a finished simulation recorded (one
     rollout from its initial state), steps the same motion: the check that the pipeline's
     physics is nothing but MuJoCo's stepping of its controls."""
-    import mujoco
-    import mujoco.batch
+    from cpg_mj.sim.backends import CTRL_SPEC
 
     plan = sim.plan
-    ctrl = np.repeat(sim.rec.a["ctrl"], plan.substeps, axis=1)
-    b = mujoco.batch.Batch(plan.model, sim.n)
-    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-    b.bind("qpos")[:] = plan.qpos0
-    b.bind("qvel")[:] = plan.qvel0
-    b.bind("ctrl")[:] = plan.ctrl0
-    b.forward()
-    q = b.rollout(ctrl.shape[1], ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=("qpos",))["qpos"]
+    ctrl = _replay_controls(sim)
+    q = _replay_batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=("qpos",))["qpos"]
     alive = sim.alive
     return bool(np.array_equal(q[alive, plan.substeps - 1::plan.substeps], sim.rec.a["qpos"][alive]))
 
@@ -176,35 +169,45 @@ def _replay_runner(sim):
     """A function timing MuJoCo alone stepping the controls ``sim`` (a finished
     :class:`~cpg_mj.sim.simulation.Simulation`) recorded, in one rollout from its initial
     state: the physics of the very motion the pipeline made (steps/s)."""
-    import mujoco
-    import mujoco.batch
+    from cpg_mj.sim.backends import CTRL_SPEC
 
-    plan = sim.plan
-    ctrl = np.repeat(sim.rec.a["ctrl"], plan.substeps, axis=1)
+    ctrl = _replay_controls(sim)
 
     def once() -> float:
-        b = mujoco.batch.Batch(plan.model, sim.n)
-        b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-        b.bind("qpos")[:] = plan.qpos0
-        b.bind("qvel")[:] = plan.qvel0
-        b.bind("ctrl")[:] = plan.ctrl0
-        b.forward()
+        b = _replay_batch(sim)
         t = time.perf_counter()
-        b.rollout(ctrl.shape[1], ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=("qpos",))
+        b.rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=("qpos",))
         return sim.n * ctrl.shape[1] / (time.perf_counter() - t)
 
     return once
 
 
+def _replay_controls(sim) -> np.ndarray:
+    """The controls a finished simulation recorded, one per physics step."""
+    return np.repeat(sim.rec.a["ctrl"], sim.plan.substeps, axis=1)
+
+
+def _replay_batch(sim):
+    """A batch of ``sim``'s model at its initial state, as the pipeline's own batch starts."""
+    import mujoco
+    import mujoco.batch
+
+    plan = sim.plan
+    b = mujoco.batch.Batch(plan.model, sim.n)
+    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+    b.bind("qpos")[:] = plan.qpos0
+    b.bind("qvel")[:] = plan.qvel0
+    b.bind("ctrl")[:] = plan.ctrl0
+    b.forward()
+    return b
+
+
 def _open_loop_sim(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     """The open-loop run the pipeline measurement times, kept (for its replay)."""
-    from cpg_mj.network.modes import PAPER_MODES
-    from cpg_mj.sim.config import SimConfig
     from cpg_mj.sim.simulation import Simulation
 
-    cfg = SimConfig(robot=robot, seconds=control_steps / SimConfig().control_hz)
-    return Simulation(cfg, [PAPER_MODES[i % len(PAPER_MODES)] for i in range(nsim)], list(range(nsim)),
-                      nthread=nthread).run()
+    cfg, modes, _ = _runs(robot, nsim, control_steps)
+    return Simulation(cfg, modes, list(range(nsim)), nthread=nthread).run()
 
 
 def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0,

@@ -217,15 +217,13 @@ so the controls of a chunk are computed ahead exactly and MuJoCo runs the chunk 
 call; every control step is still checked and recorded."""
 
 
-def joint_power(force: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """Mean over substeps of sum over actuators |force x velocity|, (..., nsteps, sub, nu) -> (..., nsteps)."""
-    return np.abs(force * velocity).sum(axis=-1).mean(axis=-1)
-
-
-def actuator_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per actuator, mean over substeps of the signed power ``force x velocity`` (W) and of
-    ``force^2`` (N^2 or (N m)^2): (..., nsteps, sub, nu) -> two (..., nsteps, nu)."""
-    return (force * velocity).mean(axis=-2), (force * force).mean(axis=-2)
+def power_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What a chunk records of the actuators, from (..., nsteps, sub, nu) arrays of force
+    and velocity: the joint power (mean over substeps of the sum over actuators of
+    ``|force x velocity|``, (..., nsteps)), and per actuator the mean over substeps of the
+    signed power ``force x velocity`` (W) and of ``force^2`` (N^2 or (N m)^2), (..., nsteps, nu)."""
+    fv = force * velocity
+    return np.abs(fv).sum(axis=-1).mean(axis=-1), fv.mean(axis=-2), (force * force).mean(axis=-2)
 
 
 @dataclasses.dataclass
@@ -295,9 +293,8 @@ class SingleBackend:
                 c.sensordata[j, k] = d.sensordata
                 c.time[j, k] = d.time
             c.fail_substep[j] = failed
-            c.power[j] = joint_power(f.reshape(nsteps, sub, m.nu), v.reshape(nsteps, sub, m.nu))
-            c.act_power[j], c.act_force_sq[j] = actuator_stats(f.reshape(nsteps, sub, m.nu),
-                                                                v.reshape(nsteps, sub, m.nu))
+            c.power[j], c.act_power[j], c.act_force_sq[j] = power_stats(f.reshape(nsteps, sub, m.nu),
+                                                                         v.reshape(nsteps, sub, m.nu))
         return c
 
     def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
@@ -357,10 +354,9 @@ class BatchBackend:
         # views of the rollout's buffers: valid until the next call, after the chunk is stored
         last = slice(sub - 1, None, sub)
         t = out[TIME_SPEC][..., 0]
-        force = out["actuator_force"].reshape(n, nsteps, sub, m.nu)
-        fv = force * out["actuator_velocity"].reshape(n, nsteps, sub, m.nu)
-        c = Chunk(out["qpos"][:, last], out["qvel"][:, last], out["sensordata"][:, last], t[:, last],
-                  np.abs(fv).sum(axis=-1).mean(axis=-1), fv.mean(axis=-2), (force * force).mean(axis=-2),
+        power = power_stats(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
+                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
+        c = Chunk(out["qpos"][:, last], out["qvel"][:, last], out["sensordata"][:, last], t[:, last], *power,
                   self.b.warning[ids, :, 1], np.full(n, -1, dtype=np.int64))
         # A simulation whose warnings rise stops stepping and repeats its last record: its
         # failing substep is the one before its time stops advancing (or the chunk's last).
