@@ -586,7 +586,9 @@ def bench_table(run: Run) -> str:
              f"ms per frame); load average before {lags(load[0], '.1f')}, after {lags(load[1], '.1f')}.")
     return (table(["simulations", "physics limit steps/s", "pipeline steps/s", "pipeline / limit",
                    "its motion replayed, steps/s", "pipeline / replay"], rows)
-            + f"\n\nMedians over {b.get('rounds', '?')} alternating rounds (min-max). {extra}\n\n"
+            + f"\n\nMedians over {b.get('rounds', '?')} rounds (min-max)"
+            + (f", the limit, the pipeline and the replay advancing in turn by slices of {b['slice_steps']} control "
+               "steps" if b.get("slice_steps") else ", alternating whole runs") + f". {extra}\n\n"
             + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
 
 

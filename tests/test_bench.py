@@ -12,41 +12,70 @@ import pytest
 from cpg_mj.scale import bench
 
 
-def fake_runners(monkeypatch, limits, pipes, calls):
-    def runner(kind, values):
-        it = iter(values)
+class FakeClock:
+    """The time the fake runners spend: a runner at speed ``x`` (steps/s) advancing ``n``
+    control steps adds ``n * 5 * nsim / x`` seconds (5 substeps per control step)."""
 
-        def make(robot, nsim, control_steps, nthread=0):
-            def once():
-                calls.append(kind)
-                return next(it)
-            return once
-        return make
+    def __init__(self):
+        self.t = 0.0
 
-    monkeypatch.setattr(bench, "_limit_runner", runner("L", limits))
-    monkeypatch.setattr(bench, "_pipeline_runner", runner("P", pipes))
+    def __call__(self):
+        return self.t
+
+
+def fake_runner(kind, speeds, calls, clock, nsim, setup=0.0):
+    """A runner of one speed per round (``speeds``), logging each advance in ``calls``."""
+    it = iter(speeds)
+
+    def start():
+        x = next(it)
+        clock.t += setup
+
+        def advance(n):
+            calls.append(kind)
+            clock.t += n * 5 * nsim / x
+        return advance
+    return start
+
+
+def fake_runners(monkeypatch, limits, pipes, calls, clock, nsim=32):
+    monkeypatch.setattr(bench, "_limit_runner", lambda *a, **k: fake_runner("L", limits, calls, clock, nsim))
+    monkeypatch.setattr(bench, "_pipeline_runner", lambda *a, **k: fake_runner("P", pipes, calls, clock, nsim))
     monkeypatch.setattr(bench, "_open_loop_sim", lambda *a, **k: None)
-    monkeypatch.setattr(bench, "_replay_runner", lambda sim: None)  # no replay: the order above is L and P only
+    monkeypatch.setattr(bench, "_replay_runner", lambda sim: None)  # no replay: the runners are L and P only
     monkeypatch.setattr(bench, "replay_matches", lambda sim: True)
+    real = bench.limit_and_pipeline
+    monkeypatch.setattr(bench, "limit_and_pipeline", lambda *a, **k: real(*a, clock=clock, **k))
 
 
-def test_rounds_alternate_and_the_ratio_is_the_median_of_per_round_ratios(monkeypatch):
-    calls = []
-    fake_runners(monkeypatch, [100.0, 50.0, 100.0, 100.0, 100.0], [80.0, 90.0, 70.0, 75.0, 85.0], calls)
-    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=5)
-    assert calls == ["L", "P", "P", "L", "L", "P", "P", "L", "L", "P"]
+def test_slices_alternate_and_the_ratio_is_the_median_of_per_round_ratios(monkeypatch):
+    calls, clock = [], FakeClock()
+    fake_runners(monkeypatch, [100.0, 50.0, 100.0, 100.0, 100.0], [80.0, 90.0, 70.0, 75.0, 85.0], calls, clock)
+    m = bench.limit_and_pipeline("quadruped", 32, 2 * bench.SLICE_STEPS + 10, rounds=5)
+    # three slices a round, the order reversed every slice and the first one every round
+    assert calls[:9] == ["L", "P", "P", "L", "L", "P", "P", "L", "L"] and len(calls) == 30
+    assert calls[6:12] == ["P", "L", "L", "P", "P", "L"]
     assert m["per_round"]["ratio"] == pytest.approx([0.8, 1.8, 0.7, 0.75, 0.85])
     assert m["ratio"] == pytest.approx(0.8)  # one noisy round (1.8) does not move the median
-    assert m["limit_steps_per_s"] == 100.0 and m["pipeline_steps_per_s"] == 80.0
+    assert m["limit_steps_per_s"] == pytest.approx(100.0) and m["pipeline_steps_per_s"] == pytest.approx(80.0)
     sp = m["spread"]["ratio"]
     assert sp["min"] == pytest.approx(0.7) and sp["max"] == pytest.approx(1.8)
     assert sp["q1"] <= sp["median"] <= sp["q3"]
     assert "fault" not in m
 
 
+def test_the_pipelines_setup_counts_and_the_limits_does_not(monkeypatch):
+    calls, clock = [], FakeClock()
+    steps = 32 * 5 * 100  # 100 control steps of 32 simulations, 5 substeps
+    monkeypatch.setattr(bench, "_limit_runner", lambda *a, **k: fake_runner("L", [100.0], calls, clock, 32, setup=9.0))
+    pipe = fake_runner("P", [100.0], calls, clock, 32, setup=steps / 100.0)  # as long to make as to run
+    m = bench.limit_and_pipeline("quadruped", 32, 100, rounds=1, pipeline=pipe, clock=clock)
+    assert m["limit_steps_per_s"] == pytest.approx(100.0) and m["ratio"] == pytest.approx(0.5)
+
+
 def test_a_ratio_above_the_fault_line_is_a_fault_not_a_result(monkeypatch):
-    calls = []
-    fake_runners(monkeypatch, [50.0, 60.0, 55.0], [80.0, 70.0, 66.0], calls)
+    calls, clock = [], FakeClock()
+    fake_runners(monkeypatch, [50.0, 60.0, 55.0], [80.0, 70.0, 66.0], calls, clock, nsim=128)
     m = bench.limit_and_pipeline("quadruped", 128, 10, rounds=3)
     assert m["ratio"] is None
     assert "measurement fault" in m["fault"] and "1.20" in m["fault"] and "3 rounds" in m["fault"]
@@ -60,17 +89,23 @@ def stub_rest(monkeypatch):
 
 
 def test_run_never_reports_a_faulty_ratio_as_pipeline_over_limit(monkeypatch):
-    calls = []
+    calls, clock = [], FakeClock()
     # size 32 honest (0.75), size 128 faulty (1.5)
-    fake_runners(monkeypatch, [100.0] * 3 + [40.0] * 3, [75.0] * 3 + [60.0] * 3, calls)
+    limits, pipes = iter([[100.0] * 3, [40.0] * 3]), iter([[75.0] * 3, [60.0] * 3])
+    monkeypatch.setattr(bench, "_limit_runner", lambda r, n, *a, **k: fake_runner("L", next(limits), calls, clock, n))
+    monkeypatch.setattr(bench, "_pipeline_runner", lambda r, n, *a, **k: fake_runner("P", next(pipes), calls, clock, n))
+    for name, value in (("_open_loop_sim", lambda *a, **k: None), ("_replay_runner", lambda sim: None),
+                        ("replay_matches", lambda sim: True)):
+        monkeypatch.setattr(bench, name, value)
+    real = bench.limit_and_pipeline
+    monkeypatch.setattr(bench, "limit_and_pipeline", lambda *a, **k: real(*a, clock=clock, **k))
     stub_rest(monkeypatch)
     out = bench.run(sizes=(32, 128), rounds=3, commands=(), say=lambda s: None, closed_loop_sims=0)
     assert out["pipeline_over_limit"] == pytest.approx(0.75) and out["best_batch"] == 32
     assert out["sizes"]["128"]["ratio"] is None and "128" in out["faults"]
     json.dumps(out)
 
-    calls.clear()
-    fake_runners(monkeypatch, [40.0] * 6, [60.0] * 6, calls)
+    limits, pipes = iter([[40.0] * 3] * 2), iter([[60.0] * 3] * 2)
     said = []
     out = bench.run(sizes=(32, 128), rounds=3, commands=(), say=said.append, closed_loop_sims=0)
     assert out["pipeline_over_limit"] is None and out["best_batch"] is None
@@ -109,30 +144,34 @@ def test_the_closed_loop_steers_every_step_and_its_replay_check_can_fail():
 
 
 def test_closed_loop_bookkeeping_uses_the_same_alternation(monkeypatch):
-    calls = []
-    fake_runners(monkeypatch, [100.0, 100.0, 100.0], [1.0] * 3, calls)
-    it = iter([70.0, 90.0, 80.0])
-    monkeypatch.setattr(bench, "_closed_loop_runner", lambda *a, **k: (lambda: (calls.append("C"), next(it))[1]))
+    calls, clock = [], FakeClock()
+    fake_runners(monkeypatch, [100.0, 100.0, 100.0], [1.0] * 3, calls, clock)
+    monkeypatch.setattr(bench, "_closed_loop_runner", lambda *a, **k: fake_runner("C", [70.0, 90.0, 80.0], calls,
+                                                                                  clock, 32))
     monkeypatch.setattr(bench, "closed_loop_run", lambda *a, **k: None)
-    monkeypatch.setattr(bench, "replay_matches", lambda sim: True)
     m = bench.closed_loop("quadruped", 32, 10, rounds=3)
     assert calls == ["L", "C", "C", "L", "L", "C"]
     assert m["ratio"] == pytest.approx(0.8) and m["same_physics"] is True
 
 
-def test_the_replay_is_timed_every_round_and_gives_the_ratio_to_the_same_motion(monkeypatch):
-    calls = []
-    fake_runners(monkeypatch, [100.0] * 3, [60.0, 80.0, 70.0], calls)
-    it = iter([80.0, 100.0, 100.0])
-    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, replay=lambda: (calls.append("Q"), next(it))[1])
+def test_the_replay_is_timed_every_slice_and_gives_the_ratio_to_the_same_motion(monkeypatch):
+    calls, clock = [], FakeClock()
+    fake_runners(monkeypatch, [100.0] * 3, [60.0, 80.0, 70.0], calls, clock)
+    replay = fake_runner("Q", [80.0, 100.0, 100.0], calls, clock, 32)
+    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, replay=replay)
     assert calls == ["L", "Q", "P", "P", "Q", "L", "L", "Q", "P"]
-    assert m["ratio_to_replay"] == pytest.approx(0.75) and m["replay_steps_per_s"] == 100.0
+    assert m["ratio_to_replay"] == pytest.approx(0.75) and m["replay_steps_per_s"] == pytest.approx(100.0)
     assert m["ratio"] == pytest.approx(0.7)
 
 
-def test_the_open_loop_replay_steps_the_same_motion():
-    S = bench._open_loop_sim("quadruped", 3, 60)
-    assert bench.replay_matches(S) and bench._replay_runner(S)() > 0
+def test_the_open_loop_replay_steps_the_same_motion_in_slices():
+    S = bench._open_loop_sim("quadruped", 3, bench.SLICE_STEPS + 20)
+    assert bench.replay_matches(S)
+    advance = bench._replay_runner(S)()
+    advance(bench.SLICE_STEPS)
+    advance(20)
+    with pytest.raises(StopIteration):  # the replay holds exactly the run's slices
+        advance(1)
 
 
 def test_the_scaling_comparison_counts_nan_as_equal_and_any_other_bit_as_different():

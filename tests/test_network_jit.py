@@ -1,10 +1,6 @@
 """The compiled RK4 loop gives the numpy loop's numbers bit for bit, and the pipeline's
 chunked, threaded controls give the numbers computed one step at a time."""
 
-import os
-import subprocess
-import sys
-import tempfile
 
 import numpy as np
 import pytest
@@ -55,21 +51,3 @@ def test_a_blow_up_is_the_same_in_both_loops():
 
 def test_other_dead_zone_readings_use_numpy():
     assert jit.kernel("symmetric") is None and jit.kernel("soft") is None
-
-
-def test_a_simulation_without_the_compiled_loop_gives_the_same_recording():
-    """The same short run with Numba turned off (``CPG_MJ_JIT=0``, a fresh process) and on."""
-    assert jit.kernel("upper") is not None  # Numba is a dependency: the fast path is the one under test
-    code = ("import sys, numpy as np\n"
-            "from cpg_mj.network.modes import PAPER_MODES\n"
-            "from cpg_mj.sim.config import SimConfig\n"
-            "from cpg_mj.sim.simulation import simulate\n"
-            "r = simulate(SimConfig(seconds=0.6), PAPER_MODES[:3], [0, 1, 2])\n"
-            "np.save(sys.argv[1], np.stack([x.qpos for x in r]))\n")
-    with tempfile.TemporaryDirectory() as d:
-        out = {}
-        for flag in ("0", "1"):
-            path = f"{d}/q{flag}.npy"
-            subprocess.run([sys.executable, "-c", code, path], check=True, env={**os.environ, "CPG_MJ_JIT": flag})
-            out[flag] = np.load(path)
-    assert out["0"].shape[0] == 3 and np.array_equal(out["0"], out["1"])

@@ -86,23 +86,44 @@ def test_same_command_twice_gives_identical_scores(tmp_path):
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 @pytest.mark.parametrize("batched", [True, False])
-def test_non_finite_control_is_a_failed_run_never_a_result(monkeypatch, bad, batched):
-    """MuJoCo zeroes all controls on NaN and clamps inf silently; we refuse both."""
-    real = sim_mod.leg_targets
+@pytest.mark.parametrize("compiled", [True, False])
+def test_non_finite_control_is_a_failed_run_never_a_result(monkeypatch, bad, batched, compiled):
+    """MuJoCo zeroes all controls on NaN and clamps inf silently; we refuse both, in the
+    compiled leg mapping (a non-finite network output reaching it) and in numpy's (a
+    non-finite hip target)."""
     calls = {"k": 0}
 
-    def poisoned(mapping, x, v, amplitude, omega, ramp=1.0):
-        # called once per chunk of control steps: x is (steps, simulations, 4)
-        hip, knee = real(mapping, x, v, amplitude, omega, ramp)
-        k0, calls["k"] = calls["k"], calls["k"] + hip.shape[0]
-        hip = hip.copy()
-        for j in range(hip.shape[0]):
-            if k0 + j >= 40:  # control step 41 on: simulation 1's third hip
-                hip[j, 1, 2] = bad
-        return hip, knee
+    def first_step(x):
+        k0, calls["k"] = calls["k"], calls["k"] + x.shape[0]
+        return k0
 
-    monkeypatch.setattr(sim_mod, "leg_targets", poisoned)
+    if compiled:
+        real = sim_mod.kernels.controls
+
+        def poisoned(mapping, x, v, *args):
+            # called once per chunk of control steps: x is (steps, simulations, 4)
+            k0, x = first_step(x), x.copy()
+            for j in range(x.shape[0]):
+                if k0 + j >= 40:  # control step 41 on: simulation 1's third CPG output
+                    x[j, 1, 2] = bad
+            return real(mapping, x, v, *args)
+
+        monkeypatch.setattr(sim_mod.kernels, "controls", poisoned)
+    else:
+        real = sim_mod.leg_targets
+
+        def poisoned(mapping, x, v, amplitude, omega, ramp=1.0):
+            hip, knee = real(mapping, x, v, amplitude, omega, ramp)
+            k0, hip = first_step(hip), hip.copy()
+            for j in range(hip.shape[0]):
+                if k0 + j >= 40:  # control step 41 on: simulation 1's third hip
+                    hip[j, 1, 2] = bad
+            return hip, knee
+
+        monkeypatch.setattr(sim_mod.kernels, "available", lambda: False)
+        monkeypatch.setattr(sim_mod, "leg_targets", poisoned)
     good, broken = simulate(SimConfig(seconds=1.0), [NAMED_MODES["walk"]] * 2, [0, 0], batched=batched)
+    assert calls["k"] == 100  # the poisoned path is the one that ran
     assert good["failure"] == ""
     assert broken["failure"].startswith("non-finite control")
     assert broken["failure_time"] == pytest.approx(0.41)

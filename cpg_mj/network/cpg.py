@@ -183,7 +183,7 @@ class CPGNetwork:
         self._columns = tuple(np.ascontiguousarray(c, dtype=float) for c in
                               (self.k, self.width, self._A2, self._2eps, self._B2, self.B))
         self._sync_coeffs()
-
+        self._kernel = jit.kernel(self.dead_zone)
         if x0 is None or v0 is None:
             for p in plist:
                 if p.n != self.n:
@@ -247,7 +247,7 @@ class CPGNetwork:
         """Advance every network by ``nsteps`` RK4 steps of its own ``dt``."""
         h = self.dt
         x, v = self.x, self.v
-        fast = jit.kernel(self.dead_zone)
+        fast = self._kernel
         if fast is not None:
             x, v = np.array(x, dtype=float), np.array(v, dtype=float)
             fast(x, v, np.ascontiguousarray(h, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns,

@@ -11,38 +11,24 @@ The kernel performs every floating-point operation of :meth:`CPGNetwork._rk4
 <cpg_mj.network.cpg.CPGNetwork._rk4>` in the same order, without fast-math or fused
 multiply-adds, so both give the same numbers bit for bit (``tests/test_network_jit.py``).
 
-Compiled functions are cached on disk by Numba (``NUMBA_CACHE_DIR``, else beside this
-file or in the user's cache folder): the first run on a machine compiles for about a
-second, later ones load the cache.
+Compilation and its switch are :mod:`cpg_mj.util.jit`'s.
 """
 
 from __future__ import annotations
 
-import functools
-import os
-
 import numpy as np
+
+from cpg_mj.util import jit
 
 ZONES = {"none": 0, "upper": 1}
 """Dead-zone readings the kernel implements, and their codes."""
-
-
-@functools.lru_cache(maxsize=1)
-def _compiled():
-    if os.environ.get("CPG_MJ_JIT", "1").strip() == "0":
-        return None
-    try:
-        import numba
-    except Exception:  # noqa: BLE001 - no Numba (or a broken one): numpy does the work
-        return None
-    return numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)(_rk4)
 
 
 def kernel(dead_zone: str):
     """The compiled RK4 loop for ``dead_zone``, or None (see the module docstring)."""
     if dead_zone not in ZONES:
         return None
-    return _compiled()
+    return jit.compiled(_rk4)
 
 
 def _rk4(x, v, h, nsteps, c1, c2tau, k, width, A2, eps2, B2, B, zone):  # pragma: no cover - compiled

@@ -167,6 +167,12 @@ class MappingBatch:
         """(n, 1): which simulations' mapping has the warped shape."""
         return np.array([s == "warped" for s in self.shapes]).reshape(-1, 1)
 
+    @functools.cached_property
+    def columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(n,) contiguous: hip amplitude, knee lift, duty factor, and the warped shape."""
+        return tuple(np.ascontiguousarray(c[:, 0]) for c in (self.hip_amplitude, self.knee_lift, self.duty_factor,
+                                                              self.warped_mask))
+
     def with_row(self, i: int, mapping: LegMapping) -> "MappingBatch":
         """A copy with simulation ``i``'s mapping replaced."""
         cols = {}

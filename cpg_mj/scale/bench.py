@@ -6,12 +6,14 @@
   controls (the standing posture), all threads;
 - the full pipeline: :func:`cpg_mj.sim.simulation.simulate` as ``evaluate`` runs it (CPG network,
   leg mapping, physics, per-step checks, recording), batched;
-- their ratio at 1, 8, 32 and 128 simulations. The two are measured *alternately*, for
-  several rounds (the order swapped every round), on the same simulations and steps; the
-  median and spread of each and the median of the per-round ratios are reported. A ratio
-  above :data:`FAULT_RATIO` (the pipeline does strictly more work than the limit) can only
-  come from noise, a busy machine slowing the limit's turn: it is reported as a
-  measurement fault, with its spread, never as a result;
+- their ratio at 1, 8, 32 and 128 simulations. The two advance in turn by slices of
+  :data:`SLICE_STEPS` control steps (the order reversed every slice), for several rounds,
+  on the same simulations and steps; the median and spread of each and the median of the
+  per-round ratios are reported. A ratio above :data:`FAULT_RATIO` (the pipeline does
+  strictly more work than the limit) can only come from noise, a busy machine slowing the
+  limit's turns: it is reported as a measurement fault, with its spread, never as a result;
+- the closed loop (:func:`closed_loop`): a speed loop that reads the state every control
+  step, against the same limit;
 - the CPG network alone, per network step, at batch 1 and 128;
 - video: wall seconds per second of 640x480 video (simulation, rendering and encoding),
   and the cost per frame of rendering and of encoding, measured separately;
@@ -46,8 +48,19 @@ def _machine() -> dict:
             "mujoco": mujoco.__version__, "numpy": np.__version__, "processor": platform.processor() or ""}
 
 
+SLICE_STEPS = 100
+"""Control steps of one timed slice. The limit, the pipeline and the replay advance in
+turn by one slice each, the order swapped every slice, so that the three see the same
+machine: a shared cloud machine's speed drifts by a tenth or more within a second."""
+
+
+def _slices(control_steps: int) -> list[int]:
+    return [min(SLICE_STEPS, control_steps - k) for k in range(0, control_steps, SLICE_STEPS)]
+
+
 def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
-    """A function timing one ``Batch.rollout`` (steps/s); the model and controls are prepared once."""
+    """The physics limit: ``start()`` makes a standing batch (untimed) and returns
+    ``advance(n)``, one ``Batch.rollout`` of ``n`` control steps of the standing controls."""
     import mujoco
     import mujoco.batch
 
@@ -56,18 +69,18 @@ def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
 
     spec = get_robot(robot)
     model = spec.load_model()
-    nstep = control_steps * round(SimConfig().control_dt / model.opt.timestep)
-    ctrl = np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (nsim, nstep, model.nu)))
+    sub = round(SimConfig().control_dt / model.opt.timestep)
+    ctrl = {n: np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (nsim, n * sub, model.nu)))
+            for n in set(_slices(control_steps))}
     key = model.key(spec.home_key).id if spec.home_key else -1
 
-    def once() -> float:
+    def start():
         b = mujoco.batch.Batch(model, nsim, nthread=nthread)
         b.reset(keyframe=key)
-        t = time.perf_counter()
-        b.rollout(nstep, ctrl, control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=("qpos",))
-        return nsim * nstep / (time.perf_counter() - t)
+        return lambda n: b.rollout(n * sub, ctrl[n], control_spec=int(mujoco.mjtState.mjSTATE_CTRL),
+                                   record=("qpos",))
 
-    return once
+    return start
 
 
 def _runs(robot: str, nsim: int, control_steps: int):
@@ -83,17 +96,23 @@ def _runs(robot: str, nsim: int, control_steps: int):
 
 
 def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
-    """A function timing one batched :func:`cpg_mj.sim.simulation.simulate` (physics steps/s)."""
-    from cpg_mj.sim.simulation import simulate
+    """The open-loop pipeline as ``simulate`` runs it: ``start()`` makes the
+    :class:`~cpg_mj.sim.simulation.Simulation` (timed) and returns ``advance(n)``, its
+    ``run`` over ``n`` more control steps (and the recordings at the end)."""
+    from cpg_mj.sim.simulation import Simulation
 
-    cfg, modes, nstep = _runs(robot, nsim, control_steps)
+    cfg, modes, _ = _runs(robot, nsim, control_steps)
 
-    def once() -> float:
-        t = time.perf_counter()
-        simulate(cfg, modes, list(range(nsim)), nthread=nthread)
-        return nsim * nstep / (time.perf_counter() - t)
+    def start():
+        S = Simulation(cfg, modes, list(range(nsim)), nthread=nthread)
 
-    return once
+        def advance(n):
+            S.run(until=S.k + n)
+            if S.k == S.T:
+                S.recordings()
+        return advance
+
+    return start
 
 
 CLOSED_LOOP_SPEED_MPS = 0.3
@@ -102,12 +121,12 @@ CLOSED_LOOP_GAINS = (0.5, 1.0)
 """Its proportional and integral gains (the drive's defaults' order of magnitude)."""
 
 
-def closed_loop_run(robot: str, nsim: int, control_steps: int, nthread: int = 0):
-    """One closed-loop run: every control step, every simulation's measured speed (the
-    torso's forward displacement over the last gait cycle, from the recording) sets its
-    gait frequency through a PI loop (the drive's speed-loop law, vectorised over the
-    simulations) before the next step is computed. Returns the finished
-    :class:`~cpg_mj.sim.simulation.Simulation`."""
+def _closed_loop(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """A closed-loop run and its stepper: every control step, every simulation's measured
+    speed (the torso's forward displacement over the last gait cycle, from the recording)
+    sets its gait frequency through a PI loop (the drive's speed-loop law, vectorised over
+    the simulations) before the next step is computed. Returns ``(S, advance)``:
+    ``advance(n)`` runs ``n`` more control steps so."""
     from cpg_mj.sim.simulation import Simulation
 
     cfg, modes, _ = _runs(robot, nsim, control_steps)
@@ -118,27 +137,29 @@ def closed_loop_run(robot: str, nsim: int, control_steps: int, nthread: int = 0)
     gain = f0 / CLOSED_LOOP_SPEED_MPS
     lag = max(1, int(round(1.0 / (f0 * dt))))
     integral = np.zeros(nsim)
-    pos = S.rec.a["torso_pos"]
-    for k in range(control_steps):
-        S.run(until=k + 1)
-        if k >= lag:
-            e = CLOSED_LOOP_SPEED_MPS - (pos[:, k, 0] - pos[:, k - lag, 0]) / (lag * dt)
-            integral += ki * gain * e * dt
-            f = np.clip(f0 + kp * gain * e + integral, 0.3 * f0, 2 * f0)
-            S.steer_frequencies(f)
+    x = S.rec.a["torso_pos"][:, :, 0]
+
+    def advance(n):
+        for _ in range(n):
+            k = S.k
+            S.run(until=k + 1)
+            if k >= lag:
+                e = CLOSED_LOOP_SPEED_MPS - (x[:, k] - x[:, k - lag]) / (lag * dt)
+                integral[:] += (ki * gain * dt) * e
+                S.steer_frequencies(np.minimum(np.maximum(f0 + (kp * gain) * e + integral, 0.3 * f0), 2 * f0))
+    return S, advance
+
+
+def closed_loop_run(robot: str, nsim: int, control_steps: int, nthread: int = 0):
+    """One whole closed-loop run (:func:`_closed_loop`); returns the finished Simulation."""
+    S, advance = _closed_loop(robot, nsim, control_steps, nthread)
+    advance(control_steps)
     return S
 
 
 def _closed_loop_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
-    """A function timing one :func:`closed_loop_run` (physics steps/s)."""
-    nstep = _runs(robot, nsim, control_steps)[2]
-
-    def once() -> float:
-        t = time.perf_counter()
-        closed_loop_run(robot, nsim, control_steps, nthread)
-        return nsim * nstep / (time.perf_counter() - t)
-
-    return once
+    """The closed loop as a timed runner: ``start()`` makes it, ``advance(n)`` steps it."""
+    return lambda: _closed_loop(robot, nsim, control_steps, nthread)[1]
 
 
 def replay_matches(sim) -> bool:
@@ -155,7 +176,7 @@ def replay_matches(sim) -> bool:
 
 
 def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
-    """The closed-loop pipeline against the physics limit, alternately (as
+    """The closed-loop pipeline against the physics limit, in alternating slices (as
     :func:`limit_and_pipeline`), and whether replaying its controls gives its motion."""
     sim = closed_loop_run(robot, nsim, control_steps, nthread)
     out = limit_and_pipeline(robot, nsim, control_steps, rounds, nthread,
@@ -166,20 +187,23 @@ def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthr
 
 
 def _replay_runner(sim):
-    """A function timing MuJoCo alone stepping the controls ``sim`` (a finished
-    :class:`~cpg_mj.sim.simulation.Simulation`) recorded, in one rollout from its initial
-    state: the physics of the very motion the pipeline made (steps/s)."""
+    """MuJoCo alone stepping the controls ``sim`` (a finished
+    :class:`~cpg_mj.sim.simulation.Simulation`) recorded, from its initial state: the
+    physics of the very motion the pipeline made. ``start()`` makes the batch (untimed) and
+    returns ``advance(n)``, one rollout of the next ``n`` control steps' controls."""
     from cpg_mj.sim.backends import CTRL_SPEC
 
-    ctrl = _replay_controls(sim)
+    ctrl, sub = _replay_controls(sim), sim.plan.substeps
+    cuts, k = [], 0
+    for n in _slices(sim.T):
+        cuts.append(np.ascontiguousarray(ctrl[:, k * sub:(k + n) * sub]))
+        k += n
 
-    def once() -> float:
-        b = _replay_batch(sim)
-        t = time.perf_counter()
-        b.rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=("qpos",))
-        return sim.n * ctrl.shape[1] / (time.perf_counter() - t)
+    def start():
+        b, it = _replay_batch(sim), iter(cuts)
+        return lambda n: b.rollout(n * sub, next(it), control_spec=CTRL_SPEC, record=("qpos",))
 
-    return once
+    return start
 
 
 def _replay_controls(sim) -> np.ndarray:
@@ -210,37 +234,59 @@ def _open_loop_sim(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     return Simulation(cfg, modes, list(range(nsim)), nthread=nthread).run()
 
 
-def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0,
-                       pipeline=None, replay=None) -> dict:
-    """The physics limit and the pipeline, measured alternately for ``rounds`` rounds.
+def _timed_round(runners: dict, slices, r: int, clock) -> dict:
+    """One round: each runner started (only the pipeline's start timed: it is part of a
+    run), then advanced slice by slice in turn, the order reversed every slice. Returns
+    the seconds each took."""
+    T = dict.fromkeys(runners, 0.0)
+    adv = {}
+    for key, start in runners.items():
+        t = clock()
+        adv[key] = start()
+        if key == "P":
+            T[key] += clock() - t
+    order = list(runners)
+    for j, n in enumerate(slices):
+        for key in (order if (r + j) % 2 == 0 else order[::-1]):
+            t = clock()
+            adv[key](n)
+            T[key] += clock() - t
+    return T
 
-    Round ``r`` times the limit then the pipeline (odd rounds: the other way round) on
-    ``nsim`` simulations of ``control_steps`` control steps. Returns the medians, the
-    median of the per-round ratios, their spreads and every round; ``ratio`` is None and
-    ``fault`` says why when the median ratio exceeds :data:`FAULT_RATIO`. ``pipeline``:
-    another timing function in the pipeline's place (the closed loop). ``replay``: a
-    timing function of MuJoCo alone stepping the pipeline's own controls
-    (:func:`_replay_runner`), timed in every round after the limit: ``replay_steps_per_s``
-    and ``ratio_to_replay`` (pipeline over replay, the cost of everything but the physics
-    of that motion) are added.
+
+def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0,
+                       pipeline=None, replay=None, clock=time.perf_counter) -> dict:
+    """The physics limit and the pipeline, measured in alternating slices for ``rounds`` rounds.
+
+    Every round runs the limit and the pipeline (and the replay, when given) over
+    ``control_steps`` control steps of ``nsim`` simulations, advancing each by
+    :data:`SLICE_STEPS` control steps in turn (the order reversed every slice), so that
+    each round's ratio compares the two on the same machine state; the pipeline's time
+    includes making its simulation. Returns the medians, the median of the per-round
+    ratios, their spreads and every round; ``ratio`` is None and ``fault`` says why when
+    the median ratio exceeds :data:`FAULT_RATIO`. ``pipeline``: another runner in the
+    pipeline's place (the closed loop). ``replay``: a runner of MuJoCo alone stepping the
+    pipeline's own controls (:func:`_replay_runner`): ``replay_steps_per_s`` and
+    ``ratio_to_replay`` (pipeline over replay, the cost of everything but the physics of
+    that motion) are added.
     """
-    lim = _limit_runner(robot, nsim, control_steps, nthread)
-    pipe = pipeline or _pipeline_runner(robot, nsim, control_steps, nthread)
+    runners = {"L": _limit_runner(robot, nsim, control_steps, nthread)}
+    if replay is not None:
+        runners["Q"] = replay
+    runners["P"] = pipeline or _pipeline_runner(robot, nsim, control_steps, nthread)
+    steps = nsim * _runs(robot, nsim, control_steps)[2]
+    slices = _slices(control_steps)
     L, P, Q = [], [], []
     for r in range(rounds):
-        if r % 2 == 0:
-            L.append(lim())
-            if replay is not None:
-                Q.append(replay())
-            P.append(pipe())
-        else:
-            P.append(pipe())
-            if replay is not None:
-                Q.append(replay())
-            L.append(lim())
+        T = _timed_round(runners, slices, r, clock)
+        L.append(steps / T["L"])
+        P.append(steps / T["P"])
+        if "Q" in T:
+            Q.append(steps / T["Q"])
     R = [p / ll for p, ll in zip(P, L)]
     ratio = median(R)
     out = {"limit_steps_per_s": median(L), "pipeline_steps_per_s": median(P), "ratio": ratio, "rounds": rounds,
+           "slice_steps": SLICE_STEPS,
            "spread": {"limit_steps_per_s": spread(L), "pipeline_steps_per_s": spread(P), "ratio": spread(R)},
            "per_round": {"limit_steps_per_s": L, "pipeline_steps_per_s": P, "ratio": R}}
     if Q:
@@ -332,10 +378,10 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
     if not isinstance(arg, str) and commands:
         raise ParameterError(f"robot {spec.name!r} has no registry name or description file to give a command")
     out = {"robot": arg if isinstance(arg, str) else spec.name, "control_steps": control_steps,
-           "rounds": rounds, "machine": _machine(),
+           "rounds": rounds, "slice_steps": SLICE_STEPS, "machine": _machine(),
            "load_before": list(os.getloadavg()), "sizes": {}}
     say(f"load average {out['load_before'][0]:.2f} (1 min) on {os.cpu_count()} cores; "
-        f"limit and pipeline alternate, {rounds} rounds each")
+        f"limit and pipeline in alternating slices of {SLICE_STEPS} control steps, {rounds} rounds")
     _measure_sizes(out, spec, sizes, control_steps, rounds, say)
     _best_batch(out)
     if closed_loop_sims:

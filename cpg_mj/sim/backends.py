@@ -16,6 +16,7 @@ from cpg_mj.network.cpg import limit_cycle_states
 from cpg_mj.network.params import CPGParams
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.robots.spec import RobotSpec, torso_up_from_quat
+from cpg_mj.sim import kernels
 from cpg_mj.sim.config import NWARNING, SimConfig
 from cpg_mj.util.errors import ParameterError
 
@@ -132,10 +133,20 @@ def plan_runs(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[
 
 
 def ramp(t: float, ramp_s: float) -> float:
+    """The motion's scale at time ``t`` (s): a smoothstep from 0 to 1 over ``ramp_s``."""
     if ramp_s <= 0 or t >= ramp_s:
         return 1.0
     u = t / ramp_s
     return u * u * (3.0 - 2.0 * u)
+
+
+def ramps(steps: int, dt: float, ramp_s: float) -> np.ndarray:
+    """:func:`ramp` at control steps ``0 .. steps - 1`` of ``dt`` s, (steps,)."""
+    t = np.arange(steps) * dt
+    if ramp_s <= 0:
+        return np.ones(steps)
+    u = t / ramp_s
+    return np.where(t >= ramp_s, 1.0, u * u * (3.0 - 2.0 * u))
 
 
 class Recorder:
@@ -166,10 +177,12 @@ class Recorder:
         self.knee_q = lay.knee_qpos
         self.foot_adr = lay.foot_adr
         self.f = plan.free_qpos
+        self.hip_neutral = np.asarray(plan.robot.hip_neutral, dtype=float)
 
     def store(self, k0: int, ids: np.ndarray, n: int, qpos, sensordata, power, cpg_x, ctrl, mode_index,
               act_power=None, act_force_sq=None):
-        """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...))."""
+        """Samples ``k0 .. k0 + n - 1`` of simulations ``ids`` (arrays (len(ids), n, ...)).
+        (Compiled, a whole good chunk is stored by :func:`cpg_mj.sim.kernels.check_and_store`.)"""
         a, f = self.a, self.f
         if len(ids) == len(self.p.schedules):  # every simulation (ids is sorted, unique): a slice
             sl = (slice(None), slice(k0, k0 + n))
@@ -210,6 +223,8 @@ class Recorder:
 
 CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
 TIME_SPEC = mujoco.mjtState.mjSTATE_TIME
+STATE_SPEC = int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
+"""The state a rollout records after each substep, as one vector: time, qpos, qvel."""
 
 CHUNK_STEPS = 25
 """Control steps per physics call. The network is open loop (it does not read the robot),
@@ -221,9 +236,47 @@ def power_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np
     """What a chunk records of the actuators, from (..., nsteps, sub, nu) arrays of force
     and velocity: the joint power (mean over substeps of the sum over actuators of
     ``|force x velocity|``, (..., nsteps)), and per actuator the mean over substeps of the
-    signed power ``force x velocity`` (W) and of ``force^2`` (N^2 or (N m)^2), (..., nsteps, nu)."""
+    signed power ``force x velocity`` (W) and of ``force^2`` (N^2 or (N m)^2), (..., nsteps, nu).
+
+    Every sum is written out in its order (:func:`pairwise_sum` over actuators and then
+    over substeps, a running sum over substeps per actuator, each from +0.0), which is the
+    order numpy's ``sum`` and ``mean`` take on these arrays; so the compiled
+    :func:`cpg_mj.sim.kernels.power_stats` matches it bit for bit whatever numpy's
+    reductions do."""
     fv = force * velocity
-    return np.abs(fv).sum(axis=-1).mean(axis=-1), fv.mean(axis=-2), (force * force).mean(axis=-2)
+    sub = force.shape[-2]
+    power = pairwise_sum(pairwise_sum(np.abs(fv))) / sub
+    act_power = np.zeros(fv.shape[:-2] + fv.shape[-1:])
+    act_force_sq = np.zeros_like(act_power)
+    for s in range(sub):
+        act_power = act_power + fv[..., s, :]
+        act_force_sq = act_force_sq + force[..., s, :] * force[..., s, :]
+    return power, act_power / sub, act_force_sq / sub
+
+
+def pairwise_sum(x: np.ndarray) -> np.ndarray:
+    """The sum over the last axis in pairwise order, from +0.0: fewer than 8 terms in turn;
+    up to 128, eight running sums over blocks of 8 combined as ``((r0 + r1) + (r2 + r3)) +
+    ((r4 + r5) + (r6 + r7))``, then the rest in turn; more, the two halves (the first a
+    multiple of 8) summed so and added. It is numpy's summation of a contiguous axis."""
+    n = x.shape[-1]
+    if n > 128:
+        h = n // 2 - (n // 2) % 8
+        return pairwise_sum(x[..., :h]) + pairwise_sum(x[..., h:])
+    res = np.zeros(x.shape[:-1])
+    if n < 8:
+        for i in range(n):
+            res = res + x[..., i]
+        return res
+    r = [x[..., j] for j in range(8)]
+    i = 8
+    while i < n - n % 8:
+        r = [r[j] + x[..., i + j] for j in range(8)]
+        i += 8
+    res = res + (((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7])))
+    for k in range(i, n):
+        res = res + x[..., k]
+    return res
 
 
 @dataclasses.dataclass
@@ -337,8 +390,9 @@ class BatchBackend:
         self.qvel[:] = plan.qvel0
         self.ctrl[:] = plan.ctrl0
         self.b.forward()
-        self.rec = (TIME_SPEC, "qpos", "qvel", "sensordata", "actuator_force", "actuator_velocity")
+        self.rec = (STATE_SPEC, "sensordata", "actuator_force", "actuator_velocity")
         self._out = {}
+        self._kernels = kernels.available() and max(plan.model.nu, plan.substeps) <= kernels.MAX_SUM
 
     def run(self, ids, ctrl):
         """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu) in one rollout."""
@@ -353,15 +407,17 @@ class BatchBackend:
         self._out[key] = out
         # views of the rollout's buffers: valid until the next call, after the chunk is stored
         last = slice(sub - 1, None, sub)
-        t = out[TIME_SPEC][..., 0]
-        power = power_stats(out["actuator_force"].reshape(n, nsteps, sub, m.nu),
-                            out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
-        c = Chunk(out["qpos"][:, last], out["qvel"][:, last], out["sensordata"][:, last], t[:, last], *power,
-                  self.b.warning[ids, :, 1], np.full(n, -1, dtype=np.int64))
+        state = out[STATE_SPEC]
+        t, nq = state[..., 0], m.nq
+        power = (kernels.power_stats if self._kernels else power_stats)(
+            out["actuator_force"].reshape(n, nsteps, sub, m.nu), out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
+        warn = self.b.warning[:, :, 1] if sel is None else self.b.warning[ids, :, 1]
+        c = Chunk(state[:, last, 1:1 + nq], state[:, last, 1 + nq:1 + nq + m.nv], out["sensordata"][:, last],
+                  t[:, last], *power, warn, np.full(n, -1, dtype=np.int64))
         # A simulation whose warnings rise stops stepping and repeats its last record: its
         # failing substep is the one before its time stops advancing (or the chunk's last).
-        warned = c.warn.sum(axis=1) > 0
-        if warned.any():
+        if warn.any():
+            warned = c.warn.sum(axis=1) > 0
             stall = np.diff(t, axis=1) <= 0
             first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
             c.fail_substep[:] = np.where(warned, first, -1)

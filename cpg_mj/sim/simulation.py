@@ -36,7 +36,8 @@ from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.network.schedule import Schedule
 from cpg_mj.robots.legs import LegMapping, MappingBatch, leg_targets
 from cpg_mj.robots.spec import LEGS
-from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramp
+from cpg_mj.sim import kernels
+from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramps
 from cpg_mj.sim.config import (
     MAX_CPG_SUBSTEPS,
     MAX_FREQUENCY_HZ,
@@ -123,6 +124,14 @@ class Simulation:
         self.blend_k0 = np.full(self.n, -1, dtype=np.int64)
         self.cpg_substeps = plan.cpg_substeps
         self._freq = self._frequency_plan(frequencies, max_frequency_hz)
+        self._kernels = kernels.available()
+        self._mapping_rows = None
+        self._flag_buffers = {}
+        dt = config.control_dt
+        self._times = (np.arange(self.T) + 1) * dt  # each sample's time
+        self._ramps = ramps(self.T, dt, config.ramp_s)
+        self._kick_steps = sorted({k for ks in self._kicks for k, _ in ks})
+        self._every, self._none = np.arange(self.n), np.zeros(0, dtype=np.int64)
 
     def _frequency_plan(self, frequencies, ceiling=None):
         """Per-simulation gait-frequency schedules: ``{control step: Hz}`` each, or None.
@@ -222,14 +231,17 @@ class Simulation:
         (:meth:`steer`'s ``frequency_hz`` for all of them): ``hz`` one value per simulation."""
         if self._freq is None:
             raise ParameterError("steering the frequency needs frequency schedules (frequencies=...)")
-        a = np.asarray(hz, dtype=float)
-        if a.shape != (self.n,) or not (np.isfinite(a).all() and (a > 0).all() and (a <= self.frequency_ceiling_hz).all()):
+        a = np.array(hz, dtype=float)
+        if a.shape != (self.n,) or not ((a > 0) & (a <= self.frequency_ceiling_hz)).all():  # NaN fails both
             raise ParameterError(f"frequencies must be {self.n} numbers in (0, {self.frequency_ceiling_hz:g}] Hz")
-        self._freq.setdefault(self.k, {}).update(enumerate(a.tolist()))
+        self._freq[self.k] = a  # every simulation's: whatever was steered at this step before
 
     def _set_frequency(self, k: int) -> None:
-        d = self._freq.pop(k, None)
-        if d:
+        d = self._freq.pop(k, None)  # {simulation: Hz}, or every simulation's Hz (steer_frequencies)
+        if isinstance(d, np.ndarray):
+            self.frequency[:] = d
+            self.net.dt[:, 0] = self.config.control_dt * d * self.config.cpg.period / self.cpg_substeps
+        elif d:
             ids = np.fromiter(d.keys(), dtype=np.int64, count=len(d))
             hz = np.fromiter(d.values(), dtype=float, count=len(d))
             self.frequency[ids] = hz
@@ -252,6 +264,21 @@ class Simulation:
         self.failure_time[i] = t
         self.alive[i] = False
 
+    def _mapping_batch(self) -> MappingBatch:
+        """The leg mapping as one row per simulation (:mod:`~cpg_mj.sim.kernels`' input)."""
+        if isinstance(self.mapping, MappingBatch):
+            return self.mapping
+        if self._mapping_rows is None:
+            self._mapping_rows = MappingBatch.of([self.mapping] * self.n)
+        return self._mapping_rows
+
+    def _flags(self, n: int, nsteps: int):
+        """Two (n, nsteps) boolean buffers for a chunk's checks, kept for the next chunk."""
+        key = (n, nsteps)
+        if key not in self._flag_buffers:
+            self._flag_buffers[key] = (np.empty(key, dtype=bool), np.empty(key, dtype=bool))
+        return self._flag_buffers[key]
+
     def _controls(self, k0: int, nsteps: int):
         """Network and leg mapping for control steps ``k0 .. k0 + nsteps - 1`` (open loop).
 
@@ -265,7 +292,7 @@ class Simulation:
         (simulation, step); ``bad_ctrl`` marks non-finite targets, ``bad_net`` a network
         that is not finite after the step.
         """
-        n, dt = self.n, self.config.control_dt
+        n = self.n
         net = self.net
         amp, omega = 2 * self.plan.net_params.A, self.plan.net_params.B
         xs = np.empty((nsteps, n, 4))
@@ -288,10 +315,14 @@ class Simulation:
             mode[:, j] = self.mode_index
             net.step(self.cpg_substeps)
             bad_net[:, j] = ~net.check_finite()
-        ramps = np.array([ramp(k * dt, self.config.ramp_s) for k in range(k0, k0 + nsteps)]).reshape(-1, 1, 1)
-        hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, ramps)
-        if self.turn.any():
-            hip = hip * (1.0 + self.turn[:, None] * TURN_SIDE)
+        turn = (1.0 + self.turn[:, None] * TURN_SIDE) if self.turn.any() else None
+        if self._kernels:
+            c, bad = kernels.controls(self._mapping_batch(), xs, vs, amp, omega, self._ramps[k0:k0 + nsteps], turn,
+                                      self.robot.layout)
+            return c, np.ascontiguousarray(xs.transpose(1, 0, 2)), mode, bad, bad_net
+        hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, self._ramps[k0:k0 + nsteps].reshape(-1, 1, 1))
+        if turn is not None:
+            hip = hip * turn
         c = self.robot.ctrl(hip, knee)
         # MuJoCo zeroes every control on a NaN and clamps an infinite one silently (and
         # so does the ctrlrange clip in robot.ctrl): refuse both, before clipping.
@@ -306,22 +337,33 @@ class Simulation:
         checks of every step, record."""
         k0, dt, sub = self.k, self.config.control_dt, self.plan.substeps
         ctrl, cpg_x, mode, bad_ctrl, bad_net = controls
-        self.rec.a["t"][k0:k0 + nsteps] = (np.arange(k0, k0 + nsteps) + 1) * dt
-        dead_before = np.flatnonzero(~self.alive)
-        ids = np.flatnonzero(self.alive)
+        self.rec.a["t"][k0:k0 + nsteps] = self._times[k0:k0 + nsteps]
+        if self.alive.all():
+            dead_before, ids = self._none, self._every
+        else:
+            dead_before, ids = np.flatnonzero(~self.alive), np.flatnonzero(self.alive)
         if ids.size:
-            c = self.backend.run(ids, ctrl if ids.size == self.n else ctrl[ids])
-            finite = (np.isfinite(c.qpos).all(axis=2) & np.isfinite(c.qvel).all(axis=2)
-                      & np.isfinite(c.sensordata).all(axis=2) & np.isfinite(c.power))
-            prev = np.concatenate([self.prev_time[ids, None], c.time[:, :-1]], axis=1)
-            stalled = ~(c.time > prev)
-            if not (bad_ctrl.any() or bad_net.any() or (c.fail_substep >= 0).any() or stalled.any()
-                    or not finite.all()) and ids.size == self.n:  # the common case: every step good
-                self.rec.store(k0, ids, nsteps, c.qpos, c.sensordata, c.power, cpg_x, ctrl, mode, c.act_power,
-                               c.act_force_sq)
-                self.prev_time[:] = c.time[:, -1]
-                self.k += nsteps
-                return
+            every = ids.size == self.n
+            c = self.backend.run(ids, ctrl if every else ctrl[ids])
+            if self._kernels:
+                finite, stalled = self._flags(ids.size, nsteps)
+                if kernels.check_and_store(self.rec, k0, ids, c, cpg_x, ctrl, mode, bad_ctrl, bad_net, self.prev_time,
+                                           finite, stalled):  # the common case: every step good, recorded
+                    self.rec.hold(dead_before, k0, k0 + nsteps)
+                    self.k += nsteps
+                    return
+            else:
+                finite = (np.isfinite(c.qpos).all(axis=2) & np.isfinite(c.qvel).all(axis=2)
+                          & np.isfinite(c.sensordata).all(axis=2) & np.isfinite(c.power))
+                prev = np.concatenate([self.prev_time[ids, None], c.time[:, :-1]], axis=1)
+                stalled = ~(c.time > prev)
+                if (every and not (bad_ctrl.any() or bad_net.any() or (c.fail_substep >= 0).any() or stalled.any())
+                        and finite.all()):  # the common case: every step good
+                    self.rec.store(k0, ids, nsteps, c.qpos, c.sensordata, c.power, cpg_x, ctrl, mode, c.act_power,
+                                   c.act_force_sq)
+                    self.prev_time[:] = c.time[:, -1]
+                    self.k += nsteps
+                    return
             INF = nsteps + 1
             # first bad sample of each simulation, by cause, in the order they are checked
             def first(mask):
@@ -373,7 +415,7 @@ class Simulation:
         until = self.T if until is None else int(until)
         if not self.k <= until <= self.T:
             raise ParameterError(f"cannot run from step {self.k} to step {until} (run has {self.T})")
-        kick_steps = sorted({k for ks in self._kicks for k, _ in ks})
+        kick_steps = self._kick_steps
         chunks, k = [], self.k
         while k < until:
             nxt = next((kk for kk in kick_steps if kk > k), None)

@@ -1,0 +1,263 @@
+"""The per-step work around MuJoCo's call, compiled: leg mapping to controls, checks, record.
+
+A closed loop calls MuJoCo once per control step, so everything around that call runs
+once per step too: the leg mapping and the controls (:func:`~cpg_mj.robots.legs.leg_targets`,
+:meth:`~cpg_mj.robots.spec.RobotSpec.ctrl`), the checks of every sample
+(:meth:`Simulation._advance <cpg_mj.sim.simulation.Simulation._advance>`) and the record
+(:meth:`Recorder.store <cpg_mj.sim.backends.Recorder.store>`). In numpy these are some
+hundred array operations of a microsecond or more each on arrays of a few hundred
+numbers; compiled they are a few calls.
+
+Each function here has its numpy reference named in its docstring, which stays the
+readable definition and runs when the kernels are off (:mod:`cpg_mj.util.jit`); both give
+the same numbers bit for bit (``tests/test_sim_kernels.py``). The transcendental
+functions stay numpy calls in both (:func:`controls`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cpg_mj.robots.legs import SWING_CENTRE
+from cpg_mj.util import jit
+
+TWO_PI = 2.0 * np.pi
+
+MAX_SUM = 128
+"""The most actuators and substeps :func:`power_stats` sums (one block of numpy's pairwise
+summation); more run the numpy reference."""
+
+
+def available() -> bool:
+    """Whether the compiled kernels run (see :mod:`cpg_mj.util.jit`)."""
+    return jit.enabled()
+
+
+def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, layout):
+    """Controls and refusals of a chunk: ``leg_targets`` then ``RobotSpec.ctrl``, compiled.
+
+    Args:
+        mapping: the :class:`~cpg_mj.robots.legs.MappingBatch` of the ``n`` simulations.
+        x, v: CPG outputs and derivatives, (T, n, 4).
+        amplitude, omega: the CPG's ``2A`` and ``B``.
+        ramps: (T,) ramp of each step.
+        turn_factor: (n, 4) hip scale of each simulation's turn, or None for no turn.
+        layout: the robot's :class:`~cpg_mj.robots.spec.RobotLayout`.
+
+    Returns:
+        ``(ctrl, bad)``: (n, T, nu) controls, and (n, T) which steps have a non-finite hip
+        or knee target (their controls are the neutral ones, never handed to MuJoCo).
+    """
+    vo = v / omega
+    theta = np.arctan2(-vo, x)
+    T, n, _ = x.shape
+    args = np.empty((2, T, n, 4))
+    inside = np.empty((T, n, 4), dtype=np.bool_)
+    ha, kl, duty, warped = mapping.columns
+    jit.compiled(_leg_phases)(theta, duty, warped, args, inside)
+    cosines = np.cos(args)
+    radius = np.hypot(x, vo) / amplitude
+    ctrl = np.empty((n, T, layout.nu))
+    bad = np.empty((n, T), dtype=np.bool_)
+    turn = turn_factor is not None
+    jit.compiled(_leg_ctrl)(x, cosines, inside, radius, ramps, ha, kl, float(amplitude), warped,
+                            turn_factor if turn else cosines[0, 0], turn, layout.neutral, layout.hip_ids,
+                            layout.knee_ids, layout.hip_sign, layout.knee_sign, layout.lo, layout.hi, ctrl, bad)
+    return ctrl, bad
+
+
+def _leg_phases(theta, duty, warped, args, inside):  # pragma: no cover - compiled
+    """From ``theta = arctan2(-v / omega, x)``: the arguments of the hip's and the knee
+    window's cosines, ``args`` (2, T, n, 4), and where the knee window is open,
+    ``inside``; as ``oscillator_phase``, ``warped_phase`` and ``lift_window``."""
+    T, n, m = theta.shape
+    for t in range(T):
+        for i in range(n):
+            d = duty[i]
+            for j in range(m):
+                phase = np.mod(theta[t, i, j] / TWO_PI, 1.0)
+                if warped[i]:
+                    phi = np.mod(phase, 1.0)
+                    if phi < d:
+                        psi = 0.5 * phi / d
+                    else:
+                        psi = 0.5 + 0.5 * (phi - d) / (1.0 - d)
+                    args[0, t, i, j] = TWO_PI * psi
+                    w = 1.0 - 0.5
+                    s = np.mod(psi - SWING_CENTRE + 0.5, 1.0) - 0.5
+                else:
+                    args[0, t, i, j] = 0.0
+                    w = 1.0 - d
+                    s = np.mod(phase - SWING_CENTRE + 0.5, 1.0) - 0.5
+                inside[t, i, j] = abs(s) < 0.5 * w
+                args[1, t, i, j] = TWO_PI * s / w
+
+
+def _leg_ctrl(x, cosines, inside, radius, ramp, hip_amplitude, knee_lift, amplitude, warped, turn_factor, turn,
+              neutral, hip_ids, knee_ids, hip_sign, knee_sign, lo, hi, ctrl, bad):  # pragma: no cover - compiled
+    """Hip and knee targets (``leg_targets``), the turn, and the clipped controls
+    (``RobotSpec.ctrl``) into ``ctrl`` (n, T, nu); ``bad`` (n, T) a non-finite target."""
+    T, n, m = x.shape
+    nu = neutral.shape[0]
+    hip = np.empty(m)
+    knee = np.empty(m)
+    for t in range(T):
+        r = ramp[t]
+        for i in range(n):
+            finite = True
+            for j in range(m):
+                if warped[i]:
+                    h = hip_amplitude[i] * r * radius[t, i, j] * cosines[0, t, i, j]
+                else:
+                    h = (hip_amplitude[i] / amplitude) * r * x[t, i, j]
+                window = 0.5 * (1.0 + cosines[1, t, i, j]) if inside[t, i, j] else 0.0
+                k = knee_lift[i] * r * window
+                if turn:
+                    h = h * turn_factor[i, j]
+                hip[j] = h
+                knee[j] = k
+                finite = finite and math.isfinite(h) and math.isfinite(k)
+            for a in range(nu):
+                ctrl[i, t, a] = neutral[a]
+            if not finite:  # never handed to MuJoCo: the run has failed
+                bad[i, t] = True
+                continue
+            bad[i, t] = False
+            for j in range(m):
+                ctrl[i, t, hip_ids[j]] = ctrl[i, t, hip_ids[j]] + hip_sign[j] * hip[j]
+                ctrl[i, t, knee_ids[j]] = ctrl[i, t, knee_ids[j]] + knee_sign[j] * knee[j]
+            for a in range(nu):
+                c = ctrl[i, t, a]
+                c = c if c > lo[a] else lo[a]
+                ctrl[i, t, a] = c if c < hi[a] else hi[a]
+
+
+def check_and_store(rec, k0: int, rows, c, cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite,
+                    stalled) -> bool:
+    """The checks of a chunk and, when every sample passes, its record, in one call: the
+    fast path of :meth:`Simulation._advance <cpg_mj.sim.simulation.Simulation._advance>`.
+
+    Fills ``finite`` and ``stalled`` (len(rows), nsteps) as its numpy checks do (every
+    state, sensor and power value finite; the time advanced past the sample before,
+    ``prev_time`` of simulation ``rows[r]`` for the first). When every sample is finite
+    and advanced, no control or network is bad (``bad_ctrl``, ``bad_net`` over all
+    simulations) and MuJoCo warned of none (``c.fail_substep``), it stores the chunk as
+    :meth:`Recorder.store <cpg_mj.sim.backends.Recorder.store>` does, sets ``prev_time``
+    of those simulations to their last sample's time and returns True; otherwise it stores
+    nothing and returns False.
+    """
+    a, lay = rec.a, rec.robot.layout
+    return jit.compiled(_check_and_store)(
+        int(k0), rows, c.qpos, c.qvel, c.sensordata, c.power, c.time, c.fail_substep, c.act_power, c.act_force_sq,
+        cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite, stalled,
+        int(rec.f), lay.knee_qpos, lay.hip_qpos, lay.hip_sign, rec.hip_neutral, lay.foot_adr,
+        a["actuator_power"], a["actuator_force_sq"], a["torso_pos"], a["torso_quat"], a["torso_up"], a["hip_angle"],
+        a["knee_angle"], a["foot_force"], a["foot_contact"], a["power"], a["cpg_x"], a["ctrl"], a["mode_index"],
+        a["qpos"])
+
+
+def _check_and_store(k0, rows, qpos, qvel, sensordata, power, time, fail_substep, act_power, act_force_sq,
+                     cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite, stalled,
+                     f, knee_q, hip_q, hip_sign, hip_neutral, foot_adr,
+                     o_act_power, o_act_force_sq, o_torso_pos, o_torso_quat, o_torso_up, o_hip, o_knee, o_foot_force,
+                     o_contact, o_power, o_cpg_x, o_ctrl, o_mode, o_qpos):  # pragma: no cover - compiled
+    m, T = power.shape
+    good = True
+    for r in range(m):
+        i = rows[r]
+        prev = prev_time[i]
+        good = good and fail_substep[r] < 0
+        for t in range(T):
+            ok = math.isfinite(power[r, t])
+            for a in range(qpos.shape[2]):
+                ok = ok and math.isfinite(qpos[r, t, a])
+            for a in range(qvel.shape[2]):
+                ok = ok and math.isfinite(qvel[r, t, a])
+            for a in range(sensordata.shape[2]):
+                ok = ok and math.isfinite(sensordata[r, t, a])
+            now = time[r, t]
+            st = not now > prev
+            prev = now
+            finite[r, t] = ok
+            stalled[r, t] = st
+            good = good and ok and not st and not bad_ctrl[i, t] and not bad_net[i, t]
+    if not good:
+        return False
+    for r in range(m):
+        i = rows[r]
+        for t in range(T):
+            k = k0 + t
+            o_act_power[i, k, :] = act_power[r, t, :]
+            o_act_force_sq[i, k, :] = act_force_sq[r, t, :]
+            o_torso_pos[i, k, :] = qpos[r, t, f:f + 3]
+            o_torso_quat[i, k, :] = qpos[r, t, f + 3:f + 7]
+            q1, q2 = qpos[r, t, f + 4], qpos[r, t, f + 5]
+            o_torso_up[i, k] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)  # torso_up_from_quat
+            for j in range(hip_q.shape[0]):
+                o_hip[i, k, j] = hip_sign[j] * (qpos[r, t, hip_q[j]] - hip_neutral[j])  # hip_angles_from_qpos
+                o_knee[i, k, j] = qpos[r, t, knee_q[j]]
+                force = sensordata[r, t, foot_adr[j]]
+                o_foot_force[i, k, j] = force
+                o_contact[i, k, j] = force > 0
+            o_power[i, k] = power[r, t]
+            o_cpg_x[i, k, :] = cpg_x[i, t, :]
+            o_ctrl[i, k, :] = ctrl[i, t, :]
+            o_mode[i, k] = mode_index[i, t]
+            o_qpos[i, k, :] = qpos[r, t, :]
+        prev_time[i] = time[r, T - 1]
+    return True
+
+
+def power_stats(force, velocity):
+    """:func:`cpg_mj.sim.backends.power_stats` compiled, for (n, nsteps, sub, nu) arrays
+    with at most :data:`MAX_SUM` actuators and substeps."""
+    n, T, S, nu = force.shape
+    power = np.empty((n, T))
+    act_power = np.empty((n, T, nu))
+    act_force_sq = np.empty((n, T, nu))
+    jit.compiled(_power_stats)(force, velocity, power, act_power, act_force_sq)
+    return power, act_power, act_force_sq
+
+
+def _power_stats(force, velocity, power, act_power, act_force_sq):  # pragma: no cover - compiled
+    n, T, S, nu = force.shape
+    # rows 0 .. S - 1: |force x velocity| of each substep; row S: their sums over actuators
+    buf = np.empty((S + 1, max(nu, S)))
+    for i in range(n):
+        for t in range(T):
+            for s in range(S):
+                for a in range(nu):
+                    buf[s, a] = abs(force[i, t, s, a] * velocity[i, t, s, a])
+            for row in range(S + 1):  # pairwise_sum of each row, from +0.0
+                m = nu if row < S else S
+                if m < 8:
+                    res = 0.0
+                    for k in range(m):
+                        res = res + buf[row, k]
+                else:
+                    r0, r1, r2, r3 = buf[row, 0], buf[row, 1], buf[row, 2], buf[row, 3]
+                    r4, r5, r6, r7 = buf[row, 4], buf[row, 5], buf[row, 6], buf[row, 7]
+                    k = 8
+                    while k < m - m % 8:
+                        r0, r1, r2, r3 = r0 + buf[row, k], r1 + buf[row, k + 1], r2 + buf[row, k + 2], r3 + buf[row, k + 3]
+                        r4, r5, r6, r7 = r4 + buf[row, k + 4], r5 + buf[row, k + 5], r6 + buf[row, k + 6], r7 + buf[row, k + 7]
+                        k += 8
+                    res = 0.0 + (((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)))
+                    while k < m:
+                        res = res + buf[row, k]
+                        k += 1
+                if row < S:
+                    buf[S, row] = res
+                else:
+                    power[i, t] = res / S
+            for a in range(nu):
+                p = 0.0
+                q = 0.0
+                for s in range(S):
+                    f = force[i, t, s, a]
+                    p = p + f * velocity[i, t, s, a]
+                    q = q + f * f
+                act_power[i, t, a] = p / S
+                act_force_sq[i, t, a] = q / S
