@@ -132,16 +132,9 @@ def plan_runs(config: SimConfig, schedules: Sequence[Schedule], seeds: Sequence[
                  qpos0, qvel0, ctrl0, x0, v0, free_qpos, hinge_qpos)
 
 
-def ramp(t: float, ramp_s: float) -> float:
-    """The motion's scale at time ``t`` (s): a smoothstep from 0 to 1 over ``ramp_s``."""
-    if ramp_s <= 0 or t >= ramp_s:
-        return 1.0
-    u = t / ramp_s
-    return u * u * (3.0 - 2.0 * u)
-
-
 def ramps(steps: int, dt: float, ramp_s: float) -> np.ndarray:
-    """:func:`ramp` at control steps ``0 .. steps - 1`` of ``dt`` s, (steps,)."""
+    """The motion's scale at control steps ``0 .. steps - 1`` of ``dt`` s, (steps,): a
+    smoothstep from 0 to 1 over ``ramp_s`` seconds (1 throughout when ``ramp_s <= 0``)."""
     t = np.arange(steps) * dt
     if ramp_s <= 0:
         return np.ones(steps)
@@ -222,7 +215,6 @@ class Recorder:
 
 
 CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
-TIME_SPEC = mujoco.mjtState.mjSTATE_TIME
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 """The state a rollout records after each substep, as one vector: time, qpos, qvel."""
 

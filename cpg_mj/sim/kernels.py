@@ -61,7 +61,7 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
     radius = np.hypot(x, vo) / amplitude
     ctrl = np.empty((n, T, layout.nu))
     bad = np.empty((n, T), dtype=np.bool_)
-    turn = turn_factor is not None
+    turn = turn_factor is not None  # without a turn, any (n, 4) array stands in: the kernel does not read it
     jit.compiled(_leg_ctrl)(x, cosines, inside, radius, ramps, ha, kl, float(amplitude), warped,
                             turn_factor if turn else cosines[0, 0], turn, layout.neutral, layout.hip_ids,
                             layout.knee_ids, layout.hip_sign, layout.knee_sign, layout.lo, layout.hi, ctrl, bad)
