@@ -577,6 +577,11 @@ def bench_table(run: Run) -> str:
     rows = [row(n, s) for n, s in b["sizes"].items()]
     if b.get("closed_loop"):
         rows.append(row(f"{b['closed_loop'].get('sims', 32)}, closed loop", b["closed_loop"]))
+    c = b.get("closed_loop") or {}
+    step = (f" The closed loop's motion replayed in one MuJoCo call per control step, as the loop calls it: "
+            f"{_median(c, 'step_replay_steps_per_s', ',.0f')} steps/s, that call pattern alone / limit "
+            f"{_median(c, 'step_replay_over_limit', '.2f')}, the closed-loop pipeline / it "
+            f"{_median(c, 'ratio_to_step_replay', '.2f')}.") if "step_replay_steps_per_s" in c else ""
     v = b.get("video_per_frame") or {}
     load = b.get("load_before"), b.get("load_after")
     extra = (f"pipeline / limit (best at >= 32 simulations): {fmt(b.get('pipeline_over_limit'), '.2f')}; "
@@ -588,7 +593,7 @@ def bench_table(run: Run) -> str:
                    "its motion replayed, steps/s", "pipeline / replay"], rows)
             + f"\n\nMedians over {b.get('rounds', '?')} rounds (min-max)"
             + (f", the limit, the pipeline and the replay advancing in turn by slices of {b['slice_steps']} control "
-               "steps" if b.get("slice_steps") else ", alternating whole runs") + f". {extra}\n\n"
+               "steps" if b.get("slice_steps") else ", alternating whole runs") + f". {extra}{step}\n\n"
             + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
 
 

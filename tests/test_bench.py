@@ -42,7 +42,7 @@ def fake_runners(monkeypatch, limits, pipes, calls, clock, nsim=32):
     monkeypatch.setattr(bench, "_limit_runner", lambda *a, **k: fake_runner("L", limits, calls, clock, nsim))
     monkeypatch.setattr(bench, "_pipeline_runner", lambda *a, **k: fake_runner("P", pipes, calls, clock, nsim))
     monkeypatch.setattr(bench, "_open_loop_sim", lambda *a, **k: None)
-    monkeypatch.setattr(bench, "_replay_runner", lambda sim: None)  # no replay: the runners are L and P only
+    monkeypatch.setattr(bench, "_replay_runner", lambda sim, per_step=False: None)  # no replay: L and P only
     monkeypatch.setattr(bench, "replay_matches", lambda sim: True)
     real = bench.limit_and_pipeline
     monkeypatch.setattr(bench, "limit_and_pipeline", lambda *a, **k: real(*a, clock=clock, **k))
@@ -162,6 +162,32 @@ def test_the_replay_is_timed_every_slice_and_gives_the_ratio_to_the_same_motion(
     assert calls == ["L", "Q", "P", "P", "Q", "L", "L", "Q", "P"]
     assert m["ratio_to_replay"] == pytest.approx(0.75) and m["replay_steps_per_s"] == pytest.approx(100.0)
     assert m["ratio"] == pytest.approx(0.7)
+
+
+def test_the_step_replay_is_timed_every_slice_and_splits_the_gap(monkeypatch):
+    calls, clock = [], FakeClock()
+    fake_runners(monkeypatch, [100.0] * 3, [60.0, 80.0, 70.0], calls, clock)
+    steps = fake_runner("R", [90.0, 80.0, 100.0], calls, clock, 32)
+    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, step_replay=steps)
+    assert calls == ["L", "R", "P", "P", "R", "L", "L", "R", "P"]
+    assert m["step_replay_over_limit"] == pytest.approx(0.9)  # MuJoCo's own cost of one call per step
+    assert m["ratio_to_step_replay"] == pytest.approx(0.7)  # median of 60/90, 80/80, 70/100
+    assert m["ratio"] == pytest.approx(0.7) and "replay_steps_per_s" not in m
+
+
+def test_the_step_replay_calls_mujoco_once_per_control_step_on_the_same_motion(monkeypatch):
+    import mujoco.batch
+
+    S = bench.closed_loop_run("quadruped", 2, 30)
+    nsteps, real = [], mujoco.batch.Batch.rollout
+    monkeypatch.setattr(mujoco.batch.Batch, "rollout", lambda b, n, *a, **k: nsteps.append(n) or real(b, n, *a, **k))
+    start = bench._replay_runner(S, per_step=True)
+    advance = start()
+    advance(20)
+    advance(10)
+    assert nsteps == [S.plan.substeps] * 30
+    with pytest.raises(StopIteration):  # one call per control step of the run, no more
+        advance(1)
 
 
 def test_the_open_loop_replay_steps_the_same_motion_in_slices():

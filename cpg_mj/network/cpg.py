@@ -184,6 +184,7 @@ class CPGNetwork:
                               (self.k, self.width, self._A2, self._2eps, self._B2, self.B))
         self._sync_coeffs()
         self._kernel = jit.kernel(self.dead_zone)
+        self._no_samples = (np.empty((0, batch, self.n)), np.empty((0, batch, self.n)), np.empty((batch, 0), dtype=bool))
         if x0 is None or v0 is None:
             for p in plist:
                 if p.n != self.n:
@@ -251,12 +252,31 @@ class CPGNetwork:
         if fast is not None:
             x, v = np.array(x, dtype=float), np.array(v, dtype=float)
             fast(x, v, np.ascontiguousarray(h, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns,
-                 jit.ZONES[self.dead_zone])
+                 jit.ZONES[self.dead_zone], *self._no_samples)
         else:
             with np.errstate(over="ignore", invalid="ignore"):
                 x, v = self._rk4(x, v, h, nsteps)
         self.x, self.v = x, v
         self.steps += nsteps
+
+    def sample(self, samples: int, nsteps: int, xs: np.ndarray, vs: np.ndarray, finite: np.ndarray) -> None:
+        """``samples`` times: the outputs and their derivatives into ``xs[t]``, ``vs[t]``
+        (samples, batch, n), then :meth:`step` ``(nsteps)``, then :meth:`check_finite` into
+        ``finite[:, t]`` (batch, samples). The same numbers as those calls in turn; with the
+        compiled loop, one call."""
+        fast = self._kernel
+        if fast is None:
+            for t in range(samples):
+                xs[t] = self.outputs
+                vs[t] = self.velocities
+                self.step(nsteps)
+                finite[:, t] = self.check_finite()
+            return
+        x, v = np.array(self.x, dtype=float), np.array(self.v, dtype=float)
+        fast(x, v, np.ascontiguousarray(self.dt, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns,
+             jit.ZONES[self.dead_zone], xs, vs, finite)
+        self.x, self.v = x, v
+        self.steps += samples * nsteps
 
     def _rk4(self, x, v, h, nsteps):
         for _ in range(nsteps):

@@ -177,31 +177,42 @@ def replay_matches(sim) -> bool:
 
 def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
     """The closed-loop pipeline against the physics limit, in alternating slices (as
-    :func:`limit_and_pipeline`), and whether replaying its controls gives its motion."""
+    :func:`limit_and_pipeline`), beside its motion replayed by MuJoCo alone in slices and
+    in one call per control step; and whether replaying its controls gives its motion."""
     sim = closed_loop_run(robot, nsim, control_steps, nthread)
     out = limit_and_pipeline(robot, nsim, control_steps, rounds, nthread,
                              pipeline=_closed_loop_runner(robot, nsim, control_steps, nthread),
-                             replay=_replay_runner(sim))
+                             replay=_replay_runner(sim), step_replay=_replay_runner(sim, per_step=True))
     out["same_physics"] = replay_matches(sim)
     return out
 
 
-def _replay_runner(sim):
+def _replay_runner(sim, per_step: bool = False):
     """MuJoCo alone stepping the controls ``sim`` (a finished
     :class:`~cpg_mj.sim.simulation.Simulation`) recorded, from its initial state: the
     physics of the very motion the pipeline made. ``start()`` makes the batch (untimed) and
-    returns ``advance(n)``, one rollout of the next ``n`` control steps' controls."""
-    from cpg_mj.sim.backends import CTRL_SPEC
+    returns ``advance(n)``: one rollout of the next ``n`` control steps' controls, or with
+    ``per_step`` ``n`` rollouts of one control step each, recording what the pipeline
+    records (MuJoCo's own cost of being called once per control step, as a closed loop
+    calls it)."""
+    from cpg_mj.sim.backends import BATCH_RECORD, CTRL_SPEC
 
     ctrl, sub = _replay_controls(sim), sim.plan.substeps
     cuts, k = [], 0
-    for n in _slices(sim.T):
+    for n in ([1] * sim.T if per_step else _slices(sim.T)):
         cuts.append(np.ascontiguousarray(ctrl[:, k * sub:(k + n) * sub]))
         k += n
+    record = BATCH_RECORD if per_step else ("qpos",)
 
     def start():
-        b, it = _replay_batch(sim), iter(cuts)
-        return lambda n: b.rollout(n * sub, next(it), control_spec=CTRL_SPEC, record=("qpos",))
+        b, it, out = _replay_batch(sim), iter(cuts), {}
+
+        def advance(n):
+            if not per_step:
+                return b.rollout(n * sub, next(it), control_spec=CTRL_SPEC, record=record)
+            for _ in range(n):  # into the same buffers every call, as the pipeline's backend
+                out.update(b.rollout(sub, next(it), control_spec=CTRL_SPEC, record=record, out=out or None))
+        return advance
 
     return start
 
@@ -255,7 +266,7 @@ def _timed_round(runners: dict, slices, r: int, clock) -> dict:
 
 
 def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0,
-                       pipeline=None, replay=None, clock=time.perf_counter) -> dict:
+                       pipeline=None, replay=None, step_replay=None, clock=time.perf_counter) -> dict:
     """The physics limit and the pipeline, measured in alternating slices for ``rounds`` rounds.
 
     Every round runs the limit and the pipeline (and the replay, when given) over
@@ -268,21 +279,28 @@ def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 
     pipeline's place (the closed loop). ``replay``: a runner of MuJoCo alone stepping the
     pipeline's own controls (:func:`_replay_runner`): ``replay_steps_per_s`` and
     ``ratio_to_replay`` (pipeline over replay, the cost of everything but the physics of
-    that motion) are added.
+    that motion) are added. ``step_replay``: the same in one MuJoCo call per control step
+    (:func:`_replay_runner` with ``per_step``): ``step_replay_steps_per_s``,
+    ``step_replay_over_limit`` (MuJoCo's own cost of that call pattern) and
+    ``ratio_to_step_replay`` (what the pipeline adds to it) are added.
     """
     runners = {"L": _limit_runner(robot, nsim, control_steps, nthread)}
     if replay is not None:
         runners["Q"] = replay
+    if step_replay is not None:
+        runners["R"] = step_replay
     runners["P"] = pipeline or _pipeline_runner(robot, nsim, control_steps, nthread)
     steps = nsim * _runs(robot, nsim, control_steps)[2]
     slices = _slices(control_steps)
-    L, P, Q = [], [], []
+    L, P, Q, S = [], [], [], []
     for r in range(rounds):
         T = _timed_round(runners, slices, r, clock)
         L.append(steps / T["L"])
         P.append(steps / T["P"])
         if "Q" in T:
             Q.append(steps / T["Q"])
+        if "R" in T:
+            S.append(steps / T["R"])
     R = [p / ll for p, ll in zip(P, L)]
     ratio = median(R)
     out = {"limit_steps_per_s": median(L), "pipeline_steps_per_s": median(P), "ratio": ratio, "rounds": rounds,
@@ -294,6 +312,12 @@ def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 
         out.update(replay_steps_per_s=median(Q), ratio_to_replay=median(RQ))
         out["spread"].update(replay_steps_per_s=spread(Q), ratio_to_replay=spread(RQ))
         out["per_round"].update(replay_steps_per_s=Q, ratio_to_replay=RQ)
+    if S:
+        RS, SL = [p / q for p, q in zip(P, S)], [q / ll for q, ll in zip(S, L)]
+        out.update(step_replay_steps_per_s=median(S), ratio_to_step_replay=median(RS), step_replay_over_limit=median(SL))
+        out["spread"].update(step_replay_steps_per_s=spread(S), ratio_to_step_replay=spread(RS),
+                             step_replay_over_limit=spread(SL))
+        out["per_round"].update(step_replay_steps_per_s=S, ratio_to_step_replay=RS, step_replay_over_limit=SL)
     if ratio > FAULT_RATIO:
         sp = out["spread"]["ratio"]
         out["ratio"] = None
@@ -442,6 +466,7 @@ def _measure_closed_loop(out: dict, robot, nsim: int, control_steps: int, rounds
     out["closed_loop"] = m
     out["closed_loop_over_limit"] = m["ratio"]
     out["closed_loop_over_replay"] = m.get("ratio_to_replay")
+    out["closed_loop_step_replay_over_limit"] = m.get("step_replay_over_limit")
     m["sims"] = nsim
     sp = m["spread"]
     line = (f"closed loop ({nsim} sims, the speed loop reads the state every control step): limit "
@@ -449,7 +474,18 @@ def _measure_closed_loop(out: dict, robot, nsim: int, control_steps: int, rounds
             f"({sp['pipeline_steps_per_s']['min']:.0f}-{sp['pipeline_steps_per_s']['max']:.0f}), ")
     line += (f"MEASUREMENT FAULT: {m['fault']}" if m["ratio"] is None else
              f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f}; target >= 0.8)")
-    say(line + _replay_text(m))
+    say(line + _replay_text(m) + _step_replay_text(m))
+
+
+def _step_replay_text(m: dict) -> str:
+    if "step_replay_steps_per_s" not in m:
+        return ""
+    sp = m["spread"]
+    return (f"; replayed in one MuJoCo call per control step {m['step_replay_steps_per_s']:.0f} steps/s: "
+            f"that call pattern alone / limit {m['step_replay_over_limit']:.2f} "
+            f"({sp['step_replay_over_limit']['min']:.2f}-{sp['step_replay_over_limit']['max']:.2f}), pipeline / it "
+            f"{m['ratio_to_step_replay']:.2f} ({sp['ratio_to_step_replay']['min']:.2f}-"
+            f"{sp['ratio_to_step_replay']['max']:.2f})")
 
 
 def _best_batch(out: dict) -> None:

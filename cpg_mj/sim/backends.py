@@ -52,6 +52,28 @@ def apply_physics_overrides(model: mujoco.MjModel, robot: RobotSpec, config: Sim
         model.body_inertia[torso] *= (m0 + config.added_mass_kg) / m0
 
 
+def check_kicks(kicks, n: int, steps: int) -> list[list[tuple[int, np.ndarray]]]:
+    """Per simulation, a list of ``(control_step, dv (3,))`` velocity kicks (checked)."""
+    if kicks is None:
+        return [[] for _ in range(n)]
+    kicks = list(kicks)
+    if len(kicks) != n:
+        raise ParameterError(f"kicks must give one list per simulation ({n}), got {len(kicks)}")
+    out = []
+    for ks in kicks:
+        row = []
+        for item in ks or ():
+            k, dv = item
+            dv = np.asarray(dv, dtype=float)
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 < k < steps:
+                raise ParameterError(f"a kick's control step must be an integer in (0, {steps}), got {k!r}")
+            if dv.shape != (3,) or not np.all(np.isfinite(dv)):
+                raise ParameterError(f"a kick's dv must be 3 finite numbers (m/s), got {dv!r}")
+            row.append((int(k), dv))
+        out.append(row)
+    return out
+
+
 def check_run(config: SimConfig) -> tuple[RobotSpec, mujoco.MjModel, int]:
     """What only the robot's model can tell about a config, checked before any work.
 
@@ -217,6 +239,9 @@ class Recorder:
 CTRL_SPEC = int(mujoco.mjtState.mjSTATE_CTRL)
 STATE_SPEC = int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
 """The state a rollout records after each substep, as one vector: time, qpos, qvel."""
+BATCH_RECORD = (STATE_SPEC, "sensordata", "actuator_force", "actuator_velocity")
+"""What the batch backend's rollouts record after each substep."""
+
 
 CHUNK_STEPS = 25
 """Control steps per physics call. The network is open loop (it does not read the robot),
@@ -382,7 +407,7 @@ class BatchBackend:
         self.qvel[:] = plan.qvel0
         self.ctrl[:] = plan.ctrl0
         self.b.forward()
-        self.rec = (STATE_SPEC, "sensordata", "actuator_force", "actuator_velocity")
+        self.rec = BATCH_RECORD
         self._out = {}
         self._kernels = kernels.available() and max(plan.model.nu, plan.substeps) <= kernels.MAX_SUM
 

@@ -37,7 +37,7 @@ from cpg_mj.network.schedule import Schedule
 from cpg_mj.robots.legs import LegMapping, MappingBatch, leg_targets
 from cpg_mj.robots.spec import LEGS
 from cpg_mj.sim import kernels
-from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, plan_runs, ramps
+from cpg_mj.sim.backends import CHUNK_STEPS, BatchBackend, Recorder, SingleBackend, check_kicks, plan_runs, ramps
 from cpg_mj.sim.config import (
     MAX_CPG_SUBSTEPS,
     MAX_FREQUENCY_HZ,
@@ -91,7 +91,7 @@ class Simulation:
         self.models = models
         self.nthread = nthread
         self.backend = BatchBackend(plan, nthread, models) if batched else SingleBackend(plan, models)
-        self._kicks = _check_kicks(kicks, self.n, self.T)
+        self._kicks = check_kicks(kicks, self.n, self.T)
         jnt = plan.model.body_jntadr[plan.robot.layout.torso_id]
         a = int(plan.model.jnt_dofadr[jnt])
         self._free_lin = slice(a, a + 3)
@@ -107,7 +107,7 @@ class Simulation:
                 raise ParameterError(f"mappings must give one LegMapping per simulation ({self.n}), got {len(mappings)}")
             self.mapping = MappingBatch.of(mappings)
         self._switches = [dict(s.entries) for s in schedules]
-        self._switch_steps = sorted({k for s in schedules for k in s.switch_steps() if k > 0})
+        self._switch_steps = frozenset(k for s in schedules for k in s.switch_steps() if k > 0)
         self._entry_index = [{st: j for j, (st, _) in enumerate(s.entries)} for s in schedules]
         self.k = 0
         self.mode_index = np.zeros(self.n, dtype=np.int64)
@@ -279,6 +279,17 @@ class Simulation:
             self._flag_buffers[key] = (np.empty(key, dtype=bool), np.empty(key, dtype=bool))
         return self._flag_buffers[key]
 
+    def _quiet_steps(self, k: int, end: int) -> int:
+        """How many control steps from ``k`` (before ``end``) the network runs unchanged:
+        ``k`` itself and the following ones with no switch, blend or frequency change."""
+        if self.blend_steps and (self.blend_k0 >= 0).any():
+            return 1
+        freq = self._freq or ()
+        for kk in range(k + 1, end):
+            if kk in self._switch_steps or kk in freq:
+                return kk - k
+        return end - k
+
     def _controls(self, k0: int, nsteps: int):
         """Network and leg mapping for control steps ``k0 .. k0 + nsteps - 1`` (open loop).
 
@@ -299,7 +310,8 @@ class Simulation:
         vs = np.empty((nsteps, n, 4))
         mode = np.empty((n, nsteps), dtype=np.int64)
         bad_net = np.zeros((n, nsteps), dtype=bool)
-        for j in range(nsteps):
+        j = 0
+        while j < nsteps:
             k = k0 + j
             if k in self._switch_steps:
                 for i in range(n):
@@ -310,11 +322,12 @@ class Simulation:
                 self._blend(k)
             if self._freq is not None:
                 self._set_frequency(k)
-            xs[j] = net.outputs
-            vs[j] = net.velocities
-            mode[:, j] = self.mode_index
-            net.step(self.cpg_substeps)
-            bad_net[:, j] = ~net.check_finite()
+            run = self._quiet_steps(k, k0 + nsteps)
+            finite = np.empty((n, run), dtype=bool)
+            net.sample(run, self.cpg_substeps, xs[j:j + run], vs[j:j + run], finite)
+            mode[:, j:j + run] = self.mode_index[:, None]
+            bad_net[:, j:j + run] = ~finite
+            j += run
         turn = (1.0 + self.turn[:, None] * TURN_SIDE) if self.turn.any() else None
         if self._kernels:
             c, bad = kernels.controls(self._mapping_batch(), xs, vs, amp, omega, self._ramps[k0:k0 + nsteps], turn,
@@ -522,28 +535,6 @@ class Simulation:
                    if self._kicks[i] else {}),
             ))
         return out
-
-
-def _check_kicks(kicks, n: int, steps: int) -> list[list[tuple[int, np.ndarray]]]:
-    """Per simulation, a list of ``(control_step, dv (3,))`` velocity kicks (checked)."""
-    if kicks is None:
-        return [[] for _ in range(n)]
-    kicks = list(kicks)
-    if len(kicks) != n:
-        raise ParameterError(f"kicks must give one list per simulation ({n}), got {len(kicks)}")
-    out = []
-    for ks in kicks:
-        row = []
-        for item in ks or ():
-            k, dv = item
-            dv = np.asarray(dv, dtype=float)
-            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 < k < steps:
-                raise ParameterError(f"a kick's control step must be an integer in (0, {steps}), got {k!r}")
-            if dv.shape != (3,) or not np.all(np.isfinite(dv)):
-                raise ParameterError(f"a kick's dv must be 3 finite numbers (m/s), got {dv!r}")
-            row.append((int(k), dv))
-        out.append(row)
-    return out
 
 
 def simulate(
