@@ -25,7 +25,15 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import stats
+
+
+def _stats():
+    """``scipy.stats``, imported when an interval is first asked for: it is most of the
+    time ``import cpg_mj`` would otherwise take."""
+    from scipy import stats
+
+    return stats
+
 
 LEVEL = 0.95
 """Confidence level of every interval."""
@@ -47,7 +55,7 @@ def t_interval(values: Sequence[float], level: float = LEVEL) -> tuple[float, fl
     if a.size == 1:
         return m, math.inf
     s = float(np.std(a, ddof=1))
-    return m, float(stats.t.ppf(0.5 + level / 2, a.size - 1) * s / math.sqrt(a.size))
+    return m, float(_stats().t.ppf(0.5 + level / 2, a.size - 1) * s / math.sqrt(a.size))
 
 
 def seeds_to_separate(mean_diff: float, sd_diff: float, level: float = LEVEL) -> float:
@@ -59,6 +67,7 @@ def seeds_to_separate(mean_diff: float, sd_diff: float, level: float = LEVEL) ->
     if sd_diff == 0:
         return 2.0
     q = 0.5 + level / 2
+    stats = _stats()
     # t_{n-1} > z: start from the normal approximation and step up
     n = max(2, int(math.ceil((stats.norm.ppf(q) * sd_diff / abs(mean_diff)) ** 2)))
     while n <= MAX_SEEDS_REPORTED:

@@ -8,15 +8,31 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from cpg_mj.network.modes import LEGS  # noqa: E402
+from cpg_mj.network.modes import LEGS
 from cpg_mj.util import io
+
+
+class _Pyplot:
+    """``matplotlib.pyplot`` with the Agg backend, imported on first use: matplotlib is
+    most of the time a command would otherwise take to start, and most commands and every
+    worker of a cluster start without drawing anything."""
+
+    _module = None
+
+    def __getattr__(self, name):
+        if _Pyplot._module is None:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            import matplotlib.pyplot
+
+            _Pyplot._module = matplotlib.pyplot
+        return getattr(_Pyplot._module, name)
+
+
+plt = _Pyplot()
 
 LEG_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e")
 

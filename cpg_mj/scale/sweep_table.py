@@ -14,13 +14,10 @@ import json
 import textwrap
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.colors import ListedColormap
-from matplotlib.patches import Patch
 
 from cpg_mj.network.modes import PAPER_MODES
-from cpg_mj.output.plots import save_figure
+from cpg_mj.output.plots import plt, save_figure
 from cpg_mj.scale.grid import Grid, format_value
 from cpg_mj.util import io
 from cpg_mj.util.io import csv_value as _csv_value
@@ -198,6 +195,9 @@ def sweep_heatmap(grid, rows: list[dict], path) -> Path:
     x, y = keys[0], (keys[1] if len(keys) > 1 else None)
     xs = grid.swept[x]
     ys = grid.swept[y] if y else [None]
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
     palette = list(plt.get_cmap("tab10").colors)
     colors = [palette[i % len(palette)] for i in range(len(order))]
     if any(c["mode"] is None for c in cells.values()):  # cells whose points all failed: grey

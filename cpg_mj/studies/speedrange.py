@@ -24,7 +24,6 @@ import itertools
 import math
 
 import numpy as np
-from matplotlib.ticker import FuncFormatter
 
 from cpg_mj.metrics.physics import G
 from cpg_mj.output.plots import plt, save_figure
@@ -156,6 +155,8 @@ def plot(data: dict, path) -> None:
     axes[0].set_xlabel("mean forward speed (m/s)")
     axes[1].set_xlabel("Froude number v^2 / (g l)")
     axes[1].set_xscale("log")
+    from matplotlib.ticker import FuncFormatter
+
     for ax in axes:
         # a log axis: a mode that barely moves reaches CoT 50 and would flatten every other curve
         ax.set_yscale("log")
