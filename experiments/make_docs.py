@@ -769,6 +769,54 @@ def fair_table(run: Run) -> str:
     return text.rstrip() + "\n\n" + provenance(run, f"{run.json('comparison.json')['robot']}, fresh seeds")
 
 
+def _feasible(tune: Run, mode: str, speed: float) -> str:
+    """Whether the search of ``mode`` at ``speed`` found a gait within its constraints."""
+    for srch in tune.json("tune.json")["searches"]:
+        if srch["mode"] == mode and math.isclose(srch["speed_mps"], speed):
+            return "yes" if srch["best"]["feasible"] else "no"
+    return "-"
+
+
+def budget_table(runs: list[Run]) -> str:
+    """Go1's cheapest eligible tuned gait per speed at two budgets (and with the servo
+    stiffness searched, where run), each with its slip ratio and whether its search met the
+    slip bound, beside the shared mapping's cheapest; the change is the default budget's."""
+    by = {r.name: r for r in runs}
+    if not {"matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1"} <= set(by):
+        return "No stored runs yet: see the commands above."
+    fair = {round(x["speed_mps"], 6): x for x in by["fair-go1"].json("comparison.json")["speeds"]}
+    extra = [(by[m], by[t]) for m, t in (("matched-go1-stiff", "tune-go1-stiff"),) if m in by and t in by]
+
+    def cell(sp: dict, tune: Run) -> tuple[str, dict | None]:
+        sel = sp["selection"]["selected"]
+        row = next((r for r in sp["rows"] if r["mode"] == sel), None)
+        if row is None:
+            return "nothing eligible", None
+        return (f"{sel}, {ci(row['cot'])} (slip {row['slip_ratio'][0]:.2f}; search within the bound: "
+                f"{_feasible(tune, sel, sp['speed_mps'])})"), row
+
+    rows = []
+    for sp in by["matched-go1-full"].json("matched.json")["speeds"]:
+        v = round(sp["speed_mps"], 6)
+        f = fair.get(v)
+        full, row = cell(sp, by["tune-go1-full"])
+        old = "-" if f is None else (f"{f['tuned']['mode']}, {ci(f['tuned']['cot'])} (slip {f['tuned']['slip_ratio']:.2f}; "
+                                     f"search within the bound: {_feasible(by['tune-go1'], f['tuned']['mode'], v)})")
+        shared = "-" if f is None else f"{f['shared']['mode']}, {ci(f['shared']['cot'])} (slip {f['shared']['slip_ratio']:.2f})"
+        change = "-" if f is None or row is None else f"{row['cot'][0] / f['shared']['cot'][0] - 1:+.1%}"
+        cells = [f"{sp['speed_mps']:g}", full, old]
+        for m, t in extra:
+            hit = [x for x in m.json("matched.json")["speeds"] if round(x["speed_mps"], 6) == v]
+            cells.append(cell(hit[0], t)[0] if hit else "not run")
+        rows.append(cells + [shared, change])
+    head = (["speed m/s", "default budget (240): cheapest, CoT", "budget 48: cheapest, CoT"]
+            + ["default budget, servo stiffness searched too"] * len(extra)
+            + ["shared mapping: cheapest, CoT", "change (default budget)"])
+    prov = "\n\n".join(provenance(r, "go1, fresh seeds") for r in
+                         [by["matched-go1-full"]] + [m for m, _ in extra])
+    return table(head, rows) + "\n\n" + prov
+
+
 def cli_reference() -> str:
     """Every subcommand of ``cpg_mj.cli.build_parser()`` with its flags, as Markdown."""
     import argparse
@@ -959,6 +1007,10 @@ SCENARIOS = "cpg-mj evaluate --scenario all --no-video --out DIR"
 PAPER = "cpg-mj paper --out DIR"
 ROBOT_RUNS = ("robot-quadruped", "robot-go1", "robot-mini-cheetah")
 MATCHED = "cpg-mj tune --out T && cpg-mj evaluate --gaits T/gaits.toml --out DIR"
+GO1_TUNE = "cpg-mj tune --robot go1 --set tune.slip_max=0.25 --out DIR"
+GO1_STIFF = ("cpg-mj tune --robot go1 --speeds 0.4 --params hip_amplitude,knee_lift,duty_factor,frequency_hz,"
+             "stiffness_scale --set tune.slip_max=0.25 --out DIR")
+GO1_EVAL = "cpg-mj evaluate --robot go1 --gaits T/gaits.toml --no-video --out DIR"
 FAIR = "python experiments/fair_comparison.py --tuned MT MF --shared MS --out DIR (see docs/gaits.md)"
 
 BLOCKS: dict[str, Block] = {
@@ -1025,6 +1077,12 @@ BLOCKS: dict[str, Block] = {
     "matched-go1": Block(matched_table, ("matched-go1",), (MATCHED.replace("evaluate", "evaluate --robot go1"),),
                          ("matched.json",)),
     "fair-go1": Block(fair_table, ("fair-go1",), (FAIR,), ("comparison.json",)),
+    "go1-budget": Block(budget_table, ("matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1",
+                                       "matched-go1-stiff", "tune-go1-stiff"),
+                        (GO1_TUNE.replace("DIR", "T") + " && " + GO1_EVAL, GO1_TUNE, FAIR,
+                         "cpg-mj tune --robot go1 --budget 48 --set tune.slip_max=0.25 --out DIR",
+                         GO1_STIFF.replace("DIR", "T") + " && " + GO1_EVAL, GO1_STIFF),
+                        many=True),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),
     "config-bounds": Block(config_bounds),
