@@ -807,7 +807,10 @@ def budget_table(runs: list[Run]) -> str:
         cells = [f"{sp['speed_mps']:g}", full, old]
         for m, t in extra:
             hit = [x for x in m.json("matched.json")["speeds"] if round(x["speed_mps"], 6) == v]
-            cells.append(cell(hit[0], t)[0] if hit else "not run")
+            text, r = cell(hit[0], t) if hit else ("not run", None)
+            if r is not None and f is not None:
+                text += f", change {r['cot'][0] / f['shared']['cot'][0] - 1:+.1%}"
+            cells.append(text)
         rows.append(cells + [shared, change])
     head = (["speed m/s", "default budget (240): cheapest, CoT", "budget 48: cheapest, CoT"]
             + ["default budget, servo stiffness searched too"] * len(extra)

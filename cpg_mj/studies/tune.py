@@ -421,8 +421,10 @@ def table_text(res: dict) -> str:
 def convergence_figure(res: dict, path) -> None:
     """Best feasible CoT so far against evaluations, one panel per speed, a line per mode."""
     tc = res["config"]
-    fig, axes = plt.subplots(1, len(tc.speeds), figsize=(4.2 * len(tc.speeds), 3.4), squeeze=False)
+    # at least 6.5 in wide, so that one speed's panel still holds the title and the legend
+    fig, axes = plt.subplots(1, len(tc.speeds), figsize=(max(6.5, 4.2 * len(tc.speeds)), 3.4), squeeze=False)
     for ax, v in zip(axes[0], tc.speeds):
+        found = False
         for s in res["searches"]:
             if s["speed_mps"] != v:
                 continue
@@ -431,7 +433,12 @@ def convergence_figure(res: dict, path) -> None:
                 if h["feasible"]:
                     best = min(best, h["cot"])
                 ys.append(best if math.isfinite(best) else math.nan)
+            found = found or math.isfinite(best)
             ax.plot(np.arange(1, len(ys) + 1), ys, lw=1.2, label=s["mode"])
+        if not found:  # an empty panel would show axes around nothing
+            ax.text(0.5, 0.5, "no feasible gait found", transform=ax.transAxes, ha="center", va="center")
+            ax.set_yticks([])
+            ax.set_xlim(1, max(2, tc.budget))
         ax.set_title(f"{v:g} m/s", fontsize=10)
         ax.set_xlabel("evaluations")
         ax.grid(alpha=0.3)
