@@ -780,44 +780,45 @@ def _feasible(tune: Run, mode: str, speed: float) -> str:
 def budget_table(runs: list[Run]) -> str:
     """Go1's cheapest eligible tuned gait per speed at two budgets (and with the servo
     stiffness searched, where run), each with its slip ratio and whether its search met the
-    slip bound, beside the shared mapping's cheapest; the change is the default budget's."""
+    slip bound, beside the shared mapping's cheapest, and each one's change against it."""
     by = {r.name: r for r in runs}
     if not {"matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1"} <= set(by):
         return "No stored runs yet: see the commands above."
     fair = {round(x["speed_mps"], 6): x for x in by["fair-go1"].json("comparison.json")["speeds"]}
-    extra = [(by[m], by[t]) for m, t in (("matched-go1-stiff", "tune-go1-stiff"),) if m in by and t in by]
+    stiff = {round(x["speed_mps"], 6): x for x in by["matched-go1-stiff"].json("matched.json")["speeds"]} \
+        if {"matched-go1-stiff", "tune-go1-stiff"} <= set(by) else None
 
-    def cell(sp: dict, tune: Run) -> tuple[str, dict | None]:
-        sel = sp["selection"]["selected"]
-        row = next((r for r in sp["rows"] if r["mode"] == sel), None)
+    def gait(mode, cot, slip, tune: Run, v) -> str:
+        return f"{mode}, {ci(cot)} (slip {slip:.2f}; search within the bound: {_feasible(tune, mode, v)})"
+
+    def cheapest(sp: dict | None, tune: Run, shared: dict | None) -> tuple[str, str]:
+        """The cell of a matched speed's selected gait, and its change against ``shared``."""
+        if sp is None:
+            return "not run", "-"
+        row = next((r for r in sp["rows"] if r["mode"] == sp["selection"]["selected"]), None)
         if row is None:
-            return "nothing eligible", None
-        return (f"{sel}, {ci(row['cot'])} (slip {row['slip_ratio'][0]:.2f}; search within the bound: "
-                f"{_feasible(tune, sel, sp['speed_mps'])})"), row
+            return "nothing eligible", "-"
+        change = "-" if shared is None else f"{row['cot'][0] / shared['cot'][0] - 1:+.1%}"
+        return gait(row["mode"], row["cot"], row["slip_ratio"][0], tune, sp["speed_mps"]), change
 
     rows = []
     for sp in by["matched-go1-full"].json("matched.json")["speeds"]:
         v = round(sp["speed_mps"], 6)
         f = fair.get(v)
-        full, row = cell(sp, by["tune-go1-full"])
-        old = "-" if f is None else (f"{f['tuned']['mode']}, {ci(f['tuned']['cot'])} (slip {f['tuned']['slip_ratio']:.2f}; "
-                                     f"search within the bound: {_feasible(by['tune-go1'], f['tuned']['mode'], v)})")
-        shared = "-" if f is None else f"{f['shared']['mode']}, {ci(f['shared']['cot'])} (slip {f['shared']['slip_ratio']:.2f})"
-        change = "-" if f is None or row is None else f"{row['cot'][0] / f['shared']['cot'][0] - 1:+.1%}"
+        shared = None if f is None else f["shared"]
+        full, change = cheapest(sp, by["tune-go1-full"], shared)
+        old = "-" if f is None else gait(f["tuned"]["mode"], f["tuned"]["cot"], f["tuned"]["slip_ratio"], by["tune-go1"], v)
         cells = [f"{sp['speed_mps']:g}", full, old]
-        for m, t in extra:
-            hit = [x for x in m.json("matched.json")["speeds"] if round(x["speed_mps"], 6) == v]
-            text, r = cell(hit[0], t) if hit else ("not run", None)
-            if r is not None and f is not None:
-                text += f", change {r['cot'][0] / f['shared']['cot'][0] - 1:+.1%}"
-            cells.append(text)
-        rows.append(cells + [shared, change])
+        if stiff is not None:
+            text, c = cheapest(stiff.get(v), by["tune-go1-stiff"], shared)
+            cells.append(text + (f", change {c}" if c != "-" else ""))
+        rows.append(cells + ["-" if f is None else f"{shared['mode']}, {ci(shared['cot'])} (slip {shared['slip_ratio']:.2f})",
+                             change])
     head = (["speed m/s", "default budget (240): cheapest, CoT", "budget 48: cheapest, CoT"]
-            + ["default budget, servo stiffness searched too"] * len(extra)
+            + (["default budget, servo stiffness searched too"] if stiff is not None else [])
             + ["shared mapping: cheapest, CoT", "change (default budget)"])
-    prov = "\n\n".join(provenance(r, "go1, fresh seeds") for r in
-                         [by["matched-go1-full"]] + [m for m, _ in extra])
-    return table(head, rows) + "\n\n" + prov
+    shown = [by["matched-go1-full"]] + ([by["matched-go1-stiff"]] if stiff is not None else [])
+    return table(head, rows) + "\n\n" + "\n\n".join(provenance(r, "go1, fresh seeds") for r in shown)
 
 
 def cli_reference() -> str:

@@ -154,25 +154,26 @@ def test_closed_loop_bookkeeping_uses_the_same_alternation(monkeypatch):
     assert m["ratio"] == pytest.approx(0.8) and m["same_physics"] is True
 
 
-def test_the_replay_is_timed_every_slice_and_gives_the_ratio_to_the_same_motion(monkeypatch):
+REPLAYS = {
+    # the replay in slices: pipeline / replay is the median of 60/80, 80/100, 70/100
+    "replay": ("Q", [80.0, 100.0, 100.0], {"ratio_to_replay": 0.75, "replay_steps_per_s": 100.0}),
+    # one call per control step: MuJoCo's own cost of it (/ limit), and the pipeline's on top
+    "step_replay": ("R", [90.0, 80.0, 100.0], {"step_replay_over_limit": 0.9, "ratio_to_step_replay": 0.7,
+                                               "step_replay_steps_per_s": 90.0}),
+}
+
+
+@pytest.mark.parametrize("kind", list(REPLAYS))
+def test_each_replay_is_timed_every_slice_and_gives_its_ratios(monkeypatch, kind):
     calls, clock = [], FakeClock()
     fake_runners(monkeypatch, [100.0] * 3, [60.0, 80.0, 70.0], calls, clock)
-    replay = fake_runner("Q", [80.0, 100.0, 100.0], calls, clock, 32)
-    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, replay=replay)
-    assert calls == ["L", "Q", "P", "P", "Q", "L", "L", "Q", "P"]
-    assert m["ratio_to_replay"] == pytest.approx(0.75) and m["replay_steps_per_s"] == pytest.approx(100.0)
+    letter, speeds, expect = REPLAYS[kind]
+    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, **{kind: fake_runner(letter, speeds, calls, clock, 32)})
+    assert calls == ["L", letter, "P", "P", letter, "L", "L", letter, "P"]
+    assert {k: m[k] for k in expect} == pytest.approx(expect)
     assert m["ratio"] == pytest.approx(0.7)
-
-
-def test_the_step_replay_is_timed_every_slice_and_splits_the_gap(monkeypatch):
-    calls, clock = [], FakeClock()
-    fake_runners(monkeypatch, [100.0] * 3, [60.0, 80.0, 70.0], calls, clock)
-    steps = fake_runner("R", [90.0, 80.0, 100.0], calls, clock, 32)
-    m = bench.limit_and_pipeline("quadruped", 32, 10, rounds=3, step_replay=steps)
-    assert calls == ["L", "R", "P", "P", "R", "L", "L", "R", "P"]
-    assert m["step_replay_over_limit"] == pytest.approx(0.9)  # MuJoCo's own cost of one call per step
-    assert m["ratio_to_step_replay"] == pytest.approx(0.7)  # median of 60/90, 80/80, 70/100
-    assert m["ratio"] == pytest.approx(0.7) and "replay_steps_per_s" not in m
+    other = next(e for k, (_, _, e) in REPLAYS.items() if k != kind)
+    assert not set(other) & set(m)  # only the replay given is reported
 
 
 def test_the_step_replay_calls_mujoco_once_per_control_step_on_the_same_motion(monkeypatch):

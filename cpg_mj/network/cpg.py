@@ -246,36 +246,35 @@ class CPGNetwork:
 
     def step(self, nsteps: int = 1) -> None:
         """Advance every network by ``nsteps`` RK4 steps of its own ``dt``."""
-        h = self.dt
-        x, v = self.x, self.v
-        fast = self._kernel
-        if fast is not None:
-            x, v = np.array(x, dtype=float), np.array(v, dtype=float)
-            fast(x, v, np.ascontiguousarray(h, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns,
-                 jit.ZONES[self.dead_zone], *self._no_samples)
+        if self._kernel is not None:
+            self._compiled(nsteps, *self._no_samples)
         else:
             with np.errstate(over="ignore", invalid="ignore"):
-                x, v = self._rk4(x, v, h, nsteps)
-        self.x, self.v = x, v
+                self.x, self.v = self._rk4(self.x, self.v, self.dt, nsteps)
         self.steps += nsteps
+
+    def _compiled(self, nsteps: int, xs: np.ndarray, vs: np.ndarray, finite: np.ndarray) -> None:
+        """The compiled loop (:func:`cpg_mj.network.jit.kernel`) on copies of the state,
+        which then become the state; ``finite.shape[1]`` samples of ``nsteps`` steps each
+        (none: ``nsteps`` steps once)."""
+        x, v = np.array(self.x, dtype=float), np.array(self.v, dtype=float)
+        self._kernel(x, v, np.ascontiguousarray(self.dt, dtype=float), int(nsteps), self._c1, self._c2tau,
+                     *self._columns, jit.ZONES[self.dead_zone], xs, vs, finite)
+        self.x, self.v = x, v
 
     def sample(self, samples: int, nsteps: int, xs: np.ndarray, vs: np.ndarray, finite: np.ndarray) -> None:
         """``samples`` times: the outputs and their derivatives into ``xs[t]``, ``vs[t]``
         (samples, batch, n), then :meth:`step` ``(nsteps)``, then :meth:`check_finite` into
         ``finite[:, t]`` (batch, samples). The same numbers as those calls in turn; with the
         compiled loop, one call."""
-        fast = self._kernel
-        if fast is None:
+        if self._kernel is None:
             for t in range(samples):
                 xs[t] = self.outputs
                 vs[t] = self.velocities
                 self.step(nsteps)
                 finite[:, t] = self.check_finite()
             return
-        x, v = np.array(self.x, dtype=float), np.array(self.v, dtype=float)
-        fast(x, v, np.ascontiguousarray(self.dt, dtype=float), int(nsteps), self._c1, self._c2tau, *self._columns,
-             jit.ZONES[self.dead_zone], xs, vs, finite)
-        self.x, self.v = x, v
+        self._compiled(nsteps, xs, vs, finite)
         self.steps += samples * nsteps
 
     def _rk4(self, x, v, h, nsteps):

@@ -292,32 +292,28 @@ def limit_and_pipeline(robot: str, nsim: int, control_steps: int, rounds: int = 
     runners["P"] = pipeline or _pipeline_runner(robot, nsim, control_steps, nthread)
     steps = nsim * _runs(robot, nsim, control_steps)[2]
     slices = _slices(control_steps)
-    L, P, Q, S = [], [], [], []
+    speed = {key: [] for key in runners}  # steps/s of each runner, per round
     for r in range(rounds):
         T = _timed_round(runners, slices, r, clock)
-        L.append(steps / T["L"])
-        P.append(steps / T["P"])
-        if "Q" in T:
-            Q.append(steps / T["Q"])
-        if "R" in T:
-            S.append(steps / T["R"])
-    R = [p / ll for p, ll in zip(P, L)]
-    ratio = median(R)
-    out = {"limit_steps_per_s": median(L), "pipeline_steps_per_s": median(P), "ratio": ratio, "rounds": rounds,
-           "slice_steps": SLICE_STEPS,
-           "spread": {"limit_steps_per_s": spread(L), "pipeline_steps_per_s": spread(P), "ratio": spread(R)},
-           "per_round": {"limit_steps_per_s": L, "pipeline_steps_per_s": P, "ratio": R}}
-    if Q:
-        RQ = [p / q for p, q in zip(P, Q)]
-        out.update(replay_steps_per_s=median(Q), ratio_to_replay=median(RQ))
-        out["spread"].update(replay_steps_per_s=spread(Q), ratio_to_replay=spread(RQ))
-        out["per_round"].update(replay_steps_per_s=Q, ratio_to_replay=RQ)
-    if S:
-        RS, SL = [p / q for p, q in zip(P, S)], [q / ll for q, ll in zip(S, L)]
-        out.update(step_replay_steps_per_s=median(S), ratio_to_step_replay=median(RS), step_replay_over_limit=median(SL))
-        out["spread"].update(step_replay_steps_per_s=spread(S), ratio_to_step_replay=spread(RS),
-                             step_replay_over_limit=spread(SL))
-        out["per_round"].update(step_replay_steps_per_s=S, ratio_to_step_replay=RS, step_replay_over_limit=SL)
+        for key in runners:
+            speed[key].append(steps / T[key])
+    out = {"rounds": rounds, "slice_steps": SLICE_STEPS, "spread": {}, "per_round": {}}
+
+    def put(name: str, values: list) -> None:  # the median, the spread and every round of one series
+        out[name], out["spread"][name], out["per_round"][name] = median(values), spread(values), values
+
+    L, P = speed["L"], speed["P"]
+    put("limit_steps_per_s", L)
+    put("pipeline_steps_per_s", P)
+    put("ratio", [p / ll for p, ll in zip(P, L)])
+    ratio = out["ratio"]
+    if "Q" in speed:
+        put("replay_steps_per_s", speed["Q"])
+        put("ratio_to_replay", [p / q for p, q in zip(P, speed["Q"])])
+    if "R" in speed:
+        put("step_replay_steps_per_s", speed["R"])
+        put("ratio_to_step_replay", [p / q for p, q in zip(P, speed["R"])])
+        put("step_replay_over_limit", [q / ll for q, ll in zip(speed["R"], L)])
     if ratio > FAULT_RATIO:
         sp = out["spread"]["ratio"]
         out["ratio"] = None
