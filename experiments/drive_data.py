@@ -55,6 +55,19 @@ def source(folder: Path, name: str) -> tuple[dict, dict]:
                              "git_commit": man.get("git_commit"), "created": man.get("created")}
 
 
+def _partial_study(st: dict) -> str:
+    """What a drive study lacks of what the data is made from ('' if nothing): the switch
+    study, or a kind of ground (``--only``, ``--levels``)."""
+    from cpg_mj.studies.course_study import GROUND_LEVELS
+
+    if "switches" not in st or "ground" not in st:
+        return "no switch study" if "switches" not in st else "no ground study"
+    grounds = st["ground"] if isinstance(st["ground"], list) else [st["ground"]]
+    kinds = set(grounds[0].get("levels", {}))
+    missing = [k for k in GROUND_LEVELS if k not in kinds]
+    return f"no {', '.join(missing)}" if missing else ""
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", required=True)
@@ -91,6 +104,9 @@ def main(argv=None) -> int:
         st, prov["study"] = source(a.study, "drive_study.json")
         if st.get("robot") != robot.name:
             sys.exit(f"drive_data: {a.study} is for robot {st.get('robot')}, not {robot.name}")
+        partial = _partial_study(st)
+        if partial:
+            sys.exit(f"drive_data: {a.study} is a partial drive study ({partial}): the data needs the whole study")
         switches, terrain = switches_from_study(st, list(curves)), terrain_from_study(st)
         closed = closed_loop_from_study(st)
         notes.append("switches, the ground (slopes, friction, rough) and each mode's closed-loop energy on flat "

@@ -105,6 +105,39 @@ def switch_plot(doc: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def _speeds(text: str) -> tuple[float, ...]:
+    """``--ground-speeds``: increasing positive speeds."""
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise CpgMjError(f"--ground-speeds must be numbers separated by commas, got {text!r}") from None
+    if not v or any(not 0 < x <= 3 for x in v) or any(b <= a for a, b in zip(v, v[1:])):
+        raise CpgMjError(f"--ground-speeds must increase, each in (0, 3] m/s, got {text!r}")
+    return v
+
+
+def _levels(items) -> dict | None:
+    """``--levels KIND=L1,L2,...`` (repeatable): the levels of each kind measured; the
+    kinds not given are not measured. None (no ``--levels``): every level of
+    :data:`~cpg_mj.studies.course_study.GROUND_LEVELS`."""
+    if not items:
+        return None
+    out = {}
+    for item in items:
+        kind, _, text = item.partition("=")
+        if kind not in cs.GROUND_LEVELS:
+            raise CpgMjError(f"--levels: the kind must be one of {', '.join(cs.GROUND_LEVELS)}, got {kind!r}")
+        try:
+            qs = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise CpgMjError(f"--levels {kind}: levels must be numbers separated by commas, got {text!r}") from None
+        lo, hi = cs.LEVEL_RANGES[kind]
+        if any(not lo <= q <= hi for q in qs) or any(b == a for a, b in zip(qs, qs[1:])):
+            raise CpgMjError(f"--levels {kind}: each level must be in [{lo:g}, {hi:g}] and different, got {text!r}")
+        out[kind] = qs
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", default="quadruped")
@@ -112,9 +145,14 @@ def main(argv=None) -> int:
                     help="modes to measure (default: those eligible at some speed on our robot)")
     ap.add_argument("--data", default=None, help="drive data with the curves and gaits (default: the shipped one)")
     ap.add_argument("--only", choices=("ground", "switches"), default=None)
+    ap.add_argument("--ground-speeds", default=",".join(f"{v:g}" for v in cs.GROUND_SPEEDS),
+                    help="speeds (m/s) of the ground study, comma-separated (default: %(default)s)")
+    ap.add_argument("--levels", action="append", default=None, metavar="KIND=L1,L2",
+                    help="measure only these levels of KIND (slope_up, slope_down, friction, rough); repeatable")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     try:
+        a.ground_speeds, a.levels = _speeds(a.ground_speeds), _levels(a.levels)
         settings = {"robot": a.robot, "drive.modes": a.modes.split(",")}
         if a.data:
             settings["drive.data"] = a.data
@@ -143,8 +181,8 @@ def _run(a, argv, dc, data, modes, planned, say) -> int:
         doc = {"robot": data.robot, "modes": modes, "command": "python experiments/drive_study.py "
                + " ".join(sys.argv[1:] if argv is None else argv)}
         if a.only != "switches":
-            doc["ground"] = [cs.ground_study(dc, data, modes, speed=v, say=lambda m, v=v: say(f"{m} at {v:g} m/s"))
-                             for v in cs.GROUND_SPEEDS]
+            doc["ground"] = [cs.ground_study(dc, data, modes, levels=a.levels, speed=v, say=lambda m, v=v: say(f"{m} at {v:g} m/s"))
+                             for v in a.ground_speeds]
         doc["ground_s"] = round(time.time() - t0, 1)
         if a.only != "ground":
             doc["switches"] = cs.switch_study(dc, data, modes, say=say)

@@ -326,3 +326,76 @@ def test_the_ground_study_reads_work_and_distance_over_the_feature_stretch_only(
     assert stretch_energy(rec, 0.5, 1.5, 99.0) is None  # never got past the end: no reading
     c = ground_course("slope_down", 8.0)
     assert [s.slope_deg for s in c.segments] == [0.0, -8.0, 0.0] and c.length_m == pytest.approx(6.0)
+
+
+def _script(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_exp_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--ground-speeds", "0.4,0.2"], "--ground-speeds must increase"),
+    (["--ground-speeds", "fast"], "--ground-speeds must be numbers"),
+    (["--levels", "ice=1"], "the kind must be one of"),
+    (["--levels", "slope_up=12,40"], "each level must be in [0, 25]"),
+    (["--levels", "friction=0.2,x"], "levels must be numbers"),
+])
+def test_the_drive_study_refuses_bad_speeds_and_levels_before_any_simulation(tmp_path, capsys, monkeypatch, args,
+                                                                             match):
+    from cpg_mj.studies import course_study
+
+    mod = _script("drive_study")
+
+    def no_physics(*a, **k):
+        raise AssertionError("simulated with bad arguments")
+    monkeypatch.setattr(course_study, "run_course", no_physics)
+    rc = mod.main(args + ["--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert rc == 2 and match in err and err.count("\n") == 1, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_drive_study_measures_only_the_levels_and_speeds_asked(monkeypatch):
+    from types import SimpleNamespace
+
+    from cpg_mj.studies import course_study
+
+    mod = _script("drive_study")
+    assert mod._levels(None) is None and mod._levels(["slope_up=13,14", "rough=0.01"]) == {
+        "slope_up": (13.0, 14.0), "rough": (0.01,)}
+    ran = []
+
+    def fake(dc, course, *a, **k):
+        seg = course.segments[1]
+        ran.append((course.name, seg.speed_mps, seg.slope_deg, seg.rough_m))
+        return {"jobs": [], "metrics": [], "recordings": [], "ground": SimpleNamespace(x0=0.0)}
+    monkeypatch.setattr(course_study, "run_course", fake)
+    doc = course_study.ground_study(None, None, ["trot"], levels=mod._levels(["slope_up=13,14", "rough=0.01"]),
+                                    speed=0.3)
+    assert ran == [("flat", 0.3, 0.0, 0.0), ("slope_up 13", 0.3, 13.0, 0.0), ("slope_up 14", 0.3, 14.0, 0.0),
+                   ("rough 0.01", 0.3, 0.0, 0.01)]
+    assert doc["levels"] == {"slope_up": [13.0, 14.0], "rough": [0.01]} and doc["speed_mps"] == 0.3
+
+
+def test_drive_data_refuses_a_partial_drive_study(tmp_path):
+    from pathlib import Path
+
+    mod = _script("drive_data")
+    ground = {"speed_mps": 0.3, "seeds": [100], "levels": {"slope_up": [13.0]}, "modes": {}}
+    for doc, what in [({"robot": "quadruped", "ground": [ground]}, "no switch study"),
+                      ({"robot": "quadruped", "ground": [ground], "switches": {}}, "no slope_down, friction, rough")]:
+        study = tmp_path / what.replace(" ", "_").replace(",", "")
+        study.mkdir()
+        (study / "drive_study.json").write_text(json.dumps(doc))
+        matched = Path(__file__).resolve().parents[1] / "docs" / "results" / "matched-quadruped"
+        with pytest.raises(SystemExit) as e:
+            mod.main(["--robot", "quadruped", "--matched", str(matched), "--study", str(study),
+                      "--out", str(tmp_path / "data.json")])
+        assert "partial drive study" in str(e.value) and what in str(e.value)
+        assert not (tmp_path / "data.json").exists()
