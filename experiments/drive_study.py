@@ -37,7 +37,7 @@ def ground_plot(docs: list, path: Path) -> None:
     n = len(docs)
     doc0 = docs[0]
     cols0 = [(k, q) for k, qs in doc0["levels"].items() for q in qs]
-    fig, axes = plt.subplots(n, 1, figsize=(1.0 + 0.55 * len(cols0), n * (1.2 + 0.45 * len(doc0["modes"]))),
+    fig, axes = plt.subplots(n, 1, figsize=(max(6.5, 1.0 + 0.55 * len(cols0)), n * (1.2 + 0.45 * len(doc0["modes"]))),
                              squeeze=False)
     for ax, doc in zip(axes[:, 0], docs):
         _ground_axes(fig, ax, doc)

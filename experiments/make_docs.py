@@ -556,6 +556,56 @@ def drive_study_table(run: Run) -> str:
             + provenance(run, f"{d['robot']}, modes {', '.join(d['modes'])}"))
 
 
+def ramp_table(runs: list[Run]) -> str:
+    """A ground-only drive study of slopes up at several speeds (``--levels``,
+    ``--ground-speeds``): each mode's energy ratio per level and speed, or where it fell;
+    beside it what the shipped study (two speeds) predicts at the speeds between."""
+    from cpg_mj.studies.drive_data import terrain_from_study, terrain_ratio
+
+    by = {r.name: r for r in runs}
+    if "drive-ramp" not in by:
+        return "No stored runs yet: see the commands above."
+    d = by["drive-ramp"].json("drive_study.json")
+    grounds = d["ground"]
+    speeds = [g["speed_mps"] for g in grounds]
+    levels = grounds[0]["levels"]["slope_up"]
+    shipped = terrain_from_study(by["drive-study"].json("drive_study.json")) if "drive-study" in by else {}
+    between = [v for v in speeds if v not in {r[3] for t in shipped.values() for r in t.get("slope_up", [])}]
+    head = ["mode"] + [f"{q:g} deg" for q in levels] + [f"shipped study's {q:g} deg at {v:g} m/s (interpolated)"
+                                                      for q in levels[:1] for v in between]
+    rows = []
+    for m in d["modes"]:
+        cells = [m]
+        for j, q in enumerate(levels):
+            got = [g["modes"][m]["slope_up"][j] for g in grounds]
+            cells.append(" / ".join(f"{r[2]:.2f}" if r[1] else "fell" for r in got))
+        for v in between:
+            t = shipped.get(m, {})
+            r = terrain_ratio(t, "slope_up", levels[0], v) if t else math.nan
+            cells.append("-" if not math.isfinite(r) else f"{r:.2f}")
+        rows.append(cells)
+    same = _same_rows(d, by["drive-study"].json("drive_study.json")) if "drive-study" in by else None
+    again = "" if same is None else (
+        f" Its {same[0]} cells at the levels and speeds the shipped study measured too are "
+        + ("those of the shipped study, bit for bit." if same[1] else "NOT those of the shipped study."))
+    return (table(head, rows)
+            + f"\n\nEach cell: the energy per metre up the ramp over flat ground at "
+              f"{' / '.join(f'{v:g}' for v in speeds)} m/s, or `fell` where a seed of "
+              f"{', '.join(str(s) for s in grounds[0]['seeds'])} fell or did not finish. The study took "
+              f"{d['ground_s']:.0f} s.{again}\n\n" + provenance(by["drive-ramp"], f"{d['robot']}, modes {', '.join(d['modes'])}"))
+
+
+def _same_rows(a: dict, b: dict) -> tuple[int, bool] | None:
+    """How many (mode, slope, speed) results two drive studies share, and whether they are
+    all equal (pass and ratio, exactly); None if they share none."""
+    def rows(d):
+        return {(m, r[0], g["speed_mps"]): (r[1], r[2]) for g in d["ground"] for m, t in g["modes"].items()
+                for r in t.get("slope_up", [])}
+    ra, rb = rows(a), rows(b)
+    common = sorted(set(ra) & set(rb))
+    return (len(common), all(str(ra[k]) == str(rb[k]) for k in common)) if common else None
+
+
 def _median(size: dict, key: str, spec: str) -> str:
     """A bench median with its min-max over the rounds."""
     q = size.get("spread", {}).get(key, {})
@@ -1050,6 +1100,10 @@ BLOCKS: dict[str, Block] = {
     "drive-study-go1": Block(drive_study_table, ("drive-study-go1",),
                              ("python experiments/drive_study.py --robot go1 --data D --out DIR",),
                              ("drive_study.json",)),
+    "drive-ramp": Block(ramp_table, ("drive-ramp", "drive-study"),
+                        ("python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
+                         "--levels slope_up=12,13,14,15,16 --out DIR",
+                         "python experiments/drive_study.py --robot quadruped --out DIR"), many=True),
     "drive-go1-climb": Block(drive_table, ("drive-go1-climb",), ("cpg-mj drive --robot go1 --course climb --out DIR",),
                              ("drive.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
