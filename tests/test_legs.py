@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from cpg_mj.robots.legs import SWING_CENTRE, LegMapping, leg_targets, lift_window, oscillator_phase
+from cpg_mj.robots.legs import SWING_CENTRE, LegMapping, leg_targets, lift_window, linear_hip, oscillator_phase
 from cpg_mj.util.errors import ParameterError
 
 AMP = 2.0  # the CPG's 2A
@@ -191,6 +191,26 @@ def test_the_warped_hip_retracts_over_the_duty_factor_and_lifts_only_in_swing(du
     assert np.abs(np.diff(dh)).max() < 0.02 * np.abs(dh).max()
 
 
+@pytest.mark.parametrize("duty", [0.5, 0.7, 0.85])
+def test_the_linear_hip_sweeps_back_at_a_constant_speed_over_the_stance(duty):
+    n = 4000
+    hip, knee = _cycle(LegMapping(duty_factor=duty, shape="linear"), n)
+    phase = np.arange(n) / n
+    h = hip[:, 0] / 0.25
+    stance = phase < duty
+    # the stance is the straight line from +1 (foot forward at touchdown) to -1
+    assert np.allclose(h[stance], 1.0 - 2.0 * phase[stance] / duty, atol=1e-9)
+    assert np.all(knee[stance, 0] == 0) and np.all(knee[phase > duty + 1e-3, 0] > 0)
+    # the swing brings it forward again, C1 at both switches, overshooting only a little
+    eps, v = 1e-7, -2.0 / duty
+    for at in (duty, 1.0):  # the slope just after each switch is the stance's
+        assert (linear_hip(at + eps, duty) - linear_hip(at, duty)) / eps == pytest.approx(v, rel=1e-4)
+    assert linear_hip(1.0 - eps, duty) == pytest.approx(1.0 + eps * 2.0 / duty, abs=1e-9)
+    dh = np.diff(np.concatenate([h, h[:1]]))
+    assert np.abs(np.diff(dh)).max() < 0.05 * np.abs(dh).max()
+    assert 1.0 < h.max() < 1.0 + 0.6 * (1 - duty) and -1.0 - 0.6 * (1 - duty) < h.min() <= -1.0 + 1e-9
+
+
 def test_the_sine_hip_is_the_symmetric_sinusoid_whatever_the_duty_factor():
     for duty in (0.6, 0.85):
         hip, knee = _cycle(LegMapping(duty_factor=duty, shape="sine"))
@@ -204,5 +224,5 @@ def test_the_default_shape_is_the_warped_hip():
 
 
 def test_an_unknown_shape_is_refused():
-    with pytest.raises(ParameterError, match="mapping.shape must be one of sine, warped"):
+    with pytest.raises(ParameterError, match="mapping.shape must be one of sine, warped, linear"):
         LegMapping(shape="square")

@@ -11,7 +11,7 @@ import tempfile
 import numpy as np
 import pytest
 
-from cpg_mj.robots.legs import LegMapping, MappingBatch, leg_targets
+from cpg_mj.robots.legs import SHAPES, LegMapping, MappingBatch, leg_targets
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.sim import kernels
 from cpg_mj.sim.backends import pairwise_sum, power_stats
@@ -38,13 +38,13 @@ def test_the_compiled_controls_equal_the_leg_mapping_and_ctrl(robot):
     rng = np.random.default_rng(3)
     T, n = 6, 9
     mappings = [LegMapping(hip_amplitude=rng.uniform(0, 1.5), knee_lift=rng.uniform(0, 1.5),
-                           duty_factor=rng.uniform(0.05, 0.95), shape=("sine", "warped")[i % 2]) for i in range(n)]
+                           duty_factor=rng.uniform(0.05, 0.95), shape=SHAPES[i % 3]) for i in range(n)]
     x = rng.normal(0, 2, (T, n, 4)) * 10.0 ** rng.integers(-8, 3, (T, n, 4))
     v = rng.normal(0, 10, (T, n, 4))
     x[0, 0, 0], x[1, 1, 2], v[2, 2, 1], x[3, 3, 3], v[4, 5, 0] = np.nan, np.inf, -np.inf, 0.0, 0.0
     x[5, 4] = -0.0
     ramps = np.array([0.0, 0.3, 1.0, 1.0, 0.7, 1.0])
-    for batch in (MappingBatch.of(mappings), MappingBatch.of([mappings[0]] * n), MappingBatch.of([mappings[1]] * n)):
+    for batch in [MappingBatch.of(mappings)] + [MappingBatch.of([mappings[k]] * n) for k in range(3)]:
         for turn in (None, 1.0 + rng.uniform(-0.5, 0.5, (n, 1)) * np.array([-1.0, 1.0, -1.0, 1.0])):
             c, bad = kernels.controls(batch, x, v, 1.8, 6.3, ramps, turn, spec.layout)
             c_ref, bad_ref = numpy_controls(spec, batch, x, v, 1.8, 6.3, ramps, turn)
@@ -79,7 +79,7 @@ from cpg_mj.sim.config import SimConfig
 from cpg_mj.sim.simulation import Simulation
 S = Simulation(SimConfig(seconds=1.2, switch_blend_cycles=0.5), [parse_schedule("0:trot,40:walk,80:bound")] * 4,
                [1, 2, 3, 4], frequencies=[[(0, 2.0), (30, 2.4)]] * 4, max_frequency_hz=3.0,
-               mappings=[LegMapping(shape="sine"), LegMapping(duty_factor=0.8), LegMapping(),
+               mappings=[LegMapping(shape="sine"), LegMapping(duty_factor=0.8), LegMapping(shape="linear"),
                          LegMapping(shape="sine", duty_factor=0.6)],
                kicks=[[(50, np.array([0.3, 0.1, 0]))], [(20, np.array([1e9, 0, 0]))], [], []])
 for k in range(30):
@@ -93,7 +93,7 @@ np.savez(sys.argv[1], failure=np.array(S.failure), **S.rec.a)
 
 
 def test_a_steered_run_with_a_divergence_is_the_same_with_the_kernels_off():
-    """Per-step frequency steering, a turn, switches with blends, both hip shapes, a kick and
+    """Per-step frequency steering, a turn, switches with blends, all three hip shapes, a kick and
     a simulation that diverges: every recorded array and failure, kernels on and off."""
     with tempfile.TemporaryDirectory() as d:
         out = {}

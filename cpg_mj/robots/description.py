@@ -21,7 +21,7 @@ controller needs; everything else is derived from the model and recorded (docs/r
     hip_amplitude = 0.25
     knee_lift = 0.7
     duty_factor = 0.7
-    shape = "warped"     # the hip: "warped" (stance over the duty factor) or "sine"
+    shape = "warped"     # the hip: "warped" (stance over the duty factor), "linear" (constant-speed stance) or "sine"
 
     [servo]              # optional, each a table { hip =, knee =, hold = }
     torque_limit = { hip = 23.7 }       # N m

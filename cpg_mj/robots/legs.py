@@ -24,8 +24,17 @@ Two shapes (``LegMapping.shape``):
     hip_amplitude cos(2 pi psi)``. The hip retracts over ``d T`` and protracts over ``(1 -
     d) T``; the switches fall at the hip's extremes, where its velocity is zero on both
     sides, so the target is smooth (C1). The knee lifts during swing only, a raised cosine
-    over the whole swing. The foot is most forward at ``phi = 0`` in both shapes, so
+    over the whole swing. The foot is most forward at ``phi = 0`` in every shape, so
     touchdowns keep the network's phases.
+``"linear"``
+    The hip sweeps back at a constant angular velocity over the stance, ``p = 1 - 2 phi /
+    d``, as a foot that stays put under a body moving at a steady speed needs (the warped
+    hip's cosine is still at both ends of the stance and fastest in its middle, so the
+    foot must slide or the body surge). The swing returns it along the cubic that leaves
+    and meets the stance's velocity (``p(s) = -4 s^3 + 6 s^2 - 1 + m (2 s^3 - 3 s^2 + s)``,
+    ``s = (phi - d) / (1 - d)``, ``m = -2 (1 - d) / d``), so the target is C1; it overshoots
+    the stance's ends by a few percent of the swing (2% at ``d = 0.7``). ``hip =
+    hip_amplitude r p`` and the knee as for ``"warped"``.
 """
 
 from __future__ import annotations
@@ -49,7 +58,7 @@ MAPPING_BOUNDS = {
 }
 """Bounds of the leg mapping's numeric fields (hip and knee in rad, duty factor a fraction)."""
 
-SHAPES = ("sine", "warped")
+SHAPES = ("sine", "warped", "linear")
 """The hip shapes (see the module docstring)."""
 
 
@@ -70,7 +79,7 @@ class LegMapping:
         knee_lift: knee offset at mid-swing, positive = lift (rad), in [0, pi/2].
         duty_factor: fraction of each cycle the foot is down, 0 < d < 1 (``"sine"``: the
             width of the lift window only; ``"warped"``: the hip's stance fraction).
-        shape: ``"sine"`` or ``"warped"`` (see the module docstring).
+        shape: ``"sine"``, ``"warped"`` or ``"linear"`` (see the module docstring).
     """
 
     hip_amplitude: float = dataclasses.field(default=0.25, metadata={"help": "hip swing amplitude, rad"})
@@ -132,6 +141,22 @@ def lift_window(phase, duty_factor: float) -> np.ndarray:
     return np.where(inside, 0.5 * (1.0 + np.cos(2.0 * np.pi * s / w)), 0.0)
 
 
+def linear_hip(phase, duty_factor) -> np.ndarray:
+    """The ``"linear"`` hip in [-1, 1] (a few percent beyond in swing) at each phase: a
+    constant-velocity stance from 1 to -1 over ``[0, d)``, a C1 cubic swing back."""
+    phi = np.mod(np.asarray(phase, dtype=float), 1.0)
+    d = np.asarray(duty_factor, dtype=float)
+    stance = 1.0 - 2.0 * (phi / d)
+    s = (phi - d) / (1.0 - d)
+    m = -2.0 * (1.0 - d) / d
+    swing = ((-4.0 * s + 6.0) * s) * s - 1.0 + m * (((2.0 * s - 3.0) * s + 1.0) * s)
+    return np.where(phi < d, stance, swing)
+
+
+SHAPE_CODES = {"sine": 0, "warped": 1, "linear": 2}
+"""Each shape's code in :attr:`MappingBatch.columns` (the compiled kernels' switch)."""
+
+
 def warped_phase(phase, duty_factor: float) -> np.ndarray:
     """The warped phase ``psi`` in [0, 1): stance ``[0, d)`` maps onto ``[0, 1/2)``, swing
     ``[d, 1)`` onto ``[1/2, 1)`` (both linear)."""
@@ -162,16 +187,17 @@ class MappingBatch:
 
         return cls(col("hip_amplitude"), col("knee_lift"), col("duty_factor"), tuple(m.shape for m in mappings))
 
-    @functools.cached_property
-    def warped_mask(self) -> np.ndarray:
-        """(n, 1): which simulations' mapping has the warped shape."""
-        return np.array([s == "warped" for s in self.shapes]).reshape(-1, 1)
+    def shape_mask(self, shape: str) -> np.ndarray:
+        """(n, 1): which simulations' mapping has ``shape``."""
+        return np.array([s == shape for s in self.shapes]).reshape(-1, 1)
 
     @functools.cached_property
     def columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(n,) contiguous: hip amplitude, knee lift, duty factor, and the warped shape."""
-        return tuple(np.ascontiguousarray(c[:, 0]) for c in (self.hip_amplitude, self.knee_lift, self.duty_factor,
-                                                              self.warped_mask))
+        """(n,) contiguous: hip amplitude, knee lift, duty factor, and the shape's code
+        (:data:`SHAPE_CODES`)."""
+        codes = np.array([SHAPE_CODES[s] for s in self.shapes], dtype=np.int64)
+        return tuple(np.ascontiguousarray(c[:, 0]) for c in (self.hip_amplitude, self.knee_lift,
+                                                              self.duty_factor)) + (codes,)
 
     def with_row(self, i: int, mapping: LegMapping) -> "MappingBatch":
         """A copy with simulation ``i``'s mapping replaced."""
@@ -209,7 +235,9 @@ def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omeg
         for ``shape = "warped"``, ``hip_offset = hip_amplitude * ramp * r cos(2 pi psi)``
         with ``psi = warped_phase(phase, duty_factor)`` and ``r`` the oscillator's
         normalised radius (1 on the limit cycle, so a network still growing onto it moves
-        the hip less), and ``knee_offset = knee_lift * ramp * lift_window(psi, 1/2)``.
+        the hip less), and ``knee_offset = knee_lift * ramp * lift_window(psi, 1/2)``;
+        for ``shape = "linear"``, ``hip_offset = hip_amplitude * ramp * r *
+        linear_hip(phase, duty_factor)`` and the knee as for ``"warped"``.
 
     Raises:
         ParameterError: ``amplitude`` or ``omega`` is not a positive finite number.
@@ -223,18 +251,23 @@ def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omeg
     v = np.asarray(v, dtype=float)
     ramp = np.asarray(ramp, dtype=float)
     phase = oscillator_phase(x, v, omega)
-    warped = mapping.warped_mask if isinstance(mapping, MappingBatch) else np.array([[mapping.shape == "warped"]])
+    batch = isinstance(mapping, MappingBatch)
+    masks = {s: mapping.shape_mask(s) if batch else np.array([[mapping.shape == s]]) for s in SHAPES}
     hip = knee = None
-    if warped.any():
+    if not masks["sine"].all():
         psi = warped_phase(phase, mapping.duty_factor)
         radius = np.hypot(x, v / omega) / amplitude
-        hip = mapping.hip_amplitude * ramp * radius * np.cos(2.0 * np.pi * psi)
         knee = mapping.knee_lift * ramp * lift_window(psi, 0.5)
-    if not warped.all():
+        if masks["warped"].any():
+            hip = mapping.hip_amplitude * ramp * radius * np.cos(2.0 * np.pi * psi)
+        if masks["linear"].any():
+            hip_l = mapping.hip_amplitude * ramp * radius * linear_hip(phase, mapping.duty_factor)
+            hip = hip_l if hip is None else np.where(masks["linear"], hip_l, hip)
+    if masks["sine"].any():
         hip_s = (mapping.hip_amplitude / amplitude) * ramp * x
         knee_s = mapping.knee_lift * ramp * lift_window(phase, mapping.duty_factor)
-        hip = hip_s if hip is None else np.where(warped, hip, hip_s)
-        knee = knee_s if knee is None else np.where(warped, knee, knee_s)
+        hip = hip_s if hip is None else np.where(masks["sine"], hip_s, hip)
+        knee = knee_s if knee is None else np.where(masks["sine"], knee_s, knee)
     shape = np.broadcast_shapes(hip.shape, knee.shape)
     if hip.shape != shape:
         hip = np.broadcast_to(hip, shape).copy()

@@ -20,10 +20,11 @@ import math
 
 import numpy as np
 
-from cpg_mj.robots.legs import SWING_CENTRE
+from cpg_mj.robots.legs import SHAPE_CODES, SWING_CENTRE
 from cpg_mj.util import jit
 
 TWO_PI = 2.0 * np.pi
+SINE, WARPED, LINEAR = SHAPE_CODES["sine"], SHAPE_CODES["warped"], SHAPE_CODES["linear"]
 
 MAX_SUM = 128
 """The most actuators and substeps :func:`power_stats` sums (one block of numpy's pairwise
@@ -55,36 +56,46 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
     T, n, _ = x.shape
     args = np.empty((2, T, n, 4))
     inside = np.empty((T, n, 4), dtype=np.bool_)
-    ha, kl, duty, warped = mapping.columns
-    jit.compiled(_leg_phases)(theta, duty, warped, args, inside)
+    ha, kl, duty, shape = mapping.columns
+    linear = np.empty((T, n, 4)) if (shape == LINEAR).any() else args[0, :1, :1]  # read only where linear
+    jit.compiled(_leg_phases)(theta, duty, shape, args, inside, linear)
     cosines = np.cos(args)
     radius = np.hypot(x, vo) / amplitude
     ctrl = np.empty((n, T, layout.nu))
     bad = np.empty((n, T), dtype=np.bool_)
     turn = turn_factor is not None  # without a turn, any (n, 4) array stands in: the kernel does not read it
-    jit.compiled(_leg_ctrl)(x, cosines, inside, radius, ramps, ha, kl, float(amplitude), warped,
+    jit.compiled(_leg_ctrl)(x, cosines, inside, radius, linear, ramps, ha, kl, float(amplitude), shape,
                             turn_factor if turn else cosines[0, 0], turn, layout.neutral, layout.hip_ids,
                             layout.knee_ids, layout.hip_sign, layout.knee_sign, layout.lo, layout.hi, ctrl, bad)
     return ctrl, bad
 
 
-def _leg_phases(theta, duty, warped, args, inside):  # pragma: no cover - compiled
+def _leg_phases(theta, duty, shape, args, inside, linear):  # pragma: no cover - compiled
     """From ``theta = arctan2(-v / omega, x)``: the arguments of the hip's and the knee
-    window's cosines, ``args`` (2, T, n, 4), and where the knee window is open,
-    ``inside``; as ``oscillator_phase``, ``warped_phase`` and ``lift_window``."""
+    window's cosines, ``args`` (2, T, n, 4), where the knee window is open, ``inside``,
+    and the linear hip ``linear`` (T, n, 4) of the simulations of that shape; as
+    ``oscillator_phase``, ``warped_phase``, ``linear_hip`` and ``lift_window``."""
     T, n, m = theta.shape
     for t in range(T):
         for i in range(n):
             d = duty[i]
             for j in range(m):
                 phase = np.mod(theta[t, i, j] / TWO_PI, 1.0)
-                if warped[i]:
+                if shape[i] != SINE:
                     phi = np.mod(phase, 1.0)
                     if phi < d:
                         psi = 0.5 * phi / d
                     else:
                         psi = 0.5 + 0.5 * (phi - d) / (1.0 - d)
                     args[0, t, i, j] = TWO_PI * psi
+                    if shape[i] == LINEAR:
+                        if phi < d:
+                            p = 1.0 - 2.0 * (phi / d)
+                        else:
+                            u = (phi - d) / (1.0 - d)
+                            p = ((-4.0 * u + 6.0) * u) * u - 1.0 + (-2.0 * (1.0 - d) / d) * (((2.0 * u - 3.0) * u
+                                                                                              + 1.0) * u)
+                        linear[t, i, j] = p
                     w = 1.0 - 0.5
                     s = np.mod(psi - SWING_CENTRE + 0.5, 1.0) - 0.5
                 else:
@@ -95,7 +106,7 @@ def _leg_phases(theta, duty, warped, args, inside):  # pragma: no cover - compil
                 args[1, t, i, j] = TWO_PI * s / w
 
 
-def _leg_ctrl(x, cosines, inside, radius, ramp, hip_amplitude, knee_lift, amplitude, warped, turn_factor, turn,
+def _leg_ctrl(x, cosines, inside, radius, linear, ramp, hip_amplitude, knee_lift, amplitude, shape, turn_factor, turn,
               neutral, hip_ids, knee_ids, hip_sign, knee_sign, lo, hi, ctrl, bad):  # pragma: no cover - compiled
     """Hip and knee targets (``leg_targets``), the turn, and the clipped controls
     (``RobotSpec.ctrl``) into ``ctrl`` (n, T, nu); ``bad`` (n, T) a non-finite target."""
@@ -108,8 +119,10 @@ def _leg_ctrl(x, cosines, inside, radius, ramp, hip_amplitude, knee_lift, amplit
         for i in range(n):
             finite = True
             for j in range(m):
-                if warped[i]:
+                if shape[i] == WARPED:
                     h = hip_amplitude[i] * r * radius[t, i, j] * cosines[0, t, i, j]
+                elif shape[i] == LINEAR:
+                    h = hip_amplitude[i] * r * radius[t, i, j] * linear[t, i, j]
                 else:
                     h = (hip_amplitude[i] / amplitude) * r * x[t, i, j]
                 window = 0.5 * (1.0 + cosines[1, t, i, j]) if inside[t, i, j] else 0.0
