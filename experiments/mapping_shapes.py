@@ -1,5 +1,6 @@
-"""The two hip shapes side by side: the symmetric sine and the phase-warped hip whose duty
-factor is real, for every mode at one duty factor (cpg_mj.robots.legs).
+"""The hip shapes side by side: the symmetric sine and the phase-warped hip whose duty
+factor is real (``--shapes`` adds the linear-stance hip), for every mode at one duty
+factor (cpg_mj.robots.legs).
 
 Prints, per mode and shape: upright seeds, forward speed, CoT, slip ratio, the most
 touchdowns per cycle of any foot (1.0: every foot lands once per cycle), the footfall error
@@ -9,6 +10,7 @@ generated from it).
     python experiments/mapping_shapes.py                        # our quadruped, duty 0.75, 10 s x 2 seeds
     python experiments/mapping_shapes.py --duty 0.6 --seconds 20 --seeds 3 --json out.json
     python experiments/mapping_shapes.py --robots quadruped,go1,spot --seconds 10 --seeds 1   # each robot's own mapping
+    python experiments/mapping_shapes.py --shapes sine,warped,linear
 
 With ``--robots`` it also compares the shapes on each listed robot at that robot's own
 mapping (its description's ``[mapping]``, only the shape changed): modes upright, modes
@@ -24,6 +26,7 @@ import statistics
 import sys
 
 import cpg_mj
+from cpg_mj.robots.legs import SHAPES
 
 
 def median(values) -> float:
@@ -37,11 +40,17 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--robots", default="", help="comma-separated robots to compare at their own mappings")
+    p.add_argument("--shapes", default="sine,warped", help="hip shapes to compare, comma-separated")
     p.add_argument("--json", help="also write the table as JSON to this file")
     a = p.parse_args(argv)
+    shapes = a.shapes.split(",")
+    bad = [x for x in shapes if x not in SHAPES]
+    if bad or not shapes:
+        print(f"mapping_shapes: --shapes must be among {', '.join(SHAPES)}, got {a.shapes!r}", file=sys.stderr)
+        return 2
     robot = cpg_mj.get_robot(a.robot)
     rows = []
-    for shape in ("sine", "warped"):
+    for shape in shapes:
         mapping = dataclasses.replace(robot.mapping, duty_factor=a.duty, shape=shape)
         res = cpg_mj.evaluate(robot, seconds=a.seconds, seeds=a.seeds, mapping=mapping)
         for r in sorted(res.table, key=lambda r: [m.name for m in res.modes].index(r["name"])):
@@ -59,7 +68,7 @@ def main(argv=None) -> int:
     robot_rows = []
     for name in [n for n in a.robots.split(",") if n]:
         spec = cpg_mj.get_robot(name)
-        for shape in ("sine", "warped"):
+        for shape in shapes:
             res = cpg_mj.evaluate(spec, seconds=a.seconds, seeds=a.seeds,
                                   mapping=dataclasses.replace(spec.mapping, shape=shape))
             t = res.table
