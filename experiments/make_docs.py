@@ -827,16 +827,21 @@ def _feasible(tune: Run, mode: str, speed: float) -> str:
     return "-"
 
 
+GO1_STIFF_RUNS = (("matched-go1-stiff", "tune-go1-stiff"), ("matched-go1-stiff480", "tune-go1-stiff480"))
+"""Go1's searches with the servo stiffness too: (matched run, tune run), by budget."""
+
+
 def budget_table(runs: list[Run]) -> str:
     """Go1's cheapest eligible tuned gait per speed at two budgets (and with the servo
-    stiffness searched, where run), each with its slip ratio and whether its search met the
-    slip bound, beside the shared mapping's cheapest, and each one's change against it."""
+    stiffness searched, at each budget run), each with its slip ratio and whether its search
+    met the slip bound, beside the shared mapping's cheapest, and each one's change against
+    it."""
     by = {r.name: r for r in runs}
     if not {"matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1"} <= set(by):
         return "No stored runs yet: see the commands above."
     fair = {round(x["speed_mps"], 6): x for x in by["fair-go1"].json("comparison.json")["speeds"]}
-    stiff = {round(x["speed_mps"], 6): x for x in by["matched-go1-stiff"].json("matched.json")["speeds"]} \
-        if {"matched-go1-stiff", "tune-go1-stiff"} <= set(by) else None
+    stiff = [(by[m], by[t], {round(x["speed_mps"], 6): x for x in by[m].json("matched.json")["speeds"]})
+             for m, t in GO1_STIFF_RUNS if {m, t} <= set(by)]
 
     def gait(mode, cot, slip, tune: Run, v) -> str:
         return f"{mode}, {ci(cot)} (slip {slip:.2f}; search within the bound: {_feasible(tune, mode, v)})"
@@ -859,16 +864,21 @@ def budget_table(runs: list[Run]) -> str:
         full, change = cheapest(sp, by["tune-go1-full"], shared)
         old = "-" if f is None else gait(f["tuned"]["mode"], f["tuned"]["cot"], f["tuned"]["slip_ratio"], by["tune-go1"], v)
         cells = [f"{sp['speed_mps']:g}", full, old]
-        if stiff is not None:
-            text, c = cheapest(stiff.get(v), by["tune-go1-stiff"], shared)
+        for _, tune, st in stiff:
+            text, c = cheapest(st.get(v), tune, shared)
             cells.append(text + (f", change {c}" if c != "-" else ""))
         rows.append(cells + ["-" if f is None else f"{shared['mode']}, {ci(shared['cot'])} (slip {shared['slip_ratio']:.2f})",
                              change])
     head = (["speed m/s", "default budget (240): cheapest, CoT", "budget 48: cheapest, CoT"]
-            + (["default budget, servo stiffness searched too"] if stiff is not None else [])
+            + [f"budget {_budget(t)}, servo stiffness searched too" for _, t, _ in stiff]
             + ["shared mapping: cheapest, CoT", "change (default budget)"])
-    shown = [by["matched-go1-full"]] + ([by["matched-go1-stiff"]] if stiff is not None else [])
+    shown = [by["matched-go1-full"]] + [m for m, _, _ in stiff]
     return table(head, rows) + "\n\n" + "\n\n".join(provenance(r, "go1, fresh seeds") for r in shown)
+
+
+def _budget(tune: Run) -> str:
+    """A tune run's evaluations per mode and speed."""
+    return f"{tune.json('tune.json')['config']['budget']:g}"
 
 
 def cli_reference() -> str:
@@ -1115,7 +1125,8 @@ BLOCKS: dict[str, Block] = {
     "convergence": Block(convergence_table, ("convergence",),
                          ("python experiments/convergence.py --json DIR/convergence.json",), ("convergence.json",)),
     "mapping-shapes": Block(mapping_shapes_table, ("mapping-shapes",),
-                            ("python experiments/mapping_shapes.py --json DIR/mapping_shapes.json",),
+                            ("python experiments/mapping_shapes.py --shapes sine,warped,linear --robots quadruped,dmc-quadruped,go1,go2,"
+                             "mini-cheetah,spot --json DIR/mapping_shapes.json",),
                             ("mapping_shapes.json",)),
     "tune-quadruped": Block(tune_table, ("tune-quadruped",), ("cpg-mj tune --out DIR",), ("tune.json",)),
     "matched-quadruped": Block(matched_table, ("matched-quadruped",), (MATCHED,), ("matched.json",)),
@@ -1136,10 +1147,12 @@ BLOCKS: dict[str, Block] = {
                          ("matched.json",)),
     "fair-go1": Block(fair_table, ("fair-go1",), (FAIR,), ("comparison.json",)),
     "go1-budget": Block(budget_table, ("matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1",
-                                       "matched-go1-stiff", "tune-go1-stiff"),
+                                       *(r for pair in GO1_STIFF_RUNS for r in pair)),
                         (GO1_TUNE.replace("DIR", "T") + " && " + GO1_EVAL, GO1_TUNE, FAIR,
                          "cpg-mj tune --robot go1 --budget 48 --set tune.slip_max=0.25 --out DIR",
-                         GO1_STIFF.replace("DIR", "T") + " && " + GO1_EVAL, GO1_STIFF),
+                         GO1_STIFF.replace("DIR", "T") + " && " + GO1_EVAL, GO1_STIFF,
+                         GO1_STIFF.replace("--out", "--budget 480 --out").replace("DIR", "T") + " && " + GO1_EVAL,
+                         GO1_STIFF.replace("--out", "--budget 480 --out")),
                         many=True),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),

@@ -179,6 +179,27 @@ def test_relative_links_resolve():
     assert bad == []
 
 
+def _anchors(page: Path) -> set[str]:
+    """The anchors of a page's headings, as GitHub makes them."""
+    out = set()
+    for line in page.read_text().splitlines():
+        m = re.match(r"#+ (.*)", line)
+        if m:
+            out.add(re.sub(r"[^\w\- ]", "", m.group(1).strip().lower()).replace(" ", "-"))
+    return out
+
+
+def test_links_to_a_heading_find_it():
+    bad = []
+    for page in PAGES:
+        for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text()):
+            path, _, anchor = target.partition("#")
+            dest = page.parent / path if path else page
+            if anchor and not re.match(r"[a-z]+:", path) and dest.suffix == ".md" and anchor not in _anchors(dest):
+                bad.append(f"{page.relative_to(ROOT)}: {target}")
+    assert bad == []
+
+
 def _text_files(folder: Path):
     for p in sorted(folder.rglob("*")) if folder.is_dir() else [folder]:
         if not p.is_file() or "__pycache__" in p.parts or p == Path(__file__).resolve():
