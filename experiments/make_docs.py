@@ -827,8 +827,9 @@ def _feasible(tune: Run, mode: str, speed: float) -> str:
     return "-"
 
 
-GO1_STIFF_RUNS = (("matched-go1-stiff", "tune-go1-stiff"), ("matched-go1-stiff480", "tune-go1-stiff480"))
-"""Go1's searches with the servo stiffness too: (matched run, tune run), by budget."""
+GO1_STIFF_RUNS = (("matched-go1-stiff", "tune-go1-stiff"), ("matched-go1-linear", "tune-go1-linear"))
+"""Go1's searches with the servo stiffness too: (matched run, tune run), by budget and hip
+shape."""
 
 
 def budget_table(runs: list[Run]) -> str:
@@ -870,7 +871,7 @@ def budget_table(runs: list[Run]) -> str:
         rows.append(cells + ["-" if f is None else f"{shared['mode']}, {ci(shared['cot'])} (slip {shared['slip_ratio']:.2f})",
                              change])
     head = (["speed m/s", "default budget (240): cheapest, CoT", "budget 48: cheapest, CoT"]
-            + [f"budget {_budget(t)}, servo stiffness searched too" for _, t, _ in stiff]
+            + [f"budget {_budget(t)}, servo stiffness searched too{_shape(t)}" for _, t, _ in stiff]
             + ["shared mapping: cheapest, CoT", "change (default budget)"])
     shown = [by["matched-go1-full"]] + [m for m, _, _ in stiff]
     return table(head, rows) + "\n\n" + "\n\n".join(provenance(r, "go1, fresh seeds") for r in shown)
@@ -879,6 +880,12 @@ def budget_table(runs: list[Run]) -> str:
 def _budget(tune: Run) -> str:
     """A tune run's evaluations per mode and speed."""
     return f"{tune.json('tune.json')['config']['budget']:g}"
+
+
+def _shape(tune: Run) -> str:
+    """', linear hip' for a tune run of a hip shape other than the default, else ''."""
+    shape = tune.json("tune.json")["config"]["sim"]["mapping"].get("shape", "warped")
+    return "" if shape == "warped" else f", {shape} hip"
 
 
 def cli_reference() -> str:
@@ -1151,8 +1158,8 @@ BLOCKS: dict[str, Block] = {
                         (GO1_TUNE.replace("DIR", "T") + " && " + GO1_EVAL, GO1_TUNE, FAIR,
                          "cpg-mj tune --robot go1 --budget 48 --set tune.slip_max=0.25 --out DIR",
                          GO1_STIFF.replace("DIR", "T") + " && " + GO1_EVAL, GO1_STIFF,
-                         GO1_STIFF.replace("--out", "--budget 480 --out").replace("DIR", "T") + " && " + GO1_EVAL,
-                         GO1_STIFF.replace("--out", "--budget 480 --out")),
+                         GO1_STIFF.replace("--out", "--set mapping.shape=linear --out").replace("DIR", "T") + " && "
+                         + GO1_EVAL, GO1_STIFF.replace("--out", "--set mapping.shape=linear --out")),
                         many=True),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),
