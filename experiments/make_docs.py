@@ -874,7 +874,37 @@ def budget_table(runs: list[Run]) -> str:
             + [f"budget {_budget(t)}, servo stiffness searched too{_shape(t)}" for _, t, _ in stiff]
             + ["shared mapping: cheapest, CoT", "change (default budget)"])
     shown = [by["matched-go1-full"]] + [m for m, _, _ in stiff]
-    return table(head, rows) + "\n\n" + "\n\n".join(provenance(r, "go1, fresh seeds") for r in shown)
+    again = _shared_again(by, fair, stiff)
+    return (table(head, rows) + ("\n\n" + again if again else "") + "\n\n"
+            + "\n\n".join(provenance(r, "go1, fresh seeds") for r in shown + ([by["matched-go1-shared"]] if again
+                                                                                else [])))
+
+
+def _shared_again(by: dict, fair: dict, stiff: list) -> str:
+    """The shared mapping made and evaluated again (``matched-go1-shared``): its cheapest
+    eligible mode per speed beside the stored one, and each stiffness search's change
+    against it."""
+    if "matched-go1-shared" not in by:
+        return ""
+    parts, changes = [], []
+    for sp in by["matched-go1-shared"].json("matched.json")["speeds"]:
+        v = round(sp["speed_mps"], 6)
+        row = next((r for r in sp["rows"] if r["mode"] == sp["selection"]["selected"]), None)
+        old = fair.get(v, {}).get("shared")
+        if row is None:
+            parts.append(f"{v:g} m/s nothing eligible")
+            continue
+        parts.append(f"{v:g} m/s {row['mode']} {ci(row['cot'])}"
+                     + (f" (stored: {old['mode']} {ci(old['cot'])})" if old else ""))
+        for _, t, st in stiff:
+            got = st.get(v)
+            best = None if got is None else next((r for r in got["rows"] if r["mode"] == got["selection"]["selected"]),
+                                                 None)
+            if best is not None:
+                changes.append(f"servo stiffness searched{_shape(t)}, {v:g} m/s: {best['mode']} "
+                               f"{best['cot'][0] / row['cot'][0] - 1:+.1%}")
+    return ("The shared mapping made again (its frequency line search) and evaluated at a later commit, cheapest "
+            f"eligible: {'; '.join(parts)}. Against it: {'; '.join(changes) or 'no stiffness search at these speeds'}.")
 
 
 def _budget(tune: Run) -> str:
@@ -1154,12 +1184,14 @@ BLOCKS: dict[str, Block] = {
                          ("matched.json",)),
     "fair-go1": Block(fair_table, ("fair-go1",), (FAIR,), ("comparison.json",)),
     "go1-budget": Block(budget_table, ("matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1",
-                                       *(r for pair in GO1_STIFF_RUNS for r in pair)),
+                                       *(r for pair in GO1_STIFF_RUNS for r in pair), "matched-go1-shared"),
                         (GO1_TUNE.replace("DIR", "T") + " && " + GO1_EVAL, GO1_TUNE, FAIR,
                          "cpg-mj tune --robot go1 --budget 48 --set tune.slip_max=0.25 --out DIR",
                          GO1_STIFF.replace("DIR", "T") + " && " + GO1_EVAL, GO1_STIFF,
                          GO1_STIFF.replace("--out", "--set mapping.shape=linear --out").replace("DIR", "T") + " && "
-                         + GO1_EVAL, GO1_STIFF.replace("--out", "--set mapping.shape=linear --out")),
+                         + GO1_EVAL, GO1_STIFF.replace("--out", "--set mapping.shape=linear --out"),
+                         "cpg-mj tune --robot go1 --params frequency_hz --budget 48 --set mapping.shape=sine "
+                         "--set tune.slip_max=10 --out T && " + GO1_EVAL),
                         many=True),
     "cli-reference": Block(cli_reference),
     "config-keys": Block(config_keys),
