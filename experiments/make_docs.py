@@ -827,9 +827,11 @@ def _feasible(tune: Run, mode: str, speed: float) -> str:
     return "-"
 
 
-GO1_STIFF_RUNS = (("matched-go1-stiff", "tune-go1-stiff"), ("matched-go1-linear", "tune-go1-linear"))
-"""Go1's searches with the servo stiffness too: (matched run, tune run), by budget and hip
-shape."""
+GO1_STIFF_COLUMNS = ((("matched-go1-stiff", "tune-go1-stiff"),),
+                     (("matched-go1-linear", "tune-go1-linear"), ("matched-go1-linear26", "tune-go1-linear26")))
+"""Go1's searches with the servo stiffness too, a column each (by hip shape): its (matched
+run, tune run) pairs, of one budget and shape, each of some speeds."""
+GO1_STIFF_RUNS = tuple(r for col in GO1_STIFF_COLUMNS for pair in col for r in pair)
 
 
 def budget_table(runs: list[Run]) -> str:
@@ -841,8 +843,7 @@ def budget_table(runs: list[Run]) -> str:
     if not {"matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1"} <= set(by):
         return "No stored runs yet: see the commands above."
     fair = {round(x["speed_mps"], 6): x for x in by["fair-go1"].json("comparison.json")["speeds"]}
-    stiff = [(by[m], by[t], {round(x["speed_mps"], 6): x for x in by[m].json("matched.json")["speeds"]})
-             for m, t in GO1_STIFF_RUNS if {m, t} <= set(by)]
+    stiff = [c for c in (_stiff_column(by, col) for col in GO1_STIFF_COLUMNS) if c is not None]
 
     def gait(mode, cot, slip, tune: Run, v) -> str:
         return f"{mode}, {ci(cot)} (slip {slip:.2f}; search within the bound: {_feasible(tune, mode, v)})"
@@ -865,15 +866,15 @@ def budget_table(runs: list[Run]) -> str:
         full, change = cheapest(sp, by["tune-go1-full"], shared)
         old = "-" if f is None else gait(f["tuned"]["mode"], f["tuned"]["cot"], f["tuned"]["slip_ratio"], by["tune-go1"], v)
         cells = [f"{sp['speed_mps']:g}", full, old]
-        for _, tune, st in stiff:
-            text, c = cheapest(st.get(v), tune, shared)
+        for _, _, st in stiff:
+            text, c = cheapest(*st.get(v, (None, None)), shared)
             cells.append(text + (f", change {c}" if c != "-" else ""))
         rows.append(cells + ["-" if f is None else f"{shared['mode']}, {ci(shared['cot'])} (slip {shared['slip_ratio']:.2f})",
                              change])
     head = (["speed m/s", "default budget (240): cheapest, CoT", "budget 48: cheapest, CoT"]
             + [f"budget {_budget(t)}, servo stiffness searched too{_shape(t)}" for _, t, _ in stiff]
             + ["shared mapping: cheapest, CoT", "change (default budget)"])
-    shown = [by["matched-go1-full"]] + [m for m, _, _ in stiff]
+    shown = [by["matched-go1-full"]] + [m for ms, _, _ in stiff for m in ms]
     again = _shared_again(by, fair, stiff)
     return (table(head, rows) + ("\n\n" + again if again else "") + "\n\n"
             + "\n\n".join(provenance(r, "go1, fresh seeds") for r in shown + ([by["matched-go1-shared"]] if again
@@ -897,7 +898,7 @@ def _shared_again(by: dict, fair: dict, stiff: list) -> str:
         parts.append(f"{v:g} m/s {row['mode']} {ci(row['cot'])}"
                      + (f" (stored: {old['mode']} {ci(old['cot'])})" if old else ""))
         for _, t, st in stiff:
-            got = st.get(v)
+            got = st.get(v, (None,))[0]
             best = None if got is None else next((r for r in got["rows"] if r["mode"] == got["selection"]["selected"]),
                                                  None)
             if best is not None:
@@ -905,6 +906,16 @@ def _shared_again(by: dict, fair: dict, stiff: list) -> str:
                                f"{best['cot'][0] / row['cot'][0] - 1:+.1%}")
     return ("The shared mapping made again (its frequency line search) and evaluated at a later commit, cheapest "
             f"eligible: {'; '.join(parts)}. Against it: {'; '.join(changes) or 'no stiffness search at these speeds'}.")
+
+
+def _stiff_column(by: dict, col) -> tuple | None:
+    """A stiffness column's stored matched runs, its first tune run, and ``{speed:
+    (matched speed, its tune run)}``; None if none of its runs is stored."""
+    pairs = [(by[m], by[t]) for m, t in col if {m, t} <= set(by)]
+    if not pairs:
+        return None
+    st = {round(x["speed_mps"], 6): (x, t) for m, t in pairs for x in m.json("matched.json")["speeds"]}
+    return [m for m, _ in pairs], pairs[0][1], st
 
 
 def _budget(tune: Run) -> str:
@@ -1112,6 +1123,7 @@ GO1_TUNE = "cpg-mj tune --robot go1 --set tune.slip_max=0.25 --out DIR"
 GO1_STIFF = ("cpg-mj tune --robot go1 --speeds 0.4 --params hip_amplitude,knee_lift,duty_factor,frequency_hz,"
              "stiffness_scale --set tune.slip_max=0.25 --out DIR")
 GO1_EVAL = "cpg-mj evaluate --robot go1 --gaits T/gaits.toml --no-video --out DIR"
+GO1_LINEAR26 = GO1_STIFF.replace("--speeds 0.4", "--speeds 0.2,0.6").replace("--out", "--set mapping.shape=linear --out")
 FAIR = "python experiments/fair_comparison.py --tuned MT MF --shared MS --out DIR (see docs/gaits.md)"
 
 BLOCKS: dict[str, Block] = {
@@ -1184,12 +1196,13 @@ BLOCKS: dict[str, Block] = {
                          ("matched.json",)),
     "fair-go1": Block(fair_table, ("fair-go1",), (FAIR,), ("comparison.json",)),
     "go1-budget": Block(budget_table, ("matched-go1-full", "tune-go1-full", "fair-go1", "tune-go1",
-                                       *(r for pair in GO1_STIFF_RUNS for r in pair), "matched-go1-shared"),
+                                       *GO1_STIFF_RUNS, "matched-go1-shared"),
                         (GO1_TUNE.replace("DIR", "T") + " && " + GO1_EVAL, GO1_TUNE, FAIR,
                          "cpg-mj tune --robot go1 --budget 48 --set tune.slip_max=0.25 --out DIR",
                          GO1_STIFF.replace("DIR", "T") + " && " + GO1_EVAL, GO1_STIFF,
                          GO1_STIFF.replace("--out", "--set mapping.shape=linear --out").replace("DIR", "T") + " && "
                          + GO1_EVAL, GO1_STIFF.replace("--out", "--set mapping.shape=linear --out"),
+                         GO1_LINEAR26.replace("DIR", "T") + " && " + GO1_EVAL, GO1_LINEAR26,
                          "cpg-mj tune --robot go1 --params frequency_hz --budget 48 --set mapping.shape=sine "
                          "--set tune.slip_max=10 --out T && " + GO1_EVAL),
                         many=True),
