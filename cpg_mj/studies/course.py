@@ -54,6 +54,7 @@ RUN_OUT_M = 6.0
 
 MAX_SLOPE_DEG = 25.0
 MAX_ROUGH_M = 0.1
+FRICTION_RANGE = (0.05, 2.0)
 MAX_SEGMENTS = 50
 MAX_COURSE_S = 600.0
 MAX_SPEED_MPS = 3.0
@@ -251,7 +252,7 @@ def _segment(d, i: int, where: str) -> Segment:
         speed_mps=speed,
         duration_s=_num(d, "duration_s", w, 0.0, MAX_COURSE_S, lo_open=True),
         length_m=_num(d, "length_m", w, 0.0, 1000.0, lo_open=True),
-        friction=_num(d, "friction", w, 0.05, 2.0),
+        friction=_num(d, "friction", w, *FRICTION_RANGE),
         slope_deg=_num(d, "slope_deg", w, -MAX_SLOPE_DEG, MAX_SLOPE_DEG, default=0.0),
         rough_m=_num(d, "rough_m", w, 0.0, MAX_ROUGH_M, default=0.0),
         pushes=tuple(out),

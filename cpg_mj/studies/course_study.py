@@ -34,12 +34,12 @@ import numpy as np
 
 from cpg_mj.metrics.physics import along_heading, path_length
 from cpg_mj.studies.controllers import Fixed, Scripted
-from cpg_mj.studies.course import MAX_ROUGH_M, MAX_SLOPE_DEG, Course, Segment
+from cpg_mj.studies.course import FRICTION_RANGE, MAX_ROUGH_M, MAX_SLOPE_DEG, Course, Segment
 from cpg_mj.studies.drive import run_course
 
 GROUND_LEVELS = {"slope_up": (4.0, 8.0, 12.0, 16.0), "slope_down": (4.0, 8.0, 12.0, 16.0),
                  "friction": (0.6, 0.4, 0.25, 0.15), "rough": (0.01, 0.02, 0.03)}
-LEVEL_RANGES = {"slope_up": (0.0, MAX_SLOPE_DEG), "slope_down": (0.0, MAX_SLOPE_DEG), "friction": (0.05, 2.0),
+LEVEL_RANGES = {"slope_up": (0.0, MAX_SLOPE_DEG), "slope_down": (0.0, MAX_SLOPE_DEG), "friction": FRICTION_RANGE,
                 "rough": (0.0, MAX_ROUGH_M)}
 """The levels a course segment allows of each kind of ground (deg, deg, mu, m)."""
 FLAT_M, FEATURE_M = 1.5, 3.0
