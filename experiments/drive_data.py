@@ -10,9 +10,12 @@
 * ``--transitions``: a ``cpg-mj transitions`` folder: the safe switches and their energy;
 * ``--scenarios``: a ``cpg-mj evaluate --scenario all`` folder: each mode's ground limits
   (the push limits, and the rest where no drive study is given);
-* ``--study`` (optional): an ``experiments/drive_study.py`` folder: the switches and the
-  ground measured closed loop with the tuned gaits on real terrain; they replace the
-  transitions' switches and the scenarios' slope, friction and rough limits.
+* ``--study`` (optional): one or more ``experiments/drive_study.py`` folders: the
+  switches and the ground measured closed loop with the tuned gaits on real terrain; they
+  replace the transitions' switches and the scenarios' slope, friction and rough limits.
+  Several folders (runs with ``--only``, ``--ground-speeds``, ``--levels``) are merged into
+  one study (:func:`cpg_mj.studies.drive_data.merge_studies`): every level at every speed,
+  each cell measured twice the same bit for bit.
 
 Each source's file hash, command and commit (from its manifest) go under ``provenance``.
 """
@@ -30,9 +33,11 @@ import numpy as np
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.studies.drive_data import (
     DriveData,
+    DriveDataError,
     closed_loop_from_study,
     curves_from_matched,
     ground_from_robustness,
+    merge_studies,
     switches_from_study,
     switches_from_transitions,
     terrain_from_study,
@@ -74,7 +79,7 @@ def main(argv=None) -> int:
     ap.add_argument("--matched", nargs="+", type=Path, required=True)
     ap.add_argument("--transitions", type=Path, default=None)
     ap.add_argument("--scenarios", type=Path, default=None)
-    ap.add_argument("--study", type=Path, default=None)
+    ap.add_argument("--study", nargs="+", type=Path, default=None)
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     robot = get_robot(a.robot)
@@ -101,12 +106,21 @@ def main(argv=None) -> int:
     else:
         notes.append("no push limits: a segment with a push is safe for no mode")
     if a.study is not None:
-        st, prov["study"] = source(a.study, "drive_study.json")
-        if st.get("robot") != robot.name:
-            sys.exit(f"drive_data: {a.study} is for robot {st.get('robot')}, not {robot.name}")
+        studies, prov["study"] = [], []
+        for f in a.study:
+            st, p = source(f, "drive_study.json")
+            if st.get("robot") != robot.name:
+                sys.exit(f"drive_data: {f} is for robot {st.get('robot')}, not {robot.name}")
+            studies.append(st)
+            prov["study"].append(p)
+        try:
+            st = merge_studies(studies)
+        except DriveDataError as e:
+            sys.exit(f"drive_data: {e}")
         partial = _partial_study(st)
         if partial:
-            sys.exit(f"drive_data: {a.study} is a partial drive study ({partial}): the data needs the whole study")
+            where = a.study[0] if len(a.study) == 1 else "the drive studies given"
+            sys.exit(f"drive_data: {where} is a partial drive study ({partial}): the data needs the whole study")
         switches, terrain = switches_from_study(st, list(curves)), terrain_from_study(st)
         closed = closed_loop_from_study(st)
         notes.append("switches, the ground (slopes, friction, rough) and each mode's closed-loop energy on flat "

@@ -523,9 +523,19 @@ def drive_table(run: Run) -> str:
 
 
 def drive_study_table(run: Run) -> str:
-    from cpg_mj.studies.drive_data import terrain_from_study, terrain_limit, terrain_ratio
+    return merged_study_table([run])
 
-    d = run.json("drive_study.json")
+
+def merged_study_table(runs: list[Run]) -> str:
+    """What the selector knows of the ground and the switches, from one drive study or
+    several merged (as ``drive_data.py --study A B ...`` merges them)."""
+    from cpg_mj.studies.drive_data import merge_studies, terrain_from_study, terrain_limit, terrain_ratio
+
+    if not runs:
+        return "No stored runs yet: see the commands above."
+    docs = [r.json("drive_study.json") for r in runs]
+    d = merge_studies(docs)
+    d["wall_s"] = sum(x["wall_s"] for x in docs)
     grounds = d["ground"] if isinstance(d["ground"], list) else [d["ground"]]
     speeds = [g["speed_mps"] for g in grounds]
     terrain, sw = terrain_from_study(d), d["switches"]
@@ -552,8 +562,8 @@ def drive_study_table(run: Run) -> str:
               f"speed (x ratios), seeds {', '.join(str(s) for s in grounds[0]['seeds'])}. Switches: "
               f"{sum(p['safe'] for p in pairs)} of {len(pairs)} safe at every speed of {sp} m/s both modes reach "
               f"(unsafe: {', '.join(unsafe) or 'none'}); excess energy {min(ex):.0f} to {max(ex):.0f} J. "
-              f"The study took {d['wall_s']:.0f} s.\n\n"
-            + provenance(run, f"{d['robot']}, modes {', '.join(d['modes'])}"))
+              f"The {'study' if len(runs) == 1 else f'{len(runs)} studies merged'} took {d['wall_s']:.0f} s.\n\n"
+            + "\n\n".join(provenance(r, f"{d['robot']}, modes {', '.join(d['modes'])}") for r in runs))
 
 
 def ramp_table(runs: list[Run]) -> str:
@@ -1154,8 +1164,12 @@ BLOCKS: dict[str, Block] = {
     "drive-speed-step": Block(drive_table, ("drive-speed-step",), ("cpg-mj drive --course speed-step --out DIR",),
                               ("drive.json",)),
     "drive-climb": Block(drive_table, ("drive-climb",), ("cpg-mj drive --course climb --out DIR",), ("drive.json",)),
-    "drive-study": Block(drive_study_table, ("drive-study",),
-                         ("python experiments/drive_study.py --robot quadruped --out DIR",), ("drive_study.json",)),
+    "drive-study": Block(merged_study_table, ("drive-study", "drive-ramp", "drive-ground-03"),
+                         ("python experiments/drive_study.py --robot quadruped --out DIR",
+                          "python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
+                          "--levels slope_up=12,13,14,15,16 --out DIR",
+                          "python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.3 --out DIR"),
+                         ("drive_study.json",), many=True),
     "drive-study-go1": Block(drive_study_table, ("drive-study-go1",),
                              ("python experiments/drive_study.py --robot go1 --data D --out DIR",),
                              ("drive_study.json",)),

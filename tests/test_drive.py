@@ -399,3 +399,68 @@ def test_drive_data_refuses_a_partial_drive_study(tmp_path):
                       "--out", str(tmp_path / "data.json")])
         assert "partial drive study" in str(e.value) and what in str(e.value)
         assert not (tmp_path / "data.json").exists()
+
+
+def _split_study(doc: dict) -> list[dict]:
+    """The stored drive study cut in three: its switches; its slopes at every speed; the
+    rest of its ground at every speed (each with the flat ground it measured)."""
+    import copy
+
+    sw = {k: doc[k] for k in ("robot", "modes", "command", "switches")}
+    parts = [sw]
+    for kinds in (("slope_up", "slope_down"), ("friction", "rough")):
+        part = {k: doc[k] for k in ("robot", "modes", "command")}
+        part["ground"] = []
+        for g in doc["ground"]:
+            g = copy.deepcopy(g)
+            g["levels"] = {k: q for k, q in g["levels"].items() if k in kinds}
+            for rows in g["modes"].values():
+                for k in [k for k in rows if k not in kinds and k not in ("flat_j_per_m", "flat_passed")]:
+                    del rows[k]
+            part["ground"].append(g)
+        parts.append(part)
+    return parts
+
+
+def test_drive_studies_measured_in_parts_merge_into_the_whole_study():
+    from pathlib import Path
+
+    from cpg_mj.studies.drive_data import closed_loop_from_study, merge_studies, terrain_from_study
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "results" / "drive-study" / "drive_study.json"
+    whole = json.loads(path.read_text())
+    parts = _split_study(whole)
+    merged = merge_studies(parts[::-1])
+    assert terrain_from_study(merged) == terrain_from_study(whole)
+    assert closed_loop_from_study(merged) == closed_loop_from_study(whole)
+    assert merged["switches"] == whole["switches"]
+    assert [g["levels"] for g in merged["ground"]] == [g["levels"] for g in whole["ground"]]
+    # the same cells twice are the same cells
+    assert terrain_from_study(merge_studies(parts + parts[1:])) == terrain_from_study(whole)
+
+
+def test_merging_drive_studies_refuses_disagreeing_cells_a_broken_grid_and_two_switch_studies():
+    import copy
+    from pathlib import Path
+
+    from cpg_mj.studies.drive_data import DriveDataError, merge_studies
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "results" / "drive-study" / "drive_study.json"
+    sw, slopes, rest = _split_study(json.loads(path.read_text()))
+    bad = copy.deepcopy(slopes)
+    bad["ground"][1]["modes"]["trot"]["slope_up"][2][2] += 1e-12
+    with pytest.raises(DriveDataError, match="disagree on trot at slope_up 12, 0.4 m/s"):
+        merge_studies([sw, slopes, bad])
+    flat = copy.deepcopy(rest)
+    flat["ground"][0]["modes"]["walk"]["flat_j_per_m"][0] *= 1.0 + 1e-15
+    with pytest.raises(DriveDataError, match="disagree on walk's flat ground at 0.2 m/s"):
+        merge_studies([sw, slopes, flat])
+    one_speed = copy.deepcopy(rest)
+    one_speed["ground"] = one_speed["ground"][:1]
+    with pytest.raises(DriveDataError, match="is not measured at 0.4 m/s"):
+        merge_studies([sw, slopes, one_speed])
+    with pytest.raises(DriveDataError, match="more than one drive study has a switch study"):
+        merge_studies([sw, slopes, rest, sw])
+    other = dict(rest, modes=["walk", "trot"])
+    with pytest.raises(DriveDataError, match="same robot and modes"):
+        merge_studies([sw, slopes, other])

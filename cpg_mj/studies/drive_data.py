@@ -425,6 +425,74 @@ def closed_loop_from_study(doc: dict) -> dict:
     return {m: [[v, float(np.mean(es))] for v, es in sorted(by.items())] for m, by in got.items()}
 
 
+def _same(a, b) -> bool:
+    """Equal as stored: numbers bit for bit, a NaN (or its ``"nan"`` text) equal to a NaN."""
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    nan = lambda x: x == "nan" or (isinstance(x, float) and math.isnan(x))  # noqa: E731
+    return (nan(a) and nan(b)) or a == b
+
+
+def merge_studies(docs: list[dict]) -> dict:
+    """One drive study from several of the same robot, modes and seeds (``drive_study.py``
+    runs with ``--only``, ``--ground-speeds``, ``--levels``): the ground at every speed any
+    of them measured, with every level any of them measured there, and the one switch
+    study. A cell two studies both measured must be the same in both, bit for bit, and
+    every speed must end with the same levels (a full grid), else :class:`DriveDataError`."""
+    first = docs[0]
+    if any(d.get("robot") != first.get("robot") or set(d.get("modes", ())) != set(first.get("modes", ()))
+           for d in docs):
+        raise DriveDataError("the drive studies must be of the same robot and modes")
+    switched = [d for d in docs if "switches" in d]
+    if len(switched) > 1:
+        raise DriveDataError("more than one drive study has a switch study: give one")
+    by: dict = {}
+    for d in docs:
+        for g in d.get("ground", []) if isinstance(d.get("ground", []), list) else [d["ground"]]:
+            _merge_ground(by.setdefault(float(g["speed_mps"]), {}), g)
+    kinds = sorted({k for g in by.values() for k in g["levels"]})
+    for k in kinds:
+        every = sorted(set().union(*(g["levels"].get(k, ()) for g in by.values())))
+        for v in sorted(by):
+            missing = [q for q in every if q not in by[v]["levels"].get(k, ())]
+            if missing:
+                raise DriveDataError(f"{k} {missing[0]:g} is not measured at {v:g} m/s, though at another speed: "
+                                     "measure every level at every speed")
+    out = {"robot": first.get("robot"), "modes": first.get("modes", []),
+           "command": " + ".join(d.get("command", "?") for d in docs)}
+    if by:
+        out["ground"] = [by[v] for v in sorted(by)]
+    if switched:
+        out["switches"] = switched[0]["switches"]
+    return out
+
+
+def _merge_ground(into: dict, g: dict) -> None:
+    """Add one ground study ``g`` (one speed) into ``into`` (the same speed)."""
+    v = float(g["speed_mps"])
+    if not into:
+        into.update({k: g.get(k) for k in ("speed_mps", "seeds", "flat_m", "feature_m")}, levels={}, modes={})
+    elif any(not _same(into[k], g.get(k)) for k in ("seeds", "flat_m", "feature_m")):
+        raise DriveDataError(f"the drive studies at {v:g} m/s differ in their seeds or course")
+    for k, qs in g["levels"].items():
+        have = into["levels"].setdefault(k, [])
+        have.extend(q for q in qs if q not in have)
+        have.sort(reverse=(k == "friction"))
+    for m, rows in g["modes"].items():
+        mine = into["modes"].setdefault(m, {"flat_j_per_m": rows["flat_j_per_m"], "flat_passed": rows["flat_passed"]})
+        if not (_same(mine["flat_j_per_m"], rows["flat_j_per_m"]) and mine["flat_passed"] == rows["flat_passed"]):
+            raise DriveDataError(f"the drive studies disagree on {m}'s flat ground at {v:g} m/s: "
+                                 "not the same code, gaits or seeds")
+        for k in g["levels"]:
+            cells = {float(r[0]): r for r in mine.setdefault(k, [])}
+            for r in rows.get(k, []):
+                old = cells.get(float(r[0]))
+                if old is not None and not _same(list(old), list(r)):
+                    raise DriveDataError(f"the drive studies disagree on {m} at {k} {r[0]:g}, {v:g} m/s")
+                cells[float(r[0])] = r
+            mine[k] = [cells[q] for q in into["levels"][k] if q in cells]
+
+
 def terrain_from_study(doc: dict) -> dict:
     """Per mode and kind of ground, ``[[level, passed, ratio, speed], ...]`` from a drive
     study (its ground at one or more speeds)."""
