@@ -302,7 +302,7 @@ def command_course(times, speeds, seconds: float) -> Course:
 
 
 SHIPPED = Path(__file__).resolve().parent.parent / "data" / "courses"
-"""The courses that ship with the package: ``speed-step.toml``, ``climb.toml``."""
+"""The courses that ship with the package: ``speed-step.toml``, ``climb.toml``, ``gentle-climb.toml``."""
 
 
 def course_path(name_or_path: str) -> Path:

@@ -148,7 +148,7 @@ class DriveConfig:
     """
 
     sim: SimConfig = SimConfig()
-    course: str | None = _field(None, "course file (TOML) or shipped course name (speed-step, climb)",
+    course: str | None = _field(None, "course file (TOML) or shipped course name (speed-step, climb, gentle-climb)",
                                 flag="course", default_text="the flat course of --command")
     command: str = _field(DEFAULT_COMMAND, "speed schedule on flat ground, s:m/s", flag="command")
     seconds: float | None = _field(None, "run length with --command, s", flag="seconds",
