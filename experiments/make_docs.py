@@ -657,29 +657,47 @@ def bench_table(run: Run) -> str:
             + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
 
 
-def study_times_table(run: Run) -> str:
-    """Each study's wall time as a user waits for it (``bench --commands all``), beside the
-    15-minute target scaled to this machine's physics limit."""
-    b = run.json("bench.json")
-    limit = b.get("limit_steps_per_s")
-    ratio = limit / 130e3 if limit else None
-    target = 15.0 / ratio if ratio else None
-    rows = []
-    for name, r in b["commands"].items():
+def study_times_table(runs: list[Run]) -> str:
+    """Each study's wall time as a user waits for it (``bench --commands ...``), beside the
+    15-minute target scaled to the physics limit of the run that measured it. A study
+    measured in a later run (after its defaults changed) takes its row from there."""
+    if not runs:
+        return "No stored runs yet: see the commands above."
+    got: dict = {}
+    for run in runs:
+        b = run.json("bench.json")
+        for name, r in b["commands"].items():
+            got[name] = (run, b, r)
+    rows, used = [], []
+    for name, (run, b, r) in got.items():
+        used += [run] if run not in used else []
+        target = _study_target(b)
         if "error" in r:
             rows.append([name, "-", "-", "-", f"failed: {r['error']}"])
             continue
         mins = r["wall_s"] / 60
-        verdict = "-" if target is None else ("yes" if mins <= target else "NO")
+        verdict = "-" if target is None else ("yes" if mins <= target else "NO") + f" ({target:.1f} min)"
         rows.append([name, fmt(mins, ".1f"), f"{100 * r['cores_busy']:.0f}%", verdict,
                      "`cpg-mj " + " ".join(r.get("shown_argv") or r["argv"]) + "`"])
-    return (table(["study (defaults)", "wall time, min", "cores busy", f"within {fmt(target, '.1f')} min", "command"],
-                  rows)
-            + "\n\nEach in a fresh process, one after the other, with nothing else running (load average before "
-            f"{lags(b.get('load_before'), '.1f')}, after {lags(b.get('load_after'), '.1f')}). This machine's physics "
-            f"limit (32 simulations) is {fmt(limit, ',.0f')} steps/s, {fmt(ratio, '.2f')} of the 130,000 steps/s the "
-            f"time targets assume, so the 15-minute target is {fmt(target, '.1f')} minutes here.\n\n"
-            + provenance(run, f"{b.get('robot')}"))
+    text = []
+    for run in used:
+        b = run.json("bench.json")
+        limit, target = b.get("limit_steps_per_s"), _study_target(b)
+        names = ", ".join(n for n, (rr, _, _) in got.items() if rr is run)
+        text.append(f"`{run.name}` ({names}): each in a fresh process, one after the other, with nothing else running "
+                    f"(load average before {lags(b.get('load_before'), '.1f')}, after "
+                    f"{lags(b.get('load_after'), '.1f')}); the machine's physics limit (32 simulations) was "
+                    f"{fmt(limit, ',.0f')} steps/s, {fmt(limit / 130e3 if limit else None, '.2f')} of the 130,000 "
+                    f"steps/s the time targets assume, so the 15-minute target is {fmt(target, '.1f')} minutes there.")
+    return (table(["study (defaults)", "wall time, min", "cores busy", "within the target", "command"], rows)
+            + "\n\n" + "\n\n".join(text) + "\n\n"
+            + "\n\n".join(provenance(r, f"{r.json('bench.json').get('robot')}") for r in used))
+
+
+def _study_target(b: dict) -> float | None:
+    """The 15-minute target scaled to a bench run's physics limit (None without one)."""
+    limit = b.get("limit_steps_per_s")
+    return 15.0 / (limit / 130e3) if limit else None
 
 
 def scale_table(run: Run) -> str:
@@ -1185,8 +1203,10 @@ BLOCKS: dict[str, Block] = {
                                     ("cpg-mj drive --robot go1 --course gentle-climb --out DIR",), ("drive.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
-    "study-times": Block(study_times_table, ("bench-studies",),
-                         ("cpg-mj bench --json --sizes 32 --commands all > DIR/bench.json",), ("bench.json",)),
+    "study-times": Block(study_times_table, ("bench-studies", "bench-drive"),
+                         ("cpg-mj bench --json --sizes 32 --commands all > DIR/bench.json",
+                          "cpg-mj bench --json --sizes 32 --commands drive > DIR/bench.json"), ("bench.json",),
+                         many=True),
     "bench-scale": Block(scale_table, ("bench-scale",), ("cpg-mj bench --json --scale > DIR/bench.json",),
                          ("bench.json",)),
     "convergence": Block(convergence_table, ("convergence",),

@@ -464,3 +464,20 @@ def test_merging_drive_studies_refuses_disagreeing_cells_a_broken_grid_and_two_s
     other = dict(rest, modes=["walk", "trot"])
     with pytest.raises(DriveDataError, match="same robot and modes"):
         merge_studies([sw, slopes, other])
+
+
+def test_a_pushed_segment_without_push_limits_says_which_runs_are_missing(tmp_path):
+    from cpg_mj.studies.course import read_course
+    from cpg_mj.studies.drive_data import DriveDataError, check_course
+
+    data = read_drive_data(shipped_path("quadruped"))
+    f = tmp_path / "pushed.toml"
+    f.write_text('[[segment]]\nlength_m = 3.0\nspeed_mps = 0.3\nfriction = 0.5\n'
+                 '[[segment.push]]\nat_s = 1.0\ndirection = "+y"\ndv_mps = 0.3\n')
+    course = read_course(f)
+    modes = list(data.curves)
+    check_course(data, course, modes, floor_mu=1.0)  # the push limits are measured: it is safe
+    without = dataclasses.replace(data, ground={})
+    with pytest.raises(DriveDataError, match=r"not safe on mu 0.5 with 1 push \(no push limits measured for "
+                                             r"quadruped: `cpg-mj evaluate --scenario all`"):
+        check_course(without, course, modes, floor_mu=1.0)

@@ -338,8 +338,12 @@ def check_course(data: DriveData, course: Course, modes, floor_mu: float | None)
         ok = [m for m in modes if data.curves[m].reaches(seg.speed_mps) and data.safe_on(m, seg, floor_mu)]
         if not ok:
             reach = [m for m in modes if data.curves[m].reaches(seg.speed_mps)]
+            pushed = "" if not seg.pushes else f" with {len(seg.pushes)} push{'es' if len(seg.pushes) > 1 else ''}" + (
+                f" (no push limits measured for {data.robot}: `cpg-mj evaluate --scenario all`, then "
+                "experiments/drive_data.py --scenarios)" if all(m not in data.ground for m in reach) else "")
             why = (f"no mode reaches {seg.speed_mps:g} m/s" if not reach else
-                   f"the modes reaching {seg.speed_mps:g} m/s ({', '.join(reach)}) are not safe on {seg.ground_text()}")
+                   f"the modes reaching {seg.speed_mps:g} m/s ({', '.join(reach)}) are not safe on "
+                   f"{seg.ground_text()}{pushed}")
             raise DriveDataError(f"course {course.name}: segment {j + 1} cannot be traversed: {why} "
                                  f"(measured speeds and limits of {data.robot})")
 
