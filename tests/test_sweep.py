@@ -161,11 +161,13 @@ def test_killed_sweep_resumes_with_every_point_once(tmp_path):
 [fixed]
 seconds = {SECONDS}
 seeds = 1
+modes = ["walk", "trot"]
 [sweep]
 frequency_hz = [1.5, 2.0, 2.5]
 """
-    # three points: killed once the first is written; the resume runs the rest, one of them
-    # over a truncated file
+    # three points (of two modes: what is killed and resumed is the point, not its modes):
+    # killed once the first is written; the resume runs the rest, one of them over a
+    # truncated file
     gfile = write(tmp_path / "kill.toml", grid_text)
     grid = load_grid(gfile)
     hashes = {p.hash for p in grid.points}
@@ -204,11 +206,11 @@ frequency_hz = [1.5, 2.0, 2.5]
     assert {p.stem for p in files} == hashes
     for p in files:
         rec = json.loads(p.read_text())
-        assert rec["hash"] == p.stem and len(rec["rows"]) == len(NAMES)
+        assert rec["hash"] == p.stem and sorted(r["name"] for r in rec["rows"]) == ["trot", "walk"]
     for name, data in before.items():
         assert (points / name).read_bytes() == data, "a finished point was recomputed"
     rows = table(out)
-    assert len(rows) == len(hashes) * len(NAMES)
+    assert len(rows) == len(hashes) * 2
     assert len({(r["point"], r["mode"]) for r in rows}) == len(rows)
     assert {r["point"] for r in rows} == hashes
     assert sum(r["winner"] for r in rows) == len(hashes)
