@@ -5,8 +5,9 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-SLOW_MODULES = ("test_scenarios", "test_describe", "test_sweep", "test_tune", "test_robot_once", "test_reliability",
-                "test_reliability3", "test_render_fallback", "test_transitions", "test_reproducibility")
+SLOW_MODULES = ("test_evaluate", "test_scenarios", "test_describe", "test_sweep", "test_drive_cluster", "test_tune",
+                "test_robot_once", "test_reliability", "test_reliability3", "test_render_fallback", "test_transitions",
+                "test_reproducibility", "test_network_properties")
 """Modules of long tests (clusters, searches, processes): handed out first, so that the
 workers end on the many short tests rather than one waiting for the other's long one."""
 
