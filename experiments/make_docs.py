@@ -1201,6 +1201,8 @@ BLOCKS: dict[str, Block] = {
                                 ("cpg-mj drive --course gentle-climb --out DIR",), ("drive.json",)),
     "drive-go1-gentle-climb": Block(drive_table, ("drive-go1-gentle-climb",),
                                     ("cpg-mj drive --robot go1 --course gentle-climb --out DIR",), ("drive.json",)),
+    "drive-go1-default": Block(drive_table, ("drive-go1-default",), ("cpg-mj drive --robot go1 --out DIR",),
+                               ("drive.json",)),
     "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "study-times": Block(study_times_table, ("bench-studies", "bench-drive"),
