@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from cpg_mj.metrics.slip import foot_geoms
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.studies.course import SHIPPED, CourseError, course_from_dict, read_course
 from cpg_mj.studies.terrain import check_course, course_model, terrain_width
@@ -86,27 +85,3 @@ def test_a_foot_on_a_patch_slides_with_the_patchs_friction():
     assert foot, "the robot stands on the lead-in pad (the first segment's friction)"
     assert all(c.friction[0] == pytest.approx(0.3) for c in foot)
     assert model.geom_priority[lead] > max(model.geom_priority[g] for g in range(model.ngeom) if model.geom_bodyid[g])
-
-
-@pytest.mark.parametrize("name", ["quadruped", "go1"])
-def test_a_foot_meets_the_courses_flat_ground_as_it_meets_its_own_floor(name):
-    """The terrain outranks every geom of the robot, so it sets each contact's parameters:
-    they are those a foot gets on the robot's own floor (Go1's feet carry condim 6 and a
-    soft solimp of their own, and outrank its floor), the sliding friction included."""
-    robot = get_robot(name)
-    own = robot.load_model()
-    course = course_from_dict({"segment": [{"length_m": 2.0, "speed_mps": 0.3}]}, "flat")
-    model, _ = course_model(robot, course)
-
-    def foot_contacts(m):
-        d = mujoco.MjData(m)
-        robot.reset(m, d)
-        for _ in range(200):
-            mujoco.mj_step(m, d)
-        feet = set(foot_geoms(m, robot))
-        got = [c for c in d.contact[:d.ncon] if {c.geom1, c.geom2} & feet]
-        assert got, "the robot stands on its feet"
-        return {(int(c.dim), tuple(np.round(c.friction, 12)), tuple(np.round(c.solref, 12)),
-                 tuple(np.round(c.solimp, 12))) for c in got}
-
-    assert foot_contacts(model) == foot_contacts(own)

@@ -114,7 +114,7 @@ def prepare(dc: DriveConfig) -> tuple[Course, DriveData, list]:
     for need in ("walk", "trot", "gallop"):
         if need not in names:
             raise DriveError(f"the threshold baseline needs mode {need!r} in the modes")
-    mu = floor_friction(dc.sim.robot.load_model(), dc.sim.robot)
+    mu = floor_friction(dc.sim.robot.load_model())
     try:
         check_course(data, course, names, mu)
     except DriveDataError as e:

@@ -25,7 +25,6 @@ import math
 import mujoco
 import numpy as np
 
-from cpg_mj.metrics.slip import foot_geoms
 from cpg_mj.robots.spec import RobotSpec
 from cpg_mj.studies.course import LEAD_IN_M, RUN_OUT_M, Course
 
@@ -87,10 +86,8 @@ def terrain_width(course: Course) -> float:
     return max(WIDTH_M, 2.0 * (course.length_m + LEAD_IN_M + RUN_OUT_M))
 
 
-def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORITY_ABOVE, width=WIDTH_M,
-         contact: FloorContact | None = None):
-    """A box whose top face runs from (xa, za) to (xb, zb) (lowered by ``lower``), with the
-    floor's ``contact`` and the sliding ``friction``."""
+def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORITY_ABOVE, width=WIDTH_M):
+    """A box whose top face runs from (xa, za) to (xb, zb) (lowered by ``lower``)."""
     a = math.atan2(zb - za, xb - xa)
     half_len = 0.5 * math.hypot(xb - xa, zb - za)
     n = np.array([-math.sin(a), 0.0, math.cos(a)])
@@ -98,63 +95,15 @@ def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORIT
     centre = top - 0.5 * THICKNESS_M * n
     quat = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
     return body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_len, 0.5 * width, 0.5 * THICKNESS_M],
-                         pos=centre.tolist(), quat=quat, priority=priority, rgba=rgba,
-                         **_contact_kw(contact, friction)), a, top, quat
+                         pos=centre.tolist(), quat=quat, friction=[friction, 0.005, 0.0001], priority=priority,
+                         rgba=rgba), a, top, quat
 
 
-def _contact_kw(contact: FloorContact | None, friction: float) -> dict:
-    """A terrain geom's contact attributes: the floor's, with the sliding ``friction``."""
-    c = contact or FloorContact(3, (1.0, 0.005, 0.0001), (0.02, 1.0), (0.9, 0.95, 0.001, 0.5, 2.0))
-    return {"condim": c.condim, "friction": [friction, c.friction[1], c.friction[2]], "solref": list(c.solref),
-            "solimp": list(c.solimp)}
-
-
-@dataclasses.dataclass(frozen=True)
-class FloorContact:
-    """The contact a foot makes with the robot's own floor, as MuJoCo resolves the pair:
-    the geom of higher priority gives condim, friction, solref and solimp; at equal
-    priority condim and friction are the larger, solref and solimp mixed by solmix."""
-
-    condim: int
-    friction: tuple[float, float, float]  # sliding, torsional, rolling
-    solref: tuple[float, float]
-    solimp: tuple[float, float, float, float, float]
-
-
-def floor_contact(model: mujoco.MjModel, robot: RobotSpec | None = None) -> FloorContact:
-    """The contact of ``robot``'s first foot with ``model``'s first floor plane (the
-    plane's own parameters without a robot or a plane's, MuJoCo's defaults without
-    either): what the course's terrain gives every contact, so that a foot meets the
-    course's flat ground as it meets its own floor (only the sliding friction is the
-    segment's)."""
+def floor_friction(model: mujoco.MjModel) -> float:
+    """Sliding friction of the model's first floor plane (1 without one): the ground of a
+    segment that names no friction."""
     planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
-    feet = [g for g in (foot_geoms(model, robot) if robot is not None else []) if g >= 0]
-    if not planes.size:
-        return FloorContact(3, (1.0, 0.005, 0.0001), (0.02, 1.0), (0.9, 0.95, 0.001, 0.5, 2.0))
-    a = int(planes[0])
-    if not feet:
-        return _contact_of(model, a)
-    b = feet[0]
-    pa, pb = int(model.geom_priority[a]), int(model.geom_priority[b])
-    if pa != pb:
-        return _contact_of(model, a if pa > pb else b)
-    sa, sb = float(model.geom_solmix[a]), float(model.geom_solmix[b])
-    mix = 0.5 if sa + sb <= 0 else sa / (sa + sb)
-    return FloorContact(int(max(model.geom_condim[a], model.geom_condim[b])),
-                        tuple(float(x) for x in np.maximum(model.geom_friction[a], model.geom_friction[b])),
-                        tuple(float(x) for x in mix * model.geom_solref[a] + (1 - mix) * model.geom_solref[b]),
-                        tuple(float(x) for x in mix * model.geom_solimp[a] + (1 - mix) * model.geom_solimp[b]))
-
-
-def _contact_of(model: mujoco.MjModel, g: int) -> FloorContact:
-    return FloorContact(int(model.geom_condim[g]), tuple(float(x) for x in model.geom_friction[g]),
-                        tuple(float(x) for x in model.geom_solref[g]), tuple(float(x) for x in model.geom_solimp[g]))
-
-
-def floor_friction(model: mujoco.MjModel, robot: RobotSpec | None = None) -> float:
-    """The sliding friction of a foot on the robot's own floor (:func:`floor_contact`):
-    the ground of a segment that names no friction."""
-    return floor_contact(model, robot).friction[0]
+    return float(model.geom_friction[planes[0], 0]) if planes.size else 1.0
 
 
 def rough_heights(j: int, nrow: int, ncol: int) -> np.ndarray:
@@ -176,8 +125,7 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
     mujoco.mj_forward(base, data)
     torso = data.xpos[robot.layout.torso_id]
     x0, y0 = float(torso[0]) + LEAD_IN_M, float(torso[1])
-    contact = floor_contact(base, robot)
-    floor_mu = contact.friction[0]
+    floor_mu = floor_friction(base)
     starts, ends, z0, z1 = _profile(course)
     depth = float(min(0.0, z0.min(), z1.min()))
     for g in spec.worldbody.geoms:
@@ -190,7 +138,7 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
     hf_width = min(width, HFIELD_WIDTH_M)
     # lead-in (under the start) and run-out pads, flat
     _box(wb, "course_lead_in", x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, mus[0], [0.5, 0.5, 0.5, 1], priority=prio,
-         width=width, contact=contact)
+         width=width)
     names = []
     for j, s in enumerate(course.segments):
         xa, xb = x0 + starts[j], x0 + ends[j]
@@ -198,7 +146,7 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
         rgba = [shade, shade + 0.05 * (s.slope_deg != 0), shade + 0.25 * (mus[j] < 0.5 * floor_mu), 1]
         lower = s.rough_m + (0.001 if s.rough_m else 0.0)  # the box just under the field's lowest cell
         geom, a, top, quat = _box(wb, f"course_{j}", xa, z0[j], xb, z1[j], mus[j], rgba, lower=lower, priority=prio,
-                                  width=width, contact=contact)
+                                  width=width)
         names.append(f"course_{j}")
         if s.rough_m > 0:
             half_len = 0.5 * math.hypot(xb - xa, z1[j] - z0[j])
@@ -209,9 +157,10 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
             # the field's 0 height at surface - rough_m, 0.5 at the surface
             wb.add_geom(name=f"course_rough_{j}", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=f"course_rough_{j}",
                         pos=(top + 0.001 * np.array([-math.sin(a), 0.0, math.cos(a)]) + np.array([0.0, y0, 0.0])).tolist(),
-                        quat=quat, priority=prio, rgba=[0.45, 0.4, 0.35, 1], **_contact_kw(contact, mus[j]))
+                        quat=quat,
+                        friction=[mus[j], 0.005, 0.0001], priority=prio, rgba=[0.45, 0.4, 0.35, 1])
     _box(wb, "course_run_out", x0 + ends[-1], z1[-1], x0 + ends[-1] + RUN_OUT_M, z1[-1], mus[-1],
-         [0.5, 0.5, 0.5, 1], priority=prio, width=width, contact=contact)
+         [0.5, 0.5, 0.5, 1], priority=prio, width=width)
     for g in spec.worldbody.geoms:
         if g.name.startswith("course_") and g.type == mujoco.mjtGeom.mjGEOM_BOX:
             g.pos = [g.pos[0], g.pos[1] + y0, g.pos[2]]
