@@ -38,6 +38,7 @@ from cpg_mj.studies.drive_data import (
     curves_from_matched,
     ground_from_robustness,
     merge_studies,
+    study_grounds,
     switches_from_study,
     switches_from_transitions,
     terrain_from_study,
@@ -60,6 +61,18 @@ def source(folder: Path, name: str) -> tuple[dict, dict]:
                              "git_commit": man.get("git_commit"), "created": man.get("created")}
 
 
+def robot_sources(folders, name: str, robot: str) -> tuple[list[dict], list[dict]]:
+    """:func:`source` of each folder, every one of them of ``robot`` (else exit)."""
+    docs, provs = [], []
+    for f in folders:
+        d, p = source(f, name)
+        if d.get("robot") != robot:
+            sys.exit(f"drive_data: {f} is for robot {d.get('robot')}, not {robot}")
+        docs.append(d)
+        provs.append(p)
+    return docs, provs
+
+
 def _partial_study(st: dict) -> str:
     """What a drive study lacks of what the data is made from ('' if nothing): the switch
     study, or a kind of ground (``--only``, ``--levels``)."""
@@ -67,7 +80,7 @@ def _partial_study(st: dict) -> str:
 
     if "switches" not in st or "ground" not in st:
         return "no switch study" if "switches" not in st else "no ground study"
-    grounds = st["ground"] if isinstance(st["ground"], list) else [st["ground"]]
+    grounds = study_grounds(st)
     kinds = set(grounds[0].get("levels", {}))
     missing = [k for k in GROUND_LEVELS if k not in kinds]
     return f"no {', '.join(missing)}" if missing else ""
@@ -84,13 +97,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     robot = get_robot(a.robot)
     prov = {"matched": [], "made_by": "python experiments/drive_data.py " + " ".join(sys.argv[1:])}
-    docs = []
-    for f in a.matched:
-        d, p = source(f, "matched.json")
-        if d.get("robot") != robot.name:
-            sys.exit(f"drive_data: {f} is for robot {d.get('robot')}, not {robot.name}")
-        docs.append(d)
-        prov["matched"].append(p)
+    docs, prov["matched"] = robot_sources(a.matched, "matched.json", robot.name)
     curves, _ = curves_from_matched(docs)
     notes = ["CoT curves and gaits: each mode's tuned gait on fresh seeds"]
     switches, terrain, ground, closed = {}, {}, {}, {}
@@ -106,13 +113,7 @@ def main(argv=None) -> int:
     else:
         notes.append("no push limits: a segment with a push is safe for no mode")
     if a.study is not None:
-        studies, prov["study"] = [], []
-        for f in a.study:
-            st, p = source(f, "drive_study.json")
-            if st.get("robot") != robot.name:
-                sys.exit(f"drive_data: {f} is for robot {st.get('robot')}, not {robot.name}")
-            studies.append(st)
-            prov["study"].append(p)
+        studies, prov["study"] = robot_sources(a.study, "drive_study.json", robot.name)
         try:
             st = merge_studies(studies)
         except DriveDataError as e:

@@ -529,14 +529,14 @@ def drive_study_table(run: Run) -> str:
 def merged_study_table(runs: list[Run]) -> str:
     """What the selector knows of the ground and the switches, from one drive study or
     several merged (as ``drive_data.py --study A B ...`` merges them)."""
-    from cpg_mj.studies.drive_data import merge_studies, terrain_from_study, terrain_limit, terrain_ratio
+    from cpg_mj.studies.drive_data import merge_studies, study_grounds, terrain_from_study, terrain_limit, terrain_ratio
 
     if not runs:
         return "No stored runs yet: see the commands above."
     docs = [r.json("drive_study.json") for r in runs]
     d = merge_studies(docs)
     d["wall_s"] = sum(x["wall_s"] for x in docs)
-    grounds = d["ground"] if isinstance(d["ground"], list) else [d["ground"]]
+    grounds = study_grounds(d)
     speeds = [g["speed_mps"] for g in grounds]
     terrain, sw = terrain_from_study(d), d["switches"]
     names = {"slope_up": "up to (deg)", "slope_down": "down to (deg)", "friction": "mu down to",

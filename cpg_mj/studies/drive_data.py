@@ -415,8 +415,7 @@ def closed_loop_from_study(doc: dict) -> dict:
     in a drive study (the ground study's flat courses and the switch study's runs alone,
     averaged where both measured a speed)."""
     got: dict = {}
-    grounds = doc.get("ground", [])
-    for g in grounds if isinstance(grounds, list) else [grounds]:
+    for g in study_grounds(doc):
         for m, rows in g["modes"].items():
             e = [x for x in rows["flat_j_per_m"] if x is not None]
             if rows["flat_passed"] and e:
@@ -427,6 +426,12 @@ def closed_loop_from_study(doc: dict) -> dict:
             if a["upright"] and a["steady"] and e is not None and math.isfinite(e):
                 got.setdefault(m, {}).setdefault(float(sp["speed_mps"]), []).append(float(e))
     return {m: [[v, float(np.mean(es))] for v, es in sorted(by.items())] for m, by in got.items()}
+
+
+def study_grounds(doc: dict) -> list[dict]:
+    """A drive study's ground studies, one per speed (an older study holds one, not a list)."""
+    g = doc.get("ground", [])
+    return g if isinstance(g, list) else [g]
 
 
 def _same(a, b) -> bool:
@@ -452,7 +457,7 @@ def merge_studies(docs: list[dict]) -> dict:
         raise DriveDataError("more than one drive study has a switch study: give one")
     by: dict = {}
     for d in docs:
-        for g in d.get("ground", []) if isinstance(d.get("ground", []), list) else [d["ground"]]:
+        for g in study_grounds(d):
             _merge_ground(by.setdefault(float(g["speed_mps"]), {}), g)
     kinds = sorted({k for g in by.values() for k in g["levels"]})
     for k in kinds:
@@ -501,7 +506,7 @@ def terrain_from_study(doc: dict) -> dict:
     """Per mode and kind of ground, ``[[level, passed, ratio, speed], ...]`` from a drive
     study (its ground at one or more speeds)."""
     out: dict = {}
-    for g in doc["ground"] if isinstance(doc["ground"], list) else [doc["ground"]]:
+    for g in study_grounds(doc):
         for m, rows in g["modes"].items():
             for k in TERRAIN_KINDS:
                 for r in rows.get(k, []):
