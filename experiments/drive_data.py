@@ -131,7 +131,8 @@ def main(argv=None) -> int:
         notes.append("no switches measured: no switch is safe (curves only, e.g. to run the drive study)")
     prov["notes"] = "; ".join(notes)
     mass = float(np.sum(robot.load_model().body_mass))
-    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed)
+    build = st.get("ground_build", "boxes") if a.study is not None else "boxes"
+    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed, build)
     io.write_json(a.out, data.to_dict())
     for m, c in curves.items():
         r = c.range

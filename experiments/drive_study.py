@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 from cpg_mj.output.runfolder import finish_run, writing_run  # noqa: E402
 from cpg_mj.studies import course_study as cs  # noqa: E402
 from cpg_mj.studies import drive as dr  # noqa: E402
+from cpg_mj.studies.terrain import GROUNDS  # noqa: E402
 from cpg_mj.util import io  # noqa: E402
 from cpg_mj.util.errors import CpgMjError  # noqa: E402
 
@@ -149,11 +150,13 @@ def main(argv=None) -> int:
                     help="speeds (m/s) of the ground study, comma-separated (default: %(default)s)")
     ap.add_argument("--levels", action="append", default=None, metavar="KIND=L1,L2",
                     help="measure only these levels of KIND (slope_up, slope_down, friction, rough); repeatable")
+    ap.add_argument("--ground-build", choices=GROUNDS, default="boxes",
+                    help="how the courses' ground is built (default: %(default)s; see cpg-mj drive --help)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     try:
         a.ground_speeds, a.levels = _speeds(a.ground_speeds), _levels(a.levels)
-        settings = {"robot": a.robot, "drive.modes": a.modes.split(",")}
+        settings = {"robot": a.robot, "drive.modes": a.modes.split(","), "drive.ground_build": a.ground_build}
         if a.data:
             settings["drive.data"] = a.data
         dc = dr.drive_config(settings)
@@ -179,7 +182,7 @@ def _run(a, argv, dc, data, modes, planned, say) -> int:
     with writing_run(a.out, "drive-study", planned) as out:
         t0 = time.time()
         doc = {"robot": data.robot, "modes": modes, "command": "python experiments/drive_study.py "
-               + " ".join(sys.argv[1:] if argv is None else argv)}
+               + " ".join(sys.argv[1:] if argv is None else argv), "ground_build": dc.ground_build}
         if a.only != "switches":
             doc["ground"] = [cs.ground_study(dc, data, modes, levels=a.levels, speed=v, say=lambda m, v=v: say(f"{m} at {v:g} m/s"))
                              for v in a.ground_speeds]

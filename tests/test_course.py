@@ -85,3 +85,98 @@ def test_a_foot_on_a_patch_slides_with_the_patchs_friction():
     assert foot, "the robot stands on the lead-in pad (the first segment's friction)"
     assert all(c.friction[0] == pytest.approx(0.3) for c in foot)
     assert model.geom_priority[lead] > max(model.geom_priority[g] for g in range(model.ngeom) if model.geom_bodyid[g])
+
+
+def _smooth_xs(ground, pad=0.3, n=120):
+    """Points along every smooth segment and across its joins (rough segments left out)."""
+    xs = np.concatenate([ground.x0 + np.linspace(a - pad, b + pad, n) for a, b in zip(ground.starts, ground.ends)])
+    rough = [(a - 0.01, b + 0.01) for a, b, r in zip(ground.starts, ground.ends, ground.rough) if r]
+    return np.array([x for x in xs if not any(a <= x - ground.x0 <= b for a, b in rough)])
+
+
+def test_the_seamless_ground_is_where_the_course_says_and_hides_every_join_below_its_surface():
+    from cpg_mj.studies import terrain as tr
+
+    robot = get_robot("go1")
+    course = course_from_dict(MIXED, "mixed")
+    model, ground = course_model(robot, course, ground="seamless")
+    # rays across the joins too hit the profile (mesh vertices are single precision)
+    assert check_course(ground, model, _smooth_xs(ground)) < 1e-6
+    # one piece per stretch of the same friction that bends only downwards: the climb's
+    # flat and ramp meet at a concave foot (two pieces), its top is inside one
+    _, climb = course_model(robot, read_course(SHIPPED / "climb.toml"), ground="seamless")
+    assert climb.geoms == ("course_piece_0", "course_piece_1", "course_piece_1")
+    # every terrain geom makes the contact a foot makes on Go1's own floor, the sliding
+    # friction the segment's
+    floor = tr.floor_contact(robot.load_model(), robot)
+    terrain = [g for g in range(model.ngeom) if model.geom(g).name.startswith("course_")]
+    assert floor.condim == 6 and all(model.geom_condim[g] == 6 for g in terrain)
+    assert all(np.allclose(model.geom_solimp[g], floor.solimp) for g in terrain)
+    assert model.geom_friction[model.geom("course_piece_1").id, 0] == pytest.approx(0.4)
+    # where two pieces meet, each reaches under the other, below its surface by at least
+    # the bevel times the distance from the join: no corner of a piece is at the surface
+    starts, ends, z0, z1 = tr._profile(course)
+    x0 = ground.x0
+    parts = ([tr._Part(x0 - 2.6, 0.0, x0, 0.0, float(ground.friction[0]), 0.0)]
+             + [tr._Part(x0 + a, za, x0 + b, zb, float(mu), float(r))
+                for a, b, za, zb, mu, r in zip(starts, ends, z0, z1, ground.friction, ground.rough)]
+             + [tr._Part(x0 + ends[-1], z1[-1], x0 + ends[-1] + 6.0, z1[-1], float(ground.friction[-1]), 0.0)])
+    pieces = tr.seamless_pieces(parts)
+    checked = 0
+    for idx, pts in pieces:
+        for x, z in pts:
+            inside = any(parts[i].xa - 1e-12 <= x <= parts[i].xb + 1e-12 for i in idx)
+            if not inside:  # an extension's point, under the neighbour's surface
+                join = min((parts[i].xa for i in idx), key=lambda xa: abs(xa - x)) if x < parts[idx[0]].xa \
+                    else parts[idx[-1]].xb
+                assert float(ground.height(x)) - z >= tr.JOIN_BEVEL * abs(x - join) - 1e-12
+                assert float(ground.height(x)) - z >= 0.05
+                checked += 1
+    assert checked == 4  # two smooth joins (the rough segment is met end to end)
+
+
+def _ball_on(build: str, x_start: float):
+    """A 2 kg ball of Go1's foot contact, frictionless, on a flat course with a friction
+    join at 1 m; returns its speed after sliding 2 s from ``x_start`` at 0.3 m/s."""
+    from cpg_mj.studies import terrain as tr
+
+    go1 = get_robot("go1")
+    contact = tr.floor_contact(go1.load_model(), go1)
+    course = course_from_dict({"segment": [{"length_m": 1.0, "speed_mps": 0.3},
+                                           {"length_m": 1.0, "speed_mps": 0.3, "friction": 0.5}]}, "join")
+    starts, ends, z0, z1 = tr._profile(course)
+    mus = np.array([1.0, 0.5])
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.002
+    if build == "seamless":
+        tr._seamless_ground(spec, course, 0.0, 0.0, starts, ends, z0, z1, mus, 4.0, 4.0, contact, 1)
+    else:  # boxes end to end with the same soft contact
+        tr._box(spec.worldbody, "lead", -2.6, 0.0, 0.0, 0.0, 1.0, [1, 1, 1, 1], priority=1, width=4.0,
+                contact_kw=tr._contact_kw(contact, 1.0))
+        for j in range(2):
+            tr._box(spec.worldbody, f"b{j}", starts[j], z0[j], ends[j], z1[j], mus[j], [1, 1, 1, 1], priority=1,
+                    width=4.0, contact_kw=tr._contact_kw(contact, mus[j]))
+    ball = spec.worldbody.add_body(pos=[x_start, 0, 0.03])
+    ball.add_freejoint()
+    ball.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=2.0, condim=1, priority=5,
+                  solref=list(contact.solref), solimp=list(contact.solimp))
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    sink = 0.02 - data.qpos[2]
+    data.qvel[0] = 0.3
+    for _ in range(1000):
+        mujoco.mj_step(model, data)
+    assert not data.warning.number.any()
+    return float(data.qvel[0]), float(data.qpos[0]), float(sink)
+
+
+def test_a_ball_sunk_in_a_soft_contact_slides_across_the_seamless_grounds_joins_not_across_boxes():
+    v, x, sink = _ball_on("boxes", -0.3)  # the seam between the lead-in and the first box
+    assert sink > 0.01 and x > 0.0 and v < 0.15  # it sinks 1.4 cm and the next box's corner brakes it
+    v, x, _ = _ball_on("seamless", -0.3)  # the same friction: one piece, nothing to cross
+    assert v == pytest.approx(0.3, abs=1e-3)
+    v_box, _, _ = _ball_on("boxes", 0.7)
+    v, x, _ = _ball_on("seamless", 0.7)  # the friction join: the pieces reach under each other
+    assert x > 1.1 and v > 0.8 * 0.3 > 1.5 * v_box

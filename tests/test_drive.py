@@ -464,6 +464,24 @@ def test_merging_drive_studies_refuses_disagreeing_cells_a_broken_grid_and_two_s
     other = dict(rest, modes=["walk", "trot"])
     with pytest.raises(DriveDataError, match="same robot and modes"):
         merge_studies([sw, slopes, other])
+    assert merge_studies([sw, slopes, rest])["ground_build"] == "boxes"  # a study that does not say: boxes
+    with pytest.raises(DriveDataError, match="different grounds"):
+        merge_studies([sw, slopes, dict(rest, ground_build="seamless")])
+
+
+def test_the_drive_refuses_data_measured_on_another_ground_build(tmp_path):
+    from cpg_mj.studies import drive as dr
+
+    with pytest.raises(DriveError, match="measured on the boxes ground, not the seamless one"):
+        dr.prepare(dr.drive_config({"robot": "quadruped", "drive.ground_build": "seamless"}))
+    shipped = json.loads(shipped_path("quadruped").read_text())
+    assert read_drive_data(shipped_path("quadruped")).ground_build == shipped["ground_build"] == "boxes"
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(dict(shipped, ground_build="sand")))
+    with pytest.raises(Exception, match="ground_build 'sand' is not one of boxes, seamless"):
+        read_drive_data(bad)
+    assert cli.main(["drive", "--ground-build", "sand", "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
 
 
 def test_a_pushed_segment_without_push_limits_says_which_runs_are_missing(tmp_path):

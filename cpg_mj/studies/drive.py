@@ -114,7 +114,11 @@ def prepare(dc: DriveConfig) -> tuple[Course, DriveData, list]:
     for need in ("walk", "trot", "gallop"):
         if need not in names:
             raise DriveError(f"the threshold baseline needs mode {need!r} in the modes")
-    mu = floor_friction(dc.sim.robot.load_model())
+    if data.ground_build != dc.ground_build:
+        raise DriveError(f"drive data {data.robot} was measured on the {data.ground_build} ground, not the "
+                         f"{dc.ground_build} one: make data on it (docs/drive.md) or set --ground-build "
+                         f"{data.ground_build}")
+    mu = floor_friction(dc.sim.robot.load_model(), dc.sim.robot if dc.ground_build == "seamless" else None)
     try:
         check_course(data, course, names, mu)
     except DriveDataError as e:
@@ -166,7 +170,7 @@ class CourseRun:
 
 def course_run(dc: DriveConfig, course: Course) -> CourseRun:
     """The :class:`CourseRun` of ``dc`` on ``course`` (the same in every process)."""
-    model, ground = course_model(dc.sim.robot, course)
+    model, ground = course_model(dc.sim.robot, course, dc.ground_build)
     dt = dc.sim.control_dt
     every = max(1, int(round(DECISION_S / dt)))
     steps = int(math.ceil(course.time_limit_s() / dt / every)) * every

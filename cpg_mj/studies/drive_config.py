@@ -22,6 +22,7 @@ from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.selection import config
 from cpg_mj.selection.config import MAX_SEEDS, parse_number, resolve_modes
 from cpg_mj.sim.config import SIM_BOUNDS, SimConfig
+from cpg_mj.studies.terrain import GROUNDS
 from cpg_mj.util.errors import CpgMjError, ParameterError
 from cpg_mj.util.validation import excerpt, number
 
@@ -166,6 +167,9 @@ class DriveConfig:
     ki: float = _field(0.5, "speed loop integral gain (relative, per s)", flag="ki")
     thresholds: tuple[float, float] = _field((0.2, 0.45), "threshold switcher: walk < V1 <= trot < V2 <= gallop",
                                              flag="thresholds")
+    ground_build: str = _field("boxes", "how a course's ground is built: boxes end to end with MuJoCo's default "
+                               "contact, or seamless pieces with the contact of the robot's own floor",
+                               flag="ground-build", choices=GROUNDS)
 
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
@@ -182,6 +186,8 @@ class DriveConfig:
         if not thresholds[0] < thresholds[1]:
             raise ParameterError(f"thresholds must be v1 < v2, got {thresholds[0]:g}, {thresholds[1]:g}")
         object.__setattr__(self, "thresholds", thresholds)
+        if self.ground_build not in GROUNDS:
+            raise ParameterError(f"ground_build must be one of {', '.join(GROUNDS)}, got {excerpt(self.ground_build)}")
         for name in ("transitions", "data", "course"):
             v = getattr(self, name)
             if v is not None:

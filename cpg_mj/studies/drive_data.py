@@ -50,6 +50,7 @@ import numpy as np
 
 from cpg_mj.robots.legs import LegMapping
 from cpg_mj.studies.course import Course, Segment
+from cpg_mj.studies.terrain import GROUNDS
 from cpg_mj.util import io
 from cpg_mj.util.errors import CpgMjError
 
@@ -194,6 +195,7 @@ class DriveData:
     provenance: dict = dataclasses.field(default_factory=dict, compare=False)
     terrain: dict = dataclasses.field(default_factory=dict)  # mode -> kind -> [[level, passed, ratio], ...]
     closed_loop: dict = dataclasses.field(default_factory=dict)  # mode -> [[speed, J/m], ...] on flat ground
+    ground_build: str = "boxes"  # the course ground the drive study ran on (terrain.GROUNDS)
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -287,7 +289,8 @@ class DriveData:
             "switches": [{"from": a, "to": b, **v} for (a, b), v in sorted(self.switches.items())],
             "ground": io.json_safe(self.ground),
             "margins": MARGINS, "terrain": io.json_safe(self.terrain),
-            "closed_loop": io.json_safe(self.closed_loop), "provenance": self.provenance,
+            "closed_loop": io.json_safe(self.closed_loop), "ground_build": self.ground_build,
+            "provenance": self.provenance,
         }
 
     @classmethod
@@ -313,11 +316,15 @@ class DriveData:
             closed = {str(m): [[float(a), float(b)] for a, b in pts]
                       for m, pts in io.decode_non_finite(d.get("closed_loop", {})).items()}
             mass = float(d["mass_kg"])
+            build = str(d.get("ground_build", "boxes"))
+            if build not in GROUNDS:
+                raise ValueError(f"ground_build {build!r} is not one of {', '.join(GROUNDS)}")
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise DriveDataError(f"{where}: not a drive data file ({e})") from None
         if not curves or not mass > 0:
             raise DriveDataError(f"{where}: no curves or no mass")
-        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}), terrain, closed)
+        return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}), terrain, closed,
+                   build)
 
 
 def read_drive_data(path) -> DriveData:
@@ -434,6 +441,11 @@ def study_grounds(doc: dict) -> list[dict]:
     return g if isinstance(g, list) else [g]
 
 
+def study_ground_build(doc: dict) -> str:
+    """The course ground a drive study ran on (``boxes`` for a study that does not say)."""
+    return str(doc.get("ground_build", "boxes"))
+
+
 def _same(a, b) -> bool:
     """Equal as stored: numbers bit for bit, a NaN (or its ``"nan"`` text) equal to a NaN."""
     if isinstance(a, list) and isinstance(b, list):
@@ -452,6 +464,9 @@ def merge_studies(docs: list[dict]) -> dict:
     if any(d.get("robot") != first.get("robot") or set(d.get("modes", ())) != set(first.get("modes", ()))
            for d in docs):
         raise DriveDataError("the drive studies must be of the same robot and modes")
+    builds = {study_ground_build(d) for d in docs}
+    if len(builds) > 1:
+        raise DriveDataError(f"the drive studies ran on different grounds ({', '.join(sorted(builds))})")
     switched = [d for d in docs if "switches" in d]
     if len(switched) > 1:
         raise DriveDataError("more than one drive study has a switch study: give one")
@@ -468,7 +483,7 @@ def merge_studies(docs: list[dict]) -> dict:
                 raise DriveDataError(f"{k} {missing[0]:g} is not measured at {v:g} m/s, though at another speed: "
                                      "measure every level at every speed")
     out = {"robot": first.get("robot"), "modes": first.get("modes", []),
-           "command": " + ".join(d.get("command", "?") for d in docs)}
+           "command": " + ".join(d.get("command", "?") for d in docs), "ground_build": builds.pop()}
     if by:
         out["ground"] = [by[v] for v in sorted(by)]
     if switched:

@@ -86,24 +86,75 @@ def terrain_width(course: Course) -> float:
     return max(WIDTH_M, 2.0 * (course.length_m + LEAD_IN_M + RUN_OUT_M))
 
 
-def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORITY_ABOVE, width=WIDTH_M):
-    """A box whose top face runs from (xa, za) to (xb, zb) (lowered by ``lower``)."""
+def _box(body, name, xa, za, xb, zb, friction, rgba, lower=0.0, priority=PRIORITY_ABOVE, width=WIDTH_M, y0=0.0,
+         contact_kw=None):
+    """A box whose top face runs from (xa, za) to (xb, zb) (lowered by ``lower``), at
+    ``y0`` across; ``contact_kw`` its contact attributes (default: the sliding ``friction``
+    and MuJoCo's defaults)."""
     a = math.atan2(zb - za, xb - xa)
     half_len = 0.5 * math.hypot(xb - xa, zb - za)
     n = np.array([-math.sin(a), 0.0, math.cos(a)])
-    top = np.array([0.5 * (xa + xb), 0.0, 0.5 * (za + zb)]) - lower * n
+    top = np.array([0.5 * (xa + xb), y0, 0.5 * (za + zb)]) - lower * n
     centre = top - 0.5 * THICKNESS_M * n
     quat = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
     return body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_len, 0.5 * width, 0.5 * THICKNESS_M],
-                         pos=centre.tolist(), quat=quat, friction=[friction, 0.005, 0.0001], priority=priority,
-                         rgba=rgba), a, top, quat
+                         pos=centre.tolist(), quat=quat, priority=priority, rgba=rgba,
+                         **(contact_kw or {"friction": [friction, 0.005, 0.0001]})), a, top, quat
 
 
-def floor_friction(model: mujoco.MjModel) -> float:
-    """Sliding friction of the model's first floor plane (1 without one): the ground of a
-    segment that names no friction."""
+def floor_friction(model: mujoco.MjModel, robot: RobotSpec | None = None) -> float:
+    """The ground of a segment that names no friction: the sliding friction of the model's
+    first floor plane (1 without one), or with ``robot`` (the seamless ground) the friction
+    of its foot on that floor (:func:`floor_contact`)."""
+    if robot is not None:
+        return floor_contact(model, robot).friction[0]
     planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
     return float(model.geom_friction[planes[0], 0]) if planes.size else 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class FloorContact:
+    """The contact a foot makes with the robot's own floor, as MuJoCo resolves the pair:
+    the geom of higher priority gives condim, friction, solref and solimp; at equal
+    priority condim and friction are the larger, solref and solimp mixed by solmix."""
+
+    condim: int
+    friction: tuple[float, float, float]  # sliding, torsional, rolling
+    solref: tuple[float, float]
+    solimp: tuple[float, float, float, float, float]
+
+
+MUJOCO_DEFAULT_CONTACT = FloorContact(3, (1.0, 0.005, 0.0001), (0.02, 1.0), (0.9, 0.95, 0.001, 0.5, 2.0))
+"""A geom's contact parameters when its model names none."""
+
+
+def floor_contact(model: mujoco.MjModel, robot: RobotSpec | None = None) -> FloorContact:
+    """The contact of ``robot``'s first foot with ``model``'s first floor plane (the
+    plane's own parameters without a robot, MuJoCo's defaults without a plane)."""
+    from cpg_mj.metrics.slip import foot_geoms
+
+    planes = np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
+    if not planes.size:
+        return MUJOCO_DEFAULT_CONTACT
+    feet = [g for g in (foot_geoms(model, robot) if robot is not None else []) if g >= 0]
+    a = int(planes[0])
+    if not feet:
+        return _contact_of(model, a)
+    b = feet[0]
+    pa, pb = int(model.geom_priority[a]), int(model.geom_priority[b])
+    if pa != pb:
+        return _contact_of(model, a if pa > pb else b)
+    sa, sb = float(model.geom_solmix[a]), float(model.geom_solmix[b])
+    mix = 0.5 if sa + sb <= 0 else sa / (sa + sb)
+    return FloorContact(int(max(model.geom_condim[a], model.geom_condim[b])),
+                        tuple(float(x) for x in np.maximum(model.geom_friction[a], model.geom_friction[b])),
+                        tuple(float(x) for x in mix * model.geom_solref[a] + (1 - mix) * model.geom_solref[b]),
+                        tuple(float(x) for x in mix * model.geom_solimp[a] + (1 - mix) * model.geom_solimp[b]))
+
+
+def _contact_of(model: mujoco.MjModel, g: int) -> FloorContact:
+    return FloorContact(int(model.geom_condim[g]), tuple(float(x) for x in model.geom_friction[g]),
+                        tuple(float(x) for x in model.geom_solref[g]), tuple(float(x) for x in model.geom_solimp[g]))
 
 
 def rough_heights(j: int, nrow: int, ncol: int) -> np.ndarray:
@@ -116,8 +167,145 @@ def rough_heights(j: int, nrow: int, ncol: int) -> np.ndarray:
     return h
 
 
-def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, CourseGround]:
-    """The robot's model on the course's ground, and where that ground is."""
+GROUNDS = ("boxes", "seamless")
+"""How a course's ground is built (:func:`course_model`)."""
+JOIN_BEVEL = math.tan(math.radians(8.0))
+"""Seamless ground: a piece's extension under its neighbour falls away from the surface at
+least this steeply (its slope against the lower of the two surfaces' slopes). A shallow
+bevel keeps the surface's normal near the vertical where a sinking foot touches both pieces
+(a frictionless ball on Go1's foot contact keeps 0.26 of its 0.3 m/s across a friction join
+at 8 deg, 0.21 at 20 deg, 0.13 over boxes end to end)."""
+JOIN_REACH_M = 0.5
+"""Seamless ground: how far (m) each piece reaches under its neighbour (at most the length
+of the neighbour's part it lies under); its end lies ``JOIN_REACH_M * JOIN_BEVEL`` (7 cm)
+below the surface, deeper than a foot sinks (1.4 cm for Go1's)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class _Part:
+    xa: float
+    za: float
+    xb: float
+    zb: float
+    mu: float
+    rough: float
+
+    @property
+    def slope(self) -> float:
+        return (self.zb - self.za) / (self.xb - self.xa)
+
+
+def seamless_pieces(parts: list) -> list[tuple[list[int], list[tuple[float, float]]]]:
+    """The convex pieces of a ground profile: ``(parts, top polyline)`` each.
+
+    ``parts`` (lead-in, segments, run-out, left to right, each with ``xa, za, xb, zb, mu,
+    rough``) join into one piece while the friction stays the same and the profile bends
+    only downwards (a convex top: a piece is a convex mesh). Where a piece ends at
+    another smooth piece, the two reach under each other by :data:`JOIN_REACH_M`: the left
+    one's extension falls away at the lower of the two slopes minus :data:`JOIN_BEVEL`,
+    the right one's rises at the higher plus it, so each lies under the other's surface
+    and no end face or corner of either is at the surface, where a foot that sinks into a
+    soft contact would catch on it (boxes end to end have such a corner at every seam).
+    A rough part (a heightfield on a lowered box) is a piece of its own, met end to end."""
+    groups: list[list[int]] = []
+    for i, p in enumerate(parts):
+        q = parts[i - 1] if i else None
+        if q is not None and not p.rough and not q.rough and p.mu == q.mu and p.slope <= q.slope + 1e-12:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    out = []
+    for g, idx in enumerate(groups):
+        first, last = parts[idx[0]], parts[idx[-1]]
+        pts = [(first.xa, first.za)] + [(parts[i].xb, parts[i].zb) for i in idx]
+        if not first.rough and g > 0 and not parts[groups[g - 1][-1]].rough:
+            left = parts[groups[g - 1][-1]]
+            e = min(JOIN_REACH_M, left.xb - left.xa)
+            pts.insert(0, (first.xa - e, first.za - (max(left.slope, first.slope) + JOIN_BEVEL) * e))
+        if not last.rough and g + 1 < len(groups) and not parts[groups[g + 1][0]].rough:
+            right = parts[groups[g + 1][0]]
+            e = min(JOIN_REACH_M, right.xb - right.xa)
+            pts.append((last.xb + e, last.zb + (min(last.slope, right.slope) - JOIN_BEVEL) * e))
+        out.append((idx, pts))
+    return out
+
+
+def _mesh_piece(spec, name: str, pts, y0: float, width: float, contact: FloorContact, friction: float, rgba,
+                priority: int):
+    """A convex prism whose top is the polyline ``pts`` ((x, z), convex) across ``width``."""
+    bottom = min(z for _, z in pts) - THICKNESS_M
+    xz = list(pts) + [(pts[-1][0], bottom), (pts[0][0], bottom)]
+    vert = [v for x, z in xz for y in (y0 - 0.5 * width, y0 + 0.5 * width) for v in (x, y, z)]
+    mesh = spec.add_mesh()
+    mesh.name = name
+    mesh.uservert = vert
+    return spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, priority=priority,
+                                   rgba=rgba, **_contact_kw(contact, friction))
+
+
+def _contact_kw(contact: FloorContact, friction: float) -> dict:
+    """A terrain geom's contact attributes: ``contact``'s, with the sliding ``friction``."""
+    return {"condim": contact.condim, "friction": [friction, contact.friction[1], contact.friction[2]],
+            "solref": list(contact.solref), "solimp": list(contact.solimp)}
+
+
+def _rough_field(spec, j: int, rough_m: float, xa, za, xb, zb, y0: float, hf_width: float, contact_kw: dict,
+                 priority: int) -> None:
+    """Rough segment ``j``'s heightfield geom ``course_rough_<j>``: its 0 height at the
+    surface - ``rough_m``, 0.5 at the surface (a box lowered by ``rough_m`` + 1 mm under it)."""
+    a = math.atan2(zb - za, xb - xa)
+    half_len = 0.5 * math.hypot(xb - xa, zb - za)
+    n = np.array([-math.sin(a), 0.0, math.cos(a)])
+    top = np.array([0.5 * (xa + xb), 0.0, 0.5 * (za + zb)]) - (rough_m + 0.001) * n  # the lowered box's top face
+    quat = [math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0]
+    ncol = int(round(2 * half_len / CELL_M)) + 1
+    nrow = int(round(hf_width / CELL_M)) + 1
+    spec.add_hfield(name=f"course_rough_{j}", size=[half_len, 0.5 * hf_width, 2 * rough_m, 0.1],
+                    nrow=nrow, ncol=ncol, userdata=rough_heights(j, nrow, ncol).ravel().tolist())
+    spec.worldbody.add_geom(name=f"course_rough_{j}", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=f"course_rough_{j}",
+                            pos=(top + 0.001 * np.array([-math.sin(a), 0.0, math.cos(a)]) + np.array([0.0, y0, 0.0])).tolist(),
+                            quat=quat, priority=priority, rgba=[0.45, 0.4, 0.35, 1], **contact_kw)
+
+
+def _seamless_ground(spec, course: Course, x0, y0, starts, ends, z0, z1, mus, width, hf_width, contact: FloorContact,
+                     prio: int) -> list[str]:
+    """The seamless ground (:func:`seamless_pieces`) into ``spec``; returns each segment's
+    geom name (its piece's; a rough segment's lowered box)."""
+    segs = course.segments
+    parts = ([_Part(x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, float(mus[0]), 0.0)]
+             + [_Part(x0 + starts[j], z0[j], x0 + ends[j], z1[j], float(mus[j]), float(s.rough_m))
+                for j, s in enumerate(segs)]
+             + [_Part(x0 + ends[-1], z1[-1], x0 + ends[-1] + RUN_OUT_M, z1[-1], float(mus[-1]), 0.0)])
+    names = [""] * len(segs)
+    for k, (idx, pts) in enumerate(seamless_pieces(parts)):
+        p = parts[idx[0]]
+        if p.rough:
+            j = idx[0] - 1
+            name = f"course_{j}"
+            shade = 0.42 + 0.12 * (j % 2)
+            _box(spec.worldbody, name, p.xa, p.za, p.xb, p.zb, p.mu, [shade, shade, shade, 1], lower=p.rough + 0.001,
+                 priority=prio, width=width, y0=y0, contact_kw=_contact_kw(contact, p.mu))
+            _rough_field(spec, j, p.rough, p.xa, p.za, p.xb, p.zb, y0, hf_width, _contact_kw(contact, p.mu), prio)
+        else:
+            name = f"course_piece_{k}"
+            shade = 0.42 + 0.12 * (k % 2)
+            low = p.mu < 0.5 * contact.friction[0]
+            _mesh_piece(spec, name, pts, y0, width, contact, p.mu, [shade, shade, shade + 0.25 * low, 1], prio)
+        for i in idx:
+            if 0 < i <= len(segs):
+                names[i - 1] = name
+    return names
+
+
+def course_model(robot: RobotSpec, course: Course, ground: str = "boxes") -> tuple[mujoco.MjModel, CourseGround]:
+    """The robot's model on the course's ground, and where that ground is.
+
+    ``ground`` (:data:`GROUNDS`): ``boxes``, a box per segment end to end with MuJoCo's
+    default contact; ``seamless``, convex pieces that reach under each other
+    (:func:`seamless_pieces`) with the contact a foot makes on the robot's own floor
+    (:func:`floor_contact`; only the sliding friction is the segment's)."""
+    if ground not in GROUNDS:
+        raise ValueError(f"unknown ground {ground!r} (one of {', '.join(GROUNDS)})")
     spec = robot.model_spec()
     base = robot.load_model()
     data = mujoco.MjData(base)
@@ -125,7 +313,8 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
     mujoco.mj_forward(base, data)
     torso = data.xpos[robot.layout.torso_id]
     x0, y0 = float(torso[0]) + LEAD_IN_M, float(torso[1])
-    floor_mu = floor_friction(base)
+    contact = floor_contact(base, robot) if ground == "seamless" else MUJOCO_DEFAULT_CONTACT
+    floor_mu = floor_friction(base, robot if ground == "seamless" else None)
     starts, ends, z0, z1 = _profile(course)
     depth = float(min(0.0, z0.min(), z1.min()))
     for g in spec.worldbody.geoms:
@@ -136,6 +325,12 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
     wb = spec.worldbody
     width = terrain_width(course)
     hf_width = min(width, HFIELD_WIDTH_M)
+    if ground == "seamless":
+        names = _seamless_ground(spec, course, x0, y0, starts, ends, z0, z1, mus, width, hf_width, contact, prio)
+        model = spec.compile()
+        robot.bind(model)
+        return model, CourseGround(x0, y0, z0, z1, starts, ends, mus, np.array([s.rough_m for s in course.segments]),
+                                   tuple(names))
     # lead-in (under the start) and run-out pads, flat
     _box(wb, "course_lead_in", x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, mus[0], [0.5, 0.5, 0.5, 1], priority=prio,
          width=width)
@@ -145,20 +340,12 @@ def course_model(robot: RobotSpec, course: Course) -> tuple[mujoco.MjModel, Cour
         shade = 0.42 + 0.12 * (j % 2)
         rgba = [shade, shade + 0.05 * (s.slope_deg != 0), shade + 0.25 * (mus[j] < 0.5 * floor_mu), 1]
         lower = s.rough_m + (0.001 if s.rough_m else 0.0)  # the box just under the field's lowest cell
-        geom, a, top, quat = _box(wb, f"course_{j}", xa, z0[j], xb, z1[j], mus[j], rgba, lower=lower, priority=prio,
-                                  width=width)
+        _box(wb, f"course_{j}", xa, z0[j], xb, z1[j], mus[j], rgba, lower=lower, priority=prio,
+             width=width)
         names.append(f"course_{j}")
         if s.rough_m > 0:
-            half_len = 0.5 * math.hypot(xb - xa, z1[j] - z0[j])
-            ncol = int(round(2 * half_len / CELL_M)) + 1
-            nrow = int(round(hf_width / CELL_M)) + 1
-            spec.add_hfield(name=f"course_rough_{j}", size=[half_len, 0.5 * hf_width, 2 * s.rough_m, 0.1],
-                            nrow=nrow, ncol=ncol, userdata=rough_heights(j, nrow, ncol).ravel().tolist())
-            # the field's 0 height at surface - rough_m, 0.5 at the surface
-            wb.add_geom(name=f"course_rough_{j}", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=f"course_rough_{j}",
-                        pos=(top + 0.001 * np.array([-math.sin(a), 0.0, math.cos(a)]) + np.array([0.0, y0, 0.0])).tolist(),
-                        quat=quat,
-                        friction=[mus[j], 0.005, 0.0001], priority=prio, rgba=[0.45, 0.4, 0.35, 1])
+            _rough_field(spec, j, s.rough_m, xa, z0[j], xb, z1[j], y0, hf_width, {"friction": [mus[j], 0.005, 0.0001]},
+                         prio)
     _box(wb, "course_run_out", x0 + ends[-1], z1[-1], x0 + ends[-1] + RUN_OUT_M, z1[-1], mus[-1],
          [0.5, 0.5, 0.5, 1], priority=prio, width=width)
     for g in spec.worldbody.geoms:
