@@ -38,6 +38,7 @@ from cpg_mj.studies.drive_data import (
     curves_from_matched,
     ground_from_robustness,
     merge_studies,
+    study_ground_build,
     study_grounds,
     switches_from_study,
     switches_from_transitions,
@@ -131,7 +132,7 @@ def main(argv=None) -> int:
         notes.append("no switches measured: no switch is safe (curves only, e.g. to run the drive study)")
     prov["notes"] = "; ".join(notes)
     mass = float(np.sum(robot.load_model().body_mass))
-    build = st.get("ground_build", "boxes") if a.study is not None else "boxes"
+    build = study_ground_build(st) if a.study is not None else "boxes"
     data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed, build)
     io.write_json(a.out, data.to_dict())
     for m, c in curves.items():

@@ -115,12 +115,8 @@ def test_the_seamless_ground_is_where_the_course_says_and_hides_every_join_below
     assert model.geom_friction[model.geom("course_piece_1").id, 0] == pytest.approx(0.4)
     # where two pieces meet, each reaches under the other, below its surface by at least
     # the bevel times the distance from the join: no corner of a piece is at the surface
-    starts, ends, z0, z1 = tr._profile(course)
-    x0 = ground.x0
-    parts = ([tr._Part(x0 - 2.6, 0.0, x0, 0.0, float(ground.friction[0]), 0.0)]
-             + [tr._Part(x0 + a, za, x0 + b, zb, float(mu), float(r))
-                for a, b, za, zb, mu, r in zip(starts, ends, z0, z1, ground.friction, ground.rough)]
-             + [tr._Part(x0 + ends[-1], z1[-1], x0 + ends[-1] + 6.0, z1[-1], float(ground.friction[-1]), 0.0)])
+    parts = tr.ground_parts(ground.x0, ground.starts, ground.ends, ground.z_start, ground.z_end, ground.friction,
+                            ground.rough)
     pieces = tr.seamless_pieces(parts)
     checked = 0
     for idx, pts in pieces:

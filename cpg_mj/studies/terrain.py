@@ -195,6 +195,16 @@ class _Part:
         return (self.zb - self.za) / (self.xb - self.xa)
 
 
+def ground_parts(x0: float, starts, ends, z0, z1, mus, rough) -> list[_Part]:
+    """A course's ground profile, left to right: the flat lead-in pad (ending at ``x0``),
+    each segment (``starts``, ``ends`` from ``x0``; heights ``z0``, ``z1``; friction
+    ``mus``; bumps ``rough``) and the flat run-out pad."""
+    return ([_Part(x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, float(mus[0]), 0.0)]
+            + [_Part(x0 + starts[j], z0[j], x0 + ends[j], z1[j], float(mus[j]), float(rough[j]))
+               for j in range(len(starts))]
+            + [_Part(x0 + ends[-1], z1[-1], x0 + ends[-1] + RUN_OUT_M, z1[-1], float(mus[-1]), 0.0)])
+
+
 def seamless_pieces(parts: list) -> list[tuple[list[int], list[tuple[float, float]]]]:
     """The convex pieces of a ground profile: ``(parts, top polyline)`` each.
 
@@ -263,7 +273,7 @@ def _rough_field(spec, j: int, rough_m: float, xa, za, xb, zb, y0: float, hf_wid
     spec.add_hfield(name=f"course_rough_{j}", size=[half_len, 0.5 * hf_width, 2 * rough_m, 0.1],
                     nrow=nrow, ncol=ncol, userdata=rough_heights(j, nrow, ncol).ravel().tolist())
     spec.worldbody.add_geom(name=f"course_rough_{j}", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=f"course_rough_{j}",
-                            pos=(top + 0.001 * np.array([-math.sin(a), 0.0, math.cos(a)]) + np.array([0.0, y0, 0.0])).tolist(),
+                            pos=(top + 0.001 * n + np.array([0.0, y0, 0.0])).tolist(),
                             quat=quat, priority=priority, rgba=[0.45, 0.4, 0.35, 1], **contact_kw)
 
 
@@ -272,10 +282,7 @@ def _seamless_ground(spec, course: Course, x0, y0, starts, ends, z0, z1, mus, wi
     """The seamless ground (:func:`seamless_pieces`) into ``spec``; returns each segment's
     geom name (its piece's; a rough segment's lowered box)."""
     segs = course.segments
-    parts = ([_Part(x0 - LEAD_IN_M - 2.0, 0.0, x0, 0.0, float(mus[0]), 0.0)]
-             + [_Part(x0 + starts[j], z0[j], x0 + ends[j], z1[j], float(mus[j]), float(s.rough_m))
-                for j, s in enumerate(segs)]
-             + [_Part(x0 + ends[-1], z1[-1], x0 + ends[-1] + RUN_OUT_M, z1[-1], float(mus[-1]), 0.0)])
+    parts = ground_parts(x0, starts, ends, z0, z1, mus, [s.rough_m for s in segs])
     names = [""] * len(segs)
     for k, (idx, pts) in enumerate(seamless_pieces(parts)):
         p = parts[idx[0]]
@@ -283,9 +290,10 @@ def _seamless_ground(spec, course: Course, x0, y0, starts, ends, z0, z1, mus, wi
             j = idx[0] - 1
             name = f"course_{j}"
             shade = 0.42 + 0.12 * (j % 2)
+            kw = _contact_kw(contact, p.mu)
             _box(spec.worldbody, name, p.xa, p.za, p.xb, p.zb, p.mu, [shade, shade, shade, 1], lower=p.rough + 0.001,
-                 priority=prio, width=width, y0=y0, contact_kw=_contact_kw(contact, p.mu))
-            _rough_field(spec, j, p.rough, p.xa, p.za, p.xb, p.zb, y0, hf_width, _contact_kw(contact, p.mu), prio)
+                 priority=prio, width=width, y0=y0, contact_kw=kw)
+            _rough_field(spec, j, p.rough, p.xa, p.za, p.xb, p.zb, y0, hf_width, kw, prio)
         else:
             name = f"course_piece_{k}"
             shade = 0.42 + 0.12 * (k % 2)
