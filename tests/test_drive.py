@@ -474,6 +474,11 @@ def test_the_drive_refuses_data_measured_on_another_ground_build(tmp_path):
 
     with pytest.raises(DriveError, match="measured on the boxes ground, not the seamless one"):
         dr.prepare(dr.drive_config({"robot": "quadruped", "drive.ground_build": "seamless"}))
+    dc = dr.drive_config({"robot": "quadruped"})  # no build named: the data's, whichever it is
+    data = dr.drive_data(dc)
+    for build in ("seamless", "boxes"):
+        assert dr.ground_build(dc, dataclasses.replace(data, ground_build=build)) == build
+        assert dr.ground_build(dataclasses.replace(dc, ground_build=build), data) == build
     shipped = json.loads(shipped_path("quadruped").read_text())
     assert read_drive_data(shipped_path("quadruped")).ground_build == shipped["ground_build"] == "boxes"
     bad = tmp_path / "bad.json"

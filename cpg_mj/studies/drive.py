@@ -114,11 +114,11 @@ def prepare(dc: DriveConfig) -> tuple[Course, DriveData, list]:
     for need in ("walk", "trot", "gallop"):
         if need not in names:
             raise DriveError(f"the threshold baseline needs mode {need!r} in the modes")
-    if data.ground_build != dc.ground_build:
+    if dc.ground_build not in (None, data.ground_build):
         raise DriveError(f"drive data {data.robot} was measured on the {data.ground_build} ground, not the "
                          f"{dc.ground_build} one: make data on it (docs/drive.md) or set --ground-build "
                          f"{data.ground_build}")
-    mu = floor_friction(dc.sim.robot.load_model(), dc.sim.robot if dc.ground_build == "seamless" else None)
+    mu = floor_friction(dc.sim.robot.load_model(), dc.sim.robot if ground_build(dc, data) == "seamless" else None)
     try:
         check_course(data, course, names, mu)
     except DriveDataError as e:
@@ -168,9 +168,16 @@ class CourseRun:
     steps: int
 
 
-def course_run(dc: DriveConfig, course: Course) -> CourseRun:
-    """The :class:`CourseRun` of ``dc`` on ``course`` (the same in every process)."""
-    model, ground = course_model(dc.sim.robot, course, dc.ground_build)
+def ground_build(dc: DriveConfig, data: DriveData) -> str:
+    """The ground a drive builds (:data:`~cpg_mj.studies.terrain.GROUNDS`): the
+    configuration's when it names one, else the one its drive data was measured on."""
+    return data.ground_build if dc.ground_build is None else dc.ground_build
+
+
+def course_run(dc: DriveConfig, course: Course, build: str) -> CourseRun:
+    """The :class:`CourseRun` of ``dc`` on ``course``, its ground built as ``build`` (the
+    same in every process)."""
+    model, ground = course_model(dc.sim.robot, course, build)
     dt = dc.sim.control_dt
     every = max(1, int(round(DECISION_S / dt)))
     steps = int(math.ceil(course.time_limit_s() / dt / every)) * every
@@ -259,7 +266,8 @@ def drive_task(dc: DriveConfig, course: Course, data: DriveData, ctrl, seeds: li
     and the controller themselves, never a name or a path to resolve; returns the jobs'
     ``jobs``, ``recordings``, ``log`` and ``metrics``."""
     jobs = [(ctrl, int(s)) for s in seeds]
-    recs, log, rows = run_jobs(dc, course, data, jobs, course_run(dc, course), nthread=nthread)
+    cr = course_run(dc, course, ground_build(dc, data))
+    recs, log, rows = run_jobs(dc, course, data, jobs, cr, nthread=nthread)
     return {"jobs": [(ctrl.name, s) for _, s in jobs], "recordings": recs, "log": log, "metrics": rows}
 
 
@@ -284,7 +292,7 @@ def run_course(dc: DriveConfig, course: Course, data: DriveData, ctrls: list, nt
     each controller with all its seeds is one task (:func:`drive_task`) and ``progress``
     counts finished tasks; the results are assembled in the same job order and are the
     same, bit for bit, as in one batch here."""
-    cr = course_run(dc, course)
+    cr = course_run(dc, course, ground_build(dc, data))
     seeds = list(range(dc.seeds)) if seeds is None else [int(x) for x in seeds]
     jobs = [(c, s) for c in ctrls for s in seeds]
     if map_tasks is None:
@@ -400,7 +408,8 @@ def drive(dc: DriveConfig, say=None, nthread: int = 0, progress=None, map_tasks=
     res["settings"] = {"course": course.name, "data": str(dc.data or shipped_path(dc.sim.robot_name)),
                        "transitions": dc.transitions, "dwell_s": dc.dwell_s,
                        "max_rate_hz_s": dc.max_rate_hz_s, "kp": dc.kp, "ki": dc.ki,
-                       "thresholds": list(dc.thresholds), "seeds": dc.seeds, "decision_s": DECISION_S,
+                       "thresholds": list(dc.thresholds), "seeds": dc.seeds,
+                       "ground_build": ground_build(dc, data), "decision_s": DECISION_S,
                        "settle_s": SETTLE_S, "safe_pairs": sorted(f"{a}->{b}" for a, b in data.safe),
                        "config": config_dict(dc)}
     return res

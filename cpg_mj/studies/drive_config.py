@@ -146,6 +146,8 @@ class DriveConfig:
         kp, ki: the speed loop's gains, relative (Hz per m/s of error, times f / v; ki per s).
         thresholds: the threshold switcher's speeds ``(v1, v2)`` (m/s): walk < v1 <= trot
             < v2 <= gallop.
+        ground_build: how a course's ground is built (:data:`~cpg_mj.studies.terrain.GROUNDS`);
+            None: the one the drive data was measured on.
     """
 
     sim: SimConfig = SimConfig()
@@ -167,9 +169,9 @@ class DriveConfig:
     ki: float = _field(0.5, "speed loop integral gain (relative, per s)", flag="ki")
     thresholds: tuple[float, float] = _field((0.2, 0.45), "threshold switcher: walk < V1 <= trot < V2 <= gallop",
                                              flag="thresholds")
-    ground_build: str = _field("boxes", "how a course's ground is built: boxes end to end with MuJoCo's default "
-                               "contact, or seamless pieces with the contact of the robot's own floor",
-                               flag="ground-build", choices=GROUNDS)
+    ground_build: str | None = _field(None, "how a course's ground is built: boxes end to end with MuJoCo's "
+                                      "default contact, or seamless pieces with the contact of the robot's own floor",
+                                      flag="ground-build", choices=GROUNDS, default_text="the drive data's")
 
     def __post_init__(self):
         if not isinstance(self.sim, SimConfig):
@@ -186,7 +188,7 @@ class DriveConfig:
         if not thresholds[0] < thresholds[1]:
             raise ParameterError(f"thresholds must be v1 < v2, got {thresholds[0]:g}, {thresholds[1]:g}")
         object.__setattr__(self, "thresholds", thresholds)
-        if self.ground_build not in GROUNDS:
+        if self.ground_build is not None and self.ground_build not in GROUNDS:
             raise ParameterError(f"ground_build must be one of {', '.join(GROUNDS)}, got {excerpt(self.ground_build)}")
         for name in ("transitions", "data", "course"):
             v = getattr(self, name)
