@@ -274,6 +274,29 @@ def test_cli_drive_writes_its_folder_and_the_api_gives_the_same_numbers(tmp_path
     res = cpg_mj.drive(cpg_mj.DriveConfig(command="0:0.2,3:0.4", seconds=7.0, seeds=1,
                                           modes=("walk", "trot", "gallop")))
     assert [r["work_j"] for r in doc["runs"]] == [r["work_j"] for r in res["metrics"]]  # bit for bit
+    for r in doc["runs"]:  # each segment's share: together the whole run, but for the samples between segments
+        parts = r["segments"]
+        assert len(parts) == 2 and all(p["path_m"] > 0.1 for p in parts)
+        assert sum(p["work_j"] for p in parts) == pytest.approx(r["work_j"], rel=0.02)
+        assert sum(p["path_m"] for p in parts) == pytest.approx(r["path_m"], rel=0.02)
+    assert "the most selection can win" in capsys.readouterr().out
+
+
+def test_the_oracle_takes_the_cheapest_completing_fixed_mode_on_each_segment():
+    from cpg_mj.studies.drive import oracle
+
+    def row(name, cells, verdict="tie"):
+        return {"controller": name, "verdict": verdict, "segment_energy_per_m_j": cells}
+
+    agg = [row("selector", [[1.0, 1.0], [1.0, 1.0]], None),
+           row("fixed a", [[100.0, 1.0], [200.0, 3.0]]),  # 175 J/m over the course: the best fixed mode
+           row("fixed b", [[50.0, 1.0], [300.0, 3.0]]),  # 237.5
+           row("fixed c", [[10.0, 1.0], [10.0, 3.0]], "did not complete")]
+    o = oracle(agg)
+    assert o["per_segment"] == ["fixed b", "fixed a"] and o["best_fixed"] == "fixed a"
+    assert o["energy_per_m_j"] == pytest.approx((50.0 + 600.0) / 4.0)
+    assert o["best_fixed_energy_per_m_j"] == pytest.approx(175.0)
+    assert oracle([row("fixed c", [[10.0, 1.0]], "did not complete")]) is None
 
 
 @pytest.mark.parametrize("text,match", [

@@ -326,7 +326,8 @@ def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveDat
     path = path_length(pos[sel], np.asarray(rec.torso_quat)[sel], dt)
     work = float(np.trapezoid(np.asarray(rec.power)[sel], t[sel]))
     v = physics_moving_speed(pos, rec.torso_quat, dt, 1.0)
-    cmd = np.array([s.speed_mps for s in course.segments])[course.segment_at(t, x)]
+    seg = course.segment_at(t, x)
+    cmd = np.array([s.speed_mps for s in course.segments])[seg]
     err = (v - cmd)[sel]
     err = err[np.isfinite(err)]
     dsel = (log.t[i] >= SETTLE_S) & (log.t[i] <= t[end] + 1e-9)
@@ -343,7 +344,16 @@ def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveDat
         "tracking_rms_mps": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
         "unreached_s": float(unreached * every), "off_speed_s": float(np.sum(off) * every),
         "modes_used": sorted(set(m for m, ok in zip(modes, dsel) if ok)),
+        "segments": [_segment_energy(rec, t, pos, sel & (seg == j), dt) for j in range(len(course.segments))],
     }
+
+
+def _segment_energy(rec, t, pos, on, dt: float) -> dict:
+    """Work and path of the samples ``on`` (those on one segment, after the settling)."""
+    if np.count_nonzero(on) < 2:
+        return {"work_j": 0.0, "path_m": 0.0}
+    return {"work_j": float(np.trapezoid(np.asarray(rec.power)[on], t[on])),
+            "path_m": path_length(pos[on], np.asarray(rec.torso_quat)[on], dt)}
 
 
 def aggregate_metrics(rows: list[dict]) -> list[dict]:
@@ -365,6 +375,7 @@ def aggregate_metrics(rows: list[dict]) -> list[dict]:
             "unreached_s": float(np.mean([r["unreached_s"] for r in rs])),
             "off_speed_s": float(np.mean([r["off_speed_s"] for r in rs])),
             "modes_used": sorted({m for r in rs for m in r["modes_used"]}),
+            "segment_energy_per_m_j": _segment_means(rs),
         }
         if name != "selector" and sel:
             pairs = [(r["energy_per_m_j"] - sel[r["seed"]]["energy_per_m_j"]) for r in rs
@@ -375,6 +386,41 @@ def aggregate_metrics(rows: list[dict]) -> list[dict]:
                               "selector cheaper" if m - h > 0 else "selector dearer" if m + h < 0 else "tie")
         out.append(row)
     return out
+
+
+def _segment_means(rs: list[dict]) -> list[list[float] | None]:
+    """Per segment, the mean over seeds of its ``[energy per metre, path]`` (J/m, m);
+    None where a seed did not cross it (or a run that does not record segments)."""
+    if not all("segments" in r for r in rs):
+        return []
+    out = []
+    for j in range(len(rs[0]["segments"])):
+        got = [r["segments"][j] for r in rs]
+        ok = all(g["path_m"] > 0.01 for g in got)
+        out.append([float(np.mean([g["work_j"] / g["path_m"] for g in got])),
+                    float(np.mean([g["path_m"] for g in got]))] if ok else None)
+    return out
+
+
+def oracle(agg: list[dict]) -> dict | None:
+    """The most selection could win on a course: on each segment the cheapest fixed mode
+    that completed in every seed, switching for free, against the best such fixed mode,
+    both as the path-weighted mean of their segments' energy per metre. None when no fixed
+    mode completed with every segment measured."""
+    done = [r for r in agg if r["controller"].startswith("fixed ") and r.get("verdict") != "did not complete"
+            and r.get("segment_energy_per_m_j") and all(e is not None for e in r["segment_energy_per_m_j"])]
+    if not done:
+        return None
+
+    def mean(cells):
+        return sum(e * m for e, m in cells) / sum(m for _, m in cells)
+
+    nseg = len(done[0]["segment_energy_per_m_j"])
+    picks = [min(done, key=lambda r: r["segment_energy_per_m_j"][j][0]) for j in range(nseg)]
+    best = min(done, key=lambda r: mean(r["segment_energy_per_m_j"]))
+    return {"per_segment": [r["controller"] for r in picks],
+            "energy_per_m_j": mean([r["segment_energy_per_m_j"][j] for j, r in enumerate(picks)]),
+            "best_fixed": best["controller"], "best_fixed_energy_per_m_j": mean(best["segment_energy_per_m_j"])}
 
 
 def summary(agg: list[dict]) -> dict:
@@ -388,7 +434,7 @@ def summary(agg: list[dict]) -> dict:
             "beats_every_completing_fixed_mode": bool(done) and sel["falls"] == 0 and sel["completed"] == sel["seeds"]
             and all(r["verdict"] == "selector cheaper" for r in done),
             "best_fixed": best["controller"] if best else None,
-            "versus_best_fixed": best["verdict"] if best else None}
+            "versus_best_fixed": best["verdict"] if best else None, "oracle": oracle(agg)}
 
 
 # ------------------------------------------------------------------------------ the study

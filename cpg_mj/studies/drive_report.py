@@ -167,6 +167,17 @@ def controllers_text(agg: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def oracle_text(o: dict | None) -> str:
+    """One line: what an oracle choosing the cheapest fixed mode per segment, switching for
+    free, would cost against the best fixed mode (:func:`~cpg_mj.studies.drive.oracle`)."""
+    if o is None:
+        return "oracle: no fixed mode completed every segment in every seed"
+    gain = 1.0 - o["energy_per_m_j"] / o["best_fixed_energy_per_m_j"]
+    return (f"oracle (the cheapest fixed mode per segment: {', '.join(c.removeprefix('fixed ') for c in o['per_segment'])}; "
+            f"switches free): {o['energy_per_m_j']:.1f} J/m against {o['best_fixed']}'s "
+            f"{o['best_fixed_energy_per_m_j']:.1f} over the same segments, {100 * gain:.1f}% the most selection can win")
+
+
 def selector_text(res: dict) -> str:
     """One line: the selector's first mode and its switches (seed 0)."""
     log, names = res["log"], res["names"]
