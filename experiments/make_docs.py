@@ -516,14 +516,13 @@ def drive_table(run: Run) -> str:
                f"{s['selector_completed']}; it beats every fixed mode that completes: "
                f"**{'yes' if s['beats_every_completing_fixed_mode'] else 'no'}**; against the best fixed mode "
                f"({s['best_fixed']}): **{s['versus_best_fixed']}**.")
+    if "oracle" in s:  # runs that measured each segment
+        from cpg_mj.studies.drive_report import oracle_text
+        verdict += " " + oracle_text(s["oracle"]).replace("oracle (", "An oracle (", 1) + "."
     return (table(["controller", "falls", "completed", "switches", "energy per metre J/m",
                    "minus selector J/m (paired 95%)", "verdict", "tracking RMS m/s", "unreached s"], rows)
             + f"\n\n{verdict} Selector switches (seed 0): {sw}.\n\n"
             + provenance(run, f"course `{d['course']['name']}`, {count(st.get('seeds', '?'), 'seed')}"))
-
-
-def drive_study_table(run: Run) -> str:
-    return merged_study_table([run])
 
 
 def merged_study_table(runs: list[Run]) -> str:
@@ -1188,15 +1187,19 @@ BLOCKS: dict[str, Block] = {
                           "--levels slope_up=12,13,14,15,16 --out DIR",
                           "python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.3 --out DIR"),
                          ("drive_study.json",), many=True),
-    "drive-study-go1": Block(drive_study_table, ("drive-study-go1",),
-                             ("python experiments/drive_study.py --robot go1 --data D --out DIR",),
-                             ("drive_study.json",)),
+    "drive-study-go1": Block(merged_study_table, ("drive-study-go1", "drive-ramp-go1"),
+                             ("python experiments/drive_study.py --robot go1 --data D --ground-build seamless --out DIR",
+                              "python experiments/drive_study.py --robot go1 --data D --ground-build seamless --only "
+                              "ground --levels slope_up=13,14,15 --out DIR"),
+                             ("drive_study.json",), many=True),
     "drive-ramp": Block(ramp_table, ("drive-ramp", "drive-study"),
                         ("python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
                          "--levels slope_up=12,13,14,15,16 --out DIR",
                          "python experiments/drive_study.py --robot quadruped --out DIR"), many=True),
     "drive-go1-climb": Block(drive_table, ("drive-go1-climb",), ("cpg-mj drive --robot go1 --course climb --out DIR",),
                              ("drive.json",)),
+    "drive-go1-speed-step": Block(drive_table, ("drive-go1-speed-step",),
+                                  ("cpg-mj drive --robot go1 --course speed-step --out DIR",), ("drive.json",)),
     "drive-gentle-climb": Block(drive_table, ("drive-gentle-climb",),
                                 ("cpg-mj drive --course gentle-climb --out DIR",), ("drive.json",)),
     "drive-go1-gentle-climb": Block(drive_table, ("drive-go1-gentle-climb",),
