@@ -518,7 +518,7 @@ def drive_table(run: Run) -> str:
                f"({s['best_fixed']}): **{s['versus_best_fixed']}**.")
     if "oracle" in s:  # runs that measured each segment
         from cpg_mj.studies.drive_report import oracle_text
-        verdict += " " + oracle_text(s["oracle"]).replace("oracle (", "An oracle (", 1) + "."
+        verdict += " " + oracle_text(s["oracle"])
     return (table(["controller", "falls", "completed", "switches", "energy per metre J/m",
                    "minus selector J/m (paired 95%)", "verdict", "tracking RMS m/s", "unreached s"], rows)
             + f"\n\n{verdict} Selector switches (seed 0): {sw}.\n\n"

@@ -279,7 +279,7 @@ def test_cli_drive_writes_its_folder_and_the_api_gives_the_same_numbers(tmp_path
         assert len(parts) == 2 and all(p["path_m"] > 0.1 for p in parts)
         assert sum(p["work_j"] for p in parts) == pytest.approx(r["work_j"], rel=0.02)
         assert sum(p["path_m"] for p in parts) == pytest.approx(r["path_m"], rel=0.02)
-    assert "the most selection can win" in capsys.readouterr().out
+    assert "switching for free, costs" in capsys.readouterr().out
 
 
 def test_the_oracle_takes_the_cheapest_completing_fixed_mode_on_each_segment():

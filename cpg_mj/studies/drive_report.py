@@ -168,14 +168,16 @@ def controllers_text(agg: list[dict]) -> str:
 
 
 def oracle_text(o: dict | None) -> str:
-    """One line: what an oracle choosing the cheapest fixed mode per segment, switching for
-    free, would cost against the best fixed mode (:func:`~cpg_mj.studies.drive.oracle`)."""
+    """One sentence: what taking the cheapest fixed mode on each segment, switching for free,
+    costs against the best fixed mode (:func:`~cpg_mj.studies.drive.oracle`). Not a bound
+    on the selector, whose gait changes within a segment as no fixed mode's does."""
     if o is None:
-        return "oracle: no fixed mode completed every segment in every seed"
+        return "No fixed mode completed every segment in every seed."
     gain = 1.0 - o["energy_per_m_j"] / o["best_fixed_energy_per_m_j"]
-    return (f"oracle (the cheapest fixed mode per segment: {', '.join(c.removeprefix('fixed ') for c in o['per_segment'])}; "
-            f"switches free): {o['energy_per_m_j']:.1f} J/m against {o['best_fixed']}'s "
-            f"{o['best_fixed_energy_per_m_j']:.1f} over the same segments, {100 * gain:.1f}% the most selection can win")
+    picks = ", ".join(c.removeprefix("fixed ") for c in o["per_segment"])
+    return (f"Taking the cheapest fixed mode on each segment ({picks}), switching for free, costs "
+            f"{o['energy_per_m_j']:.1f} J/m against {o['best_fixed']}'s {o['best_fixed_energy_per_m_j']:.1f} over the "
+            f"same segments ({100 * gain:.1f}% less).")
 
 
 def selector_text(res: dict) -> str:
