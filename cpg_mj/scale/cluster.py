@@ -84,9 +84,12 @@ def connect(scheduler: str | None, workers: int | None, pending: int, log):
             raise ClusterError(f"the scheduler at {scheduler} has no workers (waited 60 s)") from None
         return client, None, f"scheduler {scheduler}"
     n = min(workers or cores(), max(pending, 1))
+    # The workers are processes of ours: what they fail at reaches the client as a task's
+    # error. Their own log would add only shutdown races (a heartbeat to a scheduler that
+    # has just closed, with its traceback) to a command's one-line output.
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            scheduler_kwargs={"dashboard": False}, preload=[__name__],
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     client = Client(cluster)
     return client, cluster, f"a local cluster of {n} worker process{'es' if n != 1 else ''}"
 
