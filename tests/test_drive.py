@@ -62,6 +62,10 @@ def test_speed_loop_raises_the_frequency_when_slow_and_stops_integrating_when_he
     for _ in range(100):
         f = loop.update(2.0, 0.4, 0.0, 0.1)
     assert f == 2.1 and loop.integral < 1.0  # held at the ceiling, no wind-up
+    fast = SpeedLoop(kp=0.5, ki=0.5, ceiling_hz=5.0, max_rate_hz_s=100.0)
+    for _ in range(100):  # measured far above the command (a crest): held at half the feed-forward
+        f = fast.update(1.4, 0.15, 0.3, 0.1)
+    assert f == pytest.approx(0.7) and fast.integral > -1.0
     slow = SpeedLoop(kp=0.5, ki=0.5, ceiling_hz=5.0, max_rate_hz_s=1.0, f=2.0)
     assert slow.update(4.0, 0.4, 0.4, 0.1) == pytest.approx(2.1)  # rate limited
 
@@ -133,6 +137,27 @@ def test_a_route_under_way_goes_on_to_its_next_hop_without_waiting_a_dwell():
     assert memo["route"] == ["trot", "gallop"]
     assert sel.decide(situation(course, 6.5, 2.1), "trot", 6.0, memo) == "trot"  # a hop waits hop_s
     assert sel.decide(situation(course, 7.1, 2.3), "trot", 6.0, memo) == "gallop"  # not the 3 s dwell
+
+
+def test_a_mode_entered_pays_its_dwell_so_no_detour_through_a_mode_cheap_only_as_a_way():
+    # near the end of a segment: A -> C costs 50 J, A -> B is free and B -> C costs 10 J,
+    # but B is dear on the next segment, where a switch to it must be held for the dwell
+    from cpg_mj.studies.course import Course, Segment
+    curves = {"A": _curve("A", [0.15, 0.4], [2.0, 2.5]), "B": _curve("B", [0.15, 0.4], [3.0, 3.0]),
+              "C": _curve("C", [0.15, 0.4], [1.0, 2.0])}
+    cost = {("A", "B"): 0.0, ("A", "C"): 50.0, ("B", "C"): 10.0}
+    sw = {(a, b): {"safe": (a, b) in cost, "excess_j": cost.get((a, b), 1.0)} for a in curves for b in curves if a != b}
+    data = DriveData("toy", 10.0, curves, sw, {})
+    course = Course("top", (Segment(0.4, length_m=3.0), Segment(0.15, length_m=3.0)))
+    s = situation(course, 20.0, 2.98)
+    assert s.segment == 0 and s.remaining_m == pytest.approx(0.02)
+    assert Selector(data, course, list(curves), dwell_s=0.0).decide(s, "A", 0.0) == "B"  # B may be left at once
+    held = Selector(data, course, list(curves), dwell_s=3.0)
+    assert held.decide(s, "A", 0.0) != "B"
+    # entering B pays 3 s in it: 0.02 m here, then 0.4425 m of the next segment, then on to C
+    e = lambda c: c * 10.0 * 9.81  # noqa: E731  (J/m of a CoT on the toy's 10 kg)
+    want = 0.02 * e(3.0) + 0.4425 * e(3.0) + 10.0 + (3.0 - 0.4425) * e(1.0)
+    assert held.entered("B", 0, 0.02, held.plan(0, 0.02)) == pytest.approx(want, rel=1e-3)
 
 
 def test_no_switch_for_energy_while_the_hind_feet_are_still_on_the_last_segments_ground():

@@ -16,7 +16,10 @@ they differ only in how they choose the mode:
   a mode from which the rest of the course cannot be reached cheaply. It leaves a mode
   that reaches the command and is safe only when the plan through another mode saves
   more than the two modes' 95% intervals over the rest of the segment, and not within a
-  dwell of its last switch; a route under way goes on to its next hop after ``hop_s``. A
+  dwell of its last switch; a mode switched to is held for the dwell, so its plan pays
+  the dwell in it (:meth:`Selector.entered`: a short stay in a mode that is cheap only
+  as a way to a third is not worth it when the dwell must then be spent there); a route
+  under way goes on to its next hop after ``hop_s``. A
   mode that cannot reach the command or is unsafe on the ground ahead is left for the
   best one with a safe route (never stays while one exists). Once the next segment's
   ground is within :data:`LOOKAHEAD_M` and is harder for the mode in use, the plan starts
@@ -29,7 +32,7 @@ at the commanded speed (:meth:`~cpg_mj.studies.drive_data.ModeCurve.gait_at`); a
 on the measured speed (the torso's displacement along its heading over the last gait
 cycle, per second: what a robot's state estimate gives) corrects the frequency:
 ``f = f_ff + kp (f_ff / v) e + I``, ``dI/dt = ki (f_ff / v) e``, with ``e`` the command
-minus the measured speed, the frequency held in ``[F_MIN_HZ, ceiling]`` (the integral
+minus the measured speed, the frequency held in ``[max(F_MIN_HZ, TRIM_FLOOR f_ff), ceiling]`` (the integral
 stops while it is held) and changed at most ``max_rate_hz_s``. A switch resets ``I``.
 
 **The heading loop.** The CPG network has no steering input and an open-loop gait's
@@ -62,6 +65,12 @@ the torso's, the selector makes no switch for energy."""
 
 F_MIN_HZ = 0.3
 
+TRIM_FLOOR = 0.5
+"""The loop trims the feed-forward frequency, never below this share of it: at a ramp's
+crest the speed measured over the last cycle still holds the ramp's speed, and an
+integral with no floor there drives the gait to a near stop with the hind feet on the
+ramp (the robot stalls and slides back)."""
+
 
 @dataclasses.dataclass
 class SpeedLoop:
@@ -82,7 +91,7 @@ class SpeedLoop:
         e = 0.0 if v_meas is None or not math.isfinite(v_meas) else v_cmd - v_meas
         integral = self.integral + self.ki * gain * e * dt
         f = f_ff + self.kp * gain * e + integral
-        held = min(max(f, F_MIN_HZ), self.ceiling_hz)
+        held = min(max(f, F_MIN_HZ, TRIM_FLOOR * f_ff), self.ceiling_hz)
         if held == f:
             self.integral = integral
         if self.f is not None:
@@ -239,6 +248,26 @@ class Selector:
                 value[m] = e * length + later
         return value
 
+    def entered(self, m: str, j: int, left: float, plan: dict) -> float:
+        """Least predicted energy to the course's end when ``m`` is entered now (on segment
+        ``j``, ``left`` metres of it left; ``plan`` is :meth:`plan` from there): ``m`` is held
+        for the dwell, across segment ends (it may be left earlier only where it is not
+        eligible), and where the dwell ends the plan goes on in ``m`` or through a switch."""
+        segs, hold, total = self.course.segments, self.dwell_s, 0.0
+        then = lambda v: min(self._hop_cost(m, n) + v[n] for n in self.among)  # noqa: E731  (m or a switch)
+        while True:
+            e = self.cost(m, j)[0]
+            if not math.isfinite(e):  # forced out here
+                return total + then(plan if total == 0.0 else self.plan(j, left))
+            d = hold * segs[j].speed_mps
+            if d < left:
+                return total + e * d + then(self.plan(j, left - d))
+            total += e * left
+            if j == len(segs) - 1:
+                return total
+            hold -= left / segs[j].speed_mps
+            j, left = j + 1, segs[j + 1].length
+
     # -- the decision
     def first(self, s: Situation) -> str:
         e = self.eligible(s)
@@ -273,8 +302,8 @@ class Selector:
         e = self.eligible(s)
         j, left = self._where(s, cur)
         v = self.plan(j, left)
-        options = [(self._hop_cost(cur, m) + v[m], self.among.index(m), m) for m in e if m != cur
-                   and self.route(cur, m, s.ahead) is not None]
+        options = [(self._hop_cost(cur, m) + self.entered(m, j, left, v), self.among.index(m), m) for m in e
+                   if m != cur and self.route(cur, m, s.ahead) is not None]
         if cur not in e:  # must leave: the best mode with a safe route
             if since < self.hop_s or not options:
                 return cur
