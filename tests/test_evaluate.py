@@ -66,6 +66,9 @@ def test_scores_json_holds_the_contract(run_dir):
     up = [m for m in s["modes"] if m["upright"]] or s["modes"]
     assert s["selected"] == max(up, key=lambda m: m["score"])["name"]
     assert "selected:" in res.stdout and "| rank | mode |" in res.stdout
+    line = next(x for x in res.stdout.splitlines() if x.startswith("selected:"))
+    tied = [m for m in s["tie"] if m != s["selected"]]
+    assert ("tied with" in line) == (not s["decided"]) and all(m in line for m in tied), line  # a tie is a tie
 
 
 def test_scores_csv_matches_json(run_dir):

@@ -133,6 +133,8 @@ def cmd_evaluate(args) -> int:
     print(report.ranking_table(res.table))
     sel = res.selection
     chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
+    if res.selected is not None and len(res.tie) > 1:  # as index.html says it: a tie is a tie
+        chosen += f", tied with {', '.join(m for m in res.tie if m != res.selected)} (cannot be told apart at 95%)"
     print(f"\nselected: {chosen}\n{sel.why}\npareto front (speed, CoT, stability): "
           f"{', '.join(res.pareto) or '(none)'}")
     if res.scenarios:
