@@ -132,9 +132,8 @@ def cmd_evaluate(args) -> int:
         folder = report.write_run(res, out, video=not args.no_video, progress=not args.quiet, jobs=args.jobs)
     print(report.ranking_table(res.table))
     sel = res.selection
-    chosen = res.selected if res.selected is not None else "none (no mode stayed upright in every seed)"
-    if res.selected is not None and len(res.tie) > 1:  # as index.html says it: a tie is a tie
-        chosen += f", tied with {', '.join(m for m in res.tie if m != res.selected)} (cannot be told apart at 95%)"
+    chosen = ("none (no mode stayed upright in every seed)" if res.selected is None
+              else res.selected + report.tie_text(res.selected, res.tie))  # a tie is a tie, as index.html says
     print(f"\nselected: {chosen}\n{sel.why}\npareto front (speed, CoT, stability): "
           f"{', '.join(res.pareto) or '(none)'}")
     if res.scenarios:

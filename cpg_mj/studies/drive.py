@@ -323,8 +323,8 @@ def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveDat
     fell = fell_at is not None and fell_at <= t[end]
     completed = bool(done.size) and not fell
     sel = (t >= SETTLE_S) & (np.arange(len(t)) <= end)
-    path = path_length(pos[sel], np.asarray(rec.torso_quat)[sel], dt)
-    work = float(np.trapezoid(np.asarray(rec.power)[sel], t[sel]))
+    whole = _work_and_path(rec, t, pos, sel, dt)
+    work, path = whole["work_j"], whole["path_m"]
     v = physics_moving_speed(pos, rec.torso_quat, dt, 1.0)
     seg = course.segment_at(t, x)
     cmd = np.array([s.speed_mps for s in course.segments])[seg]
@@ -344,12 +344,12 @@ def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveDat
         "tracking_rms_mps": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
         "unreached_s": float(unreached * every), "off_speed_s": float(np.sum(off) * every),
         "modes_used": sorted(set(m for m, ok in zip(modes, dsel) if ok)),
-        "segments": [_segment_energy(rec, t, pos, sel & (seg == j), dt) for j in range(len(course.segments))],
+        "segments": [_work_and_path(rec, t, pos, sel & (seg == j), dt) for j in range(len(course.segments))],
     }
 
 
-def _segment_energy(rec, t, pos, on, dt: float) -> dict:
-    """Work and path of the samples ``on`` (those on one segment, after the settling)."""
+def _work_and_path(rec, t, pos, on, dt: float) -> dict:
+    """Work and path of the samples ``on`` (the run's after the settling, or one segment's)."""
     if np.count_nonzero(on) < 2:
         return {"work_j": 0.0, "path_m": 0.0}
     return {"work_j": float(np.trapezoid(np.asarray(rec.power)[on], t[on])),
@@ -403,9 +403,10 @@ def _segment_means(rs: list[dict]) -> list[list[float] | None]:
 
 
 def oracle(agg: list[dict]) -> dict | None:
-    """The most selection could win on a course: on each segment the cheapest fixed mode
-    that completed in every seed, switching for free, against the best such fixed mode,
-    both as the path-weighted mean of their segments' energy per metre. None when no fixed
+    """What choosing among fixed modes per segment saves on a course: on each segment the
+    cheapest fixed mode that completed in every seed, switching for free, against the best
+    such fixed mode, both as the path-weighted mean of their segments' energy per metre
+    (not a bound on the selector, whose gait changes within a segment). None when no fixed
     mode completed with every segment measured."""
     done = [r for r in agg if r["controller"].startswith("fixed ") and r.get("verdict") != "did not complete"
             and r.get("segment_energy_per_m_j") and all(e is not None for e in r["segment_energy_per_m_j"])]

@@ -425,6 +425,14 @@ def _footfall_html(rows) -> str:
             f"{body}</table>")
 
 
+def tie_text(selected: str, tie) -> str:
+    """``", tied with ... (cannot be told apart at 95%)"`` when ``tie`` holds more than one
+    mode, else ``""``: how the CLI and index.html say a tie."""
+    if len(tie) < 2:
+        return ""
+    return f", tied with {', '.join(m for m in tie if m != selected)} (cannot be told apart at 95%)"
+
+
 def _html(res, cfg, sel, video_note, by, video, none=False) -> str:
     e = html.escape
     rows = []
@@ -458,8 +466,7 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} tr.sel{{backgrou
 </head><body>
 <h1>cpg-mj evaluation: {e(cfg.sim.robot_name)}, {cfg.sim.seconds:g} s, {cfg.seeds} seeds, {cfg.sim.frequency_hz:g} Hz</h1>
 <p><b>Selected: {e('none: no mode stayed upright in every seed' if none else
-    (sel.mode + ', tied with ' + ', '.join(m for m in res.tie if m != sel.mode) + ' (cannot be told apart at 95%)')
-    if len(res.tie) > 1 else sel.mode)}</b>. {e(sel.why)}</p>
+    sel.mode + tie_text(sel.mode, res.tie))}</b>. {e(sel.why)}</p>
 <p>Pareto front (forward speed up, cost of transport down, stability up): {e(', '.join(res.pareto) or '(none)')}.
 Weights: {e(terms)}.</p>
 <table><tr><th>rank</th><th>mode</th><th>score</th>{''.join(f'<th>{k}</th>' for k in TERMS)}
