@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -552,3 +553,23 @@ def test_a_pushed_segment_without_push_limits_says_which_runs_are_missing(tmp_pa
     with pytest.raises(DriveDataError, match=r"not safe on mu 0.5 with 1 push \(no push limits measured for "
                                              r"quadruped: `cpg-mj evaluate --scenario all`"):
         check_course(without, course, modes, floor_mu=1.0)
+
+
+def test_a_mode_entered_at_a_segments_very_end_is_forced_out_by_the_next_segments_plan():
+    # B is entered with 0 m of the first segment left and cannot reach the second's speed:
+    # it leaves at once by the one safe chain there, B -> C (50 J), and C goes on. The
+    # first segment's plan would have let it leave through A (B -> A -> C, 10 J): a chain
+    # the route does not take, from a segment the robot is no longer on.
+    from cpg_mj.studies.course import Course, Segment
+    curves = {"A": _curve("A", [0.15, 0.4], [2.0, 2.5]), "B": _curve("B", [0.15, 0.3], [3.0, 3.0]),
+              "C": _curve("C", [0.15, 0.4], [1.0, 2.0])}
+    cost = {("B", "A"): 0.0, ("A", "C"): 10.0, ("B", "C"): 50.0}
+    sw = {(a, b): {"safe": (a, b) in cost, "excess_j": cost.get((a, b), 1.0)} for a in curves for b in curves if a != b}
+    data = DriveData("toy", 10.0, curves, sw, {})
+    course = Course("edge", (Segment(0.2, length_m=3.0), Segment(0.4, length_m=3.0)))
+    sel = Selector(data, course, list(curves), dwell_s=3.0)
+    after = sel.plan(1, 3.0)
+    assert math.isinf(after["B"])
+    want = 50.0 + after["C"]
+    assert sel.entered("B", 0, 0.0, sel.plan(0, 0.0)) == pytest.approx(want)
+    assert sel.entered("B", 0, 0.0, sel.plan(0, 0.0)) > 10.0 + after["C"]

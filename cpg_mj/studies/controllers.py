@@ -253,12 +253,12 @@ class Selector:
         ``j``, ``left`` metres of it left; ``plan`` is :meth:`plan` from there): ``m`` is held
         for the dwell, across segment ends (it may be left earlier only where it is not
         eligible), and where the dwell ends the plan goes on in ``m`` or through a switch."""
-        segs, hold, total = self.course.segments, self.dwell_s, 0.0
+        segs, hold, total, j0 = self.course.segments, self.dwell_s, 0.0, j
         then = lambda v: min(self._hop_cost(m, n) + v[n] for n in self.among)  # noqa: E731  (m or a switch)
         while True:
             e = self.cost(m, j)[0]
             if not math.isfinite(e):  # forced out here
-                return total + then(plan if total == 0.0 else self.plan(j, left))
+                return total + then(plan if j == j0 else self.plan(j, left))
             d = hold * segs[j].speed_mps
             if d < left:
                 return total + e * d + then(self.plan(j, left - d))
