@@ -30,15 +30,16 @@ def _index(res: dict, name: str, seed: int = 0) -> int:
 
 
 def course_plot(res: dict, path: Path, title: str) -> Path:
-    """Ground profile with the selector's modes as bands; speeds and command; gait frequency:
+    """Ground profile with the selector's modes as bands; speeds and command; gait frequency;
+    the torso's distance from the course's centre line (what the heading loop corrects):
     all against the distance along the course."""
     course, ground, log, names = res["course"], res["ground"], res["log"], res["names"]
     i = _index(res, "selector")
     rec = res["recordings"][i]
     x = np.asarray(rec.torso_pos)[:, 0] - ground.x0
     dt = float(rec.t[1] - rec.t[0])
-    fig, (gx, ax, fx) = plt.subplots(3, 1, figsize=(11, 8), sharex=True, height_ratios=(1.6, 2.4, 1.2),
-                                     constrained_layout=True)
+    fig, (gx, ax, fx, yx) = plt.subplots(4, 1, figsize=(11, 9.5), sharex=True, height_ratios=(1.6, 2.4, 1.2, 1.2),
+                                         constrained_layout=True)
     xs = np.linspace(-0.5, course.length_m + 0.5, 600)
     zs = ground.height(xs + ground.x0)
     gx.fill_between(xs, zs - 0.3, zs, color="0.55")
@@ -55,7 +56,7 @@ def course_plot(res: dict, path: Path, title: str) -> Path:
     for k in range(1, len(xd) + 1):
         if k == len(xd) or log.mode[i, k] != log.mode[i, k0]:
             c = colors(used.index(names[log.mode[i, k0]]) % 10)
-            for a in (gx, ax, fx):
+            for a in (gx, ax, fx, yx):
                 a.axvspan(xd[k0], xd[k - 1], color=c, alpha=0.18, lw=0)
             k0 = k
     for m in used:
@@ -70,16 +71,22 @@ def course_plot(res: dict, path: Path, title: str) -> Path:
     done = [r for r in agg if r["controller"].startswith("fixed ") and r.get("verdict") != "did not complete"]
     others = ([min(done, key=lambda r: r["energy_per_m_j"])["controller"]] if done else []) + \
         ["threshold walk/trot/gallop"]
+    yx.plot(x, np.asarray(rec.torso_pos)[:, 1] - ground.y0, color="tab:blue", lw=1.6, label="selector")
     for name, col in zip(others, ("tab:green", "tab:red")):
         r = res["recordings"][_index(res, name)]
-        ax.plot(np.asarray(r.torso_pos)[:, 0] - ground.x0, physics_moving_speed(r.torso_pos, r.torso_quat, dt, 1.0),
+        pos = np.asarray(r.torso_pos)
+        ax.plot(pos[:, 0] - ground.x0, physics_moving_speed(r.torso_pos, r.torso_quat, dt, 1.0),
                 color=col, lw=1, alpha=0.75, label=name)
+        yx.plot(pos[:, 0] - ground.x0, pos[:, 1] - ground.y0, color=col, lw=1, alpha=0.75, label=name)
     ax.set_ylabel("speed (1 s), m/s")
     ax.legend(loc="upper left", fontsize=8)
     fx.plot(xd, log.frequency[i], color="tab:blue")
     fx.set_ylabel("gait freq., Hz")
-    fx.set_xlabel("distance along the course, m")
-    fx.set_xlim(-0.5, course.length_m + 0.5)
+    yx.axhline(0.0, color="k", lw=0.5, alpha=0.4)
+    yx.set_ylabel("off centre line, m")
+    yx.legend(loc="upper left", fontsize=8)
+    yx.set_xlabel("distance along the course, m")
+    yx.set_xlim(-0.5, course.length_m + 0.5)
     with io.atomic_path(path, ".png") as tmp:
         fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
