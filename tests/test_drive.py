@@ -300,6 +300,16 @@ def test_cli_drive_writes_its_folder_and_the_api_gives_the_same_numbers(tmp_path
     res = cpg_mj.drive(cpg_mj.DriveConfig(command="0:0.2,3:0.4", seconds=7.0, seeds=1,
                                           modes=("walk", "trot", "gallop")))
     assert [r["work_j"] for r in doc["runs"]] == [r["work_j"] for r in res["metrics"]]  # bit for bit
+    from cpg_mj.studies.drive import SETTLE_S
+    for row, rec in zip(res["metrics"], res["recordings"]):  # the torso's distance from the centre line
+        t = np.asarray(rec.t)
+        on = (t >= SETTLE_S) & (t <= (row["finish_s"] if row["finish_s"] is not None else t[-1]))
+        side = np.asarray(rec.torso_pos)[on, 1] - res["ground"].y0
+        assert row["off_line_rms_m"] == pytest.approx(float(np.sqrt(np.mean(side ** 2))), rel=1e-12)
+        assert row["off_line_max_m"] == pytest.approx(float(np.abs(side).max()), rel=1e-12)
+        assert 0.0 < row["off_line_rms_m"] <= row["off_line_max_m"] < 1.0
+    agg = {r["controller"]: r for r in doc["controllers"]}
+    assert agg["selector"]["off_line_max_m"] == max(r["off_line_max_m"] for r in doc["runs"] if r["controller"] == "selector")
     for r in doc["runs"]:  # each segment's share: together the whole run, but for the samples between segments
         parts = r["segments"]
         assert len(parts) == 2 and all(p["path_m"] > 0.1 for p in parts)

@@ -330,6 +330,7 @@ def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveDat
     cmd = np.array([s.speed_mps for s in course.segments])[seg]
     err = (v - cmd)[sel]
     err = err[np.isfinite(err)]
+    side = (pos[:, 1] - ground.y0)[sel]  # off the course's centre line, m (+: to the left)
     dsel = (log.t[i] >= SETTLE_S) & (log.t[i] <= t[end] + 1e-9)
     modes = [names[j] for j in log.mode[i]]
     unreached = sum(not data.curves[m].reaches(c) for m, c, ok in zip(modes, log.command[i], dsel) if ok)
@@ -343,6 +344,8 @@ def course_metrics(rec, log: Log, i: int, course: Course, ground, data: DriveDat
         "energy_per_m_j": work / path if path > 0.01 else math.inf,
         "tracking_rms_mps": float(np.sqrt(np.mean(err**2))) if err.size else math.nan,
         "unreached_s": float(unreached * every), "off_speed_s": float(np.sum(off) * every),
+        "off_line_rms_m": float(np.sqrt(np.mean(side**2))) if side.size else math.nan,
+        "off_line_max_m": float(np.max(np.abs(side))) if side.size else math.nan,
         "modes_used": sorted(set(m for m, ok in zip(modes, dsel) if ok)),
         "segments": [_work_and_path(rec, t, pos, sel & (seg == j), dt) for j in range(len(course.segments))],
     }
@@ -374,6 +377,8 @@ def aggregate_metrics(rows: list[dict]) -> list[dict]:
             "tracking_rms_mps": float(np.mean([r["tracking_rms_mps"] for r in rs])),
             "unreached_s": float(np.mean([r["unreached_s"] for r in rs])),
             "off_speed_s": float(np.mean([r["off_speed_s"] for r in rs])),
+            "off_line_rms_m": float(np.mean([r["off_line_rms_m"] for r in rs])),
+            "off_line_max_m": float(np.max([r["off_line_max_m"] for r in rs])),
             "modes_used": sorted({m for r in rs for m in r["modes_used"]}),
             "segment_energy_per_m_j": _segment_means(rs),
         }

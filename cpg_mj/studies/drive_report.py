@@ -18,7 +18,7 @@ from cpg_mj.util import io
 
 METRIC_COLUMNS = ("controller", "seeds", "falls", "completed", "switches", "energy_per_m_j", "energy_per_m_ci95",
                   "minus_selector_j_per_m", "verdict", "tracking_rms_mps", "unreached_s", "off_speed_s",
-                  "modes_used")
+                  "off_line_rms_m", "off_line_max_m", "modes_used")
 
 
 def _file(name: str, seed: int) -> str:
