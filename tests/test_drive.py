@@ -31,12 +31,17 @@ def _curve(mode, speeds, cots, eligible=None):
                      np.array(cots, float), 0.01 * np.array(cots, float), tuple(dict(GAIT) for _ in range(n)))
 
 
+def _switching(curves, cost):
+    """Toy data over ``curves`` whose safe switches are the keys of ``cost`` (J each)."""
+    sw = {(a, b): {"safe": (a, b) in cost, "excess_j": cost.get((a, b), 1.0)} for a in curves for b in curves if a != b}
+    return DriveData("toy", 10.0, curves, sw, {})
+
+
 def _toy(safe=()):
     # walk is cheap and slow, trot reaches everything, gallop is cheap when fast
     curves = {"walk": _curve("walk", [0.1, 0.3], [1.0, 0.8]), "trot": _curve("trot", [0.1, 0.9], [1.2, 0.9]),
               "gallop": _curve("gallop", [0.5, 0.9], [0.9, 0.5])}
-    pairs = {(a, b): {"safe": (a, b) in safe, "excess_j": 1.0} for a in curves for b in curves if a != b}
-    return DriveData("toy", 10.0, curves, pairs, {})
+    return _switching(curves, dict.fromkeys(safe, 1.0))
 
 
 def test_parse_command_and_its_errors():
@@ -146,9 +151,7 @@ def test_a_mode_entered_pays_its_dwell_so_no_detour_through_a_mode_cheap_only_as
     from cpg_mj.studies.course import Course, Segment
     curves = {"A": _curve("A", [0.15, 0.4], [2.0, 2.5]), "B": _curve("B", [0.15, 0.4], [3.0, 3.0]),
               "C": _curve("C", [0.15, 0.4], [1.0, 2.0])}
-    cost = {("A", "B"): 0.0, ("A", "C"): 50.0, ("B", "C"): 10.0}
-    sw = {(a, b): {"safe": (a, b) in cost, "excess_j": cost.get((a, b), 1.0)} for a in curves for b in curves if a != b}
-    data = DriveData("toy", 10.0, curves, sw, {})
+    data = _switching(curves, {("A", "B"): 0.0, ("A", "C"): 50.0, ("B", "C"): 10.0})
     course = Course("top", (Segment(0.4, length_m=3.0), Segment(0.15, length_m=3.0)))
     s = situation(course, 20.0, 2.98)
     assert s.segment == 0 and s.remaining_m == pytest.approx(0.02)
@@ -573,13 +576,11 @@ def test_a_mode_entered_at_a_segments_very_end_is_forced_out_by_the_next_segment
     from cpg_mj.studies.course import Course, Segment
     curves = {"A": _curve("A", [0.15, 0.4], [2.0, 2.5]), "B": _curve("B", [0.15, 0.3], [3.0, 3.0]),
               "C": _curve("C", [0.15, 0.4], [1.0, 2.0])}
-    cost = {("B", "A"): 0.0, ("A", "C"): 10.0, ("B", "C"): 50.0}
-    sw = {(a, b): {"safe": (a, b) in cost, "excess_j": cost.get((a, b), 1.0)} for a in curves for b in curves if a != b}
-    data = DriveData("toy", 10.0, curves, sw, {})
+    data = _switching(curves, {("B", "A"): 0.0, ("A", "C"): 10.0, ("B", "C"): 50.0})
     course = Course("edge", (Segment(0.2, length_m=3.0), Segment(0.4, length_m=3.0)))
     sel = Selector(data, course, list(curves), dwell_s=3.0)
     after = sel.plan(1, 3.0)
     assert math.isinf(after["B"])
-    want = 50.0 + after["C"]
-    assert sel.entered("B", 0, 0.0, sel.plan(0, 0.0)) == pytest.approx(want)
-    assert sel.entered("B", 0, 0.0, sel.plan(0, 0.0)) > 10.0 + after["C"]
+    got = sel.entered("B", 0, 0.0, sel.plan(0, 0.0))
+    assert got == pytest.approx(50.0 + after["C"])
+    assert got > 10.0 + after["C"]
