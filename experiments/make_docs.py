@@ -1037,6 +1037,7 @@ BOUNDS = (
     ("`friction`", "cpg_mj.sim.config", "MAX_FRICTION", "at most {}"),
     ("`added_mass_kg`", "cpg_mj.sim.config", "MAX_ADDED_MASS_KG", "at most {} kg"),
     ("`switch_blend_cycles`", "cpg_mj.sim.config", "MAX_BLEND_CYCLES", "at most {} gait cycles"),
+    ("`hip_radius_cap`", "cpg_mj.sim.config", "MAX_HIP_RADIUS_CAP", "at most {} times the limit cycle's mean radius"),
     ("network work of one simulation", "cpg_mj.sim.config", "MAX_NETWORK_STEPS",
      "at most {} RK4 steps, settling plus the run"),
     ("settling the network", "cpg_mj.sim.config", "MAX_SETTLE_STEPS", "at most {} RK4 steps"),

@@ -149,7 +149,8 @@ def test_the_study_configurations_are_set_by_set_config_file_and_python(tmp_path
 def _other(v, name=""):
     """A different valid value of a configuration field."""
     special = {"robot": "dmc-quadruped", "modes": ("trot", "walk"), "scenarios": ("payload",),
-               "scenario_weights": (("payload", 2.0),), "friction": 0.8, "tau": 2.0}
+               "scenario_weights": (("payload", 2.0),), "friction": 0.8, "tau": 2.0,
+               "hip_radius_cap": 1.1}
     choices = {"dead_zone": DEAD_ZONES, "shape": SHAPES}
     if name in special:
         return special[name]

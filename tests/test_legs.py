@@ -226,3 +226,23 @@ def test_the_default_shape_is_the_warped_hip():
 def test_an_unknown_shape_is_refused():
     with pytest.raises(ParameterError, match="mapping.shape must be one of sine, warped, linear"):
         LegMapping(shape="square")
+
+
+@pytest.mark.parametrize("shape", ["warped", "linear"])
+def test_a_radius_cap_holds_a_swollen_cpgs_hip_at_the_cap_and_leaves_a_smaller_one(shape):
+    mp = LegMapping(hip_amplitude=0.3, shape=shape)
+    _, x, v = cycle(n=400)
+    free, _ = leg_targets(mp, x, v, AMP, OMEGA)
+    big, _ = leg_targets(mp, 1.3 * x, 1.3 * v, AMP, OMEGA)
+    np.testing.assert_allclose(big, 1.3 * free, rtol=1e-12, atol=1e-15)  # uncapped: the swell reaches the hip
+    capped, _ = leg_targets(mp, 1.3 * x, 1.3 * v, AMP, OMEGA, radius_cap=1.1)
+    np.testing.assert_allclose(capped, 1.1 * free, rtol=1e-12, atol=1e-15)
+    small, _ = leg_targets(mp, 0.9 * x, 0.9 * v, AMP, OMEGA, radius_cap=1.1)
+    np.testing.assert_array_equal(small, leg_targets(mp, 0.9 * x, 0.9 * v, AMP, OMEGA)[0])
+
+
+def test_the_sine_hip_is_the_cpg_output_whatever_the_cap():
+    mp = LegMapping(hip_amplitude=0.3, shape="sine")
+    _, x, v = cycle(n=400)
+    np.testing.assert_array_equal(leg_targets(mp, 1.3 * x, 1.3 * v, AMP, OMEGA, radius_cap=1.0)[0],
+                                  leg_targets(mp, 1.3 * x, 1.3 * v, AMP, OMEGA)[0])

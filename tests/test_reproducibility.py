@@ -112,8 +112,8 @@ def test_non_finite_control_is_a_failed_run_never_a_result(monkeypatch, bad, bat
     else:
         real = sim_mod.leg_targets
 
-        def poisoned(mapping, x, v, amplitude, omega, ramp=1.0):
-            hip, knee = real(mapping, x, v, amplitude, omega, ramp)
+        def poisoned(mapping, x, v, amplitude, omega, ramp=1.0, radius_cap=None):
+            hip, knee = real(mapping, x, v, amplitude, omega, ramp, radius_cap)
             k0, hip = first_step(hip), hip.copy()
             for j in range(hip.shape[0]):
                 if k0 + j >= 40:  # control step 41 on: simulation 1's third hip

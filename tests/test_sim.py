@@ -233,3 +233,19 @@ def test_simulate_bad_input(tmp_path, args, forked_cli):
 def test_simulate_unwritable_output(tmp_path, forked_cli):
     res = forked_cli.run("simulate", "--mode", "walk", "--seconds", "1", "--out", str(tmp_path / "missing" / "r.npz"))
     assert res.returncode == 2 and "cannot write" in res.stderr
+
+
+def test_a_hip_radius_cap_above_the_limit_cycle_changes_only_a_relock():
+    """Capped above the largest radius of the limit cycle and of a seeded start, locked gaits
+    run the same bit for bit and a switch's relock does not (its CPGs swell above the
+    cycle); capped at 1 the cap clips the cycle itself."""
+    scheds = [Schedule.constant(NAMED_MODES["trot"]), Schedule.constant(NAMED_MODES["mode3"]),
+              parse_schedule("0:mode3,150:trot")]
+    free = simulate(SimConfig(seconds=3.0), scheds, [0, 0, 0])
+    held = simulate(SimConfig(seconds=3.0, hip_radius_cap=1.1), scheds, [0, 0, 0])
+    clipped = simulate(SimConfig(seconds=3.0, hip_radius_cap=1.0), scheds[:1], [0])
+    for a, b in zip(free[:2], held[:2]):
+        assert np.array_equal(a["ctrl"], b["ctrl"]) and np.array_equal(a["qpos"], b["qpos"])
+    assert np.array_equal(free[2]["ctrl"][:150], held[2]["ctrl"][:150])
+    assert not np.array_equal(free[2]["ctrl"][150:], held[2]["ctrl"][150:])
+    assert not np.array_equal(free[0]["ctrl"], clipped[0]["ctrl"])

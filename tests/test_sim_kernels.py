@@ -21,9 +21,9 @@ def test_the_kernels_are_the_path_under_test():
     assert kernels.available()  # Numba is a dependency: the compiled path is the one these tests check
 
 
-def numpy_controls(spec, mapping, x, v, amplitude, omega, ramps, turn):
+def numpy_controls(spec, mapping, x, v, amplitude, omega, ramps, turn, radius_cap=None):
     """Simulation._controls' numpy path: leg_targets, the turn, RobotSpec.ctrl, refusals."""
-    hip, knee = leg_targets(mapping, x, v, amplitude, omega, ramps.reshape(-1, 1, 1))
+    hip, knee = leg_targets(mapping, x, v, amplitude, omega, ramps.reshape(-1, 1, 1), radius_cap)
     if turn is not None:
         hip = hip * turn
     c = spec.ctrl(hip, knee)
@@ -46,10 +46,11 @@ def test_the_compiled_controls_equal_the_leg_mapping_and_ctrl(robot):
     ramps = np.array([0.0, 0.3, 1.0, 1.0, 0.7, 1.0])
     for batch in [MappingBatch.of(mappings)] + [MappingBatch.of([mappings[k]] * n) for k in range(3)]:
         for turn in (None, 1.0 + rng.uniform(-0.5, 0.5, (n, 1)) * np.array([-1.0, 1.0, -1.0, 1.0])):
-            c, bad = kernels.controls(batch, x, v, 1.8, 6.3, ramps, turn, spec.layout)
-            c_ref, bad_ref = numpy_controls(spec, batch, x, v, 1.8, 6.3, ramps, turn)
-            assert np.array_equal(bad, bad_ref) and bad.any() and not bad.all()
-            assert np.array_equal(c, c_ref)
+            for cap in (None, 1.05):
+                c, bad = kernels.controls(batch, x, v, 1.8, 6.3, ramps, turn, spec.layout, cap)
+                c_ref, bad_ref = numpy_controls(spec, batch, x, v, 1.8, 6.3, ramps, turn, cap)
+                assert np.array_equal(bad, bad_ref) and bad.any() and not bad.all()
+                assert np.array_equal(c, c_ref)
 
 
 @pytest.mark.parametrize("n", [1, 5, 7, 8, 12, 15, 16, 23, 128, 129, 300])

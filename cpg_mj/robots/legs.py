@@ -211,7 +211,8 @@ class MappingBatch:
         return MappingBatch(**cols, shapes=tuple(shapes))
 
 
-def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omega: float, ramp=1.0):
+def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omega: float, ramp=1.0,
+                radius_cap: float | None = None):
     """Hip and knee offsets (rad) of each leg from the CPG outputs.
 
     Args:
@@ -222,6 +223,11 @@ def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omeg
         omega: the CPG's angular frequency ``B`` (``v / omega`` has the scale of ``x``).
         ramp: in [0, 1], scales the motion in from standing; a scalar or an array
             broadcastable to (..., 1).
+        radius_cap: the largest normalised radius ``r`` the ``"warped"`` and ``"linear"``
+            hips follow (None: any). A CPG relocking after a mode switch swells above its
+            limit cycle, and a hip that followed it would swing those legs harder than the
+            gait's amplitude (``SimConfig.hip_radius_cap``). The ``"sine"`` hip is the CPG
+            output itself and is not capped.
 
     Returns:
         ``(hip_offset, knee_offset)``, arrays of the broadcast shape (..., 4):
@@ -257,6 +263,8 @@ def leg_targets(mapping: LegMapping | MappingBatch, x, v, amplitude: float, omeg
     if not masks["sine"].all():
         psi = warped_phase(phase, mapping.duty_factor)
         radius = np.hypot(x, v / omega) / amplitude
+        if radius_cap is not None:
+            radius = np.minimum(radius, radius_cap)
         knee = mapping.knee_lift * ramp * lift_window(psi, 0.5)
         if masks["warped"].any():
             hip = mapping.hip_amplitude * ramp * radius * np.cos(2.0 * np.pi * psi)

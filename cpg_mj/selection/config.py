@@ -22,7 +22,7 @@ Every way of changing a configuration goes through :func:`apply` with a flat map
 
 * the run: ``robot``, ``seconds``, ``frequency_hz``, ``control_hz``, ``ramp_s``,
   ``qpos_noise_rad``, ``phase_noise_rad``, ``state_noise``, ``settle_cycles``,
-  ``friction``, ``added_mass_kg``, ``switch_blend_cycles``;
+  ``friction``, ``added_mass_kg``, ``switch_blend_cycles``, ``hip_radius_cap``;
 * the evaluation: ``seeds``, ``settle_s``, ``modes`` (a list of mode names or flat
   matrices), ``constraints`` (a constraints file: its modes are evaluated);
 * ``cpg.<field>``, ``mapping.<field>``, ``weights.<term>``;

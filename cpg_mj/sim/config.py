@@ -57,6 +57,10 @@ MAX_SETTLE_STEPS = 2 * 10**5
 MAX_BLEND_CYCLES = 10.0
 """Longest blend of a smoothed mode switch (gait cycles)."""
 
+MAX_HIP_RADIUS_CAP = 100.0
+"""Largest ``hip_radius_cap``: a CPG's radius a hundred times its limit cycle's is a
+diverging network, refused by the run's checks whatever the cap."""
+
 SIM_BOUNDS = {
     "seconds": {"gt": 0, "le": MAX_SECONDS},
     "frequency_hz": {"gt": 0, "le": MAX_FREQUENCY_HZ},
@@ -105,6 +109,13 @@ class SimConfig:
             coefficients ``c`` are blended linearly from the old matrix to the new one
             over this many gait cycles (rounded to whole control steps), a smoothed
             switch (:meth:`cpg_mj.network.cpg.CPGNetwork.set_coeffs`).
+        hip_radius_cap: the largest normalised CPG radius (``hypot(x, v / B) / 2A``, 1 on
+            average over the limit cycle) the warped and linear hips follow. None
+            (default): any, so a CPG that swells above its limit cycle while it relocks
+            after a mode switch swings its leg harder than the gait's amplitude; a number
+            >= 1: the radius is capped there. A cap above the limit cycle's own largest
+            radius (the van der Pol cycle is not a circle: its radius varies a few percent
+            around it) leaves a locked gait unchanged and caps only the swell of a relock.
     """
 
     robot: str | RobotSpec = "quadruped"
@@ -121,12 +132,16 @@ class SimConfig:
     friction: float | None = None
     added_mass_kg: float = 0.0
     switch_blend_cycles: float = 0.0
+    hip_radius_cap: float | None = None
 
     def __post_init__(self):
         for name, bounds in SIM_BOUNDS.items():
             object.__setattr__(self, name, number(getattr(self, name), name, **bounds))
         if self.friction is not None:
             object.__setattr__(self, "friction", number(self.friction, "friction", gt=0, le=MAX_FRICTION))
+        if self.hip_radius_cap is not None:
+            object.__setattr__(self, "hip_radius_cap",
+                               number(self.hip_radius_cap, "hip_radius_cap", ge=1.0, le=MAX_HIP_RADIUS_CAP))
         if self.mapping is not None and not isinstance(self.mapping, LegMapping):
             raise ParameterError(f"mapping must be a LegMapping or None, got {type(self.mapping).__name__}")
         if not isinstance(self.cpg, CPGParams):

@@ -36,7 +36,7 @@ def available() -> bool:
     return jit.enabled()
 
 
-def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, layout):
+def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, layout, radius_cap=None):
     """Controls and refusals of a chunk: ``leg_targets`` then ``RobotSpec.ctrl``, compiled.
 
     Args:
@@ -46,6 +46,8 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
         ramps: (T,) ramp of each step.
         turn_factor: (n, 4) hip scale of each simulation's turn, or None for no turn.
         layout: the robot's :class:`~cpg_mj.robots.spec.RobotLayout`.
+        radius_cap: the largest normalised radius the warped and linear hips follow
+            (``leg_targets``' ``radius_cap``; None: any).
 
     Returns:
         ``(ctrl, bad)``: (n, T, nu) controls, and (n, T) which steps have a non-finite hip
@@ -61,6 +63,8 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
     jit.compiled(_leg_phases)(theta, duty, shape, args, inside, linear)
     cosines = np.cos(args)
     radius = np.hypot(x, vo) / amplitude
+    if radius_cap is not None:
+        radius = np.minimum(radius, radius_cap)
     ctrl = np.empty((n, T, layout.nu))
     bad = np.empty((n, T), dtype=np.bool_)
     turn = turn_factor is not None  # without a turn, any (n, 4) array stands in: the kernel does not read it

@@ -331,9 +331,10 @@ class Simulation:
         turn = (1.0 + self.turn[:, None] * TURN_SIDE) if self.turn.any() else None
         if self._kernels:
             c, bad = kernels.controls(self._mapping_batch(), xs, vs, amp, omega, self._ramps[k0:k0 + nsteps], turn,
-                                      self.robot.layout)
+                                      self.robot.layout, self.config.hip_radius_cap)
             return c, np.ascontiguousarray(xs.transpose(1, 0, 2)), mode, bad, bad_net
-        hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, self._ramps[k0:k0 + nsteps].reshape(-1, 1, 1))
+        hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, self._ramps[k0:k0 + nsteps].reshape(-1, 1, 1),
+                                self.config.hip_radius_cap)
         if turn is not None:
             hip = hip * turn
         c = self.robot.ctrl(hip, knee)
