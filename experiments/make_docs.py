@@ -525,6 +525,30 @@ def drive_table(run: Run) -> str:
             + provenance(run, f"course `{d['course']['name']}`, {count(st.get('seeds', '?'), 'seed')}"))
 
 
+def drive_seeds_table(run: Run) -> str:
+    """A drive's table, then per seed the selector and the best fixed mode: energy per
+    metre over the course and on each segment, and their difference."""
+    d = run.json("drive.json")
+    best = d["summary"]["best_fixed"]
+    runs = {(r["controller"], r["seed"]): r for r in d["runs"]}
+    seeds = sorted({r["seed"] for r in d["runs"]})
+    nseg = len(d["runs"][0]["segments"])
+
+    def segs(r):
+        return [fmt(g["work_j"] / g["path_m"], ".1f") if g["path_m"] > 0 else "-" for g in r["segments"]]
+
+    rows = []
+    for sd in seeds:
+        a, b = runs.get(("selector", sd)), runs.get((best, sd))
+        if a is None or b is None:
+            continue
+        rows.append([str(sd), fmt(a["energy_per_m_j"], ".1f"), fmt(b["energy_per_m_j"], ".1f"),
+                     fmt(b["energy_per_m_j"] - a["energy_per_m_j"], "+.1f"), " / ".join(segs(a)), " / ".join(segs(b))])
+    head = ["seed", "selector J/m", f"{best} J/m", "difference J/m",
+            f"selector per segment J/m ({nseg} segments)", f"{best} per segment J/m"]
+    return drive_table(run) + "\n\nPer seed:\n\n" + table(head, rows)
+
+
 def merged_study_table(runs: list[Run]) -> str:
     """What the selector knows of the ground and the switches, from one drive study or
     several merged (as ``drive_data.py --study A B ...`` merges them)."""
@@ -1201,6 +1225,11 @@ BLOCKS: dict[str, Block] = {
                              ("drive.json",)),
     "drive-go1-speed-step": Block(drive_table, ("drive-go1-speed-step",),
                                   ("cpg-mj drive --robot go1 --course speed-step --out DIR",), ("drive.json",)),
+    "drive-go1-speed-step-10": Block(drive_seeds_table, ("drive-go1-speed-step-10",),
+                                     ("cpg-mj drive --robot go1 --course speed-step --seeds 10 --out DIR",),
+                                     ("drive.json",)),
+    "drive-go1-climb-10": Block(drive_seeds_table, ("drive-go1-climb-10",),
+                                ("cpg-mj drive --robot go1 --course climb --seeds 10 --out DIR",), ("drive.json",)),
     "drive-gentle-climb": Block(drive_table, ("drive-gentle-climb",),
                                 ("cpg-mj drive --course gentle-climb --out DIR",), ("drive.json",)),
     "drive-go1-gentle-climb": Block(drive_table, ("drive-go1-gentle-climb",),
