@@ -1166,6 +1166,11 @@ class Block:
     many: bool = False  # render takes the list of the runs that are stored
 
 
+def drive_block(name: str, args: str, render: Callable = drive_table) -> Block:
+    """The block of a stored ``cpg-mj drive ARGS`` run named ``name`` (its ``drive.json``)."""
+    return Block(render, (name,), (" ".join(x for x in ("cpg-mj drive", args, "--out DIR") if x),), ("drive.json",))
+
+
 EVALUATE = "cpg-mj evaluate --no-video --out DIR"
 SCENARIOS = "cpg-mj evaluate --scenario all --no-video --out DIR"
 PAPER = "cpg-mj paper --out DIR"
@@ -1203,9 +1208,8 @@ BLOCKS: dict[str, Block] = {
     "sweep-example": Block(sweep_table, ("sweep-example",),
                            ("cpg-mj sweep --grid experiments/sweep_example.toml --out DIR",), ("summary.json", "sweep.json")),
     "transitions": Block(transitions_table, ("transitions",), ("cpg-mj transitions --out DIR",), ("transitions.json",)),
-    "drive-speed-step": Block(drive_table, ("drive-speed-step",), ("cpg-mj drive --course speed-step --out DIR",),
-                              ("drive.json",)),
-    "drive-climb": Block(drive_table, ("drive-climb",), ("cpg-mj drive --course climb --out DIR",), ("drive.json",)),
+    "drive-speed-step": drive_block("drive-speed-step", "--course speed-step"),
+    "drive-climb": drive_block("drive-climb", "--course climb"),
     "drive-study": Block(merged_study_table, ("drive-study", "drive-ramp", "drive-ground-03"),
                          ("python experiments/drive_study.py --robot quadruped --out DIR",
                           "python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
@@ -1221,35 +1225,26 @@ BLOCKS: dict[str, Block] = {
                         ("python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
                          "--levels slope_up=12,13,14,15,16 --out DIR",
                          "python experiments/drive_study.py --robot quadruped --out DIR"), many=True),
-    "drive-go1-climb": Block(drive_table, ("drive-go1-climb",), ("cpg-mj drive --robot go1 --course climb --out DIR",),
-                             ("drive.json",)),
-    "drive-go1-speed-step": Block(drive_table, ("drive-go1-speed-step",),
-                                  ("cpg-mj drive --robot go1 --course speed-step --out DIR",), ("drive.json",)),
-    "drive-go1-speed-step-10": Block(drive_seeds_table, ("drive-go1-speed-step-10",),
-                                     ("cpg-mj drive --robot go1 --course speed-step --seeds 10 --out DIR",),
-                                     ("drive.json",)),
-    "drive-go1-climb-10": Block(drive_seeds_table, ("drive-go1-climb-10",),
-                                ("cpg-mj drive --robot go1 --course climb --seeds 10 --out DIR",), ("drive.json",)),
-    "drive-go1-climb-cap": Block(drive_seeds_table, ("drive-go1-climb-cap",),
-                                 ("cpg-mj drive --robot go1 --course climb --seeds 10 --set hip_radius_cap=1 --out DIR",), ("drive.json",)),
-    "drive-go1-speed-step-cap": Block(drive_seeds_table, ("drive-go1-speed-step-cap",),
-                                      ("cpg-mj drive --robot go1 --course speed-step --seeds 10 --set hip_radius_cap=1 --out DIR",),
-                                      ("drive.json",)),
-    "drive-climb-cap": Block(drive_seeds_table, ("drive-climb-cap",),
-                             ("cpg-mj drive --course climb --seeds 10 --set hip_radius_cap=1 --out DIR",), ("drive.json",)),
-    "drive-speed-step-cap": Block(drive_seeds_table, ("drive-speed-step-cap",),
-                                  ("cpg-mj drive --course speed-step --seeds 10 --set hip_radius_cap=1 --out DIR",),
-                                  ("drive.json",)),
-    "drive-go1-climb-cap11": Block(drive_table, ("drive-go1-climb-cap11",),
-                                   ("cpg-mj drive --robot go1 --course climb --seeds 10 --set hip_radius_cap=1.1 --out DIR",),
-                                   ("drive.json",)),
-    "drive-gentle-climb": Block(drive_table, ("drive-gentle-climb",),
-                                ("cpg-mj drive --course gentle-climb --out DIR",), ("drive.json",)),
-    "drive-go1-gentle-climb": Block(drive_table, ("drive-go1-gentle-climb",),
-                                    ("cpg-mj drive --robot go1 --course gentle-climb --out DIR",), ("drive.json",)),
-    "drive-go1-default": Block(drive_table, ("drive-go1-default",), ("cpg-mj drive --robot go1 --out DIR",),
-                               ("drive.json",)),
-    "drive-default": Block(drive_table, ("drive-default",), ("cpg-mj drive --out DIR",), ("drive.json",)),
+    "drive-go1-climb": drive_block("drive-go1-climb", "--robot go1 --course climb"),
+    "drive-go1-speed-step": drive_block("drive-go1-speed-step", "--robot go1 --course speed-step"),
+    "drive-go1-speed-step-10": drive_block("drive-go1-speed-step-10",
+                          "--robot go1 --course speed-step --seeds 10", drive_seeds_table),
+    "drive-go1-climb-10": drive_block("drive-go1-climb-10",
+                          "--robot go1 --course climb --seeds 10", drive_seeds_table),
+    "drive-go1-climb-cap": drive_block("drive-go1-climb-cap",
+                          "--robot go1 --course climb --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
+    "drive-go1-speed-step-cap": drive_block("drive-go1-speed-step-cap",
+                          "--robot go1 --course speed-step --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
+    "drive-climb-cap": drive_block("drive-climb-cap",
+                          "--course climb --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
+    "drive-speed-step-cap": drive_block("drive-speed-step-cap",
+                          "--course speed-step --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
+    "drive-go1-climb-cap11": drive_block("drive-go1-climb-cap11",
+                          "--robot go1 --course climb --seeds 10 --set hip_radius_cap=1.1"),
+    "drive-gentle-climb": drive_block("drive-gentle-climb", "--course gentle-climb"),
+    "drive-go1-gentle-climb": drive_block("drive-go1-gentle-climb", "--robot go1 --course gentle-climb"),
+    "drive-go1-default": drive_block("drive-go1-default", "--robot go1"),
+    "drive-default": drive_block("drive-default", ""),
     "bench": Block(bench_table, ("bench",), ("cpg-mj bench --json > DIR/bench.json",), ("bench.json",)),
     "study-times": Block(study_times_table, ("bench-studies", "bench-drive"),
                          ("cpg-mj bench --json --sizes 32 --commands all > DIR/bench.json",
