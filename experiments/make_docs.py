@@ -501,6 +501,8 @@ def transitions_table(run: Run) -> str:
 
 
 def drive_table(run: Run) -> str:
+    from cpg_mj.studies.drive_report import oracle_text, separate_text
+
     d = run.json("drive.json")
     rows = []
     for c in d["controllers"]:
@@ -515,9 +517,8 @@ def drive_table(run: Run) -> str:
     verdict = (f"The selector fell in {s['selector_falls']} of {s['seeds']} seeds and completed "
                f"{s['selector_completed']}; it beats every fixed mode that completes: "
                f"**{'yes' if s['beats_every_completing_fixed_mode'] else 'no'}**; against the best fixed mode "
-               f"({s['best_fixed']}): **{s['versus_best_fixed']}**.")
+               f"({s['best_fixed']}): **{s['versus_best_fixed']}**{separate_text(s)}.")
     if "oracle" in s:  # runs that measured each segment
-        from cpg_mj.studies.drive_report import oracle_text
         verdict += " " + oracle_text(s["oracle"])
     return (table(["controller", "falls", "completed", "switches", "energy per metre J/m",
                    "minus selector J/m (paired 95%)", "verdict", "tracking RMS m/s", "unreached s"], rows)

@@ -584,3 +584,30 @@ def test_a_mode_entered_at_a_segments_very_end_is_forced_out_by_the_next_segment
     got = sel.entered("B", 0, 0.0, sel.plan(0, 0.0))
     assert got == pytest.approx(50.0 + after["C"])
     assert got > 10.0 + after["C"]
+
+
+def test_a_tie_says_how_many_seeds_would_separate_it():
+    """Each comparison with the selector carries the seeds a paired interval needs at its
+    spread: more than it has for a tie, and the summary's sentence says so."""
+    from cpg_mj.metrics.confidence import seeds_to_separate
+    from cpg_mj.studies import drive as dr
+    from cpg_mj.studies.drive_report import separate_text
+
+    def run(name, seed, e):
+        return {"controller": name, "seed": seed, "upright": True, "completed": True, "switches": 0,
+                "energy_per_m_j": e, "tracking_rms_mps": 0.0, "unreached_s": 0.0, "off_speed_s": 0.0,
+                "off_line_rms_m": 0.0, "off_line_max_m": 0.0, "modes_used": ["trot"]}
+
+    sel = [100.0, 100.0, 100.0]
+    rows = ([run("selector", s, e) for s, e in enumerate(sel)]
+            + [run("fixed trot", s, e + d) for s, (e, d) in enumerate(zip(sel, [1.0, 2.0, 0.0]))]
+            + [run("fixed walk", s, e + d) for s, (e, d) in enumerate(zip(sel, [9.0, 10.0, 11.0]))])
+    agg = {r["controller"]: r for r in dr.aggregate_metrics(rows)}
+    trot, walk = agg["fixed trot"], agg["fixed walk"]
+    assert trot["verdict"] == "tie" and walk["verdict"] == "selector cheaper"
+    assert trot["seeds_to_separate"] == seeds_to_separate(1.0, 1.0) == 7.0  # t_5 / sqrt(6) > 1 > t_6 / sqrt(7)
+    assert walk["seeds_to_separate"] <= 3
+    s = dr.summary(list(agg.values()))
+    assert s["best_fixed"] == "fixed trot" and s["best_fixed_seeds_to_separate"] == 7.0
+    assert separate_text(s) == " (about 7 seeds would separate them at this spread)"
+    assert separate_text({**s, "versus_best_fixed": "selector cheaper"}) == ""

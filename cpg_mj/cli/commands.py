@@ -378,7 +378,7 @@ def cmd_drive(args) -> int:
     s = dr.summary(agg)
     print(f"selector: {s['selector_falls']} falls, {s['selector_completed']}/{s['seeds']} completed; "
           f"beats every fixed mode that completes: {'yes' if s['beats_every_completing_fixed_mode'] else 'no'}; "
-          f"against the best fixed mode ({s['best_fixed']}): {s['versus_best_fixed']}")
+          f"against the best fixed mode ({s['best_fixed']}): {s['versus_best_fixed']}{drive_report.separate_text(s)}")
     print(drive_report.oracle_text(s["oracle"]))
     print(f"run folder: {folder}")
     return 0

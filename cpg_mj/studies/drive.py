@@ -29,7 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cpg_mj.metrics.confidence import t_interval
+from cpg_mj.metrics.confidence import seeds_to_separate, t_interval
 from cpg_mj.metrics.physics import along_heading, detect_fall, headings, path_length
 from cpg_mj.metrics.physics import moving_speed as physics_moving_speed
 from cpg_mj.network.schedule import Schedule
@@ -361,7 +361,8 @@ def _work_and_path(rec, t, pos, on, dt: float) -> dict:
 
 def aggregate_metrics(rows: list[dict]) -> list[dict]:
     """Per controller: falls, completions, means over seeds, and the paired 95% interval of
-    its energy per metre minus the selector's (seeds both completed)."""
+    its energy per metre minus the selector's (seeds both completed), with the seeds that
+    would separate the two at this spread (:func:`~cpg_mj.metrics.confidence.seeds_to_separate`)."""
     by = {}
     for r in rows:
         by.setdefault(r["controller"], []).append(r)
@@ -387,6 +388,9 @@ def aggregate_metrics(rows: list[dict]) -> list[dict]:
                      if r["completed"] and r["seed"] in sel and sel[r["seed"]]["completed"]]
             m, h = t_interval(pairs) if pairs else (math.nan, math.nan)
             row["minus_selector_j_per_m"] = [m, h]
+            # the seeds a paired comparison needs at this spread (a tie's way out)
+            row["seeds_to_separate"] = (seeds_to_separate(m, float(np.std(pairs, ddof=1))) if len(pairs) > 1
+                                        else math.inf)
             row["verdict"] = ("did not complete" if row["completed"] < len(rs) else
                               "selector cheaper" if m - h > 0 else "selector dearer" if m + h < 0 else "tie")
         out.append(row)
@@ -440,7 +444,8 @@ def summary(agg: list[dict]) -> dict:
             "beats_every_completing_fixed_mode": bool(done) and sel["falls"] == 0 and sel["completed"] == sel["seeds"]
             and all(r["verdict"] == "selector cheaper" for r in done),
             "best_fixed": best["controller"] if best else None,
-            "versus_best_fixed": best["verdict"] if best else None, "oracle": oracle(agg)}
+            "versus_best_fixed": best["verdict"] if best else None,
+            "best_fixed_seeds_to_separate": best.get("seeds_to_separate") if best else None, "oracle": oracle(agg)}
 
 
 # ------------------------------------------------------------------------------ the study

@@ -3,6 +3,7 @@ the recordings and the selector's decisions (:mod:`cpg_mj.studies.drive` runs it
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -172,6 +173,15 @@ def controllers_text(agg: list[dict]) -> str:
                      f"{r['energy_per_m_j']:7.1f} {dd:>16s} {r['tracking_rms_mps']:8.3f} {r['unreached_s']:11.1f}  "
                      f"{r.get('verdict', '')}")
     return "\n".join(lines)
+
+
+def separate_text(s: dict) -> str:
+    """`` (about N seeds would separate them at this spread)`` after a tie with the best
+    fixed mode, when the summary says how many; else empty."""
+    n = s.get("best_fixed_seeds_to_separate")
+    if s.get("versus_best_fixed") != "tie" or not isinstance(n, (int, float)) or not math.isfinite(n):
+        return ""
+    return f" (about {n:.0f} seeds would separate them at this spread)"
 
 
 def oracle_text(o: dict | None) -> str:
