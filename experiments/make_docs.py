@@ -513,6 +513,10 @@ def drive_table(run: Run) -> str:
                      c.get("verdict", "-"), fmt(c["tracking_rms_mps"]), fmt(c["unreached_s"], ".1f")])
     sw = ", ".join(f"{x['from']} -> {x['to']} at {x['t']:.1f} s" for x in d.get("selector_switches", [])) or "none"
     s = d["summary"]
+    if "best_fixed_seeds_to_separate" not in s:  # stored before drives said it: from the stored runs
+        from cpg_mj.studies.drive import aggregate_metrics, summary
+
+        s = {**s, "best_fixed_seeds_to_separate": summary(aggregate_metrics(d["runs"]))["best_fixed_seeds_to_separate"]}
     st = d.get("settings", {})
     verdict = (f"The selector fell in {s['selector_falls']} of {s['seeds']} seeds and completed "
                f"{s['selector_completed']}; it beats every fixed mode that completes: "

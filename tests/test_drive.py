@@ -611,3 +611,4 @@ def test_a_tie_says_how_many_seeds_would_separate_it():
     assert s["best_fixed"] == "fixed trot" and s["best_fixed_seeds_to_separate"] == 7.0
     assert separate_text(s) == " (about 7 seeds would separate them at this spread)"
     assert separate_text({**s, "versus_best_fixed": "selector cheaper"}) == ""
+    assert separate_text({**s, "best_fixed_seeds_to_separate": 5000.0}).startswith(" (more than 1000 seeds")

@@ -175,12 +175,18 @@ def controllers_text(agg: list[dict]) -> str:
     return "\n".join(lines)
 
 
+MANY_SEEDS = 1000
+"""Above this many seeds a tie is not a matter of running more: said as "more than"."""
+
+
 def separate_text(s: dict) -> str:
     """`` (about N seeds would separate them at this spread)`` after a tie with the best
     fixed mode, when the summary says how many; else empty."""
     n = s.get("best_fixed_seeds_to_separate")
     if s.get("versus_best_fixed") != "tie" or not isinstance(n, (int, float)) or not math.isfinite(n):
         return ""
+    if n > MANY_SEEDS:
+        return f" (more than {MANY_SEEDS} seeds would be needed to separate them at this spread)"
     return f" (about {n:.0f} seeds would separate them at this spread)"
 
 
