@@ -29,7 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cpg_mj.metrics.confidence import seeds_to_separate, t_interval
+from cpg_mj.metrics.confidence import difference, t_interval
 from cpg_mj.metrics.physics import along_heading, detect_fall, headings, path_length
 from cpg_mj.metrics.physics import moving_speed as physics_moving_speed
 from cpg_mj.network.schedule import Schedule
@@ -362,7 +362,8 @@ def _work_and_path(rec, t, pos, on, dt: float) -> dict:
 def aggregate_metrics(rows: list[dict]) -> list[dict]:
     """Per controller: falls, completions, means over seeds, and the paired 95% interval of
     its energy per metre minus the selector's (seeds both completed), with the seeds that
-    would separate the two at this spread (:func:`~cpg_mj.metrics.confidence.seeds_to_separate`)."""
+    would separate the two at this spread (:func:`~cpg_mj.metrics.confidence.difference`:
+    the seeds it has once they are separated)."""
     by = {}
     for r in rows:
         by.setdefault(r["controller"], []).append(r)
@@ -384,13 +385,12 @@ def aggregate_metrics(rows: list[dict]) -> list[dict]:
             "segment_energy_per_m_j": _segment_means(rs),
         }
         if name != "selector" and sel:
-            pairs = [(r["energy_per_m_j"] - sel[r["seed"]]["energy_per_m_j"]) for r in rs
-                     if r["completed"] and r["seed"] in sel and sel[r["seed"]]["completed"]]
-            m, h = t_interval(pairs) if pairs else (math.nan, math.nan)
+            both = [r for r in rs if r["completed"] and r["seed"] in sel and sel[r["seed"]]["completed"]]
+            d = difference(name, [r["energy_per_m_j"] for r in both],
+                           "selector", [sel[r["seed"]]["energy_per_m_j"] for r in both])
+            m, h = d.mean, d.half_width
             row["minus_selector_j_per_m"] = [m, h]
-            # the seeds a paired comparison needs at this spread (a tie's way out)
-            row["seeds_to_separate"] = (seeds_to_separate(m, float(np.std(pairs, ddof=1))) if len(pairs) > 1
-                                        else math.inf)
+            row["seeds_to_separate"] = d.seeds_needed  # the seeds a paired comparison needs at this spread
             row["verdict"] = ("did not complete" if row["completed"] < len(rs) else
                               "selector cheaper" if m - h > 0 else "selector dearer" if m + h < 0 else "tie")
         out.append(row)
