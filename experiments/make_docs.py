@@ -663,17 +663,19 @@ def bench_table(run: Run) -> str:
                 replay, to_replay]
 
     rows = [row(n, s) for n, s in b["sizes"].items()]
-    if b.get("closed_loop"):
-        rows.append(row(f"{b['closed_loop'].get('sims', 32)}, closed loop", b["closed_loop"]))
-    c = b.get("closed_loop") or {}
-    step = (f" The closed loop's motion replayed in one MuJoCo call per control step, as the loop calls it: "
-            f"{_median(c, 'step_replay_steps_per_s', ',.0f')} steps/s, that call pattern alone / limit "
-            f"{_median(c, 'step_replay_over_limit', '.2f')}, the closed-loop pipeline / it "
-            f"{_median(c, 'ratio_to_step_replay', '.2f')}.") if "step_replay_steps_per_s" in c else ""
+    closed = b.get("closed_loop_sizes") or ({str(b["closed_loop"].get("sims", 32)): b["closed_loop"]}
+                                            if b.get("closed_loop") else {})
+    rows += [row(f"{n}, closed loop", c) for n, c in closed.items()]
+    step = "".join(
+        f" The closed loop's motion at {n} simulations replayed in one MuJoCo call per control step, as the loop "
+        f"calls it: {_median(c, 'step_replay_steps_per_s', ',.0f')} steps/s, that call pattern alone / limit "
+        f"{_median(c, 'step_replay_over_limit', '.2f')}, the closed-loop pipeline / it "
+        f"{_median(c, 'ratio_to_step_replay', '.2f')}." for n, c in closed.items() if "step_replay_steps_per_s" in c)
     v = b.get("video_per_frame") or {}
     load = b.get("load_before"), b.get("load_after")
     extra = (f"pipeline / limit (best at >= 32 simulations): {fmt(b.get('pipeline_over_limit'), '.2f')}; "
-             f"closed loop / limit: {fmt(b.get('closed_loop_over_limit'), '.2f')}; "
+             f"closed loop / limit" + (" (best at >= 32 simulations)" if len(closed) > 1 else "")
+             + f": {fmt(b.get('closed_loop_over_limit'), '.2f')}; "
              f"video {fmt(v.get('wall_s_per_s'), '.2f')} s of wall time per second of 640x480 video "
              f"(render {fmt(v.get('render_ms_per_frame'), '.1f')} ms, encode {fmt(v.get('encode_ms_per_frame'), '.1f')} "
              f"ms per frame); load average before {lags(load[0], '.1f')}, after {lags(load[1], '.1f')}.")

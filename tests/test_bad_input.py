@@ -213,8 +213,9 @@ FLAG_CASES = [
     ("bench", "--evaluate-seconds", "2", "--evaluate-seconds must be >= 3"),
     ("bench", "--evaluate-seconds", "nan", "--evaluate-seconds must be finite"),
     ("bench", "--compare-jobs", "-1", "--compare-jobs must be >= 0"),
-    ("bench", "--closed-loop-sims", "-1", "--closed-loop-sims must be >= 0"),
-    ("bench", "--closed-loop-sims", "2000", "--closed-loop-sims must be <="),
+    ("bench", "--closed-loop-sims", "-1", "--closed-loop-sims must be integers from 1 to"),
+    ("bench", "--closed-loop-sims", "32,2000", "--closed-loop-sims must be integers from 1 to"),
+    ("bench", "--closed-loop-sims", "x", "--closed-loop-sims must be integers from 1 to"),
     ("bench", "--compare-jobs", "51", "--compare-jobs must be <="),
 ]
 

@@ -113,6 +113,37 @@ def test_run_never_reports_a_faulty_ratio_as_pipeline_over_limit(monkeypatch):
     assert any("MEASUREMENT FAULT" in s for s in said) and any("no valid measurement" in s for s in said)
 
 
+def test_the_closed_loop_headline_is_its_best_valid_size_at_32_or_more(monkeypatch):
+    """Each closed-loop size is measured and kept; the headline is the best valid ratio at
+    32 or more simulations (a faulty size never), and a size below 32 only without one."""
+    ratios = {8: 0.95, 32: 0.7, 128: 0.85, 256: None}
+    done = []
+
+    def fake_closed_loop(robot, n, steps, rounds):
+        done.append(n)
+        m = {"ratio": ratios[n], "limit_steps_per_s": 100.0, "pipeline_steps_per_s": 70.0,
+             "spread": {"ratio": {"min": 0.6, "max": 0.9}, "pipeline_steps_per_s": {"min": 60.0, "max": 80.0}}}
+        if ratios[n] is None:
+            m["fault"] = "a busy machine"
+        return m
+
+    monkeypatch.setattr(bench, "closed_loop", fake_closed_loop)
+    monkeypatch.setattr(bench, "_measure_sizes", lambda *a, **k: None)
+    monkeypatch.setattr(bench, "_best_batch", lambda out: out.update(pipeline_over_limit=None,
+                                                                     pipeline_over_limit_fault="none measured"))
+    stub_rest(monkeypatch)
+    said = []
+    out = bench.run(sizes=(), rounds=3, commands=(), say=said.append, closed_loop_sims=(8, 32, 128, 256))
+    assert done == [8, 32, 128, 256] and list(out["closed_loop_sizes"]) == ["8", "32", "128", "256"]
+    assert out["closed_loop_best_batch"] == 128 and out["closed_loop_over_limit"] == 0.85
+    assert any("128 sims, closed loop / limit = 0.85" in line and "256 sims fault" in line for line in said)
+    ratios[128] = None
+    out = bench.run(sizes=(), rounds=3, commands=(), say=lambda s: None, closed_loop_sims=(8, 32, 128))
+    assert out["closed_loop_best_batch"] == 32 and out["closed_loop_over_limit"] == 0.7
+    out = bench.run(sizes=(), rounds=3, commands=(), say=lambda s: None, closed_loop_sims=8)
+    assert out["closed_loop_best_batch"] == 8 and out["closed_loop_over_limit"] == 0.95
+
+
 def test_tiny_real_bench_json_keeps_its_keys():
     res = subprocess.run([sys.executable, "-m", "cpg_mj", "bench", "--json", "--steps", "10", "--sizes", "1,2",
                           "--rounds", "2", "--video-seconds", "0.2", "--commands", "none"],

@@ -1,7 +1,7 @@
 """The compiled per-step kernels give their numpy references' numbers bit for bit: the leg
 mapping to controls (NaN and infinite targets refused alike), the actuator sums, the checks
 and the record of a chunk; and a whole steered run, with a divergence, is the same with the
-kernels turned off."""
+kernels turned off and with MuJoCo called through its public rollout."""
 
 import os
 import subprocess
@@ -77,7 +77,10 @@ import sys, numpy as np
 from cpg_mj.network.schedule import parse_schedule
 from cpg_mj.robots.legs import LegMapping
 from cpg_mj.sim.config import SimConfig
+from cpg_mj.sim import backends
 from cpg_mj.sim.simulation import Simulation
+if sys.argv[2] == "public":  # MuJoCo called through Batch.rollout, not its compiled call
+    backends.direct = lambda b: False
 S = Simulation(SimConfig(seconds=1.2, switch_blend_cycles=0.5), [parse_schedule("0:trot,40:walk,80:bound")] * 4,
                [1, 2, 3, 4], frequencies=[[(0, 2.0), (30, 2.4)]] * 4, max_frequency_hz=3.0,
                mappings=[LegMapping(shape="sine"), LegMapping(duty_factor=0.8), LegMapping(shape="linear"),
@@ -89,21 +92,25 @@ for k in range(30):
 S.steer(0, turn=0.3)
 S.steer(2, frequency_hz=2.7)
 S.run()
+assert all(call.direct == (sys.argv[2] == "direct") for call in S.backend._calls.values())
 np.savez(sys.argv[1], failure=np.array(S.failure), **S.rec.a)
 """
 
 
 def test_a_steered_run_with_a_divergence_is_the_same_with_the_kernels_off():
     """Per-step frequency steering, a turn, switches with blends, all three hip shapes, a kick and
-    a simulation that diverges: every recorded array and failure, kernels on and off."""
+    a simulation that diverges: every recorded array and failure, kernels on and off, and with
+    MuJoCo's compiled rollout called directly or through ``Batch.rollout``."""
     with tempfile.TemporaryDirectory() as d:
         out = {}
-        for flag in ("0", "1"):
-            path = f"{d}/r{flag}.npz"
-            subprocess.run([sys.executable, "-c", STEERED_RUN, path], check=True, capture_output=True,
+        for flag, call in (("0", "direct"), ("1", "direct"), ("1", "public")):
+            path = f"{d}/r{flag}{call}.npz"
+            subprocess.run([sys.executable, "-c", STEERED_RUN, path, call], check=True, capture_output=True,
                            env={**os.environ, "CPG_MJ_JIT": flag})
-            out[flag] = dict(np.load(path))
-    assert "diverged" in str(out["1"]["failure"][1]) and out["1"]["failure"][0] == ""
-    assert out["0"].keys() == out["1"].keys()
-    for k in out["0"]:
-        assert np.array_equal(out["0"][k], out["1"][k], equal_nan=out["0"][k].dtype.kind == "f"), k
+            out[flag + call] = dict(np.load(path))
+    ref = out["1direct"]
+    assert "diverged" in str(ref["failure"][1]) and ref["failure"][0] == ""
+    for other in ("0direct", "1public"):
+        assert out[other].keys() == ref.keys()
+        for k in ref:
+            assert np.array_equal(out[other][k], ref[k], equal_nan=ref[k].dtype.kind == "f"), (other, k)

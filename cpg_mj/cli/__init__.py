@@ -34,7 +34,6 @@ from cpg_mj.cli.commands import (
 from cpg_mj.cli.options import (
     EXIT_USAGE,
     MAX_BENCH_ROUNDS,
-    MAX_BENCH_SIZE,
     MAX_BENCH_STEPS,
     MAX_JOBS,
     MAX_SEED,
@@ -166,10 +165,9 @@ def _bench(sub) -> None:
     bp.add_argument("--sizes", default=None, help="simulations at once, e.g. 1,8,32,128")
     bp.add_argument("--video-seconds", type=at_most(finite_float("--video-seconds"), "--video-seconds", MAX_SECONDS),
                     default=10.0)
-    bp.add_argument("--closed-loop-sims", type=at_most(nonneg_int("--closed-loop-sims"), "--closed-loop-sims",
-                                                       MAX_BENCH_SIZE), default=32,
-                    help="simulations of the closed-loop measurement (a speed loop reading the state every "
-                         "control step; 0: off)")
+    bp.add_argument("--closed-loop-sims", default="32,128",
+                    help="simulations at once of the closed-loop measurement (a speed loop reading the state every "
+                         "control step), comma-separated; 0: off")
     bp.add_argument("--rounds", type=at_most(positive_int("--rounds"), "--rounds", MAX_BENCH_ROUNDS), default=5,
                     help="rounds of the alternating limit / pipeline measurement (5)")
     bp.add_argument("--commands", default="evaluate",

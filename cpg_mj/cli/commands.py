@@ -205,6 +205,19 @@ def cmd_tune(args) -> int:
     return 0
 
 
+def _closed_loop_sizes(text: str) -> tuple:
+    """``--closed-loop-sims``: its sizes, or () for ``0``."""
+    if text.strip() == "0":
+        return ()
+    try:
+        sizes = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        sizes = ()
+    if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
+        raise CpgMjError(f"--closed-loop-sims must be integers from 1 to {MAX_BENCH_SIZE}, or 0 (off); got {text!r}")
+    return sizes
+
+
 def cmd_bench(args) -> int:
     try:
         sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes is not None \
@@ -213,6 +226,7 @@ def cmd_bench(args) -> int:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
         raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
+    closed = _closed_loop_sizes(args.closed_loop_sims)
     names = (list(bench.STUDY_COMMANDS) if args.commands == "all" else
              [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else [])
     unknown = [c for c in names if c not in bench.COMMANDS]
@@ -232,7 +246,7 @@ def cmd_bench(args) -> int:
     say = (lambda s: None) if args.json else (lambda s: print(s, flush=True))
     res = bench.run(robot, sizes, args.steps, args.video_seconds, say=say, rounds=args.rounds,
                     commands=tuple(names), evaluate_seconds=args.evaluate_seconds, compare_pairs=args.compare_jobs,
-                    closed_loop_sims=args.closed_loop_sims)
+                    closed_loop_sims=closed)
     if getattr(args, "suite", False):
         res.update(bench.suite_wall_time(robot, say=say, scheduler=args.scheduler))
     if args.scale:

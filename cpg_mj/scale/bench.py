@@ -13,7 +13,8 @@
   strictly more work than the limit) can only come from noise, a busy machine slowing the
   limit's turns: it is reported as a measurement fault, with its spread, never as a result;
 - the closed loop (:func:`closed_loop`): a speed loop that reads the state every control
-  step, against the same limit;
+  step, against the same limit, at 32 and 128 simulations (the best of them at 32 or more
+  is its headline, as for the pipeline);
 - the CPG network alone, per network step, at batch 1 and 128;
 - video: wall seconds per second of 640x480 video (simulation, rendering and encoding),
   and the cost per frame of rendering and of encoding, measured separately;
@@ -387,8 +388,9 @@ def video_cost(robot: str, seconds: float) -> dict:
 
 def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 1000,
         video_seconds: float = 10.0, say=print, rounds: int = 5, commands=("evaluate",),
-        evaluate_seconds: float = 20.0, compare_pairs: int = 0, closed_loop_sims: int = 32) -> dict:
-    """Measure everything; returns the numbers (also printed line by line through ``say``)."""
+        evaluate_seconds: float = 20.0, compare_pairs: int = 0, closed_loop_sims=(32, 128)) -> dict:
+    """Measure everything; returns the numbers (also printed line by line through ``say``).
+    ``closed_loop_sims``: the closed loop's sizes (one number or several; 0 or () for none)."""
     from cpg_mj.robots.registry import get_robot
     from cpg_mj.selection.config import robot_setting
     from cpg_mj.util.errors import ParameterError
@@ -404,8 +406,9 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         f"limit and pipeline in alternating slices of {SLICE_STEPS} control steps, {rounds} rounds")
     _measure_sizes(out, spec, sizes, control_steps, rounds, say)
     _best_batch(out)
-    if closed_loop_sims:
-        _measure_closed_loop(out, spec, closed_loop_sims, control_steps, rounds, say)
+    closed = tuple(n for n in ((closed_loop_sims,) if isinstance(closed_loop_sims, int) else closed_loop_sims) if n)
+    if closed:
+        _measure_closed_loop(out, spec, closed, control_steps, rounds, say)
     faults = {k: v["fault"] for k, v in out["sizes"].items() if v.get("fault")}
     if faults:
         out["faults"] = faults
@@ -425,6 +428,11 @@ def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 10
         say(f"best batch >= 32: {out['best_batch']} sims, pipeline / limit = {out['pipeline_over_limit']:.2f} "
             f"({sp['min']:.2f}-{sp['max']:.2f} over {rounds} rounds; target >= 0.9); video target <= 0.5 s per s; "
             f"load average {out['load_after'][0]:.2f}")
+    if out.get("closed_loop_best_batch"):
+        each = ", ".join(f"{k} sims " + ("fault" if v["ratio"] is None else f"{v['ratio']:.2f}")
+                         for k, v in out["closed_loop_sizes"].items())
+        say(f"closed loop, best batch >= 32: {out['closed_loop_best_batch']} sims, closed loop / limit = "
+            f"{out['closed_loop_over_limit']:.2f} (target >= 0.8); at each size: {each}")
     return out
 
 
@@ -456,21 +464,26 @@ def _replay_text(m: dict) -> str:
             f"{m['ratio_to_replay']:.2f} ({sp['min']:.2f}-{sp['max']:.2f})")
 
 
-def _measure_closed_loop(out: dict, robot, nsim: int, control_steps: int, rounds: int, say) -> None:
-    """The closed-loop pipeline at ``nsim`` simulations, into ``out["closed_loop"]``."""
-    m = closed_loop(robot, nsim, control_steps, rounds)
-    out["closed_loop"] = m
-    out["closed_loop_over_limit"] = m["ratio"]
-    out["closed_loop_over_replay"] = m.get("ratio_to_replay")
-    out["closed_loop_step_replay_over_limit"] = m.get("step_replay_over_limit")
-    m["sims"] = nsim
-    sp = m["spread"]
-    line = (f"closed loop ({nsim} sims, the speed loop reads the state every control step): limit "
-            f"{m['limit_steps_per_s']:.0f} steps/s, pipeline {m['pipeline_steps_per_s']:.0f} "
-            f"({sp['pipeline_steps_per_s']['min']:.0f}-{sp['pipeline_steps_per_s']['max']:.0f}), ")
-    line += (f"MEASUREMENT FAULT: {m['fault']}" if m["ratio"] is None else
-             f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f}; target >= 0.8)")
-    say(line + _replay_text(m) + _step_replay_text(m))
+def _measure_closed_loop(out: dict, robot, sizes, control_steps: int, rounds: int, say) -> None:
+    """The closed loop at each of ``sizes`` simulations (``out["closed_loop_sizes"]``); its best
+    valid ratio at >= 32 simulations (else any), as the open loop's, the ``closed_loop*`` keys."""
+    out["closed_loop_sizes"] = {}
+    for nsim in sizes:
+        m = out["closed_loop_sizes"][str(nsim)] = {**closed_loop(robot, nsim, control_steps, rounds), "sims": nsim}
+        sp = m["spread"]
+        line = (f"closed loop ({nsim} sims, the speed loop reads the state every control step): limit "
+                f"{m['limit_steps_per_s']:.0f} steps/s, pipeline {m['pipeline_steps_per_s']:.0f} "
+                f"({sp['pipeline_steps_per_s']['min']:.0f}-{sp['pipeline_steps_per_s']['max']:.0f}), ")
+        line += (f"MEASUREMENT FAULT: {m['fault']}" if m["ratio"] is None else
+                 f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f}; target >= 0.8)")
+        say(line + _replay_text(m) + _step_replay_text(m))
+    runs = {int(k): v for k, v in out["closed_loop_sizes"].items()}
+    eligible = {k: v for k, v in runs.items() if k >= 32} or runs
+    valid = {k: v for k, v in eligible.items() if v["ratio"] is not None}
+    m = out["closed_loop"] = eligible[max(valid, key=lambda k: valid[k]["ratio"]) if valid else max(eligible)]
+    out.update(closed_loop_best_batch=m["sims"] if valid else None, closed_loop_over_limit=m["ratio"],
+               closed_loop_over_replay=m.get("ratio_to_replay"),
+               closed_loop_step_replay_over_limit=m.get("step_replay_over_limit"))
 
 
 def _step_replay_text(m: dict) -> str:

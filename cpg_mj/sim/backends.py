@@ -407,38 +407,17 @@ class BatchBackend:
         self.qvel[:] = plan.qvel0
         self.ctrl[:] = plan.ctrl0
         self.b.forward()
-        self.rec = BATCH_RECORD
-        self._out = {}
+        self._calls = {}  # (n, nsteps, every simulation) -> its _RolloutCall
         self._kernels = kernels.available() and max(plan.model.nu, plan.substeps) <= kernels.MAX_SUM
 
     def run(self, ids, ctrl):
         """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu) in one rollout."""
-        m, sub = self.plan.model, self.plan.substeps
         n, nsteps = len(ids), ctrl.shape[1]
-        sel = None if n == self.b.nsim else ids
-        control = np.repeat(ctrl, sub, axis=1)
-        key = (n, nsteps)
-        out = self._out.get(key)
-        kw = {} if out is None else {"out": out}
-        out = self.b.rollout(nsteps * sub, control, control_spec=CTRL_SPEC, record=self.rec, ids=sel, **kw)
-        self._out[key] = out
-        # views of the rollout's buffers: valid until the next call, after the chunk is stored
-        last = slice(sub - 1, None, sub)
-        state = out[STATE_SPEC]
-        t, nq = state[..., 0], m.nq
-        power = (kernels.power_stats if self._kernels else power_stats)(
-            out["actuator_force"].reshape(n, nsteps, sub, m.nu), out["actuator_velocity"].reshape(n, nsteps, sub, m.nu))
-        warn = self.b.warning[:, :, 1] if sel is None else self.b.warning[ids, :, 1]
-        c = Chunk(state[:, last, 1:1 + nq], state[:, last, 1 + nq:1 + nq + m.nv], out["sensordata"][:, last],
-                  t[:, last], *power, warn, np.full(n, -1, dtype=np.int64))
-        # A simulation whose warnings rise stops stepping and repeats its last record: its
-        # failing substep is the one before its time stops advancing (or the chunk's last).
-        if warn.any():
-            warned = c.warn.sum(axis=1) > 0
-            stall = np.diff(t, axis=1) <= 0
-            first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
-            c.fail_substep[:] = np.where(warned, first, -1)
-        return c
+        every = n == self.b.nsim
+        call = self._calls.get((n, nsteps, every))
+        if call is None:
+            call = self._calls[(n, nsteps, every)] = _RolloutCall(self, n, nsteps, every)
+        return call(ids, ctrl)
 
     def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
         """Add ``dv`` to simulation ``i``'s velocity components ``dofs`` (between rollouts)."""
@@ -455,3 +434,68 @@ class BatchBackend:
         self.b.forward()
 
 
+
+
+class _RolloutCall:
+    """One shape of :meth:`BatchBackend.run` (its simulations' number, its control steps,
+    whether it is every simulation): the rollout's buffers, made once and written by
+    every call of that shape, and the :class:`Chunk` of views into them it returns. A
+    closed loop calls the physics once per control step, so what a call costs around
+    MuJoCo's stepping is paid every step.
+
+    MuJoCo is called through :class:`mujoco.batch.Batch`'s compiled rollout with the record
+    list made once (:func:`direct`), which is what ``Batch.rollout`` does after checking
+    and laying out its arguments; its errors are raised as ``Batch.rollout`` raises them.
+    Either way the numbers are the same (``tests/test_sim_kernels.py``)."""
+
+    def __init__(self, backend: "BatchBackend", n: int, nsteps: int, every: bool):
+        m, sub = backend.plan.model, backend.plan.substeps
+        self.b, self.every, self.sub, self.nsteps = backend.b, every, sub, nsteps
+        self.control = np.empty((n, nsteps * sub, m.nu))
+        size = {STATE_SPEC: mujoco.mj_stateSize(m, STATE_SPEC), "sensordata": m.nsensordata,
+                "actuator_force": m.nu, "actuator_velocity": m.nu}
+        self.out = {k: np.empty((n, nsteps * sub, size[k])) for k in BATCH_RECORD}
+        self.records = [(None, k, v) if isinstance(k, int) else (k, 0, v) for k, v in self.out.items()]
+        last = slice(sub - 1, None, sub)
+        state = self.out[STATE_SPEC]
+        self.t = state[..., 0]
+        self.power = (np.empty((n, nsteps)), np.empty((n, nsteps, m.nu)), np.empty((n, nsteps, m.nu)))
+        self.force = self.out["actuator_force"].reshape(n, nsteps, sub, m.nu)
+        self.velocity = self.out["actuator_velocity"].reshape(n, nsteps, sub, m.nu)
+        self.kernel = backend._kernels
+        self.direct = direct(self.b)
+        self.chunk = Chunk(state[:, last, 1:1 + m.nq], state[:, last, 1 + m.nq:1 + m.nq + m.nv],
+                           self.out["sensordata"][:, last], self.t[:, last], *self.power,
+                           np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
+
+    def __call__(self, ids, ctrl) -> Chunk:
+        n, nsteps, sub = len(ids), self.nsteps, self.sub
+        self.control.reshape(n, nsteps, sub, -1)[:] = ctrl[:, :, None, :]  # each step's control, every substep
+        sel = None if self.every else np.asarray(ids, dtype=np.int32)
+        if self.direct:
+            self.b._check(sel, self.b._b.rollout(sel, nsteps * sub, self.control, CTRL_SPEC, self.records))
+        else:
+            self.b.rollout(nsteps * sub, self.control, control_spec=CTRL_SPEC, record=BATCH_RECORD, ids=sel,
+                           out=self.out)
+        c = self.chunk
+        if self.kernel:
+            kernels.power_stats(self.force, self.velocity, out=self.power)
+        else:
+            c.power[:], c.act_power[:], c.act_force_sq[:] = power_stats(self.force, self.velocity)
+        c.warn[:] = self.b.warning[:, :, 1] if sel is None else self.b.warning[sel, :, 1]
+        c.fail_substep[:] = -1
+        # A simulation whose warnings rise stops stepping and repeats its last record: its
+        # failing substep is the one before its time stops advancing (or the chunk's last).
+        if c.warn.any():
+            warned = c.warn.sum(axis=1) > 0
+            stall = np.diff(self.t, axis=1) <= 0
+            first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)
+            c.fail_substep[:] = np.where(warned, first, -1)
+        return c
+
+
+def direct(b) -> bool:
+    """Whether :class:`_RolloutCall` calls batch ``b``'s compiled rollout directly (this
+    MuJoCo's ``Batch`` has it and its check); otherwise it calls ``Batch.rollout`` with its
+    buffers."""
+    return callable(getattr(getattr(b, "_b", None), "rollout", None)) and callable(getattr(b, "_check", None))

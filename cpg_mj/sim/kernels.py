@@ -59,7 +59,7 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
     args = np.empty((2, T, n, 4))
     inside = np.empty((T, n, 4), dtype=np.bool_)
     ha, kl, duty, shape = mapping.columns
-    linear = np.empty((T, n, 4)) if (shape == LINEAR).any() else args[0, :1, :1]  # read only where linear
+    linear = np.empty((T, n, 4)) if LINEAR in shape else args[0, :1, :1]  # read only where linear
     jit.compiled(_leg_phases)(theta, duty, shape, args, inside, linear)
     cosines = np.cos(args)
     radius = np.hypot(x, vo) / amplitude
@@ -165,14 +165,23 @@ def check_and_store(rec, k0: int, rows, c, cpg_x, ctrl, mode_index, bad_ctrl, ba
     of those simulations to their last sample's time and returns True; otherwise it stores
     nothing and returns False.
     """
-    a, lay = rec.a, rec.robot.layout
     return jit.compiled(_check_and_store)(
         int(k0), rows, c.qpos, c.qvel, c.sensordata, c.power, c.time, c.fail_substep, c.act_power, c.act_force_sq,
-        cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite, stalled,
-        int(rec.f), lay.knee_qpos, lay.hip_qpos, lay.hip_sign, rec.hip_neutral, lay.foot_adr,
-        a["actuator_power"], a["actuator_force_sq"], a["torso_pos"], a["torso_quat"], a["torso_up"], a["hip_angle"],
-        a["knee_angle"], a["foot_force"], a["foot_contact"], a["power"], a["cpg_x"], a["ctrl"], a["mode_index"],
-        a["qpos"])
+        cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite, stalled, *_record_args(rec))
+
+
+def _record_args(rec) -> tuple:
+    """What :func:`_check_and_store` takes of a recorder: its layout and its arrays (kept
+    on the recorder: the arrays are made once per run)."""
+    args = getattr(rec, "_kernel_args", None)
+    if args is None:
+        a, lay = rec.a, rec.robot.layout
+        args = rec._kernel_args = (
+            int(rec.f), lay.knee_qpos, lay.hip_qpos, lay.hip_sign, rec.hip_neutral, lay.foot_adr,
+            a["actuator_power"], a["actuator_force_sq"], a["torso_pos"], a["torso_quat"], a["torso_up"],
+            a["hip_angle"], a["knee_angle"], a["foot_force"], a["foot_contact"], a["power"], a["cpg_x"], a["ctrl"],
+            a["mode_index"], a["qpos"])
+    return args
 
 
 def _check_and_store(k0, rows, qpos, qvel, sensordata, power, time, fail_substep, act_power, act_force_sq,
@@ -227,13 +236,12 @@ def _check_and_store(k0, rows, qpos, qvel, sensordata, power, time, fail_substep
     return True
 
 
-def power_stats(force, velocity):
+def power_stats(force, velocity, out=None):
     """:func:`cpg_mj.sim.backends.power_stats` compiled, for (n, nsteps, sub, nu) arrays
-    with at most :data:`MAX_SUM` actuators and substeps."""
+    with at most :data:`MAX_SUM` actuators and substeps; ``out``: its three arrays to write
+    into, (n, nsteps), (n, nsteps, nu) and (n, nsteps, nu)."""
     n, T, S, nu = force.shape
-    power = np.empty((n, T))
-    act_power = np.empty((n, T, nu))
-    act_force_sq = np.empty((n, T, nu))
+    power, act_power, act_force_sq = out or (np.empty((n, T)), np.empty((n, T, nu)), np.empty((n, T, nu)))
     jit.compiled(_power_stats)(force, velocity, power, act_power, act_force_sq)
     return power, act_power, act_force_sq
 

@@ -232,7 +232,7 @@ class Simulation:
         if self._freq is None:
             raise ParameterError("steering the frequency needs frequency schedules (frequencies=...)")
         a = np.array(hz, dtype=float)
-        if a.shape != (self.n,) or not ((a > 0) & (a <= self.frequency_ceiling_hz)).all():  # NaN fails both
+        if a.shape != (self.n,) or not (a.min() > 0 and a.max() <= self.frequency_ceiling_hz):  # NaN fails both
             raise ParameterError(f"frequencies must be {self.n} numbers in (0, {self.frequency_ceiling_hz:g}] Hz")
         self._freq[self.k] = a  # every simulation's: whatever was steered at this step before
 
