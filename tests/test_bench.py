@@ -208,16 +208,18 @@ def test_each_replay_is_timed_every_slice_and_gives_its_ratios(monkeypatch, kind
 
 
 def test_the_step_replay_calls_mujoco_once_per_control_step_on_the_same_motion(monkeypatch):
-    import mujoco.batch
+    from cpg_mj.sim import backends
 
     S = bench.closed_loop_run("quadruped", 2, 30)
-    nsteps, real = [], mujoco.batch.Batch.rollout
-    monkeypatch.setattr(mujoco.batch.Batch, "rollout", lambda b, n, *a, **k: nsteps.append(n) or real(b, n, *a, **k))
+    nsteps, real, states = [], backends.rollout, []
+    monkeypatch.setattr(backends, "rollout", lambda b, n, *a: nsteps.append(n) or real(b, n, *a)
+                        or states.append(np.array(b.bind("qpos"))))
     start = bench._replay_runner(S, per_step=True)
     advance = start()
     advance(20)
     advance(10)
     assert nsteps == [S.plan.substeps] * 30
+    assert np.array_equal(np.stack(states, axis=1), S.rec.a["qpos"])  # the pipeline's motion, step by step
     with pytest.raises(StopIteration):  # one call per control step of the run, no more
         advance(1)
 

@@ -92,7 +92,7 @@ for k in range(30):
 S.steer(0, turn=0.3)
 S.steer(2, frequency_hz=2.7)
 S.run()
-assert all(call.direct == (sys.argv[2] == "direct") for call in S.backend._calls.values())
+assert all((call.records is not None) == (sys.argv[2] == "direct") for call in S.backend._calls.values())
 np.savez(sys.argv[1], failure=np.array(S.failure), **S.rec.a)
 """
 

@@ -193,26 +193,26 @@ def _replay_runner(sim, per_step: bool = False):
     :class:`~cpg_mj.sim.simulation.Simulation`) recorded, from its initial state: the
     physics of the very motion the pipeline made. ``start()`` makes the batch (untimed) and
     returns ``advance(n)``: one rollout of the next ``n`` control steps' controls, or with
-    ``per_step`` ``n`` rollouts of one control step each, recording what the pipeline
-    records (MuJoCo's own cost of being called once per control step, as a closed loop
-    calls it)."""
-    from cpg_mj.sim.backends import BATCH_RECORD, CTRL_SPEC
+    ``per_step`` ``n`` rollouts of one control step each, recording what the pipeline records
+    as it calls MuJoCo (:func:`~cpg_mj.sim.backends.rollout`): MuJoCo's own cost of a closed loop."""
+    from cpg_mj.sim import backends
 
     ctrl, sub = _replay_controls(sim), sim.plan.substeps
     cuts, k = [], 0
     for n in ([1] * sim.T if per_step else _slices(sim.T)):
         cuts.append(np.ascontiguousarray(ctrl[:, k * sub:(k + n) * sub]))
         k += n
-    record = BATCH_RECORD if per_step else ("qpos",)
 
     def start():
-        b, it, out = _replay_batch(sim), iter(cuts), {}
+        b, it = _replay_batch(sim), iter(cuts)
+        if not per_step:
+            return lambda n: b.rollout(n * sub, next(it), control_spec=backends.CTRL_SPEC, record=("qpos",))
+        out = backends.record_buffers(sim.plan.model, sim.n, sub)
+        records = backends.direct_records(b, out)
 
         def advance(n):
-            if not per_step:
-                return b.rollout(n * sub, next(it), control_spec=CTRL_SPEC, record=record)
-            for _ in range(n):  # into the same buffers every call, as the pipeline's backend
-                out.update(b.rollout(sub, next(it), control_spec=CTRL_SPEC, record=record, out=out or None))
+            for _ in range(n):
+                backends.rollout(b, sub, next(it), out, None, records)
         return advance
 
     return start

@@ -444,18 +444,15 @@ class _RolloutCall:
     MuJoCo's stepping is paid every step.
 
     MuJoCo is called through :class:`mujoco.batch.Batch`'s compiled rollout with the record
-    list made once (:func:`direct`), which is what ``Batch.rollout`` does after checking
-    and laying out its arguments; its errors are raised as ``Batch.rollout`` raises them.
-    Either way the numbers are the same (``tests/test_sim_kernels.py``)."""
+    list made once (:func:`rollout`). Either way the numbers are the same
+    (``tests/test_sim_kernels.py``)."""
 
     def __init__(self, backend: "BatchBackend", n: int, nsteps: int, every: bool):
         m, sub = backend.plan.model, backend.plan.substeps
         self.b, self.every, self.sub, self.nsteps = backend.b, every, sub, nsteps
         self.control = np.empty((n, nsteps * sub, m.nu))
-        size = {STATE_SPEC: mujoco.mj_stateSize(m, STATE_SPEC), "sensordata": m.nsensordata,
-                "actuator_force": m.nu, "actuator_velocity": m.nu}
-        self.out = {k: np.empty((n, nsteps * sub, size[k])) for k in BATCH_RECORD}
-        self.records = [(None, k, v) if isinstance(k, int) else (k, 0, v) for k, v in self.out.items()]
+        self.out = record_buffers(m, n, nsteps * sub)
+        self.records = direct_records(self.b, self.out)
         last = slice(sub - 1, None, sub)
         state = self.out[STATE_SPEC]
         self.t = state[..., 0]
@@ -463,7 +460,6 @@ class _RolloutCall:
         self.force = self.out["actuator_force"].reshape(n, nsteps, sub, m.nu)
         self.velocity = self.out["actuator_velocity"].reshape(n, nsteps, sub, m.nu)
         self.kernel = backend._kernels
-        self.direct = direct(self.b)
         self.chunk = Chunk(state[:, last, 1:1 + m.nq], state[:, last, 1 + m.nq:1 + m.nq + m.nv],
                            self.out["sensordata"][:, last], self.t[:, last], *self.power,
                            np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
@@ -472,11 +468,7 @@ class _RolloutCall:
         n, nsteps, sub = len(ids), self.nsteps, self.sub
         self.control.reshape(n, nsteps, sub, -1)[:] = ctrl[:, :, None, :]  # each step's control, every substep
         sel = None if self.every else np.asarray(ids, dtype=np.int32)
-        if self.direct:
-            self.b._check(sel, self.b._b.rollout(sel, nsteps * sub, self.control, CTRL_SPEC, self.records))
-        else:
-            self.b.rollout(nsteps * sub, self.control, control_spec=CTRL_SPEC, record=BATCH_RECORD, ids=sel,
-                           out=self.out)
+        rollout(self.b, nsteps * sub, self.control, self.out, sel, self.records)
         c = self.chunk
         if self.kernel:
             kernels.power_stats(self.force, self.velocity, out=self.power)
@@ -494,8 +486,33 @@ class _RolloutCall:
         return c
 
 
+def record_buffers(model, n: int, nstep: int) -> dict:
+    """Buffers for what a rollout of ``nstep`` substeps of ``n`` simulations records
+    (:data:`BATCH_RECORD`), by record item."""
+    size = {STATE_SPEC: mujoco.mj_stateSize(model, STATE_SPEC), "sensordata": model.nsensordata,
+            "actuator_force": model.nu, "actuator_velocity": model.nu}
+    return {k: np.empty((n, nstep, size[k])) for k in BATCH_RECORD}
+
+
+def direct_records(b, out: dict):
+    """The record list batch ``b``'s compiled rollout takes for the buffers ``out``, when
+    this MuJoCo's ``Batch`` has that call and its check (:func:`direct`); else None."""
+    return [(None, k, v) if isinstance(k, int) else (k, 0, v) for k, v in out.items()] if direct(b) else None
+
+
 def direct(b) -> bool:
-    """Whether :class:`_RolloutCall` calls batch ``b``'s compiled rollout directly (this
-    MuJoCo's ``Batch`` has it and its check); otherwise it calls ``Batch.rollout`` with its
-    buffers."""
+    """Whether batch ``b``'s compiled rollout can be called directly: this MuJoCo's ``Batch``
+    has it and its check."""
     return callable(getattr(getattr(b, "_b", None), "rollout", None)) and callable(getattr(b, "_check", None))
+
+
+def rollout(b, nstep: int, control: np.ndarray, out: dict, sel=None, records=None) -> None:
+    """``nstep`` substeps of batch ``b`` (simulations ``sel``, int32, or None for all) through
+    ``control`` (n, nstep, nu), recorded into ``out``: through the compiled rollout with
+    ``records`` (:func:`direct_records`), as ``Batch.rollout`` calls it after checking and
+    laying out its arguments, and raising its errors as it does; or, with ``records``
+    None, through ``Batch.rollout``."""
+    if records is not None:
+        b._check(sel, b._b.rollout(sel, nstep, control, CTRL_SPEC, records))
+    else:
+        b.rollout(nstep, control, control_spec=CTRL_SPEC, record=tuple(out), ids=sel, out=out)
