@@ -416,6 +416,8 @@ class BatchBackend:
         every = n == self.b.nsim
         call = self._calls.get((n, nsteps, every))
         if call is None:
+            # simulations only stop: a call of more of them than this one is not made again
+            self._calls = {key: c for key, c in self._calls.items() if key[0] <= n}
             call = self._calls[(n, nsteps, every)] = _RolloutCall(self, n, nsteps, every)
         return call(ids, ctrl)
 
@@ -432,8 +434,6 @@ class BatchBackend:
     def set_state(self, state: np.ndarray) -> None:
         self.b.state[:] = state
         self.b.forward()
-
-
 
 
 class _RolloutCall:
