@@ -205,28 +205,24 @@ def cmd_tune(args) -> int:
     return 0
 
 
-def _closed_loop_sizes(text: str) -> tuple:
-    """``--closed-loop-sims``: its sizes, or () for ``0``."""
-    if text.strip() == "0":
+def _sizes(text: str, flag: str, off: bool = False) -> tuple:
+    """A comma-separated list of simulation counts (``--sizes``, ``--closed-loop-sims``);
+    with ``off``, ``0`` alone gives ()."""
+    if off and text.strip() == "0":
         return ()
     try:
         sizes = tuple(int(x) for x in text.split(",") if x.strip())
     except ValueError:
         sizes = ()
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
-        raise CpgMjError(f"--closed-loop-sims must be integers from 1 to {MAX_BENCH_SIZE}, or 0 (off); got {text!r}")
+        raise CpgMjError(f"{flag} must be integers from 1 to {MAX_BENCH_SIZE}" + (", or 0 (off);" if off else ",")
+                         + f" got {text!r}")
     return sizes
 
 
 def cmd_bench(args) -> int:
-    try:
-        sizes = tuple(int(x) for x in args.sizes.split(",") if x.strip()) if args.sizes is not None \
-            else (1, 8, 32, 128)
-    except ValueError:
-        sizes = ()
-    if not sizes or min(sizes) < 1 or max(sizes) > MAX_BENCH_SIZE:
-        raise CpgMjError(f"--sizes must be integers from 1 to {MAX_BENCH_SIZE}, got {args.sizes!r}")
-    closed = _closed_loop_sizes(args.closed_loop_sims)
+    sizes = _sizes(args.sizes, "--sizes") if args.sizes is not None else (1, 8, 32, 128)
+    closed = _sizes(args.closed_loop_sims, "--closed-loop-sims", off=True)
     names = (list(bench.STUDY_COMMANDS) if args.commands == "all" else
              [c.strip() for c in args.commands.split(",") if c.strip()] if args.commands != "none" else [])
     unknown = [c for c in names if c not in bench.COMMANDS]

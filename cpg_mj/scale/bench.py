@@ -477,11 +477,9 @@ def _measure_closed_loop(out: dict, robot, sizes, control_steps: int, rounds: in
         line += (f"MEASUREMENT FAULT: {m['fault']}" if m["ratio"] is None else
                  f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f}; target >= 0.8)")
         say(line + _replay_text(m) + _step_replay_text(m))
-    runs = {int(k): v for k, v in out["closed_loop_sizes"].items()}
-    eligible = {k: v for k, v in runs.items() if k >= 32} or runs
-    valid = {k: v for k, v in eligible.items() if v["ratio"] is not None}
-    m = out["closed_loop"] = eligible[max(valid, key=lambda k: valid[k]["ratio"]) if valid else max(eligible)]
-    out.update(closed_loop_best_batch=m["sims"] if valid else None, closed_loop_over_limit=m["ratio"],
+    best, eligible = _best_size(out["closed_loop_sizes"])
+    m = out["closed_loop"] = eligible[max(eligible) if best is None else best]
+    out.update(closed_loop_best_batch=best, closed_loop_over_limit=m["ratio"],
                closed_loop_over_replay=m.get("ratio_to_replay"),
                closed_loop_step_replay_over_limit=m.get("step_replay_over_limit"))
 
@@ -499,21 +497,24 @@ def _step_replay_text(m: dict) -> str:
 
 def _best_batch(out: dict) -> None:
     """The best pipeline / limit ratio among batches >= 32 (else among all), into ``out``."""
-    eligible = {int(k): v for k, v in out["sizes"].items() if int(k) >= 32} or \
-        {int(k): v for k, v in out["sizes"].items()}
-    valid = {k: v for k, v in eligible.items() if v["ratio"] is not None}
-    if valid:
-        best_n = max(valid, key=lambda k: valid[k]["ratio"])
-        out["best_batch"] = best_n
-        out["pipeline_over_limit"] = valid[best_n]["ratio"]
-        out["pipeline_over_replay"] = valid[best_n].get("ratio_to_replay")
-        out["pipeline_over_limit_spread"] = valid[best_n]["spread"]["ratio"]
-        out["limit_steps_per_s"] = valid[best_n]["limit_steps_per_s"]
-        out["pipeline_steps_per_s"] = valid[best_n]["pipeline_steps_per_s"]
+    best_n, eligible = _best_size(out["sizes"])
+    if best_n is not None:
+        m = eligible[best_n]
+        out.update(best_batch=best_n, pipeline_over_limit=m["ratio"], pipeline_over_replay=m.get("ratio_to_replay"),
+                   pipeline_over_limit_spread=m["spread"]["ratio"], limit_steps_per_s=m["limit_steps_per_s"],
+                   pipeline_steps_per_s=m["pipeline_steps_per_s"])
     else:
         out["best_batch"] = out["pipeline_over_limit"] = None
         out["limit_steps_per_s"] = out["pipeline_steps_per_s"] = None
         out["pipeline_over_limit_fault"] = "; ".join(f"{k} sims: {v['fault']}" for k, v in eligible.items())
+
+
+def _best_size(runs: dict):
+    """``(best, eligible)`` of measurements by size: the sizes >= 32 (else all) by number, and
+    the one with the best valid ratio (None if none is valid)."""
+    eligible = {int(k): v for k, v in runs.items() if int(k) >= 32} or {int(k): v for k, v in runs.items()}
+    valid = [k for k, v in eligible.items() if v["ratio"] is not None]
+    return (max(valid, key=lambda k: eligible[k]["ratio"]) if valid else None), eligible
 
 
 def _measure_video(out: dict, robot, video_seconds: float, say) -> None:

@@ -407,18 +407,17 @@ class BatchBackend:
         self.qvel[:] = plan.qvel0
         self.ctrl[:] = plan.ctrl0
         self.b.forward()
-        self._calls = {}  # (n, nsteps, every simulation) -> its _RolloutCall
+        self._calls = {}  # (n, nsteps) -> its _RolloutCall
         self._kernels = kernels.available() and max(plan.model.nu, plan.substeps) <= kernels.MAX_SUM
 
     def run(self, ids, ctrl):
         """Advance simulations ``ids`` through ``ctrl`` (len(ids), nsteps, nu) in one rollout."""
         n, nsteps = len(ids), ctrl.shape[1]
-        every = n == self.b.nsim
-        call = self._calls.get((n, nsteps, every))
+        call = self._calls.get((n, nsteps))
         if call is None:
             # simulations only stop: a call of more of them than this one is not made again
             self._calls = {key: c for key, c in self._calls.items() if key[0] <= n}
-            call = self._calls[(n, nsteps, every)] = _RolloutCall(self, n, nsteps, every)
+            call = self._calls[(n, nsteps)] = _RolloutCall(self, n, nsteps)
         return call(ids, ctrl)
 
     def kick(self, i: int, dofs: slice, dv: np.ndarray) -> None:
@@ -437,19 +436,18 @@ class BatchBackend:
 
 
 class _RolloutCall:
-    """One shape of :meth:`BatchBackend.run` (its simulations' number, its control steps,
-    whether it is every simulation): the rollout's buffers, made once and written by
-    every call of that shape, and the :class:`Chunk` of views into them it returns. A
-    closed loop calls the physics once per control step, so what a call costs around
-    MuJoCo's stepping is paid every step.
+    """One shape of :meth:`BatchBackend.run` (its simulations' number and its control steps):
+    the rollout's buffers, made once and written by every call of that shape, and the
+    :class:`Chunk` of views into them it returns. A closed loop calls the physics once per
+    control step, so what a call costs around MuJoCo's stepping is paid every step.
 
     MuJoCo is called through :class:`mujoco.batch.Batch`'s compiled rollout with the record
     list made once (:func:`rollout`). Either way the numbers are the same
     (``tests/test_sim_kernels.py``)."""
 
-    def __init__(self, backend: "BatchBackend", n: int, nsteps: int, every: bool):
+    def __init__(self, backend: "BatchBackend", n: int, nsteps: int):
         m, sub = backend.plan.model, backend.plan.substeps
-        self.b, self.every, self.sub, self.nsteps = backend.b, every, sub, nsteps
+        self.b, self.every, self.sub, self.nsteps = backend.b, n == backend.b.nsim, sub, nsteps
         self.control = np.empty((n, nsteps * sub, m.nu))
         self.out = record_buffers(m, n, nsteps * sub)
         self.records = direct_records(self.b, self.out)
