@@ -16,6 +16,9 @@
   Several folders (runs with ``--only``, ``--ground-speeds``, ``--levels``) are merged into
   one study (:func:`cpg_mj.studies.drive_data.merge_studies`): every level at every speed,
   each cell measured twice the same bit for bit.
+* ``--switches`` (optional): a drive study whose switch study replaces those of ``--study``
+  (one measured with the drive's blend, ``drive_study.py --only switches --blend``); the
+  data keeps the blend its switches were measured with.
 
 Each source's file hash, command and commit (from its manifest) go under ``provenance``.
 """
@@ -94,6 +97,8 @@ def main(argv=None) -> int:
     ap.add_argument("--transitions", type=Path, default=None)
     ap.add_argument("--scenarios", type=Path, default=None)
     ap.add_argument("--study", nargs="+", type=Path, default=None)
+    ap.add_argument("--switches", type=Path, default=None,
+                    help="a drive study whose switch study replaces those of --study (e.g. made with another blend)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     robot = get_robot(a.robot)
@@ -113,8 +118,16 @@ def main(argv=None) -> int:
                      "mapping)")
     else:
         notes.append("no push limits: a segment with a push is safe for no mode")
+    if a.switches is not None and a.study is None:
+        sys.exit("drive_data: --switches replaces the switch study of --study: give --study too")
     if a.study is not None:
         studies, prov["study"] = robot_sources(a.study, "drive_study.json", robot.name)
+        if a.switches is not None:
+            (sw,), (prov["switches"],) = robot_sources([a.switches], "drive_study.json", robot.name)
+            if "switches" not in sw:
+                sys.exit(f"drive_data: {a.switches} has no switch study")
+            studies = [{k: v for k, v in d.items() if k != "switches"} for d in studies]
+            studies.append({k: v for k, v in sw.items() if k != "ground"})
         try:
             st = merge_studies(studies)
         except DriveDataError as e:
@@ -133,7 +146,8 @@ def main(argv=None) -> int:
     prov["notes"] = "; ".join(notes)
     mass = float(np.sum(robot.load_model().body_mass))
     build = study_ground_build(st) if a.study is not None else "boxes"
-    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed, build)
+    blend = float(st["switches"].get("blend_cycles", 0.0)) if a.study is not None else 0.0
+    data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed, build, blend)
     io.write_json(a.out, data.to_dict())
     for m, c in curves.items():
         r = c.range

@@ -152,6 +152,8 @@ def main(argv=None) -> int:
                     help="measure only these levels of KIND (slope_up, slope_down, friction, rough); repeatable")
     ap.add_argument("--ground-build", choices=GROUNDS, default="boxes",
                     help="how the courses' ground is built (default: %(default)s; see cpg-mj drive --help)")
+    ap.add_argument("--blend", type=float, default=None,
+                    help="gait cycles each switch blends over (default: the drive's, cpg-mj drive --help)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     try:
@@ -159,6 +161,8 @@ def main(argv=None) -> int:
         settings = {"robot": a.robot, "drive.modes": a.modes.split(","), "drive.ground_build": a.ground_build}
         if a.data:
             settings["drive.data"] = a.data
+        if a.blend is not None:
+            settings["drive.blend_cycles"] = a.blend
         dc = dr.drive_config(settings)
         data = dr.drive_data(dc)
         modes = [m.name for m in dc.modes]

@@ -551,6 +551,31 @@ def test_the_drive_refuses_data_measured_on_another_ground_build(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_every_drive_switch_blends_as_set_and_data_of_another_blend_is_refused(tmp_path, capsys):
+    from cpg_mj.studies import drive as dr
+
+    dc = dr.drive_config({"robot": "quadruped"})
+    data = dr.drive_data(dc)
+    course = dr.drive_course(dc)
+    for blend in (0.0, 0.5, dc.blend_cycles):
+        d = dc.replace(**{"drive.blend_cycles": blend})
+        assert dr.course_run(d, course, "boxes").sim.switch_blend_cycles == blend
+    assert read_drive_data(shipped_path("quadruped")).switch_blend_cycles == data.switch_blend_cycles
+    other = dataclasses.replace(data, switch_blend_cycles=dc.blend_cycles + 1.0)
+    path = tmp_path / "other.json"
+    path.write_text(json.dumps(other.to_dict()))
+    assert read_drive_data(path).switch_blend_cycles == other.switch_blend_cycles
+    with pytest.raises(DriveError, match="measured its switches blended over"):
+        dr.prepare(dc.replace(**{"drive.data": str(path)}))
+    dr.prepare(dc.replace(**{"drive.data": str(path), "drive.blend_cycles": other.switch_blend_cycles}))
+    capsys.readouterr()
+    assert cli.main(["drive", "--data", str(path), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--blend" in err[0] and not (tmp_path / "x").exists()
+    assert cli.main(["drive", "--set", "switch_blend_cycles=1", "--out", str(tmp_path / "y")]) == 2
+    assert "drive.blend_cycles" in capsys.readouterr().err and not (tmp_path / "y").exists()
+
+
 def test_a_pushed_segment_without_push_limits_says_which_runs_are_missing(tmp_path):
     from cpg_mj.studies.course import read_course
     from cpg_mj.studies.drive_data import DriveDataError, check_course

@@ -159,8 +159,8 @@ def switch_study(dc, data, modes, speeds=SWITCH_SPEEDS, seeds=STUDY_SEEDS, nthre
                           "excess_j": float(np.mean(excess)) if excess else math.nan})
         per_speed.append({"speed_mps": float(v), "modes": reach, "pairs": pairs,
                           "alone": {m: _alone(runs, m, seeds) for m in reach}})
-    return {"seeds": list(seeds), "switch_at_s": t_sw, "window_s": w, "speeds": per_speed,
-            "pairs": combine_switches(per_speed)}
+    return {"seeds": list(seeds), "switch_at_s": t_sw, "window_s": w, "blend_cycles": dc.blend_cycles,
+            "speeds": per_speed, "pairs": combine_switches(per_speed)}
 
 
 def _alone(runs: dict, m: str, seeds) -> dict:

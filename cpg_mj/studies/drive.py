@@ -81,7 +81,8 @@ def drive_course(dc: DriveConfig) -> Course:
 
 def drive_data(dc: DriveConfig) -> DriveData:
     """The drive data of ``dc``: its file, else the robot's shipped one; the switches of
-    :attr:`DriveConfig.transitions` replace the data's when given."""
+    :attr:`DriveConfig.transitions` replace the data's when given (its instant style for an
+    instant drive, else its smoothed style, whose blend must be the drive's)."""
     name = dc.sim.robot_name
     path = Path(dc.data) if dc.data is not None else shipped_path(name)
     if dc.data is None and not path.is_file():
@@ -93,7 +94,12 @@ def drive_data(dc: DriveConfig) -> DriveData:
     if data.robot and data.robot != name:
         raise DriveError(f"drive data {path} is for robot {data.robot}, not {name}")
     if dc.transitions is not None:
-        safe = drive_inputs.safe_pairs(dc.transitions, "instant", DriveError)
+        style = "instant" if dc.blend_cycles == 0 else "blend"
+        if style == "blend" and drive_inputs.blend_cycles(dc.transitions, DriveError) != dc.blend_cycles:
+            raise DriveError(f"transitions file {dc.transitions} blends its smoothed switches over "
+                             f"{drive_inputs.blend_cycles(dc.transitions, DriveError):g} gait cycles, the drive over "
+                             f"{dc.blend_cycles:g}: set --blend to one of them (0: its instant switches)")
+        safe = drive_inputs.safe_pairs(dc.transitions, style, DriveError)
         pairs = {(a, b) for a in data.modes for b in data.modes if a != b}
         sw = {p: {"safe": p in safe, "excess_j": data.switches.get(p, {}).get("excess_j", 0.0)} for p in pairs}
         data = dataclasses.replace(data, switches=sw)
@@ -118,6 +124,10 @@ def prepare(dc: DriveConfig) -> tuple[Course, DriveData, list]:
         raise DriveError(f"drive data {data.robot} was measured on the {data.ground_build} ground, not the "
                          f"{dc.ground_build} one: make data on it (docs/drive.md) or set --ground-build "
                          f"{data.ground_build}")
+    if data.switches and dc.transitions is None and data.switch_blend_cycles != dc.blend_cycles:
+        raise DriveError(f"drive data {data.robot} measured its switches blended over {data.switch_blend_cycles:g} "
+                         f"gait cycles, the drive blends over {dc.blend_cycles:g}: set --blend "
+                         f"{data.switch_blend_cycles:g} or make data with this blend (docs/drive.md)")
     mu = floor_friction(dc.sim.robot.load_model(), dc.sim.robot if ground_build(dc, data) == "seamless" else None)
     try:
         check_course(data, course, names, mu)
@@ -181,7 +191,7 @@ def course_run(dc: DriveConfig, course: Course, build: str) -> CourseRun:
     dt = dc.sim.control_dt
     every = max(1, int(round(DECISION_S / dt)))
     steps = int(math.ceil(course.time_limit_s() / dt / every)) * every
-    sim = dataclasses.replace(dc.sim, seconds=steps * dt, switch_blend_cycles=0.0)
+    sim = dataclasses.replace(dc.sim, seconds=steps * dt, switch_blend_cycles=dc.blend_cycles)
     return CourseRun(model, ground, sim, every, steps)
 
 
@@ -463,7 +473,7 @@ def drive(dc: DriveConfig, say=None, nthread: int = 0, progress=None, map_tasks=
             + (f", {len(ctrls)} tasks (one per controller)" if map_tasks is not None else ""))
     res = run_course(dc, course, data, ctrls, nthread=nthread, progress=progress, map_tasks=map_tasks)
     res["settings"] = {"course": course.name, "data": str(dc.data or shipped_path(dc.sim.robot_name)),
-                       "transitions": dc.transitions, "dwell_s": dc.dwell_s,
+                       "transitions": dc.transitions, "dwell_s": dc.dwell_s, "blend_cycles": dc.blend_cycles,
                        "max_rate_hz_s": dc.max_rate_hz_s, "kp": dc.kp, "ki": dc.ki,
                        "thresholds": list(dc.thresholds), "seeds": dc.seeds,
                        "ground_build": ground_build(dc, data), "decision_s": DECISION_S,

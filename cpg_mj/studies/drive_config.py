@@ -21,7 +21,7 @@ import numpy as np
 from cpg_mj.network.modes import TransitionMatrix
 from cpg_mj.selection import config
 from cpg_mj.selection.config import MAX_SEEDS, parse_number, resolve_modes
-from cpg_mj.sim.config import SIM_BOUNDS, SimConfig
+from cpg_mj.sim.config import MAX_BLEND_CYCLES, SIM_BOUNDS, SimConfig
 from cpg_mj.studies.terrain import GROUNDS
 from cpg_mj.util.errors import CpgMjError, ParameterError
 from cpg_mj.util.validation import excerpt, number
@@ -114,6 +114,7 @@ DRIVE_BOUNDS = {
     "kp": {"ge": 0, "le": MAX_GAIN},
     "ki": {"ge": 0, "le": MAX_GAIN},
     "thresholds": {"ge": 0, "le": MAX_SPEED_MPS},
+    "blend_cycles": {"ge": 0, "le": MAX_BLEND_CYCLES},
 }
 """Bounds of DriveConfig's numeric fields (of each entry, for ``thresholds``); ``seconds``
 is optional (None: from the command)."""
@@ -139,9 +140,14 @@ class DriveConfig:
         seeds: seeds 0 .. seeds - 1 per controller.
         data: the robot's drive data (:mod:`cpg_mj.studies.drive_data`; None: the one
             shipped for the robot).
-        transitions: a ``transitions.json`` whose safe pairs (style ``instant``: the drive
-            switches at once) replace the data's (None: the data's).
+        transitions: a ``transitions.json`` whose safe pairs replace the data's (its style
+            ``instant`` for ``blend_cycles`` 0, else its style ``blend``, whose blend must be
+            ``blend_cycles``; None: the data's).
         dwell_s: minimum time between the selector's switches for energy (s).
+        blend_cycles: every controller's switches blend the transition matrix from the
+            old mode's to the new one's over this many gait cycles
+            (:attr:`~cpg_mj.sim.config.SimConfig.switch_blend_cycles`); 0: the paper's
+            instant switch. The drive data's switches must have been measured with it.
         max_rate_hz_s: fastest gait-frequency change (Hz/s).
         kp, ki: the speed loop's gains, relative (Hz per m/s of error, times f / v; ki per s).
         thresholds: the threshold switcher's speeds ``(v1, v2)`` (m/s): walk < v1 <= trot
@@ -164,6 +170,8 @@ class DriveConfig:
     transitions: str | None = _field(None, "transitions.json whose safe pairs replace the data's", flag="transitions",
                                      default_text="the data's")
     dwell_s: float = _field(3.0, "minimum time between switches made for energy, s", flag="dwell")
+    blend_cycles: float = _field(0.0, "every switch blends the old mode into the new one over this many gait "
+                                 "cycles (0: the paper's instant switch)", flag="blend")
     max_rate_hz_s: float = _field(1.0, "fastest gait-frequency change, Hz/s", flag="max-rate")
     kp: float = _field(0.5, "speed loop proportional gain (relative)", flag="kp")
     ki: float = _field(0.5, "speed loop integral gain (relative, per s)", flag="ki")
@@ -180,7 +188,7 @@ class DriveConfig:
             object.__setattr__(self, "sim", dataclasses.replace(self.sim, mapping=self.sim.robot.mapping))
         cmd = parse_command(self.command)
         object.__setattr__(self, "command", str(cmd))
-        for name in ("seeds", "dwell_s", "max_rate_hz_s", "kp", "ki"):
+        for name in ("seeds", "dwell_s", "blend_cycles", "max_rate_hz_s", "kp", "ki"):
             object.__setattr__(self, name, number(getattr(self, name), name, **DRIVE_BOUNDS[name]))
         thresholds = self._numbers("thresholds", self.thresholds)
         if len(thresholds) != 2:
@@ -246,9 +254,13 @@ def drive_config(settings: Mapping[str, Any], base: DriveConfig | None = None, w
     """``base`` (default ``DriveConfig()``) with dotted settings applied.
 
     Raises:
-        ConfigError: a key given twice under its two names; an unknown key.
+        ConfigError: a key given twice under its two names; an unknown key;
+            ``switch_blend_cycles`` (the drive's is ``drive.blend_cycles``).
     """
     settings = dict(settings)
+    if "switch_blend_cycles" in settings:
+        raise config.ConfigError(f"{where + ' ' if where else ''}the drive blends its switches itself: use --blend "
+                                 "(drive.blend_cycles)")
     for alias, key in (("seconds", "drive.seconds"), ("command", "drive.command")):
         if alias in settings:
             if key in settings:

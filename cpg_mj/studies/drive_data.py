@@ -16,6 +16,10 @@ hash kept under ``provenance``):
 ``switches``
     per ordered pair, from ``cpg-mj transitions``: safe or not (``style`` instant) and the
     measured excess energy of the switch (J).
+``switch_blend_cycles``
+    the gait cycles over which the measured switches blended the old mode into the new
+    one (0: instant; the drive study's switches are made as the drive makes them). A drive
+    refuses data measured with another blend than its own (``--blend``).
 ``ground``
     per mode, from ``cpg-mj evaluate --scenario all``: the lowest friction, the steepest
     slope up and down, the largest rough amplitude and the push dv50 per direction it
@@ -49,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from cpg_mj.robots.legs import LegMapping
+from cpg_mj.sim.config import MAX_BLEND_CYCLES
 from cpg_mj.studies.course import Course, Segment
 from cpg_mj.studies.terrain import GROUNDS
 from cpg_mj.util import io
@@ -196,6 +201,7 @@ class DriveData:
     terrain: dict = dataclasses.field(default_factory=dict)  # mode -> kind -> [[level, passed, ratio], ...]
     closed_loop: dict = dataclasses.field(default_factory=dict)  # mode -> [[speed, J/m], ...] on flat ground
     ground_build: str = "boxes"  # the course ground the drive study ran on (terrain.GROUNDS)
+    switch_blend_cycles: float = 0.0  # the blend (gait cycles) the switches were measured with
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -290,7 +296,7 @@ class DriveData:
             "ground": io.json_safe(self.ground),
             "margins": MARGINS, "terrain": io.json_safe(self.terrain),
             "closed_loop": io.json_safe(self.closed_loop), "ground_build": self.ground_build,
-            "provenance": self.provenance,
+            "switch_blend_cycles": self.switch_blend_cycles, "provenance": self.provenance,
         }
 
     @classmethod
@@ -319,12 +325,15 @@ class DriveData:
             build = str(d.get("ground_build", "boxes"))
             if build not in GROUNDS:
                 raise ValueError(f"ground_build {build!r} is not one of {', '.join(GROUNDS)}")
+            blend = float(d.get("switch_blend_cycles", 0.0))
+            if not 0.0 <= blend <= MAX_BLEND_CYCLES:
+                raise ValueError(f"switch_blend_cycles must be in [0, {MAX_BLEND_CYCLES:g}], got {blend:g}")
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise DriveDataError(f"{where}: not a drive data file ({e})") from None
         if not curves or not mass > 0:
             raise DriveDataError(f"{where}: no curves or no mass")
         return cls(str(d.get("robot", "")), mass, curves, switches, ground, d.get("provenance", {}), terrain, closed,
-                   build)
+                   build, blend)
 
 
 def read_drive_data(path) -> DriveData:

@@ -32,3 +32,11 @@ def safe_pairs(path, style: str = "instant", error=CpgMjError) -> set:
         if p["style"] == style and p["safe"] and not p["control"]:
             out.add((p["from"], p["to"]))
     return out
+
+
+def blend_cycles(path, error=CpgMjError) -> float:
+    """The blend (gait cycles) of a ``transitions.json``'s smoothed style."""
+    v = _transitions(path, error).get("config", {}).get("blend_cycles")
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise error(f"transitions file {path}: no blend_cycles in its config")
+    return float(v)
