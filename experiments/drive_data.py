@@ -141,6 +141,9 @@ def main(argv=None) -> int:
         notes.append("switches, the ground (slopes, friction, rough) and each mode's closed-loop energy on flat "
                      "ground: the drive study, with each mode's tuned gait and the drive's loops on real terrain "
                      "(replacing the transitions' and the scenarios')")
+    if a.switches is not None:
+        notes.append(f"switches: the switch study of --switches, blended over {st['switches'].get('blend_cycles', 0.0):g} "
+                     "gait cycles (replacing those of the drive studies)")
     if a.study is None and a.transitions is None:
         notes.append("no switches measured: no switch is safe (curves only, e.g. to run the drive study)")
     prov["notes"] = "; ".join(notes)

@@ -594,6 +594,21 @@ def merged_study_table(runs: list[Run]) -> str:
             + "\n\n".join(provenance(r, f"{d['robot']}, modes {', '.join(d['modes'])}") for r in runs))
 
 
+def switch_study_line(r: Run) -> str:
+    """A switch-only drive study (``--only switches``): how many switches were safe, their
+    excess energy, the blend they were made with, and what it took."""
+    d = r.json("drive_study.json")
+    sw = d["switches"]
+    pairs = sw["pairs"]
+    unsafe = [f"{p['from']} -> {p['to']}" for p in pairs if not p["safe"]]
+    ex = [p["excess_j"] for p in pairs if p["safe"]] or [math.nan]
+    sp = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
+    return (f"Switches blended over {sw.get('blend_cycles', 0.0):g} gait cycle(s): {sum(p['safe'] for p in pairs)} "
+            f"of {len(pairs)} safe at every speed of {sp} m/s both modes reach (unsafe: {', '.join(unsafe) or 'none'}); "
+            f"excess energy {min(ex):.0f} to {max(ex):.0f} J; seeds {', '.join(str(x) for x in sw['seeds'])}; "
+            f"the study took {d['wall_s']:.0f} s.\n\n" + provenance(r, f"{d['robot']}, modes {', '.join(d['modes'])}"))
+
+
 def ramp_table(runs: list[Run]) -> str:
     """A ground-only drive study of slopes up at several speeds (``--levels``,
     ``--ground-speeds``): each mode's energy ratio per level and speed, or where it fell;
@@ -1215,8 +1230,15 @@ BLOCKS: dict[str, Block] = {
     "sweep-example": Block(sweep_table, ("sweep-example",),
                            ("cpg-mj sweep --grid experiments/sweep_example.toml --out DIR",), ("summary.json", "sweep.json")),
     "transitions": Block(transitions_table, ("transitions",), ("cpg-mj transitions --out DIR",), ("transitions.json",)),
-    "drive-speed-step": drive_block("drive-speed-step", "--course speed-step"),
-    "drive-climb": drive_block("drive-climb", "--course climb"),
+    "drive-speed-step": drive_block("drive-speed-step", "--course speed-step --seeds 10", drive_seeds_table),
+    "drive-climb": drive_block("drive-climb", "--course climb --seeds 10", drive_seeds_table),
+    "drive-switches": Block(switch_study_line, ("drive-switches",),
+                            ("python experiments/drive_study.py --robot quadruped --only switches --blend 1 --out DIR",),
+                            ("drive_study.json",)),
+    "drive-switches-go1": Block(switch_study_line, ("drive-switches-go1",),
+                                ("python experiments/drive_study.py --robot go1 --modes "
+                                 "bound,mode3,walk,trot,mode2,mode1,gallop,mode4 --ground-build seamless --only switches "
+                                 "--blend 1 --out DIR",), ("drive_study.json",)),
     "drive-study": Block(merged_study_table, ("drive-study", "drive-ramp", "drive-ground-03"),
                          ("python experiments/drive_study.py --robot quadruped --out DIR",
                           "python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
@@ -1232,22 +1254,12 @@ BLOCKS: dict[str, Block] = {
                         ("python experiments/drive_study.py --robot quadruped --only ground --ground-speeds 0.2,0.3,0.4 "
                          "--levels slope_up=12,13,14,15,16 --out DIR",
                          "python experiments/drive_study.py --robot quadruped --out DIR"), many=True),
-    "drive-go1-climb": drive_block("drive-go1-climb", "--robot go1 --course climb"),
-    "drive-go1-speed-step": drive_block("drive-go1-speed-step", "--robot go1 --course speed-step"),
-    "drive-go1-speed-step-10": drive_block("drive-go1-speed-step-10",
-                          "--robot go1 --course speed-step --seeds 10", drive_seeds_table),
-    "drive-go1-climb-10": drive_block("drive-go1-climb-10",
-                          "--robot go1 --course climb --seeds 10", drive_seeds_table),
-    "drive-go1-climb-cap": drive_block("drive-go1-climb-cap",
-                          "--robot go1 --course climb --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
-    "drive-go1-speed-step-cap": drive_block("drive-go1-speed-step-cap",
-                          "--robot go1 --course speed-step --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
-    "drive-climb-cap": drive_block("drive-climb-cap",
-                          "--course climb --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
-    "drive-speed-step-cap": drive_block("drive-speed-step-cap",
-                          "--course speed-step --seeds 10 --set hip_radius_cap=1", drive_seeds_table),
-    "drive-go1-climb-cap11": drive_block("drive-go1-climb-cap11",
-                          "--robot go1 --course climb --seeds 10 --set hip_radius_cap=1.1"),
+    "drive-go1-climb": drive_block("drive-go1-climb", "--robot go1 --course climb --seeds 10", drive_seeds_table),
+    "drive-go1-speed-step": drive_block("drive-go1-speed-step", "--robot go1 --course speed-step --seeds 10",
+                                        drive_seeds_table),
+    "drive-go1-climb-instant": drive_block("drive-go1-climb-instant",
+                                           "--robot go1 --course climb --seeds 10 --blend 0 --data D",
+                                           drive_seeds_table),
     "drive-gentle-climb": drive_block("drive-gentle-climb", "--course gentle-climb"),
     "drive-go1-gentle-climb": drive_block("drive-go1-gentle-climb", "--robot go1 --course gentle-climb"),
     "drive-go1-default": drive_block("drive-go1-default", "--robot go1"),

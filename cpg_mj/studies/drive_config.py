@@ -170,7 +170,7 @@ class DriveConfig:
     transitions: str | None = _field(None, "transitions.json whose safe pairs replace the data's", flag="transitions",
                                      default_text="the data's")
     dwell_s: float = _field(3.0, "minimum time between switches made for energy, s", flag="dwell")
-    blend_cycles: float = _field(0.0, "every switch blends the old mode into the new one over this many gait "
+    blend_cycles: float = _field(1.0, "every switch blends the old mode into the new one over this many gait "
                                  "cycles (0: the paper's instant switch)", flag="blend")
     max_rate_hz_s: float = _field(1.0, "fastest gait-frequency change, Hz/s", flag="max-rate")
     kp: float = _field(0.5, "speed loop proportional gain (relative)", flag="kp")
