@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -574,6 +575,14 @@ def test_every_drive_switch_blends_as_set_and_data_of_another_blend_is_refused(t
     assert len(err) == 1 and "--blend" in err[0] and not (tmp_path / "x").exists()
     assert cli.main(["drive", "--set", "switch_blend_cycles=1", "--out", str(tmp_path / "y")]) == 2
     assert "drive.blend_cycles" in capsys.readouterr().err and not (tmp_path / "y").exists()
+    # a transitions run's smoothed style counts only at its own blend; its instant style at 0
+    trans = Path(__file__).resolve().parents[1] / "docs" / "results" / "transitions" / "transitions.json"
+    blend = json.loads(trans.read_text())["settings"]["blend_cycles"]
+    with pytest.raises(DriveError, match=f"blends its smoothed switches over {blend:g} gait cycles"):
+        dr.drive_data(dc.replace(**{"drive.transitions": str(trans), "drive.blend_cycles": blend + 1.0}))
+    smooth = dr.drive_data(dc.replace(**{"drive.transitions": str(trans), "drive.blend_cycles": blend})).safe
+    instant = dr.drive_data(dc.replace(**{"drive.transitions": str(trans), "drive.blend_cycles": 0.0})).safe
+    assert smooth and instant and smooth != instant
 
 
 def test_a_pushed_segment_without_push_limits_says_which_runs_are_missing(tmp_path):

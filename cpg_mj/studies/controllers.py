@@ -1,6 +1,7 @@
 """Controllers on a course: which mode now, at what gait frequency.
 
-Every controller closes the same speed loop (:class:`SpeedLoop`) around its mode's gait;
+Every controller closes the same speed loop (:class:`SpeedLoop`) around its mode's gait,
+and every switch blends over the drive's ``blend_cycles`` (:mod:`cpg_mj.studies.drive`);
 they differ only in how they choose the mode:
 
 * :class:`Fixed`: one mode throughout.

@@ -11,6 +11,9 @@ model by :mod:`cpg_mj.studies.terrain`):
 * **Closed loop**: the batch advances :data:`~cpg_mj.studies.controllers.DECISION_S` at a
   time (:meth:`cpg_mj.sim.simulation.Simulation.steer` between), and each controller reads
   its robot's measured speed and place.
+* **Switches** of every controller blend the old mode's matrix into the new one's over
+  :attr:`~cpg_mj.studies.drive_config.DriveConfig.blend_cycles` gait cycles (0: the
+  paper's instant switch); the drive data must have measured its switches with that blend.
 * **Measures** (over ``settle_s`` to the course's end): falls, whether the course was
   completed by the time limit, energy per metre (actuator work over the distance travelled,
   :data:`~cpg_mj.metrics.physics.SPEED_DEFINITION`), tracking RMS (1 s centred

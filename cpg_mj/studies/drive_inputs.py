@@ -36,7 +36,8 @@ def safe_pairs(path, style: str = "instant", error=CpgMjError) -> set:
 
 def blend_cycles(path, error=CpgMjError) -> float:
     """The blend (gait cycles) of a ``transitions.json``'s smoothed style."""
-    v = _transitions(path, error).get("config", {}).get("blend_cycles")
+    settings = _transitions(path, error).get("settings")
+    v = settings.get("blend_cycles") if isinstance(settings, dict) else None
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise error(f"transitions file {path}: no blend_cycles in its config")
+        raise error(f"transitions file {path}: no blend_cycles in its settings")
     return float(v)
