@@ -17,6 +17,11 @@ from cpg_mj.output.runfolder import run_folder
 from cpg_mj.studies.drive import aggregate_metrics, summary
 from cpg_mj.util import io
 
+OFF_LINE_MIN_M = 0.25
+"""The course plot's off-line panel spans at least +- this (m), and at most 1.25 times the
+largest offset of the selector and the best fixed mode: a baseline that wanders further
+runs off the panel, its largest offset in its label."""
+
 METRIC_COLUMNS = ("controller", "seeds", "falls", "completed", "switches", "energy_per_m_j", "energy_per_m_ci95",
                   "minus_selector_j_per_m", "verdict", "tracking_rms_mps", "unreached_s", "off_speed_s",
                   "off_line_rms_m", "off_line_max_m", "modes_used")
@@ -72,13 +77,22 @@ def course_plot(res: dict, path: Path, title: str) -> Path:
     done = [r for r in agg if r["controller"].startswith("fixed ") and r.get("verdict") != "did not complete"]
     others = ([min(done, key=lambda r: r["energy_per_m_j"])["controller"]] if done else []) + \
         ["threshold walk/trot/gallop"]
-    yx.plot(x, np.asarray(rec.torso_pos)[:, 1] - ground.y0, color="tab:blue", lw=1.6, label="selector")
+    y_sel = np.asarray(rec.torso_pos)[:, 1] - ground.y0
+    yx.plot(x, y_sel, color="tab:blue", lw=1.6, label="selector")
+    span = [float(np.nanmax(np.abs(y_sel)))]
     for name, col in zip(others, ("tab:green", "tab:red")):
         r = res["recordings"][_index(res, name)]
         pos = np.asarray(r.torso_pos)
         ax.plot(pos[:, 0] - ground.x0, physics_moving_speed(r.torso_pos, r.torso_quat, dt, 1.0),
                 color=col, lw=1, alpha=0.75, label=name)
-        yx.plot(pos[:, 0] - ground.x0, pos[:, 1] - ground.y0, color=col, lw=1, alpha=0.75, label=name)
+        y = pos[:, 1] - ground.y0
+        far = float(np.nanmax(np.abs(y)))
+        if name.startswith("fixed "):
+            span.append(far)
+        lim = max(OFF_LINE_MIN_M, 1.25 * max(span))
+        yx.plot(pos[:, 0] - ground.x0, y, color=col, lw=1, alpha=0.75,
+                label=name if far <= lim else f"{name} (off the panel: up to {far:.2f} m)")
+    yx.set_ylim(-max(OFF_LINE_MIN_M, 1.25 * max(span)), max(OFF_LINE_MIN_M, 1.25 * max(span)))
     ax.set_ylabel("speed (1 s), m/s")
     ax.legend(loc="upper left", fontsize=8)
     fx.plot(xd, log.frequency[i], color="tab:blue")
