@@ -249,3 +249,29 @@ def test_a_hip_radius_cap_above_the_limit_cycle_changes_only_a_relock():
     assert np.array_equal(free[2]["ctrl"][:150], held[2]["ctrl"][:150])
     assert not np.array_equal(free[2]["ctrl"][150:], held[2]["ctrl"][150:])
     assert not np.array_equal(free[0]["ctrl"], clipped[0]["ctrl"])
+
+
+def test_a_run_is_the_same_whatever_the_length_of_its_physics_calls(monkeypatch):
+    """The chunk a physics call runs (``CHUNK_STEPS``) and the pieces a run is advanced in
+    change how MuJoCo is called, never the recording: bit for bit, a kick and a switch
+    inside a chunk included."""
+    from cpg_mj.sim import simulation as sim_mod
+    from cpg_mj.sim.simulation import Simulation
+
+    cfg = SimConfig(seconds=3.0)
+    scheds = [Schedule.constant(NAMED_MODES["trot"]), parse_schedule("0:mode3,137:trot")]
+
+    def run(chunk, pieces=()):
+        monkeypatch.setattr(sim_mod, "CHUNK_STEPS", chunk)
+        S = Simulation(cfg, scheds, [0, 1], kicks=[[(61, (0.3, 0.0, 0.0))]] * 2)
+        for k in pieces:
+            S.run(until=k)
+        S.run()
+        return S.recordings()
+
+    ref = run(sim_mod.CHUNK_STEPS)
+    for chunk, pieces in ((25, ()), (7, ()), (100, (1, 99, 160, 161)), (300, (250,))):
+        for a, b in zip(ref, run(chunk, pieces)):
+            for key in ("ctrl", "qpos", "power", "cpg_x", "foot_force"):
+                assert np.array_equal(a[key], b[key]), (chunk, pieces, key)
+            assert a["failure"] == b["failure"]

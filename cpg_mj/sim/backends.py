@@ -243,10 +243,12 @@ BATCH_RECORD = (STATE_SPEC, "sensordata", "actuator_force", "actuator_velocity")
 """What the batch backend's rollouts record after each substep."""
 
 
-CHUNK_STEPS = 25
-"""Control steps per physics call. The network is open loop (it does not read the robot),
-so the controls of a chunk are computed ahead exactly and MuJoCo runs the chunk in one
-call; every control step is still checked and recorded."""
+CHUNK_STEPS = 100
+"""Control steps per physics call (1 s at 100 Hz). The network is open loop (it does not
+read the robot), so the controls of a chunk are computed ahead exactly and MuJoCo runs the
+chunk in one call; every control step is still checked and recorded. The numbers do not
+depend on it (a run advanced in pieces of any length is the same run); fewer, longer calls
+cost less around each one (``cpg-mj bench``'s pipeline / limit)."""
 
 
 def power_stats(force: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
