@@ -141,15 +141,15 @@ def main(argv=None) -> int:
         notes.append("switches, the ground (slopes, friction, rough) and each mode's closed-loop energy on flat "
                      "ground: the drive study, with each mode's tuned gait and the drive's loops on real terrain "
                      "(replacing the transitions' and the scenarios')")
+    blend = float(st["switches"].get("blend_cycles", 0.0)) if a.study is not None else 0.0
     if a.switches is not None:
-        notes.append(f"switches: the switch study of --switches, blended over {st['switches'].get('blend_cycles', 0.0):g} "
-                     "gait cycles (replacing those of the drive studies)")
+        notes.append(f"switches: the switch study of --switches, blended over {blend:g} gait cycles (replacing "
+                     "those of the drive studies)")
     if a.study is None and a.transitions is None:
         notes.append("no switches measured: no switch is safe (curves only, e.g. to run the drive study)")
     prov["notes"] = "; ".join(notes)
     mass = float(np.sum(robot.load_model().body_mass))
     build = study_ground_build(st) if a.study is not None else "boxes"
-    blend = float(st["switches"].get("blend_cycles", 0.0)) if a.study is not None else 0.0
     data = DriveData(robot.name, mass, curves, switches, ground, prov, terrain, closed, build, blend)
     io.write_json(a.out, data.to_dict())
     for m, c in curves.items():

@@ -580,18 +580,23 @@ def merged_study_table(runs: list[Run]) -> str:
             ratios = " / ".join(f"{terrain_ratio(t, k, q, v):.2f}" for v in speeds)
             cells.append(f"{q * 100 if k == 'rough' else q:g} (x {ratios})")
         rows.append(cells)
-    pairs = sw["pairs"]
-    unsafe = [f"{p['from']} -> {p['to']}" for p in pairs if not p["safe"]]
-    ex = [p["excess_j"] for p in pairs if p["safe"]] or [math.nan]
-    sp = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
     return (table(["mode"] + list(names.values()), rows)
             + f"\n\nEach cell: the hardest level crossed by every seed, with every easier level, at every speed "
               f"({', '.join(f'{v:g}' for v in speeds)} m/s), and the energy per metre there over flat ground at each "
               f"speed (x ratios), seeds {', '.join(str(s) for s in grounds[0]['seeds'])}. Switches: "
-              f"{sum(p['safe'] for p in pairs)} of {len(pairs)} safe at every speed of {sp} m/s both modes reach "
-              f"(unsafe: {', '.join(unsafe) or 'none'}); excess energy {min(ex):.0f} to {max(ex):.0f} J. "
+              f"{_switches_text(sw)}. "
               f"The {'study' if len(runs) == 1 else f'{len(runs)} studies merged'} took {d['wall_s']:.0f} s.\n\n"
             + "\n\n".join(provenance(r, f"{d['robot']}, modes {', '.join(d['modes'])}") for r in runs))
+
+
+def _switches_text(sw: dict) -> str:
+    """A drive study's switch study in a phrase: the safe pairs, the unsafe ones, the excess energy."""
+    pairs = sw["pairs"]
+    unsafe = [f"{p['from']} -> {p['to']}" for p in pairs if not p["safe"]]
+    ex = [p["excess_j"] for p in pairs if p["safe"]] or [math.nan]
+    sp = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
+    return (f"{sum(p['safe'] for p in pairs)} of {len(pairs)} safe at every speed of {sp} m/s both modes reach "
+            f"(unsafe: {', '.join(unsafe) or 'none'}); excess energy {min(ex):.0f} to {max(ex):.0f} J")
 
 
 def switch_study_line(r: Run) -> str:
@@ -599,13 +604,7 @@ def switch_study_line(r: Run) -> str:
     excess energy, the blend they were made with, and what it took."""
     d = r.json("drive_study.json")
     sw = d["switches"]
-    pairs = sw["pairs"]
-    unsafe = [f"{p['from']} -> {p['to']}" for p in pairs if not p["safe"]]
-    ex = [p["excess_j"] for p in pairs if p["safe"]] or [math.nan]
-    sp = ", ".join(f"{s['speed_mps']:g}" for s in sw["speeds"])
-    return (f"Switches blended over {sw.get('blend_cycles', 0.0):g} gait cycle(s): {sum(p['safe'] for p in pairs)} "
-            f"of {len(pairs)} safe at every speed of {sp} m/s both modes reach (unsafe: {', '.join(unsafe) or 'none'}); "
-            f"excess energy {min(ex):.0f} to {max(ex):.0f} J; seeds {', '.join(str(x) for x in sw['seeds'])}; "
+    return (f"Switches blended over {sw.get('blend_cycles', 0.0):g} gait cycle(s): {_switches_text(sw)}; seeds {', '.join(str(x) for x in sw['seeds'])}; "
             f"the study took {d['wall_s']:.0f} s.\n\n" + provenance(r, f"{d['robot']}, modes {', '.join(d['modes'])}"))
 
 

@@ -97,12 +97,10 @@ def drive_data(dc: DriveConfig) -> DriveData:
     if data.robot and data.robot != name:
         raise DriveError(f"drive data {path} is for robot {data.robot}, not {name}")
     if dc.transitions is not None:
-        style = "instant" if dc.blend_cycles == 0 else "blend"
-        if style == "blend" and drive_inputs.blend_cycles(dc.transitions, DriveError) != dc.blend_cycles:
-            raise DriveError(f"transitions file {dc.transitions} blends its smoothed switches over "
-                             f"{drive_inputs.blend_cycles(dc.transitions, DriveError):g} gait cycles, the drive over "
-                             f"{dc.blend_cycles:g}: set --blend to one of them (0: its instant switches)")
-        safe = drive_inputs.safe_pairs(dc.transitions, style, DriveError)
+        if dc.blend_cycles == 0:
+            safe = drive_inputs.safe_pairs(dc.transitions, "instant", DriveError)
+        else:
+            safe = drive_inputs.safe_pairs(dc.transitions, "blend", DriveError, blend_cycles=dc.blend_cycles)
         pairs = {(a, b) for a in data.modes for b in data.modes if a != b}
         sw = {p: {"safe": p in safe, "excess_j": data.switches.get(p, {}).get("excess_j", 0.0)} for p in pairs}
         data = dataclasses.replace(data, switches=sw)

@@ -16,10 +16,20 @@ def _transitions(path, error) -> dict:
     return doc
 
 
-def safe_pairs(path, style: str = "instant", error=CpgMjError) -> set:
-    """The (from, to) pairs marked safe for ``style`` in a ``transitions.json``."""
+def safe_pairs(path, style: str = "instant", error=CpgMjError, blend_cycles: float | None = None) -> set:
+    """The (from, to) pairs marked safe for ``style`` in a ``transitions.json``; with
+    ``blend_cycles``, the file's smoothed style must have blended over that many cycles."""
+    doc = _transitions(path, error)
+    if blend_cycles is not None:
+        settings = doc.get("settings")
+        got = settings.get("blend_cycles") if isinstance(settings, dict) else None
+        if isinstance(got, bool) or not isinstance(got, (int, float)):
+            raise error(f"transitions file {path}: no blend_cycles in its settings")
+        if float(got) != blend_cycles:
+            raise error(f"transitions file {path} blends its smoothed switches over {float(got):g} gait cycles, "
+                        f"the drive over {blend_cycles:g}: set --blend to one of them (0: its instant switches)")
     out = set()
-    for i, p in enumerate(_transitions(path, error)["pairs"]):
+    for i, p in enumerate(doc["pairs"]):
         where = f"transitions file {path}: pair {i + 1}"
         if not isinstance(p, dict):
             raise error(f"{where} is not an object")
@@ -33,11 +43,3 @@ def safe_pairs(path, style: str = "instant", error=CpgMjError) -> set:
             out.add((p["from"], p["to"]))
     return out
 
-
-def blend_cycles(path, error=CpgMjError) -> float:
-    """The blend (gait cycles) of a ``transitions.json``'s smoothed style."""
-    settings = _transitions(path, error).get("settings")
-    v = settings.get("blend_cycles") if isinstance(settings, dict) else None
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise error(f"transitions file {path}: no blend_cycles in its settings")
-    return float(v)

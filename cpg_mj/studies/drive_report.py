@@ -77,22 +77,20 @@ def course_plot(res: dict, path: Path, title: str) -> Path:
     done = [r for r in agg if r["controller"].startswith("fixed ") and r.get("verdict") != "did not complete"]
     others = ([min(done, key=lambda r: r["energy_per_m_j"])["controller"]] if done else []) + \
         ["threshold walk/trot/gallop"]
+    recs = {name: res["recordings"][_index(res, name)] for name in others}
     y_sel = np.asarray(rec.torso_pos)[:, 1] - ground.y0
+    scale = [y_sel] + [np.asarray(r.torso_pos)[:, 1] - ground.y0 for name, r in recs.items() if name.startswith("fixed ")]
+    lim = max(OFF_LINE_MIN_M, 1.25 * float(np.nanmax(np.abs(np.concatenate(scale)))))
     yx.plot(x, y_sel, color="tab:blue", lw=1.6, label="selector")
-    span = [float(np.nanmax(np.abs(y_sel)))]
     for name, col in zip(others, ("tab:green", "tab:red")):
-        r = res["recordings"][_index(res, name)]
-        pos = np.asarray(r.torso_pos)
-        ax.plot(pos[:, 0] - ground.x0, physics_moving_speed(r.torso_pos, r.torso_quat, dt, 1.0),
+        pos = np.asarray(recs[name].torso_pos)
+        ax.plot(pos[:, 0] - ground.x0, physics_moving_speed(recs[name].torso_pos, recs[name].torso_quat, dt, 1.0),
                 color=col, lw=1, alpha=0.75, label=name)
         y = pos[:, 1] - ground.y0
         far = float(np.nanmax(np.abs(y)))
-        if name.startswith("fixed "):
-            span.append(far)
-        lim = max(OFF_LINE_MIN_M, 1.25 * max(span))
         yx.plot(pos[:, 0] - ground.x0, y, color=col, lw=1, alpha=0.75,
                 label=name if far <= lim else f"{name} (off the panel: up to {far:.2f} m)")
-    yx.set_ylim(-max(OFF_LINE_MIN_M, 1.25 * max(span)), max(OFF_LINE_MIN_M, 1.25 * max(span)))
+    yx.set_ylim(-lim, lim)
     ax.set_ylabel("speed (1 s), m/s")
     ax.legend(loc="upper left", fontsize=8)
     fx.plot(xd, log.frequency[i], color="tab:blue")
