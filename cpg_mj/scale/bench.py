@@ -134,20 +134,20 @@ def _closed_loop(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     f0, dt = cfg.frequency_hz, cfg.control_dt
     S = Simulation(cfg, modes, list(range(nsim)), nthread=nthread, frequencies=[[(0, f0)]] * nsim,
                    max_frequency_hz=2 * f0)
-    kp, ki = CLOSED_LOOP_GAINS
-    gain = f0 / CLOSED_LOOP_SPEED_MPS
-    lag = max(1, int(round(1.0 / (f0 * dt))))
-    integral = np.zeros(nsim)
+    (kp, ki), gain, lag = CLOSED_LOOP_GAINS, f0 / CLOSED_LOOP_SPEED_MPS, max(1, int(round(1.0 / (f0 * dt))))
+    integral, e, hz = np.zeros(nsim), np.empty(nsim), np.empty(nsim)
     x = S.rec.a["torso_pos"][:, :, 0]
 
     def advance(n):
         for _ in range(n):
             k = S.k
             S.run(until=k + 1)
-            if k >= lag:
-                e = CLOSED_LOOP_SPEED_MPS - (x[:, k] - x[:, k - lag]) / (lag * dt)
+            if k >= lag:  # the law, into its own arrays
+                np.subtract(x[:, k], x[:, k - lag], out=e)
+                np.subtract(CLOSED_LOOP_SPEED_MPS, np.divide(e, lag * dt, out=e), out=e)
                 integral[:] += (ki * gain * dt) * e
-                S.steer_frequencies(np.minimum(np.maximum(f0 + (kp * gain) * e + integral, 0.3 * f0), 2 * f0))
+                np.add(np.add(f0, np.multiply(kp * gain, e, out=hz), out=hz), integral, out=hz)
+                S.steer_frequencies(np.minimum(np.maximum(hz, 0.3 * f0, out=hz), 2 * f0, out=hz))
     return S, advance
 
 

@@ -164,28 +164,44 @@ def ramps(steps: int, dt: float, ramp_s: float) -> np.ndarray:
     return np.where(t >= ramp_s, 1.0, u * u * (3.0 - 2.0 * u))
 
 
+def _arena(layout: dict) -> dict:
+    """Arrays of the given ``{name: (shape, dtype)}``, uninitialised, carved out of one
+    allocation (each 64-byte aligned). A control step writes one sample of every array of
+    every simulation: in one allocation the operating system backs them with huge pages
+    (numpy asks for them from a few MB on), so those scattered writes miss the TLB far
+    less than in fifteen separate ones."""
+    sizes = {k: int(np.prod(shape)) * np.dtype(dt).itemsize for k, (shape, dt) in layout.items()}
+    buf = np.empty(sum(-(-b // 64) * 64 for b in sizes.values()) + 64, dtype=np.uint8)
+    off = -buf.ctypes.data % 64
+    out = {}
+    for k, (shape, dt) in layout.items():
+        out[k] = buf[off:off + sizes[k]].view(dt).reshape(shape)
+        off += -(-sizes[k] // 64) * 64
+    return out
+
+
 class Recorder:
     """Preallocated per-sample arrays for nsim simulations."""
 
     def __init__(self, plan: RunPlan, steps: int):
-        n, T = len(plan.schedules), steps
-        self.a = {
-            "t": np.empty(T),
-            "torso_pos": np.empty((n, T, 3)),
-            "torso_quat": np.empty((n, T, 4)),
-            "torso_up": np.empty((n, T)),
-            "hip_angle": np.empty((n, T, 4)),
-            "knee_angle": np.empty((n, T, 4)),
-            "foot_contact": np.empty((n, T, 4), dtype=bool),
-            "foot_force": np.empty((n, T, 4)),
-            "power": np.empty((n, T)),
-            "cpg_x": np.empty((n, T, 4)),
-            "ctrl": np.empty((n, T, plan.model.nu)),
-            "mode_index": np.empty((n, T), dtype=np.int64),
-            "qpos": np.empty((n, T, plan.model.nq)),
-            "actuator_power": np.empty((n, T, plan.model.nu)),
-            "actuator_force_sq": np.empty((n, T, plan.model.nu)),
-        }
+        n, T, nu = len(plan.schedules), steps, plan.model.nu
+        self.a = _arena({
+            "t": ((T,), float),
+            "torso_pos": ((n, T, 3), float),
+            "torso_quat": ((n, T, 4), float),
+            "torso_up": ((n, T), float),
+            "hip_angle": ((n, T, 4), float),
+            "knee_angle": ((n, T, 4), float),
+            "foot_contact": ((n, T, 4), bool),
+            "foot_force": ((n, T, 4), float),
+            "power": ((n, T), float),
+            "cpg_x": ((n, T, 4), float),
+            "ctrl": ((n, T, nu), float),
+            "mode_index": ((n, T), np.int64),
+            "qpos": ((n, T, plan.model.nq), float),
+            "actuator_power": ((n, T, nu), float),
+            "actuator_force_sq": ((n, T, nu), float),
+        })
         lay = plan.robot.layout
         self.p = plan
         self.robot = plan.robot
@@ -451,6 +467,7 @@ class _RolloutCall:
         m, sub = backend.plan.model, backend.plan.substeps
         self.b, self.every, self.sub, self.nsteps = backend.b, n == backend.b.nsim, sub, nsteps
         self.control = np.empty((n, nsteps * sub, m.nu))
+        self.control_steps = self.control.reshape(n, nsteps, sub, m.nu)  # the same memory, by control step
         self.out = record_buffers(m, n, nsteps * sub)
         self.records = direct_records(self.b, self.out)
         last = slice(sub - 1, None, sub)
@@ -460,13 +477,15 @@ class _RolloutCall:
         self.force = self.out["actuator_force"].reshape(n, nsteps, sub, m.nu)
         self.velocity = self.out["actuator_velocity"].reshape(n, nsteps, sub, m.nu)
         self.kernel = backend._kernels
+        self.warning = backend.b.warning  # live: MuJoCo writes the counters in place
+        self.rows = np.arange(n, dtype=np.int32)
         self.chunk = Chunk(state[:, last, 1:1 + m.nq], state[:, last, 1 + m.nq:1 + m.nq + m.nv],
                            self.out["sensordata"][:, last], self.t[:, last], *self.power,
                            np.zeros((n, NWARNING), dtype=np.int64), np.full(n, -1, dtype=np.int64))
 
     def __call__(self, ids, ctrl) -> Chunk:
-        n, nsteps, sub = len(ids), self.nsteps, self.sub
-        self.control.reshape(n, nsteps, sub, -1)[:] = ctrl[:, :, None, :]  # each step's control, every substep
+        nsteps, sub = self.nsteps, self.sub
+        self.control_steps[:] = ctrl[:, :, None, :]  # each step's control, every substep
         sel = None if self.every else np.asarray(ids, dtype=np.int32)
         rollout(self.b, nsteps * sub, self.control, self.out, sel, self.records)
         c = self.chunk
@@ -474,11 +493,15 @@ class _RolloutCall:
             kernels.power_stats(self.force, self.velocity, out=self.power)
         else:
             c.power[:], c.act_power[:], c.act_force_sq[:] = power_stats(self.force, self.velocity)
-        c.warn[:] = self.b.warning[:, :, 1] if sel is None else self.b.warning[sel, :, 1]
-        c.fail_substep[:] = -1
+        if self.kernel:
+            warned = kernels.warnings(self.warning, self.rows if sel is None else sel, c.warn, c.fail_substep)
+        else:
+            c.warn[:] = self.warning[:, :, 1] if sel is None else self.warning[sel, :, 1]
+            c.fail_substep[:] = -1
+            warned = c.warn.any()
         # A simulation whose warnings rise stops stepping and repeats its last record: its
         # failing substep is the one before its time stops advancing (or the chunk's last).
-        if c.warn.any():
+        if warned:
             warned = c.warn.sum(axis=1) > 0
             stall = np.diff(self.t, axis=1) <= 0
             first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)

@@ -36,7 +36,22 @@ def available() -> bool:
     return jit.enabled()
 
 
-def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, layout, radius_cap=None):
+class ControlsWork:
+    """The arrays :func:`controls` computes into for a chunk of ``T`` steps of ``n``
+    simulations of ``nu`` actuators, made once and reused by a caller that computes and
+    uses one chunk at a time (a closed loop's control steps)."""
+
+    def __init__(self, T: int, n: int, nu: int):
+        self.nvo, self.theta, self.radius = (np.empty((T, n, 4)) for _ in range(3))
+        self.args, self.cosines = np.empty((2, T, n, 4)), np.empty((2, T, n, 4))
+        self.inside = np.empty((T, n, 4), dtype=np.bool_)
+        self.linear = np.empty((T, n, 4))
+        self.ctrl = np.empty((n, T, nu))
+        self.bad = np.empty((n, T), dtype=np.bool_)
+
+
+def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, layout, radius_cap=None,
+             work: ControlsWork | None = None):
     """Controls and refusals of a chunk: ``leg_targets`` then ``RobotSpec.ctrl``, compiled.
 
     Args:
@@ -48,30 +63,67 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
         layout: the robot's :class:`~cpg_mj.robots.spec.RobotLayout`.
         radius_cap: the largest normalised radius the warped and linear hips follow
             (``leg_targets``' ``radius_cap``; None: any).
+        work: a :class:`ControlsWork` of this chunk's shape to compute into (the arrays
+            returned are then its own, overwritten by the next call), or None for new ones.
 
     Returns:
         ``(ctrl, bad)``: (n, T, nu) controls, and (n, T) which steps have a non-finite hip
         or knee target (their controls are the neutral ones, never handed to MuJoCo).
     """
-    vo = v / omega
-    theta = np.arctan2(-vo, x)
     T, n, _ = x.shape
-    args = np.empty((2, T, n, 4))
-    inside = np.empty((T, n, 4), dtype=np.bool_)
+    w = work or ControlsWork(T, n, layout.nu)
+    nvo = np.divide(v, -omega, out=w.nvo)  # -(v / omega) bit for bit: the sign of a quotient is exact
+    theta = np.arctan2(nvo, x, out=w.theta)
     ha, kl, duty, shape = mapping.columns
-    linear = np.empty((T, n, 4)) if LINEAR in shape else args[0, :1, :1]  # read only where linear
-    jit.compiled(_leg_phases)(theta, duty, shape, args, inside, linear)
-    cosines = np.cos(args)
-    radius = np.hypot(x, vo) / amplitude
-    if radius_cap is not None:
-        radius = np.minimum(radius, radius_cap)
-    ctrl = np.empty((n, T, layout.nu))
-    bad = np.empty((n, T), dtype=np.bool_)
+    linear = w.linear if _has_linear(mapping) else w.args[0, :1, :1]  # read only where linear
+    _compiled(_leg_phases)(theta, duty, shape, w.args, w.inside, linear)
+    cosines = np.cos(w.args, out=w.cosines)
+    radius = np.hypot(x, nvo, out=w.radius)  # hypot ignores its arguments' signs
     turn = turn_factor is not None  # without a turn, any (n, 4) array stands in: the kernel does not read it
-    jit.compiled(_leg_ctrl)(x, cosines, inside, radius, linear, ramps, ha, kl, float(amplitude), shape,
-                            turn_factor if turn else cosines[0, 0], turn, layout.neutral, layout.hip_ids,
-                            layout.knee_ids, layout.hip_sign, layout.knee_sign, layout.lo, layout.hi, ctrl, bad)
-    return ctrl, bad
+    cap = -1.0 if radius_cap is None else float(radius_cap)
+    _compiled(_leg_ctrl)(x, cosines, w.inside, radius, float(amplitude), cap, linear, ramps, ha, kl, shape,
+                         turn_factor if turn else cosines[0, 0], turn, *_layout_args(layout), w.ctrl, w.bad)
+    return w.ctrl, w.bad
+
+
+def _compiled(fn):
+    """``fn`` compiled, looked up once per function (:func:`cpg_mj.util.jit.compiled`)."""
+    c = _COMPILED.get(fn)
+    if c is None:
+        c = _COMPILED[fn] = jit.compiled(fn)
+    return c
+
+
+_COMPILED: dict = {}
+
+
+def _has_linear(mapping) -> bool:
+    """Whether any simulation of ``mapping`` (a :class:`~cpg_mj.robots.legs.MappingBatch`,
+    immutable) has the linear hip, computed once per batch."""
+    key = id(mapping)
+    hit = _LINEAR.get(key)
+    if hit is None or hit[0] is not mapping:
+        if len(_LINEAR) > 64:
+            _LINEAR.clear()
+        hit = _LINEAR[key] = (mapping, bool((mapping.columns[3] == LINEAR).any()))
+    return hit[1]
+
+
+_LINEAR: dict = {}
+
+
+def _layout_args(layout) -> tuple:
+    """What :func:`_leg_ctrl` takes of a robot's layout, made once per layout."""
+    args = _LAYOUTS.get(id(layout))
+    if args is None or args[0] is not layout:
+        if len(_LAYOUTS) > 64:
+            _LAYOUTS.clear()
+        args = _LAYOUTS[id(layout)] = (layout, layout.neutral, layout.hip_ids, layout.knee_ids, layout.hip_sign,
+                                       layout.knee_sign, layout.lo, layout.hi)
+    return args[1:]
+
+
+_LAYOUTS: dict = {}
 
 
 def _leg_phases(theta, duty, shape, args, inside, linear):  # pragma: no cover - compiled
@@ -110,10 +162,12 @@ def _leg_phases(theta, duty, shape, args, inside, linear):  # pragma: no cover -
                 args[1, t, i, j] = TWO_PI * s / w
 
 
-def _leg_ctrl(x, cosines, inside, radius, linear, ramp, hip_amplitude, knee_lift, amplitude, shape, turn_factor, turn,
-              neutral, hip_ids, knee_ids, hip_sign, knee_sign, lo, hi, ctrl, bad):  # pragma: no cover - compiled
+def _leg_ctrl(x, cosines, inside, hypot, amplitude, cap, linear, ramp, hip_amplitude, knee_lift, shape, turn_factor,
+              turn, neutral, hip_ids, knee_ids, hip_sign, knee_sign, lo, hi, ctrl, bad):  # pragma: no cover - compiled
     """Hip and knee targets (``leg_targets``), the turn, and the clipped controls
-    (``RobotSpec.ctrl``) into ``ctrl`` (n, T, nu); ``bad`` (n, T) a non-finite target."""
+    (``RobotSpec.ctrl``) into ``ctrl`` (n, T, nu); ``bad`` (n, T) a non-finite target.
+    The radius is ``hypot / amplitude``, capped at ``cap`` when ``cap >= 0`` (as
+    ``np.minimum``: a NaN radius stays NaN)."""
     T, n, m = x.shape
     nu = neutral.shape[0]
     hip = np.empty(m)
@@ -123,10 +177,14 @@ def _leg_ctrl(x, cosines, inside, radius, linear, ramp, hip_amplitude, knee_lift
         for i in range(n):
             finite = True
             for j in range(m):
+                if shape[i] != SINE:
+                    rad = hypot[t, i, j] / amplitude
+                    if cap >= 0.0 and not rad <= cap:
+                        rad = rad if math.isnan(rad) else cap
                 if shape[i] == WARPED:
-                    h = hip_amplitude[i] * r * radius[t, i, j] * cosines[0, t, i, j]
+                    h = hip_amplitude[i] * r * rad * cosines[0, t, i, j]
                 elif shape[i] == LINEAR:
-                    h = hip_amplitude[i] * r * radius[t, i, j] * linear[t, i, j]
+                    h = hip_amplitude[i] * r * rad * linear[t, i, j]
                 else:
                     h = (hip_amplitude[i] / amplitude) * r * x[t, i, j]
                 window = 0.5 * (1.0 + cosines[1, t, i, j]) if inside[t, i, j] else 0.0
@@ -165,7 +223,7 @@ def check_and_store(rec, k0: int, rows, c, cpg_x, ctrl, mode_index, bad_ctrl, ba
     of those simulations to their last sample's time and returns True; otherwise it stores
     nothing and returns False.
     """
-    return jit.compiled(_check_and_store)(
+    return _compiled(_check_and_store)(
         int(k0), rows, c.qpos, c.qvel, c.sensordata, c.power, c.time, c.fail_substep, c.act_power, c.act_force_sq,
         cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite, stalled, *_record_args(rec))
 
@@ -242,7 +300,7 @@ def power_stats(force, velocity, out=None):
     into, (n, nsteps), (n, nsteps, nu) and (n, nsteps, nu)."""
     n, T, S, nu = force.shape
     power, act_power, act_force_sq = out or (np.empty((n, T)), np.empty((n, T, nu)), np.empty((n, T, nu)))
-    jit.compiled(_power_stats)(force, velocity, power, act_power, act_force_sq)
+    _compiled(_power_stats)(force, velocity, power, act_power, act_force_sq)
     return power, act_power, act_force_sq
 
 
@@ -286,3 +344,22 @@ def _power_stats(force, velocity, power, act_power, act_force_sq):  # pragma: no
                     q = q + f * f
                 act_power[i, t, a] = p / S
                 act_force_sq[i, t, a] = q / S
+
+
+def warnings(warning, rows, warn, fail_substep) -> bool:
+    """``warn[r] = warning[rows[r], :, 1]`` (MuJoCo's warning counters of simulation
+    ``rows[r]``) and ``fail_substep[:] = -1``, as a chunk's numpy code does; returns
+    whether any counter is above 0."""
+    return _compiled(_warnings)(warning, rows, warn, fail_substep)
+
+
+def _warnings(warning, rows, warn, fail_substep):  # pragma: no cover - compiled
+    raised = False
+    for r in range(rows.shape[0]):
+        i = rows[r]
+        fail_substep[r] = -1
+        for w in range(warn.shape[1]):
+            c = warning[i, w, 1]
+            warn[r, w] = c
+            raised = raised or c != 0
+    return raised

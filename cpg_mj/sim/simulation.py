@@ -127,6 +127,7 @@ class Simulation:
         self._kernels = kernels.available()
         self._mapping_rows = None
         self._flag_buffers = {}
+        self._works = {}
         dt = config.control_dt
         self._times = (np.arange(self.T) + 1) * dt  # each sample's time
         self._ramps = ramps(self.T, dt, config.ramp_s)
@@ -275,9 +276,7 @@ class Simulation:
     def _flags(self, n: int, nsteps: int):
         """Two (n, nsteps) boolean buffers for a chunk's checks, kept for the next chunk."""
         key = (n, nsteps)
-        if key not in self._flag_buffers:
-            self._flag_buffers[key] = (np.empty(key, dtype=bool), np.empty(key, dtype=bool))
-        return self._flag_buffers[key]
+        return self._flag_buffers.get(key) or self._flag_buffers.setdefault(key, (np.empty(key, bool), np.empty(key, bool)))
 
     def _quiet_steps(self, k: int, end: int) -> int:
         """How many control steps from ``k`` (before ``end``) the network runs unchanged:
@@ -290,7 +289,20 @@ class Simulation:
                 return kk - k
         return end - k
 
-    def _controls(self, k0: int, nsteps: int):
+    def _work(self, nsteps: int, keep: bool = True) -> tuple:
+        """Arrays for :meth:`_controls` to compute a chunk of ``nsteps`` steps into, ``(xs, vs,
+        mode, bad_net, finite, ControlsWork or None)``; with ``keep`` made once per length,
+        for chunks computed and advanced in turn (a closed loop's steps)."""
+        w = self._works.get(nsteps) if keep else None
+        if w is None:
+            n, e = self.n, np.empty
+            w = (e((nsteps, n, 4)), e((nsteps, n, 4)), e((n, nsteps), dtype=np.int64), e((n, nsteps), dtype=bool),
+                 e((n, nsteps), dtype=bool), kernels.ControlsWork(nsteps, n, self.robot.layout.nu) if self._kernels else None)
+            if keep:
+                self._works = {**(self._works if len(self._works) < 8 else {}), nsteps: w}  # lengths vary before kicks
+        return w
+
+    def _controls(self, k0: int, nsteps: int, work: tuple | None = None):
         """Network and leg mapping for control steps ``k0 .. k0 + nsteps - 1`` (open loop).
 
         The network advances step by step; the leg mapping and the controls are computed
@@ -301,15 +313,13 @@ class Simulation:
 
         Returns ``(ctrl, cpg_x, mode_index, bad_ctrl, bad_net)``: arrays over
         (simulation, step); ``bad_ctrl`` marks non-finite targets, ``bad_net`` a network
-        that is not finite after the step.
+        that is not finite after the step. ``work``: :meth:`_work`'s arrays to compute into
+        (then the next call overwrites them), or None for new ones.
         """
         n = self.n
         net = self.net
         amp, omega = 2 * self.plan.net_params.A, self.plan.net_params.B
-        xs = np.empty((nsteps, n, 4))
-        vs = np.empty((nsteps, n, 4))
-        mode = np.empty((n, nsteps), dtype=np.int64)
-        bad_net = np.zeros((n, nsteps), dtype=bool)
+        xs, vs, mode, bad_net, finite_all, cwork = work or self._work(nsteps, keep=False)
         j = 0
         while j < nsteps:
             k = k0 + j
@@ -323,16 +333,16 @@ class Simulation:
             if self._freq is not None:
                 self._set_frequency(k)
             run = self._quiet_steps(k, k0 + nsteps)
-            finite = np.empty((n, run), dtype=bool)
+            finite = finite_all if run == nsteps else np.empty((n, run), dtype=bool)
             net.sample(run, self.cpg_substeps, xs[j:j + run], vs[j:j + run], finite)
             mode[:, j:j + run] = self.mode_index[:, None]
-            bad_net[:, j:j + run] = ~finite
+            np.logical_not(finite, out=bad_net[:, j:j + run])
             j += run
         turn = (1.0 + self.turn[:, None] * TURN_SIDE) if self.turn.any() else None
         if self._kernels:
             c, bad = kernels.controls(self._mapping_batch(), xs, vs, amp, omega, self._ramps[k0:k0 + nsteps], turn,
-                                      self.robot.layout, self.config.hip_radius_cap)
-            return c, np.ascontiguousarray(xs.transpose(1, 0, 2)), mode, bad, bad_net
+                                      self.robot.layout, self.config.hip_radius_cap, cwork)
+            return c, xs.transpose(1, 0, 2), mode, bad, bad_net  # the compiled checks read cpg_x as a view
         hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, self._ramps[k0:k0 + nsteps].reshape(-1, 1, 1),
                                 self.config.hip_radius_cap)
         if turn is not None:
@@ -438,7 +448,7 @@ class Simulation:
             k += chunks[-1][1]
         if len(chunks) < 2 or self.nthread == 1:  # one thread: this process has one core
             for k0, n in chunks:
-                self._chunk(n, self._controls(k0, n), kick_steps, progress)
+                self._chunk(n, self._controls(k0, n, self._work(n)), kick_steps, progress)
             return self
         with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="cpg-mj-controls") as pool:
             ahead = pool.submit(self._controls, *chunks[0])
