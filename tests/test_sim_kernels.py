@@ -15,6 +15,7 @@ from cpg_mj.robots.legs import SHAPES, LegMapping, MappingBatch, leg_targets
 from cpg_mj.robots.registry import get_robot
 from cpg_mj.sim import kernels
 from cpg_mj.sim.backends import pairwise_sum, power_stats
+from cpg_mj.sim.config import NWARNING
 
 
 def test_the_kernels_are_the_path_under_test():
@@ -51,6 +52,37 @@ def test_the_compiled_controls_equal_the_leg_mapping_and_ctrl(robot):
                 c_ref, bad_ref = numpy_controls(spec, batch, x, v, 1.8, 6.3, ramps, turn, cap)
                 assert np.array_equal(bad, bad_ref) and bad.any() and not bad.all()
                 assert np.array_equal(c, c_ref)
+
+
+def test_controls_computed_into_reused_arrays_equal_those_computed_into_new_ones():
+    spec = get_robot("quadruped")
+    rng = np.random.default_rng(5)
+    T, n = 1, 6
+    work = kernels.ControlsWork(T, n, spec.layout.nu)
+    batches = [MappingBatch.of([LegMapping(shape=SHAPES[(i + k) % 3], duty_factor=0.3 + 0.1 * i) for i in range(n)])
+               for k in range(3)]
+    for k in range(6):  # the shapes change between calls: nothing of one call may leak into the next
+        x, v = rng.normal(0, 2, (T, n, 4)), rng.normal(0, 10, (T, n, 4))
+        if k == 3:
+            x[0, 2, 1] = np.nan
+        args = (batches[k % 3], x, v, 1.8, 6.3, np.array([0.4 + 0.1 * k]), None, spec.layout, (None, 1.05)[k % 2])
+        c_new, bad_new = (a.copy() for a in kernels.controls(*args))
+        c, bad = kernels.controls(*args, work=work)
+        assert c is work.ctrl and np.array_equal(c, c_new) and np.array_equal(bad, bad_new)
+        assert bad.any() == (k == 3)
+
+
+def test_the_compiled_warning_read_equals_numpys():
+    rng = np.random.default_rng(2)
+    warning = np.zeros((9, NWARNING, 2), dtype=np.int32)
+    for rows, raised in ((np.arange(9, dtype=np.int32), False), (np.array([1, 4, 8], dtype=np.int32), True)):
+        if raised:
+            warning[4, 3, 1], warning[4, 3, 0], warning[0, 1, 1] = 2, 7, 5  # sim 0 is not among the rows
+        else:
+            warning[:, :, 0] = rng.integers(0, 9, (9, NWARNING))  # the other column is not a counter
+        warn, fail = np.full((len(rows), NWARNING), -9, dtype=np.int64), np.zeros(len(rows), dtype=np.int64)
+        assert kernels.warnings(warning, rows, warn, fail) == raised
+        assert np.array_equal(warn, warning[rows, :, 1]) and (fail == -1).all()
 
 
 @pytest.mark.parametrize("n", [1, 5, 7, 8, 12, 15, 16, 23, 128, 129, 300])

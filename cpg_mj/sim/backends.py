@@ -164,44 +164,28 @@ def ramps(steps: int, dt: float, ramp_s: float) -> np.ndarray:
     return np.where(t >= ramp_s, 1.0, u * u * (3.0 - 2.0 * u))
 
 
-def _arena(layout: dict) -> dict:
-    """Arrays of the given ``{name: (shape, dtype)}``, uninitialised, carved out of one
-    allocation (each 64-byte aligned). A control step writes one sample of every array of
-    every simulation: in one allocation the operating system backs them with huge pages
-    (numpy asks for them from a few MB on), so those scattered writes miss the TLB far
-    less than in fifteen separate ones."""
-    sizes = {k: int(np.prod(shape)) * np.dtype(dt).itemsize for k, (shape, dt) in layout.items()}
-    buf = np.empty(sum(-(-b // 64) * 64 for b in sizes.values()) + 64, dtype=np.uint8)
-    off = -buf.ctypes.data % 64
-    out = {}
-    for k, (shape, dt) in layout.items():
-        out[k] = buf[off:off + sizes[k]].view(dt).reshape(shape)
-        off += -(-sizes[k] // 64) * 64
-    return out
-
-
 class Recorder:
     """Preallocated per-sample arrays for nsim simulations."""
 
     def __init__(self, plan: RunPlan, steps: int):
-        n, T, nu = len(plan.schedules), steps, plan.model.nu
-        self.a = _arena({
-            "t": ((T,), float),
-            "torso_pos": ((n, T, 3), float),
-            "torso_quat": ((n, T, 4), float),
-            "torso_up": ((n, T), float),
-            "hip_angle": ((n, T, 4), float),
-            "knee_angle": ((n, T, 4), float),
-            "foot_contact": ((n, T, 4), bool),
-            "foot_force": ((n, T, 4), float),
-            "power": ((n, T), float),
-            "cpg_x": ((n, T, 4), float),
-            "ctrl": ((n, T, nu), float),
-            "mode_index": ((n, T), np.int64),
-            "qpos": ((n, T, plan.model.nq), float),
-            "actuator_power": ((n, T, nu), float),
-            "actuator_force_sq": ((n, T, nu), float),
-        })
+        n, T = len(plan.schedules), steps
+        self.a = {
+            "t": np.empty(T),
+            "torso_pos": np.empty((n, T, 3)),
+            "torso_quat": np.empty((n, T, 4)),
+            "torso_up": np.empty((n, T)),
+            "hip_angle": np.empty((n, T, 4)),
+            "knee_angle": np.empty((n, T, 4)),
+            "foot_contact": np.empty((n, T, 4), dtype=bool),
+            "foot_force": np.empty((n, T, 4)),
+            "power": np.empty((n, T)),
+            "cpg_x": np.empty((n, T, 4)),
+            "ctrl": np.empty((n, T, plan.model.nu)),
+            "mode_index": np.empty((n, T), dtype=np.int64),
+            "qpos": np.empty((n, T, plan.model.nq)),
+            "actuator_power": np.empty((n, T, plan.model.nu)),
+            "actuator_force_sq": np.empty((n, T, plan.model.nu)),
+        }
         lay = plan.robot.layout
         self.p = plan
         self.robot = plan.robot

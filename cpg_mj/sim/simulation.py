@@ -342,7 +342,7 @@ class Simulation:
         if self._kernels:
             c, bad = kernels.controls(self._mapping_batch(), xs, vs, amp, omega, self._ramps[k0:k0 + nsteps], turn,
                                       self.robot.layout, self.config.hip_radius_cap, cwork)
-            return c, xs.transpose(1, 0, 2), mode, bad, bad_net  # the compiled checks read cpg_x as a view
+            return c, np.ascontiguousarray(xs.transpose(1, 0, 2)), mode, bad, bad_net  # one step: no copy
         hip, knee = leg_targets(self.mapping, xs, vs, amp, omega, self._ramps[k0:k0 + nsteps].reshape(-1, 1, 1),
                                 self.config.hip_radius_cap)
         if turn is not None:
