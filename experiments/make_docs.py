@@ -665,6 +665,19 @@ def _median(size: dict, key: str, spec: str) -> str:
         else fmt(size.get(key), spec)
 
 
+def _motion_over_limit(size: dict) -> str:
+    """The median (min-max) over the rounds of the replay's speed over the limit's: what the
+    pipeline's own motion costs MuJoCo against the standing robot, the most pipeline / limit
+    can reach."""
+    rounds = size.get("per_round", {})
+    q, lim = rounds.get("replay_steps_per_s"), rounds.get("limit_steps_per_s")
+    if not q or not lim:
+        return "-"
+    r = sorted(a / b for a, b in zip(q, lim))
+    mid = (r[(len(r) - 1) // 2] + r[len(r) // 2]) / 2
+    return f"{fmt(mid, '.2f')} ({fmt(r[0], '.2f')}-{fmt(r[-1], '.2f')})"
+
+
 def bench_table(run: Run) -> str:
     b = run.json("bench.json")
 
@@ -674,7 +687,7 @@ def bench_table(run: Run) -> str:
         replay = _median(s, "replay_steps_per_s", ",.0f") if "replay_steps_per_s" in s else "-"
         to_replay = _median(s, "ratio_to_replay", ".2f") if "ratio_to_replay" in s else "-"
         return [label, _median(s, "limit_steps_per_s", ",.0f"), _median(s, "pipeline_steps_per_s", ",.0f"), ratio,
-                replay, to_replay]
+                replay, _motion_over_limit(s), to_replay]
 
     rows = [row(n, s) for n, s in b["sizes"].items()]
     closed = b.get("closed_loop_sizes") or ({str(b["closed_loop"].get("sims", 32)): b["closed_loop"]}
@@ -694,7 +707,7 @@ def bench_table(run: Run) -> str:
              f"(render {fmt(v.get('render_ms_per_frame'), '.1f')} ms, encode {fmt(v.get('encode_ms_per_frame'), '.1f')} "
              f"ms per frame); load average before {lags(load[0], '.1f')}, after {lags(load[1], '.1f')}.")
     return (table(["simulations", "physics limit steps/s", "pipeline steps/s", "pipeline / limit",
-                   "its motion replayed, steps/s", "pipeline / replay"], rows)
+                   "its motion replayed, steps/s", "replay / limit", "pipeline / replay"], rows)
             + f"\n\nMedians over {b.get('rounds', '?')} rounds (min-max)"
             + (f", the limit, the pipeline and the replay advancing in turn by slices of {b['slice_steps']} control "
                "steps" if b.get("slice_steps") else ", alternating whole runs") + f". {extra}{step}\n\n"
