@@ -199,6 +199,11 @@ class MappingBatch:
         return tuple(np.ascontiguousarray(c[:, 0]) for c in (self.hip_amplitude, self.knee_lift,
                                                               self.duty_factor)) + (codes,)
 
+    @functools.cached_property
+    def has_linear(self) -> bool:
+        """Whether any simulation's mapping has the linear hip."""
+        return "linear" in self.shapes
+
     def with_row(self, i: int, mapping: LegMapping) -> "MappingBatch":
         """A copy with simulation ``i``'s mapping replaced."""
         cols = {}

@@ -75,55 +75,16 @@ def controls(mapping, x, v, amplitude: float, omega: float, ramps, turn_factor, 
     nvo = np.divide(v, -omega, out=w.nvo)  # -(v / omega) bit for bit: the sign of a quotient is exact
     theta = np.arctan2(nvo, x, out=w.theta)
     ha, kl, duty, shape = mapping.columns
-    linear = w.linear if _has_linear(mapping) else w.args[0, :1, :1]  # read only where linear
-    _compiled(_leg_phases)(theta, duty, shape, w.args, w.inside, linear)
+    linear = w.linear if mapping.has_linear else w.args[0, :1, :1]  # read only where linear
+    jit.compiled(_leg_phases)(theta, duty, shape, w.args, w.inside, linear)
     cosines = np.cos(w.args, out=w.cosines)
     radius = np.hypot(x, nvo, out=w.radius)  # hypot ignores its arguments' signs
     turn = turn_factor is not None  # without a turn, any (n, 4) array stands in: the kernel does not read it
     cap = -1.0 if radius_cap is None else float(radius_cap)
-    _compiled(_leg_ctrl)(x, cosines, w.inside, radius, float(amplitude), cap, linear, ramps, ha, kl, shape,
-                         turn_factor if turn else cosines[0, 0], turn, *_layout_args(layout), w.ctrl, w.bad)
+    jit.compiled(_leg_ctrl)(x, cosines, w.inside, radius, float(amplitude), cap, linear, ramps, ha, kl, shape,
+                            turn_factor if turn else cosines[0, 0], turn, layout.neutral, layout.hip_ids,
+                            layout.knee_ids, layout.hip_sign, layout.knee_sign, layout.lo, layout.hi, w.ctrl, w.bad)
     return w.ctrl, w.bad
-
-
-def _compiled(fn):
-    """``fn`` compiled, looked up once per function (:func:`cpg_mj.util.jit.compiled`)."""
-    c = _COMPILED.get(fn)
-    if c is None:
-        c = _COMPILED[fn] = jit.compiled(fn)
-    return c
-
-
-_COMPILED: dict = {}
-
-
-def _has_linear(mapping) -> bool:
-    """Whether any simulation of ``mapping`` (a :class:`~cpg_mj.robots.legs.MappingBatch`,
-    immutable) has the linear hip, computed once per batch."""
-    key = id(mapping)
-    hit = _LINEAR.get(key)
-    if hit is None or hit[0] is not mapping:
-        if len(_LINEAR) > 64:
-            _LINEAR.clear()
-        hit = _LINEAR[key] = (mapping, bool((mapping.columns[3] == LINEAR).any()))
-    return hit[1]
-
-
-_LINEAR: dict = {}
-
-
-def _layout_args(layout) -> tuple:
-    """What :func:`_leg_ctrl` takes of a robot's layout, made once per layout."""
-    args = _LAYOUTS.get(id(layout))
-    if args is None or args[0] is not layout:
-        if len(_LAYOUTS) > 64:
-            _LAYOUTS.clear()
-        args = _LAYOUTS[id(layout)] = (layout, layout.neutral, layout.hip_ids, layout.knee_ids, layout.hip_sign,
-                                       layout.knee_sign, layout.lo, layout.hi)
-    return args[1:]
-
-
-_LAYOUTS: dict = {}
 
 
 def _leg_phases(theta, duty, shape, args, inside, linear):  # pragma: no cover - compiled
@@ -223,7 +184,7 @@ def check_and_store(rec, k0: int, rows, c, cpg_x, ctrl, mode_index, bad_ctrl, ba
     of those simulations to their last sample's time and returns True; otherwise it stores
     nothing and returns False.
     """
-    return _compiled(_check_and_store)(
+    return jit.compiled(_check_and_store)(
         int(k0), rows, c.qpos, c.qvel, c.sensordata, c.power, c.time, c.fail_substep, c.act_power, c.act_force_sq,
         cpg_x, ctrl, mode_index, bad_ctrl, bad_net, prev_time, finite, stalled, *_record_args(rec))
 
@@ -300,7 +261,7 @@ def power_stats(force, velocity, out=None):
     into, (n, nsteps), (n, nsteps, nu) and (n, nsteps, nu)."""
     n, T, S, nu = force.shape
     power, act_power, act_force_sq = out or (np.empty((n, T)), np.empty((n, T, nu)), np.empty((n, T, nu)))
-    _compiled(_power_stats)(force, velocity, power, act_power, act_force_sq)
+    jit.compiled(_power_stats)(force, velocity, power, act_power, act_force_sq)
     return power, act_power, act_force_sq
 
 
@@ -350,7 +311,7 @@ def warnings(warning, rows, warn, fail_substep) -> bool:
     """``warn[r] = warning[rows[r], :, 1]`` (MuJoCo's warning counters of simulation
     ``rows[r]``) and ``fail_substep[:] = -1``, as a chunk's numpy code does; returns
     whether any counter is above 0."""
-    return _compiled(_warnings)(warning, rows, warn, fail_substep)
+    return jit.compiled(_warnings)(warning, rows, warn, fail_substep)
 
 
 def _warnings(warning, rows, warn, fail_substep):  # pragma: no cover - compiled
