@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if (ROOT / "cpg_mj").is_dir() and str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # document the package of this checkout, not another install
 
+from cpg_mj.scale.study_times import spread  # noqa: E402
 from cpg_mj.util import io  # noqa: E402
 
 RESULTS = Path("docs") / "results"
@@ -673,9 +674,8 @@ def _motion_over_limit(size: dict) -> str:
     q, lim = rounds.get("replay_steps_per_s"), rounds.get("limit_steps_per_s")
     if not q or not lim:
         return "-"
-    r = sorted(a / b for a, b in zip(q, lim))
-    mid = (r[(len(r) - 1) // 2] + r[len(r) // 2]) / 2
-    return f"{fmt(mid, '.2f')} ({fmt(r[0], '.2f')}-{fmt(r[-1], '.2f')})"
+    sp = spread([a / b for a, b in zip(q, lim)])  # as the bench reports its own ratios
+    return f"{fmt(sp['median'], '.2f')} ({fmt(sp['min'], '.2f')}-{fmt(sp['max'], '.2f')})"
 
 
 def bench_table(run: Run) -> str:

@@ -478,14 +478,14 @@ class _RolloutCall:
         else:
             c.power[:], c.act_power[:], c.act_force_sq[:] = power_stats(self.force, self.velocity)
         if self.kernel:
-            warned = kernels.warnings(self.warning, self.rows if sel is None else sel, c.warn, c.fail_substep)
+            raised = kernels.warnings(self.warning, self.rows if sel is None else sel, c.warn, c.fail_substep)
         else:
             c.warn[:] = self.warning[:, :, 1] if sel is None else self.warning[sel, :, 1]
             c.fail_substep[:] = -1
-            warned = c.warn.any()
+            raised = c.warn.any()
         # A simulation whose warnings rise stops stepping and repeats its last record: its
         # failing substep is the one before its time stops advancing (or the chunk's last).
-        if warned:
+        if raised:
             warned = c.warn.sum(axis=1) > 0
             stall = np.diff(self.t, axis=1) <= 0
             first = np.where(stall.any(axis=1), stall.argmax(axis=1), nsteps * sub - 1)

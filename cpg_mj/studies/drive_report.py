@@ -79,14 +79,14 @@ def course_plot(res: dict, path: Path, title: str) -> Path:
         ["threshold walk/trot/gallop"]
     recs = {name: res["recordings"][_index(res, name)] for name in others}
     y_sel = np.asarray(rec.torso_pos)[:, 1] - ground.y0
-    scale = [y_sel] + [np.asarray(r.torso_pos)[:, 1] - ground.y0 for name, r in recs.items() if name.startswith("fixed ")]
+    ys = {name: np.asarray(r.torso_pos)[:, 1] - ground.y0 for name, r in recs.items()}
+    scale = [y_sel] + [y for name, y in ys.items() if name.startswith("fixed ")]
     lim = max(OFF_LINE_MIN_M, 1.25 * float(np.nanmax(np.abs(np.concatenate(scale)))))
     yx.plot(x, y_sel, color="tab:blue", lw=1.6, label="selector")
     for name, col in zip(others, ("tab:green", "tab:red")):
-        pos = np.asarray(recs[name].torso_pos)
+        pos, y = np.asarray(recs[name].torso_pos), ys[name]
         ax.plot(pos[:, 0] - ground.x0, physics_moving_speed(recs[name].torso_pos, recs[name].torso_quat, dt, 1.0),
                 color=col, lw=1, alpha=0.75, label=name)
-        y = pos[:, 1] - ground.y0
         far = float(np.nanmax(np.abs(y)))
         yx.plot(pos[:, 0] - ground.x0, y, color=col, lw=1, alpha=0.75,
                 label=name if far <= lim else f"{name} (off the panel: up to {far:.2f} m)")
