@@ -234,6 +234,30 @@ def test_the_open_loop_replay_steps_the_same_motion_in_slices():
         advance(1)
 
 
+def test_the_held_pipeline_is_one_run_stopped_at_each_slice_end_with_its_controls_computed_ahead(monkeypatch):
+    import threading
+
+    from cpg_mj.sim.backends import CHUNK_STEPS
+    from cpg_mj.sim.simulation import Simulation
+
+    cfg, modes, _ = bench._runs("quadruped", 3, 2 * CHUNK_STEPS + 50)
+    threads, real = [], Simulation._controls
+    monkeypatch.setattr(Simulation, "_controls", lambda self, *a: threads.append(threading.current_thread().name)
+                        or real(self, *a))
+    S = Simulation(cfg, modes, [0, 1, 2])
+    advance = bench._held_run(S)
+    for goal in (CHUNK_STEPS, 2 * CHUNK_STEPS, 2 * CHUNK_STEPS + 50):
+        advance(goal - S.k)
+        assert S.k == goal  # held where asked, not run on
+    assert threads == ["cpg-mj-controls_0"] * 3  # in the look-ahead thread, as in one run
+    ref = Simulation(cfg, modes, [0, 1, 2]).run()
+    assert all(np.array_equal(S.rec.a[k], ref.rec.a[k]) for k in ref.rec.a)  # the same run
+    with pytest.raises(RuntimeError, match="ended"):
+        advance(1)
+    with pytest.raises(RuntimeError, match="past the slice end"):  # a slice end inside a chunk
+        bench._held_run(Simulation(cfg, modes, [0, 1, 2]))(CHUNK_STEPS // 2)
+
+
 def test_the_scaling_comparison_counts_nan_as_equal_and_any_other_bit_as_different():
     from cpg_mj.scale.scaling import same
 

@@ -98,22 +98,58 @@ def _runs(robot: str, nsim: int, control_steps: int):
 
 def _pipeline_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     """The open-loop pipeline as ``simulate`` runs it: ``start()`` makes the
-    :class:`~cpg_mj.sim.simulation.Simulation` (timed) and returns ``advance(n)``, its
-    ``run`` over ``n`` more control steps (and the recordings at the end)."""
+    :class:`~cpg_mj.sim.simulation.Simulation` (timed) and returns ``advance(n)``, which
+    lets its one ``run`` go ``n`` more control steps (:func:`_held_run`) and makes the
+    recordings at the end. So the next chunk's network and mapping are computed while MuJoCo
+    steps this one, as in any run, and not in turn as separate ``run`` calls would."""
     from cpg_mj.sim.simulation import Simulation
 
     cfg, modes, _ = _runs(robot, nsim, control_steps)
 
     def start():
         S = Simulation(cfg, modes, list(range(nsim)), nthread=nthread)
-
-        def advance(n):
-            S.run(until=S.k + n)
-            if S.k == S.T:
-                S.recordings()
-        return advance
+        return _held_run(S)
 
     return start
+
+
+def _held_run(S):
+    """``advance(n)`` for ``S.run()`` in its own thread, held where a chunk ends (``run``'s
+    progress report) after ``n`` more control steps, until the next ``advance``; at the end
+    of the run it makes the recordings. A slice end that is not a chunk's end, and any error
+    of the run, is raised by ``advance``."""
+    import threading
+
+    go, held = threading.Semaphore(0), threading.Semaphore(0)
+    state = {"goal": 0, "error": None}
+
+    def hold(k, total):
+        if k > state["goal"]:
+            raise RuntimeError(f"a chunk ran past the slice end at control step {state['goal']} (to {k})")
+        if k == state["goal"] and k < total:
+            held.release()
+            go.acquire()
+
+    def body():
+        go.acquire()
+        try:
+            S.run(progress=hold)
+            S.recordings()
+        except BaseException as e:  # handed to the caller
+            state["error"] = e
+        held.release()
+
+    threading.Thread(target=body, name="cpg-mj-bench-run", daemon=True).start()
+
+    def advance(n):
+        if state["goal"] >= S.T or state["error"] is not None:
+            raise RuntimeError("the run has ended")
+        state["goal"] += n
+        go.release()
+        held.acquire()
+        if state["error"] is not None:
+            raise state["error"]
+    return advance
 
 
 CLOSED_LOOP_SPEED_MPS = 0.3
@@ -336,54 +372,11 @@ def cpg_cost_us(batch: int, steps: int = 2000) -> float:
     return (time.perf_counter() - t) / steps / batch * 1e6
 
 
-PER_FRAME_SAMPLE = 200
-"""Frames over which rendering and encoding are timed separately."""
-
-
 def video_cost(robot: str, seconds: float) -> dict:
-    """Video cost: wall seconds per second of 640x480 video (simulate, render and encode one run)
-    and, separately, milliseconds per frame of rendering and of encoding (first
-    :data:`PER_FRAME_SAMPLE` frames)."""
-    import imageio_ffmpeg
+    """What a video costs (:func:`cpg_mj.scale.bench_video.video_cost`)."""
+    from cpg_mj.scale import bench_video
 
-    from cpg_mj.network.modes import NAMED_MODES
-    from cpg_mj.output import render
-    from cpg_mj.robots.registry import get_robot
-    from cpg_mj.sim.config import SimConfig
-    from cpg_mj.sim.simulation import simulate
-    from cpg_mj.util import io
-
-    problem = render.gl_problem()
-    if problem:
-        raise render.RenderUnavailable(problem)
-    spec = get_robot(robot)
-    t = time.perf_counter()
-    rec = simulate(SimConfig(robot=robot, seconds=seconds), [NAMED_MODES["trot"]], [0])[0]
-    cam = render.Camera(spec.load_model(), spec.camera)
-    try:
-        with tempfile.TemporaryDirectory() as d:
-            render.write_video(cam, rec, Path(d) / "bench.mp4", "trot")
-            wall = (time.perf_counter() - t) / seconds
-            idx = render.frame_indices(np.asarray(rec["t"]), render.FPS)[:PER_FRAME_SAMPLE]
-            t = time.perf_counter()
-            frames = [np.ascontiguousarray(cam.frame(rec["qpos"][k], f"trot   t = {rec['t'][k]:5.2f} s")) for k in idx]
-            t_render = time.perf_counter() - t
-            t = time.perf_counter()
-            with io.atomic_path(Path(d) / "encode.mp4", ".mp4") as tmp:  # write_video's encoder settings
-                writer = imageio_ffmpeg.write_frames(
-                    str(tmp), (render.WIDTH, render.HEIGHT), fps=render.FPS, codec="libx264",
-                    quality=None, pix_fmt_out="yuv420p", macro_block_size=16,
-                    output_params=["-preset", "ultrafast", "-crf", "26", "-f", "mp4"], ffmpeg_log_level="error")
-                writer.send(None)
-                for f in frames:
-                    writer.send(f)
-                writer.close()
-            t_encode = time.perf_counter() - t
-    finally:
-        cam.close()
-    n = len(frames)
-    return {"wall_s_per_s": wall, "render_ms_per_frame": 1e3 * t_render / n, "encode_ms_per_frame": 1e3 * t_encode / n,
-            "frames_timed": n, "lp_num_threads": os.environ.get("LP_NUM_THREADS")}
+    return bench_video.video_cost(robot, seconds)
 
 
 def run(robot: str = "quadruped", sizes=(1, 8, 32, 128), control_steps: int = 1000,
