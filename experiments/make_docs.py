@@ -698,6 +698,11 @@ def bench_table(run: Run) -> str:
         f"calls it: {_median(c, 'step_replay_steps_per_s', ',.0f')} steps/s, that call pattern alone / limit "
         f"{_median(c, 'step_replay_over_limit', '.2f')}, the closed-loop pipeline / it "
         f"{_median(c, 'ratio_to_step_replay', '.2f')}." for n, c in closed.items() if "step_replay_steps_per_s" in c)
+    work = "".join(
+        f" Per physics step at {n} simulations, MuJoCo's solver took {fmt(w['motion']['solver_iterations'], '.2f')} "
+        f"iterations with {fmt(w['motion']['contacts'], '.2f')} contacts on the pipeline's motion, and "
+        f"{fmt(w['standing']['solver_iterations'], '.2f')} with {fmt(w['standing']['contacts'], '.2f')} on the "
+        "standing robot the limit steps." for n, s in b["sizes"].items() if (w := s.get("physics_per_step")))
     v = b.get("video_per_frame") or {}
     load = b.get("load_before"), b.get("load_after")
     extra = (f"pipeline / limit (best at >= 32 simulations): {fmt(b.get('pipeline_over_limit'), '.2f')}; "
@@ -710,7 +715,7 @@ def bench_table(run: Run) -> str:
                    "its motion replayed, steps/s", "replay / limit", "pipeline / replay"], rows)
             + f"\n\nMedians over {b.get('rounds', '?')} rounds (min-max)"
             + (f", the limit, the pipeline and the replay advancing in turn by slices of {b['slice_steps']} control "
-               "steps" if b.get("slice_steps") else ", alternating whole runs") + f". {extra}{step}\n\n"
+               "steps" if b.get("slice_steps") else ", alternating whole runs") + f". {extra}{step}{work}\n\n"
             + provenance(run, f"{b.get('robot')}, {b.get('control_steps')} control steps per run"))
 
 

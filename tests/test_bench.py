@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from cpg_mj.scale import bench
+from cpg_mj.scale import bench, motion
 
 
 class FakeClock:
@@ -38,12 +38,19 @@ def fake_runner(kind, speeds, calls, clock, nsim, setup=0.0):
     return start
 
 
+def stub_motion(monkeypatch):
+    """No replay check or count of MuJoCo's work (the fake runners make no simulation)."""
+    monkeypatch.setattr(motion, "matches", lambda sim: True)
+    monkeypatch.setattr(motion, "per_step", lambda sim: {k: {"solver_iterations": 1.0, "contacts": 2.0}
+                                                         for k in ("motion", "standing")})
+
+
 def fake_runners(monkeypatch, limits, pipes, calls, clock, nsim=32):
     monkeypatch.setattr(bench, "_limit_runner", lambda *a, **k: fake_runner("L", limits, calls, clock, nsim))
     monkeypatch.setattr(bench, "_pipeline_runner", lambda *a, **k: fake_runner("P", pipes, calls, clock, nsim))
     monkeypatch.setattr(bench, "_open_loop_sim", lambda *a, **k: None)
     monkeypatch.setattr(bench, "_replay_runner", lambda sim, per_step=False: None)  # no replay: L and P only
-    monkeypatch.setattr(bench, "replay_matches", lambda sim: True)
+    stub_motion(monkeypatch)
     real = bench.limit_and_pipeline
     monkeypatch.setattr(bench, "limit_and_pipeline", lambda *a, **k: real(*a, clock=clock, **k))
 
@@ -94,9 +101,9 @@ def test_run_never_reports_a_faulty_ratio_as_pipeline_over_limit(monkeypatch):
     limits, pipes = iter([[100.0] * 3, [40.0] * 3]), iter([[75.0] * 3, [60.0] * 3])
     monkeypatch.setattr(bench, "_limit_runner", lambda r, n, *a, **k: fake_runner("L", next(limits), calls, clock, n))
     monkeypatch.setattr(bench, "_pipeline_runner", lambda r, n, *a, **k: fake_runner("P", next(pipes), calls, clock, n))
-    for name, value in (("_open_loop_sim", lambda *a, **k: None), ("_replay_runner", lambda sim: None),
-                        ("replay_matches", lambda sim: True)):
+    for name, value in (("_open_loop_sim", lambda *a, **k: None), ("_replay_runner", lambda sim: None)):
         monkeypatch.setattr(bench, name, value)
+    stub_motion(monkeypatch)
     real = bench.limit_and_pipeline
     monkeypatch.setattr(bench, "limit_and_pipeline", lambda *a, **k: real(*a, clock=clock, **k))
     stub_rest(monkeypatch)
@@ -169,9 +176,9 @@ def test_the_closed_loop_steers_every_step_and_its_replay_check_can_fail():
     replay of its controls gives its motion, and a changed control is caught."""
     S = bench.closed_loop_run("quadruped", 2, 120)
     assert np.unique(np.round(S.net.dt[:, 0], 12)).size == 2 and not np.allclose(S.net.dt, S.net.dt[0])
-    assert bench.replay_matches(S)
+    assert motion.matches(S)
     S.rec.a["ctrl"][1, 80, 0] += 1e-3
-    assert not bench.replay_matches(S)
+    assert not motion.matches(S)
 
 
 def test_closed_loop_bookkeeping_uses_the_same_alternation(monkeypatch):
@@ -226,7 +233,7 @@ def test_the_step_replay_calls_mujoco_once_per_control_step_on_the_same_motion(m
 
 def test_the_open_loop_replay_steps_the_same_motion_in_slices():
     S = bench._open_loop_sim("quadruped", 3, bench.SLICE_STEPS + 20)
-    assert bench.replay_matches(S)
+    assert motion.matches(S)
     advance = bench._replay_runner(S)()
     advance(bench.SLICE_STEPS)
     advance(20)
@@ -256,6 +263,33 @@ def test_the_held_pipeline_is_one_run_stopped_at_each_slice_end_with_its_control
         advance(1)
     with pytest.raises(RuntimeError, match="past the slice end"):  # a slice end inside a chunk
         bench._held_run(Simulation(cfg, modes, [0, 1, 2]))(CHUNK_STEPS // 2)
+
+
+def test_mujocos_work_per_step_is_its_solver_iterations_and_contacts_counted_step_by_step():
+    import mujoco
+
+    S = bench._open_loop_sim("quadruped", 2, 40)
+    got = motion.per_step(S)
+    spec, m = S.plan.robot, S.plan.model
+    ctrl = motion.controls(S)
+    iters, contacts = {"motion": [], "standing": []}, {"motion": [], "standing": []}
+    for i in range(S.n):  # one plain MjData per simulation, stepped one physics step at a time
+        for kind in iters:
+            d = mujoco.MjData(m)
+            if kind == "motion":
+                d.qpos[:], d.qvel[:], d.ctrl[:] = S.plan.qpos0[i], S.plan.qvel0[i], S.plan.ctrl0[i]
+                mujoco.mj_forward(m, d)
+            else:
+                mujoco.mj_resetDataKeyframe(m, d, m.key(spec.home_key).id)
+            for c in ctrl[i]:
+                d.ctrl[:] = c if kind == "motion" else spec.neutral_ctrl()
+                mujoco.mj_step(m, d)
+                iters[kind].append(d.solver_niter.sum())
+                contacts[kind].append(d.ncon)
+    for kind in iters:
+        assert got[kind] == {"solver_iterations": pytest.approx(np.mean(iters[kind]), rel=1e-12),
+                             "contacts": pytest.approx(np.mean(contacts[kind]), rel=1e-12)}
+    assert got["motion"]["solver_iterations"] != got["standing"]["solver_iterations"]  # they can tell apart
 
 
 def test_the_scaling_comparison_counts_nan_as_equal_and_any_other_bit_as_different():

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cpg_mj.scale import motion
 from cpg_mj.scale.study_times import COMMANDS, STUDY_COMMANDS, command_line, compare_jobs, median, spread  # noqa: F401
 
 FAULT_RATIO = 1.05
@@ -199,19 +200,6 @@ def _closed_loop_runner(robot: str, nsim: int, control_steps: int, nthread: int 
     return lambda: _closed_loop(robot, nsim, control_steps, nthread)[1]
 
 
-def replay_matches(sim) -> bool:
-    """Whether MuJoCo alone, given the controls a finished simulation recorded (one
-    rollout from its initial state), steps the same motion: the check that the pipeline's
-    physics is nothing but MuJoCo's stepping of its controls."""
-    from cpg_mj.sim.backends import CTRL_SPEC
-
-    plan = sim.plan
-    ctrl = _replay_controls(sim)
-    q = _replay_batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=("qpos",))["qpos"]
-    alive = sim.alive
-    return bool(np.array_equal(q[alive, plan.substeps - 1::plan.substeps], sim.rec.a["qpos"][alive]))
-
-
 def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthread: int = 0) -> dict:
     """The closed-loop pipeline against the physics limit, in alternating slices (as
     :func:`limit_and_pipeline`), beside its motion replayed by MuJoCo alone in slices and
@@ -220,7 +208,7 @@ def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthr
     out = limit_and_pipeline(robot, nsim, control_steps, rounds, nthread,
                              pipeline=_closed_loop_runner(robot, nsim, control_steps, nthread),
                              replay=_replay_runner(sim), step_replay=_replay_runner(sim, per_step=True))
-    out["same_physics"] = replay_matches(sim)
+    out["same_physics"], out["physics_per_step"] = motion.matches(sim), motion.per_step(sim)
     return out
 
 
@@ -233,14 +221,14 @@ def _replay_runner(sim, per_step: bool = False):
     as it calls MuJoCo (:func:`~cpg_mj.sim.backends.rollout`): MuJoCo's own cost of a closed loop."""
     from cpg_mj.sim import backends
 
-    ctrl, sub = _replay_controls(sim), sim.plan.substeps
+    ctrl, sub = motion.controls(sim), sim.plan.substeps
     cuts, k = [], 0
     for n in ([1] * sim.T if per_step else _slices(sim.T)):
         cuts.append(np.ascontiguousarray(ctrl[:, k * sub:(k + n) * sub]))
         k += n
 
     def start():
-        b, it = _replay_batch(sim), iter(cuts)
+        b, it = motion.batch(sim), iter(cuts)
         if not per_step:
             return lambda n: b.rollout(n * sub, next(it), control_spec=backends.CTRL_SPEC, record=("qpos",))
         out = backends.record_buffers(sim.plan.model, sim.n, sub)
@@ -252,26 +240,6 @@ def _replay_runner(sim, per_step: bool = False):
         return advance
 
     return start
-
-
-def _replay_controls(sim) -> np.ndarray:
-    """The controls a finished simulation recorded, one per physics step."""
-    return np.repeat(sim.rec.a["ctrl"], sim.plan.substeps, axis=1)
-
-
-def _replay_batch(sim):
-    """A batch of ``sim``'s model at its initial state, as the pipeline's own batch starts."""
-    import mujoco
-    import mujoco.batch
-
-    plan = sim.plan
-    b = mujoco.batch.Batch(plan.model, sim.n)
-    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
-    b.bind("qpos")[:] = plan.qpos0
-    b.bind("qvel")[:] = plan.qvel0
-    b.bind("ctrl")[:] = plan.ctrl0
-    b.forward()
-    return b
 
 
 def _open_loop_sim(robot: str, nsim: int, control_steps: int, nthread: int = 0):
@@ -434,7 +402,7 @@ def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say
     for n in sizes:
         sim = _open_loop_sim(robot, n, control_steps)
         m = limit_and_pipeline(robot, n, control_steps, rounds, replay=_replay_runner(sim))
-        m["same_physics"] = replay_matches(sim)
+        m["same_physics"], m["physics_per_step"] = motion.matches(sim), motion.per_step(sim)
         out["sizes"][str(n)] = m
         sp = m["spread"]
         line = (f"{n:4d} sims: physics limit {m['limit_steps_per_s']:9.0f} steps/s "
@@ -445,7 +413,7 @@ def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say
             line += f"MEASUREMENT FAULT: {m['fault']}"
         else:
             line += f"ratio {m['ratio']:.2f} ({sp['ratio']['min']:.2f}-{sp['ratio']['max']:.2f})"
-        say(line + _replay_text(m))
+        say(line + _replay_text(m) + "; " + motion.per_step_text(m["physics_per_step"]))
 
 
 def _replay_text(m: dict) -> str:

@@ -1,0 +1,85 @@
+"""A finished simulation's motion stepped again by MuJoCo alone, from its recorded controls.
+
+``cpg-mj bench`` times this replay beside the pipeline (so pipeline / replay is the cost of
+everything that is not physics), checks that it is the same motion bit for bit
+(:func:`matches`), and counts MuJoCo's work per step on it and on the standing robot the
+physics limit steps (:func:`per_step`): a walking robot's changing contacts take the
+constraint solver more iterations a step than a robot standing still, so its physics costs
+more than the limit's whatever the pipeline around it does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+RECORD = ("solver_niter", "ncon")
+"""MjData fields :func:`per_step` records after every physics step: the iterations of each
+constraint island, and the contacts."""
+
+
+def controls(sim) -> np.ndarray:
+    """The controls a finished simulation recorded, one per physics step."""
+    return np.repeat(sim.rec.a["ctrl"], sim.plan.substeps, axis=1)
+
+
+def batch(sim):
+    """A batch of ``sim``'s model at its initial state, as the pipeline's own batch starts."""
+    import mujoco
+    import mujoco.batch
+
+    plan = sim.plan
+    b = mujoco.batch.Batch(plan.model, sim.n)
+    b.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
+    b.bind("qpos")[:] = plan.qpos0
+    b.bind("qvel")[:] = plan.qvel0
+    b.bind("ctrl")[:] = plan.ctrl0
+    b.forward()
+    return b
+
+
+def matches(sim) -> bool:
+    """Whether MuJoCo alone, given the controls a finished simulation recorded (one
+    rollout from its initial state), steps the same motion: the check that the pipeline's
+    physics is nothing but MuJoCo's stepping of its controls."""
+    from cpg_mj.sim.backends import CTRL_SPEC
+
+    plan = sim.plan
+    ctrl = controls(sim)
+    q = batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=("qpos",))["qpos"]
+    alive = sim.alive
+    return bool(np.array_equal(q[alive, plan.substeps - 1::plan.substeps], sim.rec.a["qpos"][alive]))
+
+
+def _means(rec: dict, rows) -> dict:
+    return {"solver_iterations": float(rec["solver_niter"][rows].sum(axis=-1).mean()),
+            "contacts": float(rec["ncon"][rows].mean())}
+
+
+def per_step(sim) -> dict:
+    """Per physics step and simulation, on average over every step of ``sim`` (a finished
+    :class:`~cpg_mj.sim.simulation.Simulation`): solver iterations (summed over constraint
+    islands) and contacts of its own motion (its recorded controls replayed from its initial
+    state, over the simulations that did not fail) and of the standing robot the limit steps
+    (its keyframe and standing controls, as many simulations and steps). Returns
+    ``{"motion": {...}, "standing": {...}}``, each ``{"solver_iterations", "contacts"}``."""
+    import mujoco
+    import mujoco.batch
+
+    from cpg_mj.sim.backends import CTRL_SPEC
+
+    ctrl = controls(sim)
+    moving = batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=RECORD)
+    spec = sim.plan.robot
+    model = spec.load_model()
+    b = mujoco.batch.Batch(model, sim.n)
+    b.reset(keyframe=model.key(spec.home_key).id if spec.home_key else -1)
+    stand = np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), ctrl.shape))
+    standing = b.rollout(ctrl.shape[1], stand, control_spec=CTRL_SPEC, record=RECORD)
+    return {"motion": _means(moving, np.flatnonzero(sim.alive)), "standing": _means(standing, slice(None))}
+
+
+def per_step_text(load: dict) -> str:
+    """:func:`per_step`'s result in words, for a line of the benchmark's output."""
+    m, s = load["motion"], load["standing"]
+    return (f"MuJoCo per step: {m['solver_iterations']:.2f} solver iterations and {m['contacts']:.2f} contacts on "
+            f"this motion, {s['solver_iterations']:.2f} and {s['contacts']:.2f} standing")
