@@ -12,6 +12,8 @@
   per-round ratios are reported. A ratio above :data:`FAULT_RATIO` (the pipeline does
   strictly more work than the limit) can only come from noise, a busy machine slowing the
   limit's turns: it is reported as a measurement fault, with its spread, never as a result;
+- beside them, the pipeline's own motion replayed by MuJoCo alone, and MuJoCo's work per
+  step on it and on the standing robot (:mod:`cpg_mj.scale.motion`);
 - the closed loop (:func:`closed_loop`): a speed loop that reads the state every control
   step, against the same limit, at 32 and 128 simulations (the best of them at 32 or more
   is its headline, as for the pipeline);
