@@ -40,9 +40,8 @@ def fake_runner(kind, speeds, calls, clock, nsim, setup=0.0):
 
 def stub_motion(monkeypatch):
     """No replay check or count of MuJoCo's work (the fake runners make no simulation)."""
-    monkeypatch.setattr(motion, "matches", lambda sim: True)
-    monkeypatch.setattr(motion, "per_step", lambda sim: {k: {"solver_iterations": 1.0, "contacts": 2.0}
-                                                         for k in ("motion", "standing")})
+    monkeypatch.setattr(motion, "check", lambda sim: {"same_physics": True, "physics_per_step": {
+        k: {"solver_iterations": 1.0, "contacts": 2.0} for k in ("motion", "standing")}})
 
 
 def fake_runners(monkeypatch, limits, pipes, calls, clock, nsim=32):
@@ -290,6 +289,7 @@ def test_mujocos_work_per_step_is_its_solver_iterations_and_contacts_counted_ste
         assert got[kind] == {"solver_iterations": pytest.approx(np.mean(iters[kind]), rel=1e-12),
                              "contacts": pytest.approx(np.mean(contacts[kind]), rel=1e-12)}
     assert got["motion"]["solver_iterations"] != got["standing"]["solver_iterations"]  # they can tell apart
+    assert motion.check(S) == {"same_physics": True, "physics_per_step": got}  # one replay serves both
 
 
 def test_the_scaling_comparison_counts_nan_as_equal_and_any_other_bit_as_different():

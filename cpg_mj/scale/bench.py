@@ -210,7 +210,7 @@ def closed_loop(robot: str, nsim: int, control_steps: int, rounds: int = 5, nthr
     out = limit_and_pipeline(robot, nsim, control_steps, rounds, nthread,
                              pipeline=_closed_loop_runner(robot, nsim, control_steps, nthread),
                              replay=_replay_runner(sim), step_replay=_replay_runner(sim, per_step=True))
-    out["same_physics"], out["physics_per_step"] = motion.matches(sim), motion.per_step(sim)
+    out.update(motion.check(sim))
     return out
 
 
@@ -404,7 +404,7 @@ def _measure_sizes(out: dict, robot, sizes, control_steps: int, rounds: int, say
     for n in sizes:
         sim = _open_loop_sim(robot, n, control_steps)
         m = limit_and_pipeline(robot, n, control_steps, rounds, replay=_replay_runner(sim))
-        m["same_physics"], m["physics_per_step"] = motion.matches(sim), motion.per_step(sim)
+        m.update(motion.check(sim))
         out["sizes"][str(n)] = m
         sp = m["spread"]
         line = (f"{n:4d} sims: physics limit {m['limit_steps_per_s']:9.0f} steps/s "

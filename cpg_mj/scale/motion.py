@@ -37,15 +37,22 @@ def batch(sim):
     return b
 
 
-def matches(sim) -> bool:
-    """Whether MuJoCo alone, given the controls a finished simulation recorded (one
-    rollout from its initial state), steps the same motion: the check that the pipeline's
-    physics is nothing but MuJoCo's stepping of its controls."""
+def replay(sim, record=("qpos",) + RECORD) -> dict:
+    """``sim``'s recorded controls stepped by MuJoCo alone from its initial state, in one
+    rollout: the ``record`` items after every physics step, (n, steps, ...) each."""
     from cpg_mj.sim.backends import CTRL_SPEC
 
-    plan = sim.plan
     ctrl = controls(sim)
-    q = batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=("qpos",))["qpos"]
+    return batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=record)
+
+
+def matches(sim, replayed: dict | None = None) -> bool:
+    """Whether MuJoCo alone, given the controls a finished simulation recorded (one
+    rollout from its initial state), steps the same motion: the check that the pipeline's
+    physics is nothing but MuJoCo's stepping of its controls. ``replayed``: its
+    :func:`replay`, when already made."""
+    plan = sim.plan
+    q = (replayed or replay(sim, ("qpos",)))["qpos"]
     alive = sim.alive
     return bool(np.array_equal(q[alive, plan.substeps - 1::plan.substeps], sim.rec.a["qpos"][alive]))
 
@@ -55,27 +62,35 @@ def _means(rec: dict, rows) -> dict:
             "contacts": float(rec["ncon"][rows].mean())}
 
 
-def per_step(sim) -> dict:
+def per_step(sim, replayed: dict | None = None) -> dict:
     """Per physics step and simulation, on average over every step of ``sim`` (a finished
     :class:`~cpg_mj.sim.simulation.Simulation`): solver iterations (summed over constraint
-    islands) and contacts of its own motion (its recorded controls replayed from its initial
-    state, over the simulations that did not fail) and of the standing robot the limit steps
-    (its keyframe and standing controls, as many simulations and steps). Returns
-    ``{"motion": {...}, "standing": {...}}``, each ``{"solver_iterations", "contacts"}``."""
+    islands) and contacts of its own motion (its :func:`replay`, or ``replayed`` when already
+    made, over the simulations that did not fail) and of the standing robot the limit steps
+    (its keyframe and standing controls for as many steps; one simulation, since every one
+    of the limit's steps the same). Returns ``{"motion": {...}, "standing": {...}}``, each
+    ``{"solver_iterations", "contacts"}``."""
     import mujoco
     import mujoco.batch
 
     from cpg_mj.sim.backends import CTRL_SPEC
 
-    ctrl = controls(sim)
-    moving = batch(sim).rollout(ctrl.shape[1], ctrl, control_spec=CTRL_SPEC, record=RECORD)
+    moving = replayed or replay(sim, RECORD)
     spec = sim.plan.robot
     model = spec.load_model()
-    b = mujoco.batch.Batch(model, sim.n)
+    b = mujoco.batch.Batch(model, 1)
     b.reset(keyframe=model.key(spec.home_key).id if spec.home_key else -1)
-    stand = np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), ctrl.shape))
-    standing = b.rollout(ctrl.shape[1], stand, control_spec=CTRL_SPEC, record=RECORD)
+    nstep = sim.T * sim.plan.substeps
+    stand = np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (1, nstep, model.nu)))
+    standing = b.rollout(nstep, stand, control_spec=CTRL_SPEC, record=RECORD)
     return {"motion": _means(moving, np.flatnonzero(sim.alive)), "standing": _means(standing, slice(None))}
+
+
+def check(sim) -> dict:
+    """:func:`matches` and :func:`per_step` of ``sim`` from one :func:`replay`:
+    ``{"same_physics": ..., "physics_per_step": ...}``."""
+    replayed = replay(sim)
+    return {"same_physics": matches(sim, replayed), "physics_per_step": per_step(sim, replayed)}
 
 
 def per_step_text(load: dict) -> str:
