@@ -65,24 +65,18 @@ def _slices(control_steps: int) -> list[int]:
 def _limit_runner(robot: str, nsim: int, control_steps: int, nthread: int = 0):
     """The physics limit: ``start()`` makes a standing batch (untimed) and returns
     ``advance(n)``, one ``Batch.rollout`` of ``n`` control steps of the standing controls."""
-    import mujoco
-    import mujoco.batch
-
     from cpg_mj.robots.registry import get_robot
+    from cpg_mj.sim.backends import CTRL_SPEC
     from cpg_mj.sim.config import SimConfig
 
     spec = get_robot(robot)
     model = spec.load_model()
     sub = round(SimConfig().control_dt / model.opt.timestep)
-    ctrl = {n: np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (nsim, n * sub, model.nu)))
-            for n in set(_slices(control_steps))}
-    key = model.key(spec.home_key).id if spec.home_key else -1
+    ctrl = {n: motion.standing_controls(spec, model, nsim, n * sub) for n in set(_slices(control_steps))}
 
     def start():
-        b = mujoco.batch.Batch(model, nsim, nthread=nthread)
-        b.reset(keyframe=key)
-        return lambda n: b.rollout(n * sub, ctrl[n], control_spec=int(mujoco.mjtState.mjSTATE_CTRL),
-                                   record=("qpos",))
+        b = motion.standing_batch(spec, model, nsim, nthread)
+        return lambda n: b.rollout(n * sub, ctrl[n], control_spec=CTRL_SPEC, record=("qpos",))
 
     return start
 

@@ -57,6 +57,21 @@ def matches(sim, replayed: dict | None = None) -> bool:
     return bool(np.array_equal(q[alive, plan.substeps - 1::plan.substeps], sim.rec.a["qpos"][alive]))
 
 
+def standing_batch(spec, model, nsim: int, nthread: int = 0):
+    """The standing robot the physics limit steps: a batch of ``nsim`` simulations of
+    ``model`` (robot ``spec``'s) at its home keyframe (or the model's initial state)."""
+    import mujoco.batch
+
+    b = mujoco.batch.Batch(model, nsim, nthread=nthread)
+    b.reset(keyframe=model.key(spec.home_key).id if spec.home_key else -1)
+    return b
+
+
+def standing_controls(spec, model, nsim: int, nstep: int) -> np.ndarray:
+    """Its controls: the robot's standing controls for ``nstep`` physics steps, (nsim, nstep, nu)."""
+    return np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (nsim, nstep, model.nu)))
+
+
 def _means(rec: dict, rows) -> dict:
     return {"solver_iterations": float(rec["solver_niter"][rows].sum(axis=-1).mean()),
             "contacts": float(rec["ncon"][rows].mean())}
@@ -70,19 +85,14 @@ def per_step(sim, replayed: dict | None = None) -> dict:
     (its keyframe and standing controls for as many steps; one simulation, since every one
     of the limit's steps the same). Returns ``{"motion": {...}, "standing": {...}}``, each
     ``{"solver_iterations", "contacts"}``."""
-    import mujoco
-    import mujoco.batch
-
     from cpg_mj.sim.backends import CTRL_SPEC
 
     moving = replayed or replay(sim, RECORD)
     spec = sim.plan.robot
     model = spec.load_model()
-    b = mujoco.batch.Batch(model, 1)
-    b.reset(keyframe=model.key(spec.home_key).id if spec.home_key else -1)
     nstep = sim.T * sim.plan.substeps
-    stand = np.ascontiguousarray(np.broadcast_to(spec.neutral_ctrl(), (1, nstep, model.nu)))
-    standing = b.rollout(nstep, stand, control_spec=CTRL_SPEC, record=RECORD)
+    standing = standing_batch(spec, model, 1).rollout(nstep, standing_controls(spec, model, 1, nstep),
+                                                      control_spec=CTRL_SPEC, record=RECORD)
     return {"motion": _means(moving, np.flatnonzero(sim.alive)), "standing": _means(standing, slice(None))}
 
 
