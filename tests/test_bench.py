@@ -255,7 +255,8 @@ def test_the_held_pipeline_is_one_run_stopped_at_each_slice_end_with_its_control
     for goal in (CHUNK_STEPS, 2 * CHUNK_STEPS, 2 * CHUNK_STEPS + 50):
         advance(goal - S.k)
         assert S.k == goal  # held where asked, not run on
-    assert threads == ["cpg-mj-controls_0"] * 3  # in the look-ahead thread, as in one run
+    # the first chunk's in turn, the next ones in the look-ahead thread, as in one run
+    assert threads == ["cpg-mj-bench-run"] + ["cpg-mj-controls_0"] * 2
     ref = Simulation(cfg, modes, [0, 1, 2]).run()
     assert all(np.array_equal(S.rec.a[k], ref.rec.a[k]) for k in ref.rec.a)  # the same run
     with pytest.raises(RuntimeError, match="ended"):

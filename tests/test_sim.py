@@ -275,3 +275,35 @@ def test_a_run_is_the_same_whatever_the_length_of_its_physics_calls(monkeypatch)
             for key in ("ctrl", "qpos", "power", "cpg_x", "foot_force"):
                 assert np.array_equal(a[key], b[key]), (chunk, pieces, key)
             assert a["failure"] == b["failure"]
+
+
+def test_the_next_chunks_controls_are_computed_while_this_chunk_is_checked_not_while_mujoco_steps(monkeypatch):
+    """In a run of several chunks, a chunk's controls (after the first) start once MuJoCo's
+    call of the chunk before has returned, and are done before that chunk's progress
+    report: never beside MuJoCo's threads, never left running past a report."""
+    from cpg_mj.sim import simulation as sim_mod
+    from cpg_mj.sim.backends import BatchBackend
+    from cpg_mj.sim.simulation import Simulation
+
+    events, real_run, real_controls = [], BatchBackend.run, Simulation._controls
+
+    def run(self, ids, ctrl):
+        events.append("physics")
+        out = real_run(self, ids, ctrl)
+        events.append("physics done")
+        return out
+
+    def controls(self, k0, *a):
+        events.append(f"controls {k0}")
+        out = real_controls(self, k0, *a)
+        events.append(f"controls {k0} done")
+        return out
+
+    monkeypatch.setattr(BatchBackend, "run", run)
+    monkeypatch.setattr(Simulation, "_controls", controls)
+    monkeypatch.setattr(sim_mod, "CHUNK_STEPS", 40)
+    S = Simulation(SimConfig(seconds=1.2), [Schedule.constant(NAMED_MODES["trot"])] * 2, [0, 1])
+    S.run(progress=lambda k, total: events.append(f"report {k}"))
+    assert events == ["controls 0", "controls 0 done"] + [
+        e for k in (0, 40, 80) for e in ["physics", "physics done"] + (
+            [f"controls {k + 40}", f"controls {k + 40} done"] if k < 80 else []) + [f"report {k + 40}"]]

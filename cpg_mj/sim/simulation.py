@@ -24,6 +24,7 @@ Schedules in physics count control steps: ``"0:bound,1500:mode4,2000:trot"`` swi
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import math
 from typing import Sequence
 
@@ -356,9 +357,11 @@ class Simulation:
         return (np.ascontiguousarray(c.transpose(1, 0, 2)), np.ascontiguousarray(xs.transpose(1, 0, 2)), mode,
                 np.ascontiguousarray(bad.T), bad_net)
 
-    def _advance(self, nsteps: int, controls) -> None:
+    def _advance(self, nsteps: int, controls, then=None):
         """``nsteps`` control steps of ``controls`` (:meth:`_controls`): one physics call,
-        checks of every step, record."""
+        checks of every step, record. ``then``: called once the physics call has returned,
+        before the checks (:meth:`run` starts the next chunk's controls there); returns its
+        result."""
         k0, dt, sub = self.k, self.config.control_dt, self.plan.substeps
         ctrl, cpg_x, mode, bad_ctrl, bad_net = controls
         self.rec.a["t"][k0:k0 + nsteps] = self._times[k0:k0 + nsteps]
@@ -366,16 +369,17 @@ class Simulation:
             dead_before, ids = self._none, self._every
         else:
             dead_before, ids = np.flatnonzero(~self.alive), np.flatnonzero(self.alive)
+        c = self.backend.run(ids, ctrl if ids.size == self.n else ctrl[ids]) if ids.size else None
+        started = then() if then is not None else None
         if ids.size:
             every = ids.size == self.n
-            c = self.backend.run(ids, ctrl if every else ctrl[ids])
             if self._kernels:
                 finite, stalled = self._flags(ids.size, nsteps)
                 if kernels.check_and_store(self.rec, k0, ids, c, cpg_x, ctrl, mode, bad_ctrl, bad_net, self.prev_time,
                                            finite, stalled):  # the common case: every step good, recorded
                     self.rec.hold(dead_before, k0, k0 + nsteps)
                     self.k += nsteps
-                    return
+                    return started
             else:
                 finite = (np.isfinite(c.qpos).all(axis=2) & np.isfinite(c.qvel).all(axis=2)
                           & np.isfinite(c.sensordata).all(axis=2) & np.isfinite(c.power))
@@ -387,7 +391,7 @@ class Simulation:
                                    c.act_force_sq)
                     self.prev_time[:] = c.time[:, -1]
                     self.k += nsteps
-                    return
+                    return started
             INF = nsteps + 1
             # first bad sample of each simulation, by cause, in the order they are checked
             def first(mask):
@@ -425,16 +429,17 @@ class Simulation:
                 self._fail(i, why, t_fail)
         self.rec.hold(dead_before, k0, k0 + nsteps)
         self.k += nsteps
+        return started
 
     def run(self, until: int | None = None, progress=None) -> "Simulation":
         """Advance to control step ``until`` (default: the end of the run).
 
         The run goes in chunks of at most :data:`CHUNK_STEPS` control steps (shorter before
-        a kick). Nothing outside the network can change the controls until ``run``
-        returns, so while MuJoCo steps one chunk (releasing the GIL) a second thread
-        computes the next chunk's controls; the numbers are the same as computed in turn.
-        With ``nthread=1`` (a worker that is one core of a cluster) everything runs in
-        turn on the calling thread.
+        a kick). Nothing outside the network can change the controls until ``run`` returns,
+        so a second thread computes the next chunk's controls while this chunk is checked and
+        recorded, not while MuJoCo steps it (its threads have every core then); the numbers
+        are the same as computed in turn. With ``nthread=1`` (a worker that is one core of a
+        cluster) everything runs in turn on the calling thread.
         """
         until = self.T if until is None else int(until)
         if not self.k <= until <= self.T:
@@ -451,20 +456,23 @@ class Simulation:
                 self._chunk(n, self._controls(k0, n, self._work(n)), kick_steps, progress)
             return self
         with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="cpg-mj-controls") as pool:
-            ahead = pool.submit(self._controls, *chunks[0])
+            controls = self._controls(*chunks[0])
             for j, (_, n) in enumerate(chunks):
-                controls = ahead.result()
-                if j + 1 < len(chunks):
-                    ahead = pool.submit(self._controls, *chunks[j + 1])
-                self._chunk(n, controls, kick_steps, progress)
+                then = functools.partial(pool.submit, self._controls, *chunks[j + 1]) if j + 1 < len(chunks) else None
+                controls = self._chunk(n, controls, kick_steps, progress, then)
         return self
 
-    def _chunk(self, n: int, controls, kick_steps, progress) -> None:
-        self._advance(n, controls)
+    def _chunk(self, n: int, controls, kick_steps, progress, then=None):
+        """One chunk (:meth:`_advance`), then its kicks and its progress report. Returns the
+        result of the future ``then`` returned (the next chunk's controls), waited for before
+        the report."""
+        ahead = self._advance(n, controls, then)
+        ahead = ahead.result() if ahead is not None else None
         if self.k in kick_steps:
             self._apply_kicks(self.k)
         if progress is not None:
             progress(self.k, self.T)
+        return ahead
 
     def _apply_kicks(self, k: int) -> None:
         """The velocity kicks due after control step ``k``: free-joint linear velocity += dv."""
@@ -548,18 +556,9 @@ class Simulation:
         return out
 
 
-def simulate(
-    config: SimConfig,
-    schedules: Sequence[Schedule | TransitionMatrix],
-    seeds: Sequence[int],
-    batched: bool = True,
-    nthread: int = 0,
-    progress=None,
-    frequencies=None,
-    models=None,
-    kicks=None,
-    mappings=None,
-) -> list[Recording]:
+def simulate(config: SimConfig, schedules: Sequence[Schedule | TransitionMatrix], seeds: Sequence[int],
+             batched: bool = True, nthread: int = 0, progress=None, frequencies=None, models=None, kicks=None,
+             mappings=None) -> list[Recording]:
     """Run one physics simulation per (schedule, seed) pair.
 
     Args:
