@@ -369,10 +369,10 @@ class Simulation:
             dead_before, ids = self._none, self._every
         else:
             dead_before, ids = np.flatnonzero(~self.alive), np.flatnonzero(self.alive)
-        c = self.backend.run(ids, ctrl if ids.size == self.n else ctrl[ids]) if ids.size else None
+        every = ids.size == self.n
+        c = self.backend.run(ids, ctrl if every else ctrl[ids]) if ids.size else None
         started = then() if then is not None else None
         if ids.size:
-            every = ids.size == self.n
             if self._kernels:
                 finite, stalled = self._flags(ids.size, nsteps)
                 if kernels.check_and_store(self.rec, k0, ids, c, cpg_x, ctrl, mode, bad_ctrl, bad_net, self.prev_time,
